@@ -420,6 +420,67 @@ def audit(run_id: str, store_path: Path, as_json: bool) -> None:
         sys.exit(1)
 
 
+@cli.command()
+@click.argument("run_id")
+@click.option("--profile", "profile_name", default="quick", show_default=True, type=click.Choice(["quick", "full"]), help="quick: small renders, for a first look and CI; full: the accuracy to report.")
+@click.option("--visibility-only", is_flag=True, help="Only check the kernels' visibility against the true scene (no renders, no SfM).")
+@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@json_option
+def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: Path, quiet: bool, as_json: bool) -> None:
+    """Fly a run's network and its grid in a virtual camera, reconstruct both with COLMAP, measure them against the truth."""
+    from voar.progress import StageProgress
+    from voar.simulate.profiles import get_profile
+    from voar.simulate.run import simulate_run
+    from voar.store import RunStore
+
+    profile = get_profile(profile_name)
+    store = RunStore(store_path)
+    with StageProgress(enabled=not quiet) as bar:
+        report, folder = simulate_run(store, run_id, profile, bar=bar, say=_err if not quiet else (lambda m: None), visibility_only=visibility_only)
+    if as_json:
+        _print_json(report)
+        return
+    _print_simulation(report)
+    click.echo(f"files       {folder}/simulate.json" + ("" if visibility_only else ", error-map.png, */sparse.ply, */dense.ply, */thumbnails/"))
+
+
+def _print_simulation(report: dict) -> None:
+    nets = report["networks"]
+    labels = list(nets)
+    click.echo(f"{'':<30}" + "".join(f"{('optimised' if k == 'plan' else 'standard grid'):>16}" for k in labels))
+
+    def row(label, fn):
+        click.echo(f"  {label:<28}" + "".join(f"{fn(nets[k]):>16}" for k in labels))
+
+    def pct(v):
+        return "-" if v is None else f"{100 * v:.1f}%"
+
+    def cm(v):
+        return "-" if v is None else f"{100 * v:.1f} cm"
+
+    row("photos", lambda r: str(r["photos"]))
+    for name in ("ground", "roof", "straight wall", "oblique wall"):
+        row(f"visibility agrees, {name}", lambda r, name=name: pct(r["visibility"]["by_class"][name]["agreement"]))
+    if report["visibility_only"]:
+        return
+    row("registered photos", lambda r: f"{r['registered']}/{r['photos']}")
+    row("model points", lambda r: f"{r['accuracy']['n_points']:,} {r['model']}")
+    row("accuracy mean", lambda r: cm(r["accuracy"]["mean_m"]))
+    row("accuracy p95", lambda r: cm(r["accuracy"]["p95_m"]))
+    row("95% interval", lambda r: "-" if r["accuracy"]["interval95_m"] is None else f"{100 * r['accuracy']['interval95_m'][0]:+.1f}/{100 * r['accuracy']['interval95_m'][1]:+.1f}")
+    for cls in ("ground", "roof", "wall"):
+        row(f"complete 10 cm, {cls}", lambda r, cls=cls: pct((r["completeness"]["by_class"].get(cls) or {}).get("10cm")))
+    row("complete 5/10/20 cm, all", lambda r: "/".join("-" if r["completeness"].get(k) is None else f"{100 * r['completeness'][k]:.0f}" for k in ("5cm", "10cm", "20cm")) + "%")
+    elements = [e["name"] for e in nets[labels[0]].get("elements", [])]
+    for name in elements:
+        def err(r, name=name):
+            e = next(x for x in r["elements"] if x["name"] == name)
+            return "not seen" if e["measured_m"] is None else f"{e['error_pct']:+.1f}%"
+        truth = next(x for x in nets[labels[0]]["elements"] if x["name"] == name)["truth_m"]
+        row(f"{name} ({100 * truth:.0f} cm)", err)
+
+
 def _print_audit(summary: dict) -> None:
     click.echo(
         f"privacy     {summary['violated']} of {summary['sectors']} private sectors seen: {summary['violated_by_photos']} from "

@@ -66,3 +66,7 @@ class UnknownJob(VoarError, LookupError):
 
 class SweepError(ConfigError):
     """A sweep file is malformed, or one of the runs it describes is not a valid job."""
+
+
+class SimulateError(VoarError, ValueError):
+    """A run cannot be simulated as asked (missing optional pieces, nothing to reconstruct, bad profile)."""

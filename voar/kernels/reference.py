@@ -191,3 +191,74 @@ def coverage(scene, poses) -> dict:
         "coverage_count": (v >= 1).mean(),
         "functional_coverage_count": (v >= m).mean(),
     }
+
+
+def solid_noise_reference(points, footprint_m, seed, base_wavelength_m, octaves) -> np.ndarray:
+    """(n,) band-limited fractal gradient noise of ``texture.solid_noise``, vectorised over points.
+
+    Every octave is computed for every point (faded octaves with weight 0); the hash uses the
+    same 32-bit values in int64, and every sum and product is taken in the kernel's order.
+    """
+    m32, mix = 0xFFFFFFFF, 0x45D9F3B
+    gradients = np.array(
+        [[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1], [1, 0, -1], [-1, 0, -1],
+         [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1], [1, 1, 0], [-1, 1, 0], [0, -1, 1], [0, -1, -1]],
+        dtype=np.float64,
+    )  # fmt: skip
+
+    def hash32(x):
+        x = (((x >> 16) ^ x) * mix) & m32
+        x = (((x >> 16) ^ x) * mix) & m32
+        return (x >> 16) ^ x
+
+    def quintic(t):
+        return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+
+    def corner(h, fx, fy, fz):
+        g = gradients[h & 15]
+        return g[:, 0] * fx + g[:, 1] * fy + g[:, 2] * fz
+
+    def gradient_noise(u, v, w, salt):
+        i = [np.floor(c).astype(np.int64) for c in (u, v, w)]
+        fx, fy, fz = u - i[0], v - i[1], w - i[2]
+        lo = [c & m32 for c in i]
+        hi = [(c + 1) & m32 for c in i]
+        n = {}
+        for a, (xa, dx) in enumerate(((lo[0], 0.0), (hi[0], 1.0))):
+            hx = hash32(salt ^ xa)
+            for b, (yb, dy) in enumerate(((lo[1], 0.0), (hi[1], 1.0))):
+                hxy = hash32(hx ^ yb)
+                for c, (zc, dz) in enumerate(((lo[2], 0.0), (hi[2], 1.0))):
+                    n[a, b, c] = corner(hash32(hxy ^ zc), fx - dx if a else fx, fy - dy if b else fy, fz - dz if c else fz)
+        sx, sy, sz = quintic(fx), quintic(fy), quintic(fz)
+        a00 = n[0, 0, 0] + sx * (n[1, 0, 0] - n[0, 0, 0])
+        a10 = n[0, 1, 0] + sx * (n[1, 1, 0] - n[0, 1, 0])
+        a01 = n[0, 0, 1] + sx * (n[1, 0, 1] - n[0, 0, 1])
+        a11 = n[0, 1, 1] + sx * (n[1, 1, 1] - n[0, 1, 1])
+        b0 = a00 + sy * (a10 - a00)
+        b1 = a01 + sy * (a11 - a01)
+        return b0 + sz * (b1 - b0)
+
+    points = np.asarray(points, dtype=np.float64)
+    f = np.asarray(footprint_m, dtype=np.float64)
+    seed = int(seed)
+    s = hash32(seed & m32)
+    s = hash32(s ^ ((seed >> 32) & m32))
+    total = np.zeros(points.shape[0])
+    weight_sum = np.zeros(points.shape[0])
+    scale, amplitude = 1.0, 1.0
+    for k in range(octaves):
+        wavelength = base_wavelength_m / scale
+        frequency = scale / base_wavelength_m
+        salt = hash32(s ^ k)
+        offset = [(hash32(salt ^ (a + 1)) & 0xFFFF) / 65536.0 for a in range(3)]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (wavelength - 2.0 * f) / (2.0 * f)
+        fade = np.where(wavelength >= 4.0 * f, 1.0, np.where(wavelength <= 2.0 * f, 0.0, t * t * (3.0 - 2.0 * t)))
+        weight = amplitude * fade
+        coords = [points[:, a] * frequency + offset[a] for a in range(3)]
+        total += weight * gradient_noise(*coords, salt)
+        weight_sum += weight
+        scale *= 2.0
+        amplitude *= 0.8
+    return total / np.maximum(weight_sum, 1.0)

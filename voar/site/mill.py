@@ -50,7 +50,11 @@ __all__ = [
     "MILL_CRS",
     "MILL_DOWNHILL_AZIMUTH_DEG",
     "MILL_ORIGIN_UTM",
+    "MILL_STEP_LINES_S",
     "mill_aoi_utm",
+    "mill_from_slope_frame",
+    "mill_ground",
+    "mill_to_slope_frame",
     "mill_dsm",
     "mill_features",
     "mill_heights",
@@ -162,6 +166,13 @@ _PLACED = (
 )
 
 _MAX_CELLS = 40_000_000
+
+MILL_STEP_LINES_S = _BENCH_EDGES_S[1:-1]
+"""Where the bare ground steps between benches: s (metres uphill of the origin) of each riser.
+
+The ground is continuous everywhere else; each riser's retaining wall stands on the line,
+from s to s + 0.5 m.  Outside the terraced footprint the step fades out over the blend zone.
+"""
 
 
 def mill_aoi_utm() -> shapely.Polygon:
@@ -291,6 +302,28 @@ def mill_features() -> list[dict]:
         - ``truth_cm``: the table 5.1 ground truth it reproduces, or ``None``.
     """
     return [dict(f) for f in _features()]
+
+
+def mill_ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Height of the bare ground (hillside and terraces) at UTM points, without concrete.
+
+    The true surface is ``max(mill_ground, concrete)``: ``mill_heights`` rasterises exactly
+    that, and ``voar.simulate`` builds its meshes from this and ``mill_features``.
+    """
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+    return _ground(x.ravel(), y.ravel()).reshape(x.shape)
+
+
+def mill_to_slope_frame(x, y) -> tuple[np.ndarray, np.ndarray]:
+    """UTM (x, y) to the slope frame (s uphill at azimuth 70 degrees, u across), metres."""
+    return _to_local(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+
+
+def mill_from_slope_frame(s, u) -> tuple[np.ndarray, np.ndarray]:
+    """Slope-frame (s, u) back to UTM (x, y), metres."""
+    s = np.asarray(s, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    return MILL_ORIGIN_UTM[0] + s * _S_E + u * _U_E, MILL_ORIGIN_UTM[1] + s * _S_N + u * _U_N
 
 
 # --- internals -------------------------------------------------------------------------

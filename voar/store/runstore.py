@@ -159,6 +159,16 @@ class RunStore:
         except OSError as exc:
             raise StoreError(f"Cannot update run '{run_id}' in the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable.") from exc
 
+    def add_table(self, run_id: str, name: str, data) -> None:
+        """Add (or replace) one detail table of a recorded run, e.g. ``simulate`` after the plan."""
+        self._known(run_id)
+        table = _with_run_id(_check_table_name(name), data, run_id)
+        try:
+            with atomic_path(self._file(name, run_id)) as staged:
+                pq.write_table(table, staged)
+        except OSError as exc:
+            raise StoreError(f"Cannot write table '{name}' of run '{run_id}' to the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable and the disk has room.") from exc
+
     def _write(self, run_id: str, runs_row: pa.Table, detail: dict[str, pa.Table]) -> None:
         runs_file = self._file("runs", run_id)
         try:

@@ -1,0 +1,158 @@
+"""Dense reconstruction: COLMAP PatchMatch where CUDA is present, else CPU two-view stereo.
+
+The CPU path is a plain multi-view stereo: every registered photo is a reference; its two
+best partners (a baseline of ``min_base_ratio``-``max_base_ratio`` of the depth, axes within
+``max_axis_deg``, most shared sparse points) are rectified against it with the SfM poses
+(OpenCV ``stereoRectify``) and matched with semi-global block matching (``StereoSGBM``); the
+two depth maps are brought back into the reference view and a pixel is kept only where they
+agree within ``fuse_rel`` of its depth (two independent pairs agreeing), so one pair's
+mismatches are dropped.  Poses are the reconstruction's own, never the plan's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from voar.errors import SimulateError
+
+__all__ = ["dense_points"]
+
+
+def _cv2():
+    try:
+        import cv2
+    except ImportError as exc:
+        raise SimulateError("voar simulate needs OpenCV for dense stereo: install the extra with pip install -e '.[simulate]'.") from exc
+    return cv2
+
+
+def dense_points(images: list, sparse, intr, profile, say=lambda msg: None, progress=None) -> np.ndarray:
+    """(k, 3) dense points in the local frame from the registered photos (module docstring)."""
+    cv2 = _cv2()
+    cv2.setNumThreads(profile.threads if profile.threads > 0 else 0)
+    reg = np.nonzero(sparse.registered)[0]
+    scale = profile.dense_scale
+    w = int(round(intr.width * scale))
+    h = int(round(intr.height * scale))
+    k = intr.matrix.copy()
+    k[:2] *= scale
+    small = {int(i): cv2.resize(images[i], (w, h), interpolation=cv2.INTER_AREA) for i in reg}
+    visible = _sparse_visibility(sparse, k, w, h)
+    out = []
+    for n_done, i in enumerate(reg):
+        partners = _partners(int(i), reg, sparse, visible, profile)
+        if progress is not None:
+            progress(n_done + 1, len(reg))
+        if len(partners) < 2:
+            continue
+        depths = [_pair_depth(cv2, small, int(i), int(j), sparse, k, w, h, visible[int(i)], profile) for j in partners[:2]]
+        if any(d is None for d in depths):
+            continue
+        d0, d1 = depths
+        ok = np.isfinite(d0) & np.isfinite(d1) & (np.abs(d0 - d1) <= profile.fuse_rel * np.fmin(d0, d1))
+        step = profile.dense_step
+        mask = np.zeros_like(ok)
+        mask[::step, ::step] = True
+        ok &= mask
+        rows, cols = np.nonzero(ok)
+        z = 0.5 * (d0[rows, cols] + d1[rows, cols])
+        cam = np.stack([(cols + 0.5 - k[0, 2]) / k[0, 0] * z, (rows + 0.5 - k[1, 2]) / k[1, 1] * z, z], axis=1)
+        out.append(cam @ sparse.rotation[i] + sparse.centre[i])
+    say(f"dense: {sum(p.shape[0] for p in out):,} points from {len(out)} reference photos")
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def _sparse_visibility(sparse, k, w, h) -> dict:
+    """Per registered photo: (indices of sparse points in view, their depths)."""
+    out = {}
+    pts = sparse.points
+    for i in np.nonzero(sparse.registered)[0]:
+        cam = (pts - sparse.centre[i]) @ sparse.rotation[i].T
+        z = cam[:, 2]
+        front = z > 0.1
+        u = k[0, 0] * cam[:, 0] / np.where(front, z, 1.0) + k[0, 2]
+        v = k[1, 1] * cam[:, 1] / np.where(front, z, 1.0) + k[1, 2]
+        inside = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        out[int(i)] = (np.nonzero(inside)[0], z[inside])
+    return out
+
+
+def _partners(i: int, reg, sparse, visible, profile) -> list[int]:
+    """Best partners of photo i for stereo, best first."""
+    idx_i, z_i = visible[i]
+    if idx_i.size < 20:
+        return []
+    depth = float(np.median(z_i))
+    axis_i = sparse.rotation[i][2]
+    scored = []
+    set_i = set(idx_i.tolist())
+    for j in reg:
+        j = int(j)
+        if j == i:
+            continue
+        base = sparse.centre[j] - sparse.centre[i]
+        b = float(np.linalg.norm(base))
+        ratio = b / depth
+        if not (profile.min_base_ratio <= ratio <= profile.max_base_ratio):
+            continue
+        if math.degrees(math.acos(np.clip(axis_i @ sparse.rotation[j][2], -1.0, 1.0))) > profile.max_axis_deg:
+            continue
+        # Rectification degenerates when the partner lies along the optical axis.
+        if abs(base @ axis_i) > 0.7 * b:
+            continue
+        shared = len(set_i.intersection(visible[j][0].tolist())) / idx_i.size
+        if shared < 0.3:
+            continue
+        scored.append((shared * (1.0 - abs(ratio - profile.best_base_ratio)), j))
+    scored.sort(reverse=True)
+    return [j for _, j in scored]
+
+
+def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
+    """Depth map (h, w) of reference i from its pair with j, NaN where unmatched; None if unusable."""
+    # OpenCV puts pixel centres on integers, COLMAP (and the renderer) on halves.
+    k_cv = k.copy()
+    k_cv[:2, 2] -= 0.5
+    r_rel = sparse.rotation[j] @ sparse.rotation[i].T
+    t_rel = (sparse.rotation[j] @ (sparse.centre[i] - sparse.centre[j])).reshape(3, 1)
+    r1, r2, p1, p2, _, _, _ = cv2.stereoRectify(k_cv, None, k_cv, None, (w, h), r_rel, t_rel, flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
+    vertical = abs(p2[1, 3]) > abs(p2[0, 3])
+    m1 = cv2.initUndistortRectifyMap(k_cv, None, r1, p1, (w, h), cv2.CV_32FC1)
+    m2 = cv2.initUndistortRectifyMap(k_cv, None, r2, p2, (w, h), cv2.CV_32FC1)
+    a = cv2.remap(small[i], m1[0], m1[1], cv2.INTER_LINEAR)
+    b = cv2.remap(small[j], m2[0], m2[1], cv2.INTER_LINEAR)
+    shift = p2[1, 3] if vertical else p2[0, 3]
+    if vertical:
+        a, b = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T)
+    # x1 - x2 = -shift / Z: the disparity range follows from the sparse depths in view.
+    z_lo, z_hi = np.percentile(vis_i[1], [2, 98])
+    z_lo, z_hi = 0.8 * z_lo, 1.25 * z_hi
+    d_a, d_b = -shift / z_lo, -shift / z_hi
+    d_min = math.floor(min(d_a, d_b)) - 2
+    d_span = int(math.ceil((max(d_a, d_b) + 2 - d_min) / 16.0)) * 16
+    if d_span > profile.max_disparities:
+        return None
+    block = 5
+    sgbm = cv2.StereoSGBM_create(
+        minDisparity=d_min, numDisparities=d_span, blockSize=block, P1=8 * block * block, P2=32 * block * block,
+        disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
+    disp = sgbm.compute(a, b).astype(np.float32) / 16.0
+    valid = disp > d_min
+    if vertical:
+        disp, valid = disp.T, valid.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_rect = np.where(valid & (np.abs(disp) > 1e-3), -shift / disp, np.nan)
+    z_rect = np.where((z_rect > 0.5 * z_lo) & (z_rect < 2.0 * z_hi), z_rect, np.nan)
+    # Each reference pixel's ray, carried into the rectified view, reads the depth there.
+    cols = (np.arange(w) + 0.5 - k[0, 2]) / k[0, 0]
+    rows = (np.arange(h) + 0.5 - k[1, 2]) / k[1, 1]
+    xx, yy = np.meshgrid(cols, rows)
+    ray = np.stack([xx, yy, np.ones_like(xx)], axis=-1) @ r1.T
+    zr = ray[..., 2]
+    map_x = (p1[0, 0] * ray[..., 0] / zr + p1[0, 2]).astype(np.float32)
+    map_y = (p1[1, 1] * ray[..., 1] / zr + p1[1, 2]).astype(np.float32)
+    sampled = cv2.remap(z_rect.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+    return np.where(zr > 0, sampled / zr, np.nan)

@@ -1,0 +1,293 @@
+"""Build the true scene of a site: exact geometry for the mill, a step mesh for rasters.
+
+- ``tintic-mill``: the bare ground (hillside and terraces, ``voar.site.mill.mill_ground``)
+  as a fine heightfield on a grid aligned with the slope, with each bench riser as an exact
+  vertical face on its line, plus every structure of ``mill_features`` as its own solid:
+  retaining and free-standing walls as boxes, tanks as rings with their debris as a disc.
+  The DSM the optimiser sees is rasterised from the same closed forms, so the DSM is derived
+  from the truth and not the other way round.
+- Any raster site: each DSM node becomes a flat pixel tilted with the local slope (steps left
+  out of the slope, as the surface samples do), and neighbouring pixels are joined by vertical
+  faces, so a step between nodes is a wall standing half-way between them.
+
+Meshes are tessellated to at most ``max_edge_m`` so that nearest-face searches stay local.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from scipy import ndimage
+
+from voar.errors import SimulateError
+from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL, Element, TrueScene
+from voar.site.samples import _one_sided_mean, wall_step_m
+
+__all__ = ["true_scene", "mill_scene", "raster_scene"]
+
+#: Segments around a tank: chord error 2.4 mm on the 8.88 m vessels.
+RING_SEGMENTS = 96
+
+
+def true_scene(site, *, wall_slope_deg: float = 50.0, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
+    """The true scene of ``site``: the mill's geometry for ``tintic-mill``, else the DSM's step mesh."""
+    if site.name == "tintic-mill" and site.dem_source.startswith("built-in"):
+        return mill_scene(site, ground_cell_m=ground_cell_m, max_edge_m=max_edge_m)
+    return raster_scene(site, wall_slope_deg=wall_slope_deg)
+
+
+# --- the mill ----------------------------------------------------------------------------
+
+
+def mill_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
+    """Exact mesh of the synthetic mill over the site's terrain extent.
+
+    The ground is smooth between risers (undulations of 8.5 m wavelength and more), so a
+    0.5 m heightfield is within a millimetre of it; the risers and all concrete are exact.
+    """
+    from voar.site.mill import MILL_CRS, mill_features
+
+    if f"EPSG:{site.frame.epsg}" != MILL_CRS:
+        raise SimulateError(f"The mill's geometry is in {MILL_CRS} but the site's frame is EPSG:{site.frame.epsg}: simulate the built-in site as it is.")
+    t = site.terrain
+    ny, nx = t.shape
+    rect = (t.x0_m, t.y0_m - t.cell_m * (ny - 1), t.x0_m + t.cell_m * (nx - 1), t.y0_m)
+    parts = [_mill_ground(rect, ground_cell_m)]
+    elements = []
+    for feat in mill_features():
+        parts.extend(_feature_meshes(feat, max_edge_m))
+        if feat["kind"] in ("wall", "stem-wall", "tank") and feat["truth_cm"] is not None:
+            elements.append(_element(feat))
+    return _assemble(parts, site.aoi_local, elements, "tintic-mill geometry (voar.site.mill)")
+
+
+def _mill_ground(rect, cell_m):
+    from voar.site.mill import MILL_STEP_LINES_S, mill_from_slope_frame, mill_ground, mill_to_slope_frame
+
+    x0, y0, x1, y1 = rect
+    cs, cu = mill_to_slope_frame(np.array([x0, x1, x1, x0]), np.array([y0, y0, y1, y1]))
+    s = np.arange(math.floor(cs.min() / cell_m) - 1, math.ceil(cs.max() / cell_m) + 2) * cell_m
+    u = np.arange(math.floor(cu.min() / cell_m) - 1, math.ceil(cu.max() / cell_m) + 2) * cell_m
+    # Each riser line appears twice, a hair below and above the step, so the rows between the
+    # two copies form the vertical face exactly on the line.
+    eps = 1e-6
+    steps = np.asarray(MILL_STEP_LINES_S, dtype=np.float64)
+    s = np.sort(np.concatenate([s[np.all(np.abs(s[:, None] - steps[None, :]) > 1e-9, axis=1)], steps - eps, steps + eps]))
+    ss, uu = np.meshgrid(s, u, indexing="ij")
+    x, y = mill_from_slope_frame(ss, uu)
+    z = mill_ground(x, y)
+    verts, faces = _grid_mesh(np.stack([x, y, z], axis=-1))
+    # Keep the quads over the terrain rectangle (grown by a cell): the rotated grid is larger.
+    c = verts[faces].mean(axis=1)
+    pad = 2 * cell_m
+    keep = (c[:, 0] >= x0 - pad) & (c[:, 0] <= x1 + pad) & (c[:, 1] >= y0 - pad) & (c[:, 1] <= y1 + pad)
+    faces = faces[keep]
+    normals = _normals(verts, faces)
+    cls = np.where(np.abs(normals[:, 2]) < 0.5, CLASS_WALL, CLASS_GROUND).astype(np.int8)
+    return verts, faces, cls
+
+
+def _feature_meshes(feat, max_edge_m):
+    """Solids of one ``mill_features`` entry: (verts, faces, classes) per surface kind."""
+    cx, cy = feat["centre"]
+    base = feat["base_m"]
+    top = feat["top_m"]
+    # Buried a metre below the ground beside it, so the solid meets the ground everywhere.
+    bottom = base - 1.0
+    if feat["kind"] == "terrace-wall":
+        bottom = feat["top_m"] - feat["height_m"] - 1.0
+    if feat["kind"] == "tank":
+        r_out = feat["diameter_m"] / 2.0
+        r_in = r_out - feat["thickness_m"]
+        out = list(_ring(cx, cy, r_in, r_out, bottom, top, max_edge_m))
+        out.append(_disc(cx, cy, r_in, base + feat["fill_m"], max_edge_m))
+        return out
+    return list(_box(cx, cy, feat["angle_deg"], feat["length_m"], feat["thickness_m"], bottom, top, max_edge_m))
+
+
+def _element(feat) -> Element:
+    return Element(
+        name=feat["name"],
+        kind=feat["kind"],
+        centre_xy=(float(feat["centre"][0]), float(feat["centre"][1])),
+        angle_deg=float(feat["angle_deg"]),
+        length_m=float(feat["diameter_m"] if feat["kind"] == "tank" else feat["length_m"]),
+        thickness_m=float(feat["thickness_m"]),
+        base_m=float(feat["base_m"]),
+        top_m=float(feat["top_m"]),
+        truth_cm=feat["truth_cm"],
+    )
+
+
+def _box(cx, cy, angle_deg, length, thickness, z0, z1, max_edge):
+    """An upright box: its top (roof) and four sides (walls), outward normals; no bottom."""
+    b = math.radians(angle_deg)
+    a = np.array([math.sin(b), math.cos(b), 0.0])  # along the long axis
+    c = np.array([math.cos(b), -math.sin(b), 0.0])  # across, right of a
+    zh = np.array([0.0, 0.0, 1.0])
+    centre = np.array([cx, cy, 0.0])
+    la, tc, h = length * a, thickness * c, (z1 - z0) * zh
+    lo = centre - la / 2 - tc / 2 + z0 * zh
+    top = _parallelogram(lo + h, tc, la, max_edge)  # c x a = +z
+    sides = [
+        _parallelogram(lo + tc, la, h, max_edge),  # a x z = +c
+        _parallelogram(lo, h, la, max_edge),  # z x a = -c
+        _parallelogram(lo + la, h, tc, max_edge),  # z x c = +a
+        _parallelogram(lo, tc, h, max_edge),  # c x z = -a
+    ]
+    yield (*top, CLASS_ROOF)
+    for verts, faces in sides:
+        yield verts, faces, CLASS_WALL
+
+
+def _ring(cx, cy, r_in, r_out, z0, z1, max_edge):
+    """A tank's ring wall: outer and inner faces (walls) and its top (roof)."""
+    phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
+    nz = max(1, math.ceil((z1 - z0) / max_edge))
+    z = np.linspace(z0, z1, nz + 1)
+    cos, sin = np.cos(phi), np.sin(phi)
+
+    def cylinder(r):
+        return np.stack(np.broadcast_arrays(cx + r * cos[:, None], cy + r * sin[:, None], z[None, :]), axis=-1)
+
+    # (phi, z) ordering: d/dphi x d/dz points out of the axis; (z, phi) points into it.
+    yield (*_grid_mesh(cylinder(r_out)), CLASS_WALL)
+    yield (*_grid_mesh(cylinder(r_in).transpose(1, 0, 2)), CLASS_WALL)
+    r = np.array([r_in, r_out])
+    annulus = np.stack(np.broadcast_arrays(cx + r[:, None] * cos[None, :], cy + r[:, None] * sin[None, :], np.full((2, 1), z1)), axis=-1)
+    yield (*_grid_mesh(annulus), CLASS_ROOF)
+
+
+def _disc(cx, cy, radius, z, max_edge):
+    """The debris (or floor) inside a tank, a flat disc in rings of at most ``max_edge``."""
+    phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
+    r = np.linspace(0.0, radius, max(1, math.ceil(radius / max_edge)) + 1)
+    pts = np.stack(np.broadcast_arrays(cx + r[:, None] * np.cos(phi)[None, :], cy + r[:, None] * np.sin(phi)[None, :], np.full((1, 1), z)), axis=-1)
+    return (*_grid_mesh(pts), CLASS_GROUND)
+
+
+def _parallelogram(origin, e1, e2, max_edge):
+    """origin + a e1 + b e2 for a, b in [0, 1], tessellated; normals along e1 x e2."""
+    n1 = max(1, math.ceil(np.linalg.norm(e1) / max_edge))
+    n2 = max(1, math.ceil(np.linalg.norm(e2) / max_edge))
+    a = np.linspace(0.0, 1.0, n1 + 1)[:, None, None]
+    b = np.linspace(0.0, 1.0, n2 + 1)[None, :, None]
+    return _grid_mesh(origin + a * e1 + b * e2)
+
+
+def _grid_mesh(points: np.ndarray):
+    """Triangulate an (n1, n2, 3) grid of points; normals along d/di x d/dj."""
+    n1, n2 = points.shape[:2]
+    idx = np.arange(n1 * n2).reshape(n1, n2)
+    v00 = idx[:-1, :-1].ravel()
+    v10 = idx[1:, :-1].ravel()
+    v01 = idx[:-1, 1:].ravel()
+    v11 = idx[1:, 1:].ravel()
+    faces = np.concatenate([np.stack([v00, v10, v11], axis=1), np.stack([v00, v11, v01], axis=1)])
+    return points.reshape(-1, 3).astype(np.float64), faces.astype(np.int64)
+
+
+# --- raster sites ------------------------------------------------------------------------
+
+
+def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0, roof_window_m: float = 20.0) -> TrueScene:
+    """Step mesh of the site's DSM: a tilted pixel per node, vertical faces between pixels."""
+    t = site.terrain
+    z = np.asarray(t.heights_m, dtype=np.float64)
+    c = float(t.cell_m)
+    ny, nx = z.shape
+    if ny < 2 or nx < 2:
+        raise SimulateError(f"The site's terrain grid is only {ny} x {nx} nodes: give a DSM that covers the AOI with at least 2 x 2 cells.")
+    step = wall_step_m(c, wall_slope_deg)
+    dzdx = _one_sided_mean(z, step, axis=1) / c
+    dzdy = -_one_sided_mean(z, step, axis=0) / c
+    xs = t.x0_m + c * np.arange(nx)
+    ys = t.y0_m - c * np.arange(ny)
+    gx, gy = np.meshgrid(xs, ys)
+    h = c / 2.0
+    # Corners NW, NE, SE, SW of every node's pixel: vertex 4 * node + k.
+    offsets = np.array([[-h, h], [h, h], [h, -h], [-h, -h]])
+    cx = gx[..., None] + offsets[:, 0]
+    cy = gy[..., None] + offsets[:, 1]
+    cz = z[..., None] + dzdx[..., None] * offsets[:, 0] + dzdy[..., None] * offsets[:, 1]
+    verts = np.stack([cx, cy, cz], axis=-1).reshape(-1, 3)
+    node = np.arange(ny * nx).reshape(ny, nx)
+    v = lambda n, k: 4 * n + k  # noqa: E731 - a vertex of a node's pixel
+    nw, ne, se, sw = 0, 1, 2, 3
+    flat = node.ravel()
+    tops = np.concatenate([np.stack([v(flat, sw), v(flat, se), v(flat, ne)], 1), np.stack([v(flat, sw), v(flat, ne), v(flat, nw)], 1)])
+    window = max(int(round(roof_window_m / c)), 1)
+    raised = z - ndimage.grey_opening(z, size=(window, window), mode="nearest")
+    node_class = np.where(raised > roof_min_m, CLASS_ROOF, CLASS_GROUND).astype(np.int8).ravel()
+    top_class = np.concatenate([node_class, node_class])
+    # East faces: pixel A's NE-SE edge against its eastern neighbour B's NW-SW edge.
+    a, b = node[:, :-1].ravel(), node[:, 1:].ravel()
+    east = _skirts(verts, (v(a, ne), v(a, se)), (v(b, nw), v(b, sw)), z.ravel()[a] - z.ravel()[b], np.array([1.0, 0.0]))
+    # South faces: A's SW-SE edge against its southern neighbour B's NW-NE edge.
+    a, b = node[:-1, :].ravel(), node[1:, :].ravel()
+    south = _skirts(verts, (v(a, sw), v(a, se)), (v(b, nw), v(b, ne)), z.ravel()[a] - z.ravel()[b], np.array([0.0, -1.0]))
+    faces = [tops]
+    classes = [top_class]
+    for skirt_faces, drop in (east, south):
+        faces.append(skirt_faces)
+        lower = np.concatenate([drop, drop])
+        classes.append(np.where(np.abs(lower) > step, CLASS_WALL, CLASS_GROUND).astype(np.int8))
+    faces = np.concatenate(faces)
+    face_class = np.concatenate(classes)
+    return _assemble([(verts, faces, face_class)], site.aoi_local, [], f"DSM step mesh ({c:g} m pixels, vertical faces at steps)")
+
+
+def _skirts(verts, edge_a, edge_b, drop, direction):
+    """Vertical quads joining pixel edge (a1, a2) of node A to the same edge (b1, b2) of B.
+
+    ``drop`` is A's height minus B's; the face's normal points from the higher node to the
+    lower one, out of the solid under the surface.
+    """
+    a1, a2 = edge_a
+    b1, b2 = edge_b
+    t1 = np.stack([a1, a2, b2], axis=1)
+    t2 = np.stack([a1, b2, b1], axis=1)
+    faces = np.concatenate([t1, t2])
+    n = _normals(verts, faces)
+    want = np.concatenate([np.sign(drop), np.sign(drop)])
+    flip = (n[:, 0] * direction[0] + n[:, 1] * direction[1]) * want < 0
+    faces[flip] = faces[flip][:, [0, 2, 1]]
+    return faces, drop
+
+
+# --- assembly ----------------------------------------------------------------------------
+
+
+def _normals(verts, faces):
+    n = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
+    length = np.linalg.norm(n, axis=1)
+    return n / np.where(length > 0, length, 1.0)[:, None]
+
+
+def _assemble(parts, aoi_local, elements, source) -> TrueScene:
+    """Concatenate (verts, faces, class) parts, drop degenerate faces, flag faces in the AOI."""
+    verts, faces, classes = [], [], []
+    offset = 0
+    for pv, pf, pc in parts:
+        verts.append(pv)
+        faces.append(pf + offset)
+        classes.append(np.broadcast_to(np.asarray(pc, np.int8), (pf.shape[0],)))
+        offset += pv.shape[0]
+    v = np.ascontiguousarray(np.concatenate(verts), dtype=np.float64)
+    f = np.concatenate(faces)
+    cls = np.concatenate(classes).astype(np.int8)
+    area2 = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    keep = area2 > 1e-10
+    f, cls = f[keep], cls[keep]
+    centroid = v[f].mean(axis=1)
+    in_aoi = shapely.contains_xy(aoi_local, centroid[:, 0], centroid[:, 1])
+    return TrueScene(
+        vertices=v,
+        faces=np.ascontiguousarray(f, dtype=np.int32),
+        face_class=cls,
+        in_aoi=np.asarray(in_aoi, bool),
+        elements=tuple(elements),
+        source=source,
+    )

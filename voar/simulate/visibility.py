@@ -1,0 +1,145 @@
+"""The kernels' visibility verdicts checked against ray casting on the true scene.
+
+For every surface sample the true point is where the true surface lies along the sample's
+normal (a ray from just outside the sample back along its normal); its true normal is that
+face's.  A (camera, sample) pair is then *truly visible* under the kernels' own rules applied
+to the truth: range within [near, far], inside the frustum, incidence within the limit on
+the true normal, and nothing of the true scene between the camera and the true point.
+
+Pairs are counted where either side could see the sample: inside the camera's range and
+frustum by the truth, or seen by the kernels.  Agreement is the share of those pairs on
+which the verdicts match; the rest are *false visible* (the kernels count a view the camera
+does not get) or *false hidden*.  Classes: ground, roof, straight wall (within
+``STRAIGHT_DEG`` of a grid axis, by both the sample's and the true normal) and oblique wall.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from voar.kernels.visibility import camera_views
+from voar.simulate.render import RayCaster
+from voar.simulate.scene import CLASS_WALL
+from voar.site.samples import KIND_GROUND, KIND_ROOF, KIND_WALL
+
+__all__ = ["CLASSES", "true_points", "visibility_agreement"]
+
+CLASSES = ("ground", "roof", "straight wall", "oblique wall")
+STRAIGHT_DEG = 10.0
+
+
+def true_points(caster: RayCaster, xyz: np.ndarray, normal: np.ndarray, reach_m: float):
+    """Where the true surface lies along each sample's normal.
+
+    Returns (points (n, 3), face (n,), ok (n,) bool): a ray starts ``reach_m`` outside the
+    sample along its normal and runs back along it for up to ``2 reach_m``; a sample whose ray
+    meets nothing in that span has no true point (``ok`` False).
+    """
+    start = xyz + reach_m * normal
+    dist, face = caster.cast(start, -normal)
+    ok = (face >= 0) & (dist <= 2.0 * reach_m)
+    points = start - normal * np.where(ok, dist, 0.0)[:, None]
+    return points, face, ok
+
+
+def sample_classes(kind: np.ndarray, sample_normal: np.ndarray, true_normal: np.ndarray, true_class: np.ndarray) -> np.ndarray:
+    """(n,) index into ``CLASSES``: ground/roof by the sample's kind, walls split by orientation."""
+    out = np.where(kind == KIND_ROOF, 1, 0)
+    wall = (kind == KIND_WALL) | (true_class == CLASS_WALL)
+    out = np.where(kind == KIND_GROUND, 0, out)
+    straight = _axis_aligned(sample_normal) & _axis_aligned(true_normal)
+    out = np.where(wall & straight, 2, out)
+    out = np.where(wall & ~straight, 3, out)
+    return out
+
+
+def _axis_aligned(normal: np.ndarray) -> np.ndarray:
+    h = np.hypot(normal[:, 0], normal[:, 1])
+    off = np.degrees(np.arctan2(np.minimum(np.abs(normal[:, 0]), np.abs(normal[:, 1])), np.maximum(np.abs(normal[:, 0]), np.abs(normal[:, 1]))))
+    return (h > 0.5) & (off <= STRAIGHT_DEG)
+
+
+def visibility_agreement(kernel_scene, caster: RayCaster, samples, poses: np.ndarray, reach_m: float) -> dict:
+    """Compare the kernels' seen/unseen verdicts with the truth for every camera and sample.
+
+    Parameters
+    ----------
+    kernel_scene : voar.kernels.scene.Scene
+        The job's scene (samples, DSM and camera constants the optimiser used).
+    caster : RayCaster
+        Over the true scene.
+    samples : voar.site.samples.SurfaceSamples
+        The site's samples (original order).
+    poses : (n_cam, 5) float64
+        The network.
+    reach_m : float
+        How far from a sample its true point may lie (the DSM cell size is right).
+
+    Returns
+    -------
+    dict
+        ``by_class`` {class: {pairs, agreement, false_visible, false_hidden}}, the same
+        ``overall``, and ``unmatched_samples`` (samples with no true surface within reach).
+    """
+    sc = kernel_scene
+    n = samples.n
+    tp, tface, ok = true_points(caster, samples.xyz, samples.normal, reach_m)
+    tnormal = caster.scene.face_normals()[np.maximum(tface, 0)]
+    cls = sample_classes(samples.kind, samples.normal, tnormal, caster.scene.face_class[np.maximum(tface, 0)])
+    counts = np.zeros((len(CLASSES), 4), np.int64)  # pairs, agree, false visible, false hidden
+    near, far = sc.near_m, sc.far_m
+    tan_h, tan_v = sc.tan_half_h, sc.tan_half_v
+    cos_inc = sc.cos_max_incidence
+    from voar.kernels.reference import camera_axes
+
+    for pose in np.asarray(poses, dtype=np.float64):
+        seen = np.zeros(n, bool)
+        views = camera_views(sc, pose)
+        orig = sc.order[views.index]
+        seen[orig[orig < n]] = True
+        f, r, u = camera_axes(float(pose[3]), float(pose[4]))
+        d = tp - pose[:3]
+        dist = np.linalg.norm(d, axis=1)
+        depth = d @ f
+        in_view = ok & (dist >= near) & (dist <= far) & (depth > 0)
+        in_view &= (np.abs(d @ r) <= depth * tan_h) & (np.abs(d @ u) <= depth * tan_v)
+        cand = in_view | seen
+        idx = np.nonzero(cand)[0]
+        truth = np.zeros(idx.size, bool)
+        live = in_view[idx]
+        li = idx[live]
+        if li.size:
+            facing = np.einsum("ij,ij->i", tnormal[li], -d[li]) >= cos_inc * dist[li]
+            dirs = d[li] / dist[li, None]
+            hit, _ = caster.cast(pose[:3], dirs)
+            clear = hit >= dist[li] - (0.02 + 1e-4 * dist[li])
+            truth[live] = facing & clear
+        kern = seen[idx]
+        c = cls[idx]
+        np.add.at(counts[:, 0], c, 1)
+        np.add.at(counts[:, 1], c, (kern == truth).astype(np.int64))
+        np.add.at(counts[:, 2], c, (kern & ~truth).astype(np.int64))
+        np.add.at(counts[:, 3], c, (~kern & truth).astype(np.int64))
+    by_class = {name: _rates(counts[k]) for k, name in enumerate(CLASSES)}
+    return {
+        "by_class": by_class,
+        "overall": _rates(counts.sum(axis=0)),
+        "walls": _rates(counts[2:].sum(axis=0)),
+        "unmatched_samples": int((~ok).sum()),
+        "samples": int(n),
+        "samples_by_class": {name: int((cls == k).sum()) for k, name in enumerate(CLASSES)},
+    }
+
+
+def _rates(row) -> dict:
+    pairs, agree, fv, fh = (int(v) for v in row)
+    if pairs == 0:
+        return {"pairs": 0, "agreement": None, "false_visible": None, "false_hidden": None}
+    return {"pairs": pairs, "agreement": agree / pairs, "false_visible": fv / pairs, "false_hidden": fh / pairs}
+
+
+def reach_for(cell_m: float) -> float:
+    """Search span for true points: a DSM cell and a half covers a step placed anywhere in it."""
+    return 1.5 * float(cell_m) + 0.05 * math.sqrt(float(cell_m))
