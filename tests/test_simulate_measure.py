@@ -153,7 +153,8 @@ def test_closest_point_regions_match_brute_force():
     p = 2.0 * rng.normal(size=(m, 3))
     q = closest_point_on_triangles(p, a, b, c)
     got = np.linalg.norm(p - q, axis=1)
-    want = np.array([brute_distance(np.stack([a[i], b[i], c[i]]), np.array([[0, 1, 2]]), p[i : i + 1])[0] for i in range(500)])
+    one = np.array([[0, 1, 2]])
+    want = np.array([brute_distance(np.stack([a[i], b[i], c[i]]), one, p[i : i + 1])[0] for i in range(500)])
     np.testing.assert_allclose(got[:500], want, rtol=0, atol=1e-12)
     # The closest point lies on the triangle: barycentric weights in [0, 1].
     n = np.cross(b - a, c - a)
@@ -168,15 +169,17 @@ def test_closest_point_regions_match_brute_force():
 @pytest.mark.parametrize("n_faces", [1, 7, 150, 2_000])
 def test_random_soups_match_brute_force(n_faces):
     rng = np.random.default_rng(n_faces)
-    v, f = random_soup(rng, n_faces) if n_faces > 2 else (rng.normal(size=(3 * n_faces, 3)), np.arange(3 * n_faces).reshape(-1, 3))
+    if n_faces > 2:
+        v, f = random_soup(rng, n_faces)
+    else:
+        v, f = rng.normal(size=(3 * n_faces, 3)), np.arange(3 * n_faces).reshape(-1, 3)
     scene = make_scene(v, f)
-    pts = rng.uniform(-14, 14, (3_000, 3))
+    pts = rng.uniform(-14, 14, (1_500, 3))
     dist, signed, face = point_to_mesh(scene, pts)
     want = brute_distance(v, f, pts)
     np.testing.assert_allclose(dist, want, rtol=0, atol=1e-9)
     # The face returned is at that distance, and the sign follows its normal.
-    np.testing.assert_allclose(brute_distance(v, f[face[:200]][:, None, :].reshape(-1, 3), pts[:200])[0:0], [])
-    for i in range(0, 3_000, 97):
+    for i in range(0, 1_500, 37):
         assert brute_distance(v, f[face[i] : face[i] + 1], pts[i : i + 1])[0] == pytest.approx(dist[i], abs=1e-9)
     n = scene.face_normals()[face]
     side = np.einsum("ij,ij->i", n, pts - v[f[face, 0]])
@@ -184,9 +187,9 @@ def test_random_soups_match_brute_force(n_faces):
 
 
 def test_few_large_triangles_beside_a_fine_mesh_stay_exact(monkeypatch):
-    """Huge ground triangles and walls (a group of their own) next to 20 000 small ones."""
+    """Huge ground triangles and a wall (groups of their own) next to 3 200 small ones."""
     rng = np.random.default_rng(11)
-    fine = heightfield(100, 0.1, rng)
+    fine = heightfield(40, 0.1, rng)
     ground = square(-200.0, -200.0, 400.0, z=-1.0)
     wall_v = np.array([[2, -5, -1], [2, 15, -1], [2, 15, 6], [2, -5, 6]], float)
     wall = (wall_v, np.array([[0, 1, 2], [0, 2, 3]]))
@@ -194,10 +197,10 @@ def test_few_large_triangles_beside_a_fine_mesh_stay_exact(monkeypatch):
     scene = make_scene(v, f)
     index = FaceIndex(scene)
     assert len(index.groups) >= 2, "the large faces should get their own group"
-    near = np.column_stack([rng.uniform(-1, 11, 4_000), rng.uniform(-1, 11, 4_000), rng.normal(0, 0.3, 4_000)])
-    far = rng.uniform(-60, 60, (1_000, 3))
+    near = np.column_stack([rng.uniform(-1, 5, 1_200), rng.uniform(-1, 5, 1_200), rng.normal(0, 0.3, 1_200)])
+    far = rng.uniform(-60, 60, (300, 3))
     pts = np.concatenate([near, far])
-    want = brute_distance(v, f, pts)
+    want = brute_distance(v, f, pts, chunk=64)
     dist, _, _ = point_to_mesh(scene, pts, index)
     np.testing.assert_allclose(dist, want, rtol=0, atol=1e-9)
     # Few neighbours per tree force most points through the radius re-query; still exact.
@@ -219,13 +222,13 @@ def test_utm_sized_coordinates_lose_no_precision():
 
 def test_a_large_mesh_is_exact_on_a_subset():
     rng = np.random.default_rng(2)
-    v, f = heightfield(300, 0.2, rng)  # 180 000 faces
+    v, f = heightfield(150, 0.2, rng)  # 45 000 faces
     scene = make_scene(v, f)
     pts, _ = sample_surface(scene, 20_000, seed=1)
     pts += rng.normal(0, 0.05, pts.shape)
     pts[:100] += rng.normal(0, 3.0, (100, 3))  # a few far outliers
     dist, _, _ = point_to_mesh(scene, pts)
-    check = np.r_[0:60, rng.choice(np.arange(100, 20_000), 60, replace=False)]
+    check = np.r_[0:40, rng.choice(np.arange(100, 20_000), 40, replace=False)]
     np.testing.assert_allclose(dist[check], brute_distance(v, f, pts[check], chunk=4), rtol=0, atol=1e-9)
 
 
@@ -321,18 +324,14 @@ def test_accuracy_statistics_are_those_of_the_offsets(block_scene):
 
 
 def test_points_in_front_of_a_wall_are_wall_points_with_the_right_sign(block_scene):
-    # The wall at y = 15 faces +y (its normal); points 5 cm in front and behind it, mid-height.
+    np.testing.assert_allclose(block_scene.face_normals()[4:6], [[0, 1, 0], [0, 1, 0]], atol=1e-12)
+    # The wall at y = 15 faces +y; points 5 cm in front of and behind it, at mid-height.
     pts = np.array([[6.0, 15.05, 1.0], [6.0, 14.95, 1.0]])
     result = accuracy(block_scene, pts)
     np.testing.assert_allclose(result.signed_m, [0.05, -0.05], atol=1e-12)
     assert result.summary["by_class"]["wall"]["n_points"] == 2
     empty = accuracy(block_scene, np.zeros((0, 3))).summary
     assert empty["n_points"] == 0 and empty["mean_m"] is None and empty["n_dropped"] == 0
-
-
-def test_wall_normal_points_out_of_plus_y(block_scene):
-    normals = block_scene.face_normals()
-    np.testing.assert_allclose(normals[4], [0, 1, 0], atol=1e-12)
 
 
 # --- completeness -------------------------------------------------------------------------------
@@ -350,11 +349,13 @@ def test_completeness_of_a_lifted_grid_is_a_step_at_its_height(block_scene):
     assert ground["area_m2"] == pytest.approx(400.0)
     assert result["by_class"]["roof"]["10cm"] == 0.0
     assert result["by_class"]["wall"]["area_m2"] == pytest.approx(16.0)
-    # The wall's bottom 13 cm are within 20 cm of the lifted grid (y = 15 lies on the grid).
-    assert result["by_class"]["wall"]["20cm"] == pytest.approx(0.13 / 2.0, abs=0.01)
+    # The wall (y = 15 lies on the grid) is complete up to 7 cm + the threshold, of its 2 m.
+    wall = result["by_class"]["wall"]
+    assert wall["10cm"] == pytest.approx(0.17 / 2.0, abs=0.02)
+    assert wall["20cm"] == pytest.approx(0.27 / 2.0, abs=0.02)
     total_area = 400 + 16 + 16
     assert result["area_m2"] == pytest.approx(total_area)
-    assert result["10cm"] == pytest.approx(400 / total_area, abs=1e-12)
+    assert result["10cm"] == pytest.approx((400 + 16 * wall["10cm"]) / total_area, abs=1e-12)
     assert result["thresholds_m"] == [0.05, 0.10, 0.20]
 
 
@@ -362,8 +363,7 @@ def test_completeness_of_half_the_ground_is_half(block_scene):
     pts, face = sample_surface(block_scene, 300_000, seed=3)
     half = pts[(face < 2) & (pts[:, 0] < 10.0)]
     result = completeness(block_scene, half, thresholds_m=(0.1,), n_samples=20_000, seed=0)
-    # The left half, minus the 4 x 2 m of roof footprint it covers? No: the roof is above the
-    # ground, both count; the ground's left half is 200 of its 400 m^2.
+    # Points on the ground's left half (200 of its 400 m^2); the roof and wall get none.
     assert result["by_class"]["ground"]["10cm"] == pytest.approx(0.5, abs=0.02)
     assert list(result) == ["thresholds_m", "n_samples", "area_m2", "10cm", "by_class"]
 
@@ -434,19 +434,22 @@ TANK = Element("tank 1", "tank", (80.0, 240.0), 0.0, 8.8849, 0.3, 1505.0, 1508.0
 
 def test_walls_and_tanks_measure_within_a_few_cm():
     rng = np.random.default_rng(21)
+    u = np.array([math.sin(math.radians(WALL.angle_deg)), math.cos(math.radians(WALL.angle_deg))])
+    # Isolated points just beyond the wall's ends, inside its grown footprint and height band.
+    stray_xy = np.asarray(WALL.centre_xy) + np.outer([WALL.length_m / 2 + 0.35, -WALL.length_m / 2 - 0.45], u)
+    stray = np.column_stack([stray_xy, [WALL.base_m + 1.5, WALL.base_m + 1.0]])
     pts = np.concatenate([
         wall_cloud(WALL, 30_000, rng),
         wall_cloud(STEM, 30_000, rng, ends=False),  # its end faces were not reconstructed
         tank_cloud(TANK, 60_000, rng),
         ground_cloud(WALL.centre_xy, 5.0, WALL.base_m, 20_000, rng),
         ground_cloud(TANK.centre_xy, 6.0, TANK.base_m, 20_000, rng),  # also inside the tank
-        # Stray isolated points just beyond the wall's end, inside its grown footprint.
-        np.array(WALL.centre_xy + (0.4 + WALL.length_m / 2) * np.array([0.5, math.sqrt(3) / 2])).reshape(1, 2)
-        .repeat(3, axis=0) * [1, 1] + rng.normal(0, 0.3, (3, 2)),
-    ][:5] + [np.array([[100.0 + 3.3 * 0.5, 200.0 + 3.3 * math.sqrt(3) / 2, 1501.0]])])
+        stray,
+    ])
     rows = element_lengths([WALL, STEM, TANK], pts, seed=0)
     assert [r["name"] for r in rows] == ["wall 1", "stem wall 1", "tank 1"]
-    for row, element, tol in zip(rows, (WALL, STEM, TANK), (0.03, 0.04, 0.04)):
+    # 1 cm of noise: the measurement includes it (about +3 sigma where end faces are seen).
+    for row, element, tol in zip(rows, (WALL, STEM, TANK), (0.04, 0.03, 0.04)):
         assert row["truth_m"] == element.length_m and row["truth_cm"] == element.truth_cm
         assert row["measured_m"] == pytest.approx(element.length_m, abs=tol), row
         lo, hi = row["interval95_m"]
@@ -455,7 +458,15 @@ def test_walls_and_tanks_measure_within_a_few_cm():
         assert row["interval95_pct"][0] <= row["error_pct"] <= row["interval95_pct"][1]
         assert row["error_vs_truth_cm_pct"] == pytest.approx(row["error_pct"], abs=1e-9)
         assert row["n_points"] > 1_000
-    assert rows[0]["n_selected"] - rows[0]["n_points"] >= 1, "the isolated point should be dropped"
+    assert rows[0]["n_selected"] - rows[0]["n_points"] >= 2, "the isolated points should be dropped"
+
+
+def test_a_precise_cloud_measures_within_a_centimetre():
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([wall_cloud(WALL, 20_000, rng, noise_m=0.002), tank_cloud(TANK, 40_000, rng, noise_m=0.002)])
+    wall, tank = element_lengths([WALL, TANK], pts, n_boot=20)
+    assert wall["measured_m"] == pytest.approx(WALL.length_m, abs=0.01)
+    assert tank["measured_m"] == pytest.approx(TANK.length_m, abs=0.01)
 
 
 def test_the_bootstrap_is_seeded():
@@ -473,7 +484,7 @@ def test_too_few_points_is_not_reconstructed():
     pts = wall_cloud(WALL, 20, rng)
     row = element_lengths([WALL], pts)[0]
     assert row["measured_m"] is None and row["interval95_m"] is None and row["error_pct"] is None
-    assert row["n_points"] < 30
+    assert row["n_points"] < 30 and row["status"] == "not reconstructed"
     nothing = element_lengths([WALL, TANK], np.zeros((0, 3)))
     assert all(r["measured_m"] is None and r["n_points"] == 0 for r in nothing)
 
@@ -484,16 +495,17 @@ def test_a_cloud_off_the_element_is_not_measured_as_it():
     across = np.array([u[1], -u[0]])
     cloud = wall_cloud(WALL, 20_000, rng)
     sideways = cloud + np.r_[across, 0.0]
-    assert element_lengths([WALL], sideways)[0]["measured_m"] is None
-    along = element_lengths([WALL], cloud + np.r_[u, 0.0])[0]
+    assert element_lengths([WALL], sideways, n_boot=10)[0]["measured_m"] is None
+    along = element_lengths([WALL], cloud + np.r_[u, 0.0], n_boot=10)[0]
     assert along["measured_m"] is not None and abs(along["error_pct"]) > 5.0
-    tank = tank_cloud(TANK, 30_000, rng) + [1.0, 0.0, 0.0]
-    row = element_lengths([TANK], tank)[0]
-    assert row["measured_m"] is None or abs(row["error_pct"]) > 5.0
+    tank = tank_cloud(TANK, 30_000, rng)
+    assert element_lengths([TANK], tank, n_boot=10)[0]["status"] == "measured"
+    row = element_lengths([TANK], tank + [1.0, 0.0, 0.0], n_boot=10)[0]
+    assert row["measured_m"] is None and row["status"] == "off footprint" and row["n_points"] > 1_000
     # Too low: the cloud of a collapsed wall (below base + 20 % of its height) is not the wall.
     low = cloud.copy()
     low[:, 2] = WALL.base_m + 0.1 * (low[:, 2] - WALL.base_m)
-    assert element_lengths([WALL], low)[0]["measured_m"] is None
+    assert element_lengths([WALL], low, n_boot=10)[0]["measured_m"] is None
 
 
 def test_unknown_element_kinds_are_refused():

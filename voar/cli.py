@@ -442,7 +442,7 @@ def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: 
         _print_json(report)
         return
     _print_simulation(report)
-    click.echo(f"files       {folder}/simulate.json" + ("" if visibility_only else ", error-map.png, */sparse.ply, */dense.ply, */thumbnails/"))
+    click.echo(f"files       {folder}/simulate.json" + ("" if visibility_only else ", */error-map.png, */sparse.ply, */dense.ply, */thumbnails/, */colmap/"))
 
 
 def _print_simulation(report: dict) -> None:

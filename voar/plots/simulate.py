@@ -86,16 +86,17 @@ def plot_error_map(
     fig, ax = plt.subplots(figsize=(10.0, height_in), dpi=110, layout="constrained")
     try:
         norm = Normalize(0.0, 100.0 * float(vmax_m))
-        # Markers about a pixel wide when the cloud is dense, bigger when it is sparse.
-        size = float(np.clip(4.0e4 / max(drawn.shape[0], 1), 0.3, 9.0))
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
         mappable = ax.scatter(
             xyz[drawn, 0],
             xyz[drawn, 1],
             c=100.0 * dist[drawn],
             cmap=ERROR_CMAP,
             norm=norm,
-            s=size,
-            marker="s" if size < 1.0 else "o",
+            s=1.0,
+            marker="s",
             linewidths=0,
             rasterized=True,
             zorder=2,
@@ -105,9 +106,6 @@ def plot_error_map(
             ax.legend(loc="upper right", fontsize=8.5, framealpha=0.9)
         bar = fig.colorbar(mappable, ax=ax, shrink=0.9, pad=0.015, aspect=32, extend="max")
         bar.set_label("distance to the true surface (cm)", fontsize=9)
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal")
         ax.set_xlabel("easting (m)")
         ax.set_ylabel("northing (m)")
         ax.ticklabel_format(useOffset=False, style="plain")
@@ -117,10 +115,25 @@ def plot_error_map(
             fontsize=11,
             bbox=dict(boxstyle="round,pad=0.4", facecolor="white", edgecolor="0.6"),
         )
+        # Markers sized after layout so the drawn points about tile the area they cover.
+        fig.draw_without_rendering()
+        mappable.set_sizes([_marker_size_pt2(ax, fig, xyz[drawn, :2])])
         with atomic_path(path) as tmp:
             fig.savefig(tmp, format="png")
     finally:
         plt.close(fig)
+
+
+def _marker_size_pt2(ax, fig, xy: np.ndarray) -> float:
+    """Square marker area (pt^2) at which the points' bounding box is about covered twice."""
+    if xy.shape[0] == 0:
+        return 1.0
+    box = ax.get_window_extent()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    pt_per_m = min(box.width / (x1 - x0), box.height / (y1 - y0)) * 72.0 / fig.dpi
+    span = np.maximum(xy.max(axis=0) - xy.min(axis=0), 1e-3)
+    area_pt2 = float(span[0] * span[1]) * pt_per_m**2
+    return float(np.clip(2.0 * area_pt2 / xy.shape[0], 0.25, 36.0))
 
 
 def _extent(xy: np.ndarray, aoi_local) -> tuple[np.ndarray, np.ndarray]:

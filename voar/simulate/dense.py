@@ -47,8 +47,14 @@ def dense_points(images: list, sparse, intr, profile, say=lambda msg: None, prog
             progress(n_done + 1, len(reg))
         if len(partners) < 2:
             continue
-        depths = [_pair_depth(cv2, small, int(i), int(j), sparse, k, w, h, visible[int(i)], profile) for j in partners[:2]]
-        if any(d is None for d in depths):
+        depths = []
+        for j in partners[:4]:
+            depth = _pair_depth(cv2, small, int(i), int(j), sparse, k, w, h, visible[int(i)], profile)
+            if depth is not None:
+                depths.append(depth)
+            if len(depths) == 2:
+                break
+        if len(depths) < 2:
             continue
         d0, d1 = depths
         ok = np.isfinite(d0) & np.isfinite(d1) & (np.abs(d0 - d1) <= profile.fuse_rel * np.fmin(d0, d1))
@@ -117,18 +123,43 @@ def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
     k_cv[:2, 2] -= 0.5
     r_rel = sparse.rotation[j] @ sparse.rotation[i].T
     t_rel = (sparse.rotation[j] @ (sparse.centre[i] - sparse.centre[j])).reshape(3, 1)
-    r1, r2, p1, p2, _, _, _ = cv2.stereoRectify(k_cv, None, k_cv, None, (w, h), r_rel, t_rel, flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
-    vertical = abs(p2[1, 3]) > abs(p2[0, 3])
-    m1 = cv2.initUndistortRectifyMap(k_cv, None, r1, p1, (w, h), cv2.CV_32FC1)
-    m2 = cv2.initUndistortRectifyMap(k_cv, None, r2, p2, (w, h), cv2.CV_32FC1)
+    r1, r2, _, _, _, _, _ = cv2.stereoRectify(k_cv, None, k_cv, None, (w, h), r_rel, t_rel, flags=cv2.CALIB_ZERO_DISPARITY)
+    if not (np.all(np.isfinite(r1)) and np.all(np.isfinite(r2))):
+        return None
+    # Keep the photos' own focal length (OpenCV's alpha zooms in on the shared area, which
+    # for turned or oblique pairs magnifies a few pixels); size the rectified frame to hold
+    # both photos, within a cap.
+    f = 0.5 * (k[0, 0] + k[1, 1])
+    corners = np.array([[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]])
+    rays = corners @ np.linalg.inv(k_cv).T
+    pts = []
+    for rot in (r1, r2):
+        q = rays @ rot.T
+        if np.any(q[:, 2] <= 1e-6):
+            return None
+        pts.append(f * q[:, :2] / q[:, 2:3])
+    pts = np.vstack(pts)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    cap = 2.0 * max(w, h)
+    if np.any(hi - lo > cap):
+        return None
+    size = (int(math.ceil(hi[0] - lo[0])) + 1, int(math.ceil(hi[1] - lo[1])) + 1)
+    t_rect = (r2 @ t_rel).ravel()
+    p1 = np.array([[f, 0.0, -lo[0], 0.0], [0.0, f, -lo[1], 0.0], [0.0, 0.0, 1.0, 0.0]])
+    p2 = p1.copy()
+    p2[0, 3] = f * t_rect[0]
+    p2[1, 3] = f * t_rect[1]
+    vertical = abs(t_rect[1]) > abs(t_rect[0])
+    m1 = cv2.initUndistortRectifyMap(k_cv, None, r1, p1, size, cv2.CV_32FC1)
+    m2 = cv2.initUndistortRectifyMap(k_cv, None, r2, p2, size, cv2.CV_32FC1)
     a = cv2.remap(small[i], m1[0], m1[1], cv2.INTER_LINEAR)
     b = cv2.remap(small[j], m2[0], m2[1], cv2.INTER_LINEAR)
     shift = p2[1, 3] if vertical else p2[0, 3]
     if vertical:
         a, b = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T)
     # x1 - x2 = -shift / Z: the disparity range follows from the sparse depths in view.
-    z_lo, z_hi = np.percentile(vis_i[1], [2, 98])
-    z_lo, z_hi = 0.8 * z_lo, 1.25 * z_hi
+    z_lo, z_hi = np.percentile(vis_i[1], [1, 99])
+    z_lo, z_hi = 0.9 * z_lo, 1.1 * z_hi
     d_a, d_b = -shift / z_lo, -shift / z_hi
     d_min = math.floor(min(d_a, d_b)) - 2
     d_span = int(math.ceil((max(d_a, d_b) + 2 - d_min) / 16.0)) * 16
@@ -139,7 +170,12 @@ def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
         minDisparity=d_min, numDisparities=d_span, blockSize=block, P1=8 * block * block, P2=32 * block * block,
         disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
     )
-    disp = sgbm.compute(a, b).astype(np.float32) / 16.0
+    # SGBM leaves a band as wide as the disparity range unmatched at the image's side; padding
+    # both images moves that band off the reference image, so every pixel can find its match.
+    pad = max(abs(d_min), abs(d_min + d_span)) + block
+    a = cv2.copyMakeBorder(a, 0, 0, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    b = cv2.copyMakeBorder(b, 0, 0, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    disp = sgbm.compute(a, b)[:, pad:-pad].astype(np.float32) / 16.0
     valid = disp > d_min
     if vertical:
         disp, valid = disp.T, valid.T
@@ -152,7 +188,10 @@ def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
     xx, yy = np.meshgrid(cols, rows)
     ray = np.stack([xx, yy, np.ones_like(xx)], axis=-1) @ r1.T
     zr = ray[..., 2]
-    map_x = (p1[0, 0] * ray[..., 0] / zr + p1[0, 2]).astype(np.float32)
-    map_y = (p1[1, 1] * ray[..., 1] / zr + p1[1, 2]).astype(np.float32)
+    front = zr > 1e-6
+    safe = np.where(front, zr, 1.0)
+    # Rays behind the rectified camera read outside the image (OpenCV wants finite maps).
+    map_x = np.where(front, np.clip(p1[0, 0] * ray[..., 0] / safe + p1[0, 2], -2.0, size[0] + 1.0), -2.0).astype(np.float32)
+    map_y = np.where(front, np.clip(p1[1, 1] * ray[..., 1] / safe + p1[1, 2], -2.0, size[1] + 1.0), -2.0).astype(np.float32)
     sampled = cv2.remap(z_rect.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-    return np.where(zr > 0, sampled / zr, np.nan)
+    return np.where(front, sampled / safe, np.nan)

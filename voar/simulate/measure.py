@@ -33,7 +33,13 @@ least ``dist_k - R_g`` away (``dist_k`` the k-th centroid distance), so the answ
 when ``dist_k - R_g >= d``.  Where it is not, the point asks the group for every centroid
 within ``d + R_g`` — the ball that must hold the nearest triangle's centroid — and tries
 those.  Candidates whose own bound ``|p - c_f| - R_f`` already exceeds ``d`` are skipped.
-The result equals a brute-force search over all faces (up to ties, see below).
+Groups of at most ``DENSE_GROUP`` faces (the few huge triangles) skip the tree: each block of
+points bounds all of them at once.  Points and centroids are visited in Morton (Z) order,
+which keeps the tree walks in cache.  The result equals a brute-force search over all faces
+(up to ties within ``TIE_M``, see :func:`point_to_mesh`).
+
+(The bound needs the farthest vertex from the *centroid*, not the circumradius, whose
+circle is centred elsewhere; for an obtuse triangle the two differ.)
 """
 
 from __future__ import annotations
@@ -99,9 +105,10 @@ ELEMENT_ABOVE_TOP_M = 0.3
 OUTLIER_RADIUS_M = 0.2
 OUTLIER_MIN_NEIGHBOURS = 4
 ELEMENT_MIN_POINTS = 30
-#: Walls: the extremes along the long axis are these quantiles (robust to a few stray points,
-#: 2.5 mm per metre short where a wall's end face is not in the cloud at all).
-WALL_END_QUANTILE = 0.0025
+#: Walls: the extremes along the long axis are these quantiles: robust to stray clusters of up
+#: to 0.1 % of the points beyond an end, and 2 mm per metre short where a wall's end faces are
+#: not in the cloud at all (where they are, the quantile falls among their points).
+WALL_END_QUANTILE = 0.001
 #: Tanks: the outer radius is this percentile of the radial distances from the fitted centre.
 TANK_RADIUS_PERCENTILE = 95.0
 BOOTSTRAP_RESAMPLES = 200
@@ -138,6 +145,8 @@ class FaceIndex:
         Faces measured as their three edges.
     normals : (f, 3) float64
         ``scene.face_normals()``.
+    box : ((3,) float64, (3,) float64)
+        Bounds of the centroids (the frame of the Morton order of faces and queries).
     groups : list of (cKDTree, (n_g,) intp face ids, float R_g)
         The face groups; ``R_g`` is the largest ``radius_m`` in the group.
     """
@@ -152,7 +161,8 @@ class FaceIndex:
             )
         if vertices.ndim != 2 or vertices.shape[1] != 3 or not np.all(np.isfinite(vertices)):
             raise SimulateError(
-                f"the true scene's vertices (shape {vertices.shape}) are not finite (v, 3) coordinates: rebuild the scene."
+                f"the true scene's vertices (shape {vertices.shape}) are not finite (v, 3) coordinates: "
+                "rebuild the scene."
             )
         if faces.min() < 0 or faces.max() >= vertices.shape[0]:
             raise SimulateError(
@@ -174,8 +184,8 @@ class FaceIndex:
         # Trees over centroids in Morton order (and queries in Morton order, see point_to_mesh)
         # keep neighbouring nodes close in memory: three times faster than random order.
         lo, hi = self.centroids.min(axis=0), self.centroids.max(axis=0)
-        self._box = (lo, hi)
-        code = morton_codes(self.centroids, lo, hi)
+        self.box = (lo, hi)
+        code = _morton_codes(self.centroids, lo, hi)
         self.groups = []
         for ids in _face_groups(self.radius_m):
             ids = ids[np.argsort(code[ids], kind="stable")]
@@ -184,6 +194,15 @@ class FaceIndex:
     @property
     def n_faces(self) -> int:
         return int(self.faces.shape[0])
+
+
+def face_index(scene: TrueScene) -> "FaceIndex":
+    """The scene's search structure, built once per scene and kept on it (scenes are immutable)."""
+    cached = scene.__dict__.get("_face_index")
+    if cached is None:
+        cached = FaceIndex(scene)
+        scene.__dict__["_face_index"] = cached
+    return cached
 
 
 def point_to_mesh(scene: TrueScene, points: np.ndarray, index: FaceIndex | None = None):
@@ -229,7 +248,7 @@ def point_to_mesh(scene: TrueScene, points: np.ndarray, index: FaceIndex | None 
     offset = np.empty(n)
     face = np.empty(n, dtype=np.int64)
     shifted = pts - index.origin
-    order = np.argsort(morton_codes(shifted, *index._box), kind="stable")
+    order = np.argsort(_morton_codes(shifted, *index.box), kind="stable")
     for start in range(0, n, POINT_CHUNK):
         sel = order[start : start + POINT_CHUNK]
         dist[sel], offset[sel], face[sel] = _nearest_faces(index, shifted[sel])
@@ -248,8 +267,9 @@ def closest_point_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: n
     Returns
     -------
     (m, 3) float64
-        The closest points.  Degenerate (zero-area) triangles give NaN rows here; callers
-        measure those as segments (:class:`FaceIndex` flags them).
+        The closest points.  Degenerate (zero-area) triangles are not handled here (the
+        inside case divides by their area); callers measure those as three segments
+        (:class:`FaceIndex` flags them).
     """
     ab = b - a
     ac = c - a
@@ -419,7 +439,7 @@ def _pair_distance(index: FaceIndex, p: np.ndarray, fids: np.ndarray):
     return dist, offset
 
 
-def morton_codes(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _morton_codes(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(n,) uint64 Z-order codes of (n, 3) points quantised to 21 bits per axis over [lo, hi].
 
     Points outside the box are clamped to it; only the order matters (memory locality).
@@ -723,7 +743,10 @@ def element_lengths(
       ``TANK_RADIUS_PERCENTILE`` percentile of the radial distances from it.
 
     The 95 % interval is the 2.5th-97.5th percentile of the measurement over ``n_boot``
-    bootstrap resamples of the points.
+    bootstrap resamples of the points.  It covers the sampling of the points, not the cloud's
+    noise, which the extremes include: with noise sigma along the axis a length comes out
+    about 3 sigma long where the end faces are in the cloud (a tank's diameter 2.5 sigma), and
+    0.2 % short where a wall's end faces are missing.
 
     Parameters
     ----------
@@ -747,8 +770,9 @@ def element_lengths(
         ``truth_cm``, ``measured_m`` (``None`` when not reconstructed), ``interval95_m``
         ([lo, hi] or ``None``), ``error_pct`` (100 (measured - truth) / truth),
         ``interval95_pct`` (the interval as errors), ``error_vs_truth_cm_pct`` (against
-        ``truth_cm`` when set, else ``None``), ``n_points`` (used) and ``n_selected`` (before
-        the outlier filter).
+        ``truth_cm`` when set, else ``None``), ``n_points`` (used), ``n_selected`` (before
+        the outlier filter) and ``status``: "measured", "not reconstructed" (fewer than
+        ``min_points``) or "off footprint".
 
     Raises
     ------
@@ -763,11 +787,18 @@ def element_lengths(
         _check_element(element)
         selected = _element_points(element, pts, tree)
         kept = _drop_isolated(selected, outlier_radius_m, outlier_min_neighbours)
-        measured, interval = None, None
+        measured, interval, status = None, None, "not reconstructed"
+        ring = element.kind in RING_KINDS
         if kept.shape[0] >= max(1, min_points):
-            measure = _measure_ring if element.kind in RING_KINDS else _measure_straight
+            status = "measured"
+            if ring and math.hypot(*_kasa_centre(kept[:, :2] - np.asarray(element.centre_xy))) > ELEMENT_GROW_M:
+                # The points make a circle, but not where the tank is: another structure, or a
+                # reconstruction shifted off the site; measuring it would flatter the model.
+                status = "off footprint"
+        if status == "measured":
+            measure = _measure_ring if ring else _measure_straight
             measured = measure(element, kept)
-            boots = np.array([measure(element, kept[rng.integers(0, kept.shape[0], kept.shape[0])]) for _ in range(n_boot)])
+            boots = [measure(element, kept[rng.integers(0, kept.shape[0], kept.shape[0])]) for _ in range(n_boot)]
             interval = [float(v) for v in np.percentile(boots, [2.5, 97.5])] if n_boot > 0 else None
         truth = float(element.length_m)
         rows.append(
@@ -785,6 +816,7 @@ def element_lengths(
                 ),
                 "n_points": int(kept.shape[0]),
                 "n_selected": int(selected.shape[0]),
+                "status": status,
             }
         )
     return rows
@@ -816,16 +848,18 @@ def _element_points(element, pts: np.ndarray, tree) -> np.ndarray:
     centre = np.asarray(element.centre_xy, dtype=np.float64)
     grow = ELEMENT_GROW_M
     ring = element.kind in RING_KINDS
-    reach = element.length_m / 2.0 + grow if ring else math.hypot(element.length_m / 2.0 + grow, element.thickness_m / 2.0 + grow)
+    half_l, half_t = element.length_m / 2.0 + grow, element.thickness_m / 2.0 + grow
+    reach = half_l if ring else math.hypot(half_l, half_t)
     near = np.asarray(tree.query_ball_point(centre, reach), dtype=np.intp)
     p = pts[np.sort(near)]
     rel = p[:, :2] - centre
     if ring:
         r = np.sqrt(_sqnorm(rel))
+        # The ring's footprint is an annulus: debris or water inside the tank is not its wall.
         inside = r >= element.length_m / 2.0 - element.thickness_m - grow
     else:
         u, v = _axes(element)
-        inside = (np.abs(rel @ u) <= element.length_m / 2.0 + grow) & (np.abs(rel @ v) <= element.thickness_m / 2.0 + grow)
+        inside = (np.abs(rel @ u) <= half_l) & (np.abs(rel @ v) <= half_t)
     lo = element.base_m + ELEMENT_MIN_HEIGHT_SHARE * (element.top_m - element.base_m)
     band = (p[:, 2] >= lo) & (p[:, 2] <= element.top_m + ELEMENT_ABOVE_TOP_M)
     return p[inside & band]

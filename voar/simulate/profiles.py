@@ -22,6 +22,8 @@ class Profile:
         SIFT features per photo.
     max_neighbours : int
         Partners each photo is matched with (nearest overlapping views).
+    sift_first_octave : int
+        -1 doubles the image before SIFT (COLMAP's default, finer features), 0 does not (4x faster).
     gnss_sigma_m, rtk_sigma_m : float
         Noise on the positions that guide matching (consumer GNSS) and on the centres the
         model is aligned to (an RTK drone), metres, 1 sigma.
@@ -55,19 +57,20 @@ class Profile:
     dense_scale: float = 0.5
     dense_step: int = 2
     min_base_ratio: float = 0.05
-    max_base_ratio: float = 0.6
+    max_base_ratio: float = 1.0
     best_base_ratio: float = 0.2
     max_axis_deg: float = 30.0
     fuse_rel: float = 0.01
     max_disparities: int = 256
+    sift_first_octave: int = -1
     completeness_samples: int = 200_000
     threads: int = -1
     thumbnail_px: int = 320
 
 
 PROFILES = {
-    "quick": Profile(name="quick", width_px=640, max_features=2500, max_neighbours=8, dense_scale=0.5, dense_step=2, completeness_samples=60_000),
-    "full": Profile(name="full", width_px=1600, max_features=5000, max_neighbours=12, dense_scale=0.5, dense_step=2),
+    "quick": Profile(name="quick", width_px=640, max_features=2000, max_neighbours=8, sift_first_octave=0, dense_scale=1.0, max_disparities=512, dense_step=3, completeness_samples=60_000),
+    "full": Profile(name="full", width_px=1600, max_features=5000, max_neighbours=12, dense_scale=0.5, max_disparities=512, dense_step=2),
 }
 
 

@@ -78,6 +78,8 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
     run_dir = store.run_dir(run_id)
     seed = int(job.spec.optimizer.seed)
     started = time.perf_counter()
+    for stale in run_dir.glob(".simulate.*"):  # left by a simulation that was killed
+        shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=".simulate.", dir=run_dir))
     log_path = tmp / "simulate.log"
     log_file = open(log_path, "a", encoding="utf-8")
@@ -89,6 +91,8 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
     def tell(line: str) -> None:
         log(line)
         say(line)
+
+    bar = _LoggedBar(bar, log)
 
     try:
         t = time.perf_counter()
@@ -113,10 +117,6 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
             "networks": results,
             "wall_s": time.perf_counter() - started,
         }
-        if not visibility_only:
-            from voar.plots.simulate import plot_error_maps
-
-            plot_error_maps(tmp, site, results, tmp / "error-map.png")
         (tmp / "simulate.json").write_text(json.dumps(report, indent=2, default=_json_default), encoding="utf-8")
         log_file.close()
         target = _swap_in(tmp, run_dir / "simulate")
@@ -129,12 +129,18 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene, profile, out_dir: Path, seed: int, bar=None, say=lambda m: None, visibility_only=False) -> dict:
-    """Visibility check, renders, SfM, dense and measurement of one network; files in ``out_dir``."""
+def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene, profile, out_dir: Path, seed: int, bar=None, say=lambda m: None, visibility_only=False,
+                     tagged_centres: np.ndarray | None = None) -> dict:
+    """Visibility check, renders, SfM, dense and measurement of one network; files in ``out_dir``.
+
+    ``tagged_centres`` (n, 3) are the positions written into the photos' tags, which guide the
+    matching and the alignment (default: the planned centres); giving others simulates a
+    tagging fault.
+    """
     import cv2
 
     from voar.simulate.dense import dense_points
-    from voar.simulate.measure import accuracy, completeness, element_lengths
+    from voar.simulate.measure import accuracy, completeness, element_lengths, face_index
     from voar.simulate.ply import write_ply
     from voar.simulate.render import intrinsics_for, look_at_points, render_photo
     from voar.simulate.sfm import footprint_diameter_m, run_sfm
@@ -180,7 +186,8 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
     footprint = 0.8 * footprint_diameter_m(intr, distance)
     _stage(bar, f"{label}: structure from motion (COLMAP)", 3)
     steps = iter(range(1, 4))
-    sparse = run_sfm(images_dir, names, intr, poses[:, :3], look_at, footprint, caster.origin, out_dir / "colmap", profile, seed,
+    tagged = poses[:, :3] if tagged_centres is None else np.asarray(tagged_centres, dtype=np.float64)
+    sparse = run_sfm(images_dir, names, intr, tagged, look_at + (tagged - poses[:, :3]), footprint, caster.origin, out_dir / "colmap", profile, seed,
                      say=lambda m: (say(f"{label}: {m}"), _done(bar, next(steps, 3))))
     _done(bar, 3)
     timings["sfm"] = time.perf_counter() - t
@@ -201,11 +208,16 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
     model = dense if dense.shape[0] else sparse.points
     if not sparse.aligned:
         model = np.zeros((0, 3))
-    acc = accuracy(truth, model)
+    index = face_index(truth)
+    acc = accuracy(truth, model, index=index)
     comp = completeness(truth, model, n_samples=profile.completeness_samples, seed=seed)
     elements = element_lengths(truth.elements, model, seed=seed) if truth.elements else []
-    sparse_acc = accuracy(truth, sparse.points if sparse.aligned else np.zeros((0, 3))).summary
-    np.save(out_dir / "model-error.npy", np.column_stack([model[acc.kept], acc.dist_m[acc.kept]]) if model.shape[0] else np.zeros((0, 4)))
+    sparse_acc = accuracy(truth, sparse.points if sparse.aligned else np.zeros((0, 3)), index=index).summary
+    if model.shape[0]:
+        from voar.plots.simulate import plot_error_map
+
+        title = f"{'Optimised network' if label == 'plan' else 'Standard grid'}: {n} photos, {sparse.n_registered} registered, {'dense' if dense.shape[0] else 'sparse'} model"
+        plot_error_map(model[acc.kept], acc.dist_m[acc.kept], site.aoi_local, out_dir / "error-map.png", title=title)
     _done(bar, 1)
     timings["measure"] = time.perf_counter() - t
     reg = sparse.registered
@@ -231,7 +243,7 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
     return result
 
 
-def table_rows(report: dict) -> dict:
+def table_rows(report: dict):
     """The ``simulate`` store table: model rows per (network, class) and element rows."""
     cols = {k: [] for k in ("row", "network", "item", "photos", "registered", "points", "mean_m", "p95_m", "interval_lo_m", "interval_hi_m",
                             "complete_5cm", "complete_10cm", "complete_20cm", "vis_agreement", "vis_false_visible", "vis_false_hidden",
@@ -288,6 +300,23 @@ def _versions() -> dict:
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
+
+
+class _LoggedBar:
+    """The caller's progress bar (or none), with every stage also written to the log."""
+
+    def __init__(self, bar, log):
+        self._bar = bar
+        self._log = log
+
+    def stage(self, name, total):
+        self._log(f"start {name} ({total} steps)")
+        if self._bar is not None:
+            self._bar.stage(name, total)
+
+    def update(self, done, total=None):
+        if self._bar is not None:
+            self._bar.update(done, total)
 
 
 def _stage(bar, name, total):

@@ -105,6 +105,7 @@ def run_sfm(image_dir: Path, names: list[str], intr, planned_centres: np.ndarray
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = threads
     extraction.sift.max_num_features = profile.max_features
+    extraction.sift.first_octave = profile.sift_first_octave
     reader = pycolmap.ImageReaderOptions()
     reader.camera_model = "PINHOLE"
     reader.camera_params = ",".join(f"{v:.6f}" for v in intr.params)

@@ -1,12 +1,12 @@
 """The kernels' visibility verdicts checked against ray casting on the true scene.
 
-For every surface sample the true point is where the true surface lies along the sample's
-normal (a ray from just outside the sample back along its normal); its true normal is that
-face's.  A (camera, sample) pair is then *truly visible* under the kernels' own rules applied
+For every surface sample the true point is the nearest point of the true surface; its true
+normal is that face's.  A (camera, sample) pair is then *truly visible* under the kernels' own rules applied
 to the truth: range within [near, far], inside the frustum, incidence within the limit on
 the true normal, and nothing of the true scene between the camera and the true point.
 
-Pairs are counted where either side could see the sample: inside the camera's range and
+Samples farther than ``reach_m`` from every true face (phantoms of the DSM) are counted
+apart and left out.  Pairs are counted where either side could see the sample: inside the camera's range and
 frustum by the truth, or seen by the kernels.  Agreement is the share of those pairs on
 which the verdicts match; the rest are *false visible* (the kernels count a view the camera
 does not get) or *false hidden*.  Classes: ground, roof, straight wall (within
@@ -15,6 +15,7 @@ does not get) or *false hidden*.  Classes: ground, roof, straight wall (within
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -30,18 +31,30 @@ CLASSES = ("ground", "roof", "straight wall", "oblique wall")
 STRAIGHT_DEG = 10.0
 
 
-def true_points(caster: RayCaster, xyz: np.ndarray, normal: np.ndarray, reach_m: float):
-    """Where the true surface lies along each sample's normal.
+def true_points(scene, xyz: np.ndarray, reach_m: float, on_wall: np.ndarray | None = None):
+    """The nearest point of the true surface to each sample (of a true wall, for wall samples).
 
-    Returns (points (n, 3), face (n,), ok (n,) bool): a ray starts ``reach_m`` outside the
-    sample along its normal and runs back along it for up to ``2 reach_m``; a sample whose ray
-    meets nothing in that span has no true point (``ok`` False).
+    Returns (points (n, 3), face (n,), ok (n,) bool): ``ok`` is False for a sample farther
+    than ``reach_m`` from any true surface it could stand for (a phantom of the DSM, e.g. a
+    wall top spread over a coarse cell); such samples are counted apart and left out.
     """
-    start = xyz + reach_m * normal
-    dist, face = caster.cast(start, -normal)
-    ok = (face >= 0) & (dist <= 2.0 * reach_m)
-    points = start - normal * np.where(ok, dist, 0.0)[:, None]
-    return points, face, ok
+    from voar.simulate.measure import closest_point_on_triangles, face_index, point_to_mesh
+
+    n = xyz.shape[0]
+    on_wall = np.zeros(n, bool) if on_wall is None else np.asarray(on_wall, bool)
+    face = np.zeros(n, np.int64)
+    dist = np.full(n, np.inf)
+    walls = np.nonzero(scene.face_class == CLASS_WALL)[0]
+    for mask, faces in ((~on_wall, None), (on_wall, walls)):
+        if not mask.any() or (faces is not None and faces.size == 0):
+            continue
+        sub = scene if faces is None else dataclasses.replace(scene, faces=scene.faces[faces], face_class=scene.face_class[faces], in_aoi=scene.in_aoi[faces])
+        d, _, f = point_to_mesh(sub, xyz[mask], index=face_index(sub) if faces is None else None)
+        dist[mask] = d
+        face[mask] = f if faces is None else faces[f]
+    tri = scene.vertices[scene.faces[face]]
+    points = closest_point_on_triangles(xyz, tri[:, 0], tri[:, 1], tri[:, 2])
+    return points, face, dist <= reach_m
 
 
 def sample_classes(kind: np.ndarray, sample_normal: np.ndarray, true_normal: np.ndarray, true_class: np.ndarray) -> np.ndarray:
@@ -85,7 +98,7 @@ def visibility_agreement(kernel_scene, caster: RayCaster, samples, poses: np.nda
     """
     sc = kernel_scene
     n = samples.n
-    tp, tface, ok = true_points(caster, samples.xyz, samples.normal, reach_m)
+    tp, tface, ok = true_points(caster.scene, samples.xyz, reach_m, on_wall=samples.kind == KIND_WALL)
     tnormal = caster.scene.face_normals()[np.maximum(tface, 0)]
     cls = sample_classes(samples.kind, samples.normal, tnormal, caster.scene.face_class[np.maximum(tface, 0)])
     counts = np.zeros((len(CLASSES), 4), np.int64)  # pairs, agree, false visible, false hidden
@@ -112,9 +125,12 @@ def visibility_agreement(kernel_scene, caster: RayCaster, samples, poses: np.nda
         li = idx[live]
         if li.size:
             facing = np.einsum("ij,ij->i", tnormal[li], -d[li]) >= cos_inc * dist[li]
-            dirs = d[li] / dist[li, None]
-            hit, _ = caster.cast(pose[:3], dirs)
-            clear = hit >= dist[li] - (0.02 + 1e-4 * dist[li])
+            # Aim a centimetre off the face, so a point on an edge is not hidden by its neighbour.
+            target = tp[li] + 0.01 * tnormal[li]
+            to = target - pose[:3]
+            reach = np.linalg.norm(to, axis=1)
+            hit, _ = caster.cast(pose[:3], to / reach[:, None])
+            clear = hit >= reach - (0.01 + 1e-4 * reach)
             truth[live] = facing & clear
         kern = seen[idx]
         c = cls[idx]

@@ -1,0 +1,216 @@
+"""`voar simulate` end to end on a small raster scene: plan, render, COLMAP, dense, measure.
+
+The scene is a real GeoTIFF (a sloping field with a house and a shed) written with rasterio;
+the plan is made by `voar plan`, and the simulation runs the quick profile with real
+pycolmap, OpenCV and Embree.  Bounds are chosen so that a broken step fails them: with the
+camera centres shuffled the model does not land on the truth.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pyproj import Transformer
+
+from conftest import Affine, write_geojson_polygon, write_geotiff, write_job
+from voar.cli import main
+
+pytest.importorskip("pycolmap")
+pytest.importorskip("embreex")
+pytest.importorskip("cv2")
+
+CRS = "EPSG:32612"
+X0, Y0 = 427_000.0, 4_423_000.0  # south-west corner of the AOI, UTM 12N
+
+
+def _dsm(cell=0.5, size=110.0):
+    """Gently undulating ground, a 6 m house and a 3 m shed turned 30 degrees to the grid."""
+    n = int(size / cell)
+    west, north = X0 - 30.0, Y0 + size - 30.0
+    xs = west + (np.arange(n) + 0.5) * cell
+    ys = north - (np.arange(n) + 0.5) * cell
+    x, y = np.meshgrid(xs, ys)
+    z = 1400.0 + 0.04 * (x - X0) + 0.6 * np.sin((x - X0) / 17.0) * np.cos((y - Y0) / 23.0)
+    house = (np.abs(x - (X0 + 22.0)) < 6.0) & (np.abs(y - (Y0 + 28.0)) < 4.5)
+    z = np.where(house, z + 6.0, z)
+    a = math.radians(30.0)
+    u = (x - (X0 + 34.0)) * math.cos(a) + (y - (Y0 + 14.0)) * math.sin(a)
+    v = -(x - (X0 + 34.0)) * math.sin(a) + (y - (Y0 + 14.0)) * math.cos(a)
+    z = np.where((np.abs(u) < 3.0) & (np.abs(v) < 2.0), z + 3.0, z)
+    return z, Affine(cell, 0.0, west, 0.0, -cell, north)
+
+
+@pytest.fixture(scope="module")
+def small_site(tmp_path_factory):
+    root = tmp_path_factory.mktemp("simsite")
+    z, transform = _dsm()
+    write_geotiff(root / "dsm.tif", z, transform, CRS)
+    to_lonlat = Transformer.from_crs(CRS, "EPSG:4326", always_xy=True)
+    ring = [to_lonlat.transform(X0 + dx, Y0 + dy) for dx, dy in ((0, 0), (50, 0), (50, 45), (0, 45))]
+    write_geojson_polygon(root / "aoi.geojson", ring, name="small")
+    store = root / "store"
+    job = write_job(
+        root / "job.toml",
+        f"""
+name = "small-sim"
+[site]
+aoi = "aoi.geojson"
+dem = "dsm.tif"
+cell_m = 0.5
+margin_m = 25.0
+[camera]
+model = "gopro-hero3-black-12mp"
+[network]
+photos = 20
+min_agl_m = 16.0
+max_agl_m = 24.0
+pitch = "nadir"
+[fitness]
+objective = "coverage"
+[optimizer]
+seed = 3
+generations = 30
+islands = 1
+backend = "inprocess"
+[mission]
+formats = ["waypoints"]
+[store]
+path = "{store}"
+""",
+    )
+    return root, job, store
+
+
+def _cli(*args):
+    """``voar ARGS`` in-process (module fixtures cannot use capsys): (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            main([str(a) for a in args])
+        except SystemExit as exc:
+            return exc.code, out.getvalue(), err.getvalue()
+    return 0, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def simulated(small_site):
+    root, job, store = small_site
+    code, out, err = _cli("plan", job, "--quiet", "--json")
+    assert code == 0, err
+    run_id = json.loads(out)["run_id"]
+    code, out, err = _cli("simulate", run_id, "--store", store, "--profile", "quick", "--quiet", "--json")
+    assert code == 0, err
+    return store, run_id, json.loads(out), _cli
+
+
+def test_quick_simulation_reconstructs_both_networks_close_to_the_truth(simulated):
+    store, run_id, report, _ = simulated
+    assert set(report["networks"]) == {"plan", "grid"}
+    for label, net in report["networks"].items():
+        assert net["aligned"], label
+        assert net["registered"] >= 0.9 * net["photos"], label
+        acc = net["accuracy"]
+        assert acc["n_points"] > 20_000, label
+        assert acc["median_m"] < 0.08 and acc["p95_m"] < 0.35, (label, acc)
+        comp = net["completeness"]
+        assert comp["20cm"] > 0.5, (label, comp)
+        assert comp["by_class"]["roof"]["20cm"] > 0.5, (label, comp["by_class"]["roof"])
+        assert net["camera_centre_error_m"]["mean"] < 0.1
+        vis = net["visibility"]
+        assert vis["by_class"]["ground"]["agreement"] > 0.9
+        assert vis["overall"]["pairs"] > 1000
+
+
+def test_simulation_files_and_store_table(simulated):
+    from voar.simulate.ply import read_ply
+    from voar.store import RunStore
+
+    store, run_id, report, _ = simulated
+    folder = Path(store) / run_id / "simulate"
+    saved = json.loads((folder / "simulate.json").read_text())
+    assert saved["networks"]["plan"]["accuracy"] == report["networks"]["plan"]["accuracy"]
+    assert saved["versions"]["pycolmap"] and saved["profile"]["name"] == "quick"
+    for label in ("plan", "grid"):
+        assert (folder / label / "error-map.png").read_bytes()[:4] == b"\x89PNG"
+        dense = read_ply(folder / label / "dense.ply")
+        assert dense.shape == (report["networks"][label]["dense_points"], 3)
+        assert read_ply(folder / label / "sparse.ply").shape[0] == report["networks"][label]["sparse_points"]
+        thumbs = sorted((folder / label / "thumbnails").glob("*.jpg"))
+        assert len(thumbs) == report["networks"][label]["photos"]
+        assert not (folder / label / "images").exists()
+    assert "start" in (folder / "simulate.log").read_text()
+    table = RunStore(store).table("simulate", run_id)
+    rows = table.to_pylist()
+    model = [r for r in rows if r["row"] == "model"]
+    assert {(r["network"], r["item"]) for r in model} == {(n, c) for n in ("plan", "grid") for c in ("all", "ground", "roof", "wall")}
+    plan_all = next(r for r in model if r["network"] == "plan" and r["item"] == "all")
+    assert plan_all["mean_m"] == pytest.approx(report["networks"]["plan"]["accuracy"]["mean_m"])
+    assert any(f.startswith("simulate/") for f in RunStore(store).run(run_id)["files"])
+
+
+def test_shuffled_camera_centres_do_not_reconstruct_the_truth(small_site, simulated):
+    """A broken step (photos attached to the wrong planned centres) must fail the bounds."""
+    from voar.kernels.scene import scene_for
+    from voar.simulate.profiles import get_profile
+    from voar.simulate.render import RayCaster
+    from voar.simulate.run import load_run, simulate_network
+    from voar.simulate.truth import true_scene
+    from voar.store import RunStore
+
+    store, run_id, report, _ = simulated
+    job, site, camera, networks = load_run(RunStore(store), run_id)
+    truth = true_scene(site)
+    caster = RayCaster(truth)
+    kernel_scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
+    poses = networks["plan"]
+
+    def run(render_poses, out):
+        return simulate_network("plan", render_poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
+                                profile=get_profile("quick"), out_dir=out, seed=3)
+
+    good = report["networks"]["plan"]
+    rng = np.random.default_rng(0)
+    tagged = poses[rng.permutation(poses.shape[0]), :3]  # each photo tagged with another's centre
+    bad = simulate_network("plan", poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
+                           profile=get_profile("quick"), out_dir=Path(small_site[0]) / "shuffled", seed=3, tagged_centres=tagged)
+    within = bad["aligned"] and bad["accuracy"]["n_points"] > 20_000 and (bad["accuracy"]["median_m"] or 1e9) < 0.08 and bad["completeness"]["20cm"] > 0.5
+    assert not within, (bad["aligned"], bad["accuracy"], bad["completeness"]["20cm"])
+    assert good["completeness"]["20cm"] > bad["completeness"]["20cm"] + 0.3
+
+
+def test_simulate_bad_input_exits_2_and_changes_nothing(simulated, tmp_path):
+    store, run_id, _, cli = simulated
+    before = sorted(str(p) for p in Path(store).rglob("*"))
+    code, out, err = cli("simulate", "no-such-run", "--store", store)
+    assert code == 2 and "no-such-run" in err and "Traceback" not in err
+    code, out, err = cli("simulate", run_id, "--store", store, "--profile", "huge")
+    assert code == 2 and "huge" in err
+    code, out, err = cli("simulate", run_id, "--store", tmp_path / "empty")
+    assert code == 2 and "Traceback" not in err
+    assert sorted(str(p) for p in Path(store).rglob("*")) == before
+
+
+def test_missing_extra_is_one_sentence(monkeypatch, simulated):
+    import builtins
+
+    store, run_id, _, cli = simulated
+    real_import = builtins.__import__
+
+    def no_pycolmap(name, *args, **kwargs):
+        if name == "pycolmap":
+            raise ImportError("No module named 'pycolmap'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pycolmap)
+    before = sorted(str(p) for p in Path(store).rglob("*"))
+    code, out, err = cli("simulate", run_id, "--store", store, "--quiet")
+    assert code == 2
+    line = err.strip().splitlines()[-1]
+    assert "pycolmap" in line and "pip install -e '.[simulate]'" in line and "Traceback" not in err
+    assert sorted(str(p) for p in Path(store).rglob("*")) == before
