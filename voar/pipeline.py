@@ -72,9 +72,10 @@ def new_run_id(name: str) -> str:
     return f"{stamp}-{safe}-{secrets.token_hex(3)}"
 
 
-def package_versions() -> dict:
+def package_versions(names=VERSIONED) -> dict:
+    """Installed version of each distribution in ``names`` (None where absent), and Python's."""
     out = {"python": platform.python_version()}
-    for name in VERSIONED:
+    for name in names:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:

@@ -70,7 +70,7 @@ class Profile:
 
 PROFILES = {
     "quick": Profile(name="quick", width_px=640, max_features=2000, max_neighbours=8, sift_first_octave=0, dense_scale=1.0, max_disparities=512, dense_step=3, completeness_samples=60_000),
-    "full": Profile(name="full", width_px=1600, max_features=5000, max_neighbours=12, dense_scale=0.5, max_disparities=512, dense_step=2),
+    "full": Profile(name="full", width_px=1200, max_features=4000, max_neighbours=10, sift_first_octave=0, dense_scale=0.5, max_disparities=512, dense_step=2),
 }
 
 

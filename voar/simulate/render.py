@@ -11,6 +11,7 @@ Embree works in single precision, so the mesh is handed over relative to a local
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -66,12 +67,19 @@ def world_to_camera(pose) -> tuple[np.ndarray, np.ndarray]:
 def pixel_rays(pose, intr: Intrinsics) -> np.ndarray:
     """(h * w, 3) unit ray directions through the pixel centres, row by row."""
     rot, _ = world_to_camera(pose)
+    return _camera_rays(intr) @ rot  # rows of rot are the camera axes in world terms
+
+
+@functools.lru_cache(maxsize=4)
+def _camera_rays(intr: Intrinsics) -> np.ndarray:
+    """Unit pixel rays in camera axes; a rotation keeps them unit, so they are made once."""
     cols = (np.arange(intr.width) + 0.5 - intr.cx) / intr.fx
     rows = (np.arange(intr.height) + 0.5 - intr.cy) / intr.fy
     xx, yy = np.meshgrid(cols, rows)
     cam = np.stack([xx.ravel(), yy.ravel(), np.ones(xx.size)], axis=1)
-    world = cam @ rot  # rows of rot are the camera axes in world terms
-    return world / np.linalg.norm(world, axis=1, keepdims=True)
+    cam /= np.linalg.norm(cam, axis=1, keepdims=True)
+    cam.setflags(write=False)
+    return cam
 
 
 class RayCaster:

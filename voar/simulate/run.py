@@ -15,7 +15,6 @@ import shutil
 import tempfile
 import time
 from dataclasses import asdict
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +69,7 @@ def load_run(store, run_id: str):
 def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None, visibility_only: bool = False) -> tuple[dict, Path]:
     """Simulate a recorded run's network and grid; returns (simulate.json contents, folder)."""
     from voar.kernels.scene import scene_for
+    from voar.pipeline import package_versions
     from voar.simulate.render import RayCaster
     from voar.simulate.truth import true_scene
 
@@ -113,7 +113,7 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
             "visibility_only": visibility_only,
             "truth": {"source": truth.source, "faces": truth.n_faces},
             "seed": seed,
-            "versions": _versions(),
+            "versions": package_versions(VERSIONED),
             "networks": results,
             "wall_s": time.perf_counter() - started,
         }
@@ -290,16 +290,6 @@ def _swap_in(tmp: Path, target: Path) -> Path:
 
 def _hidden(path: Path, root: Path) -> bool:
     return any(part.startswith(".") for part in path.relative_to(root).parts)
-
-
-def _versions() -> dict:
-    out = {}
-    for name in VERSIONED:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
 
 
 class _LoggedBar:

@@ -12,11 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Face classes; the first three match ``voar.site.samples.KIND_*``.
-CLASS_GROUND = 0
-CLASS_ROOF = 1
-CLASS_WALL = 2
-CLASS_NAMES = {CLASS_GROUND: "ground", CLASS_ROOF: "roof", CLASS_WALL: "wall"}
+from voar.site.samples import KIND_GROUND, KIND_NAMES, KIND_ROOF, KIND_WALL
+
+#: Face classes: the surface samples' kinds, so a sample and its true face compare directly.
+CLASS_GROUND = KIND_GROUND
+CLASS_ROOF = KIND_ROOF
+CLASS_WALL = KIND_WALL
+CLASS_NAMES = dict(KIND_NAMES)
 
 
 @dataclass(frozen=True)

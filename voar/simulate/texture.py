@@ -27,9 +27,11 @@ SKY_GREY = np.uint8(215)
 """Grey level of rays that hit nothing: a uniform, featureless sky."""
 
 #: Per-class albedo (reflectance of the mean texture), indexed by face class.
-ALBEDO = np.array([0.42, 0.55, 0.50])
+ALBEDO = np.zeros(3)
+ALBEDO[[CLASS_GROUND, CLASS_ROOF, CLASS_WALL]] = (0.42, 0.55, 0.50)
 #: Per-class gain on the noise (its standard deviation is about 0.1).
-CONTRAST = np.array([3.2, 2.6, 2.8])
+CONTRAST = np.zeros(3)
+CONTRAST[[CLASS_GROUND, CLASS_ROOF, CLASS_WALL]] = (3.2, 2.6, 2.8)
 AMBIENT = 0.3
 """Share of the light that reaches every surface whatever its orientation (sky light)."""
 EXPOSURE = 1.45
