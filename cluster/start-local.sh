@@ -64,6 +64,11 @@ export AUTOSCALER_METRIC_PORT="$autoscaler_metrics" DASHBOARD_METRIC_PORT="$dash
 export PATH="$bin:$PATH"
 
 log="$dir/head.log"
+# Ray 2.61 and later start with token authentication on and refuse to start without a token:
+# make one (in ~/.ray/auth_token, where Ray's clients look) if this account has none yet.
+if "$RAY" get-auth-token --help >/dev/null 2>&1; then
+    "$RAY" get-auth-token --generate >/dev/null
+fi
 # --block keeps `ray start` in the foreground as the parent of every Ray process; setsid gives
 # them one process group, so stop-local.sh stops exactly this head and nothing else on the machine.
 setsid "$RAY" start --head --block \

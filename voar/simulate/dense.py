@@ -17,7 +17,34 @@ import numpy as np
 
 from voar.errors import SimulateError
 
-__all__ = ["dense_points"]
+__all__ = ["dense_points", "patch_match_points", "use_patch_match"]
+
+
+def use_patch_match() -> bool:
+    """Whether COLMAP's PatchMatch stereo can run here (it needs a CUDA build of pycolmap)."""
+    try:
+        import pycolmap
+    except ImportError:
+        return False
+    return bool(getattr(pycolmap, "has_cuda", False))
+
+
+def patch_match_points(image_dir, colmap_dir, origin, say=lambda msg: None) -> np.ndarray:
+    """(k, 3) local points from COLMAP's own dense pipeline on the aligned model (CUDA only).
+
+    Undistortion (a no-op for the pinhole renders), PatchMatch stereo with geometric
+    consistency, and fusion, in ``colmap_dir / "mvs"``; the model in ``colmap_dir /
+    "aligned"`` is in the site frame shifted by ``origin``.
+    """
+    import pycolmap
+
+    mvs = colmap_dir / "mvs"
+    say("dense: COLMAP PatchMatch (CUDA) ...")
+    pycolmap.undistort_images(mvs, colmap_dir / "aligned", image_dir)
+    pycolmap.patch_match_stereo(mvs)
+    fused = pycolmap.stereo_fusion(mvs / "fused.ply", mvs)
+    points = np.array([p.xyz for p in fused.points3D.values()], dtype=np.float64).reshape(-1, 3)
+    return points + origin
 
 
 def _cv2():

@@ -139,7 +139,7 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
     """
     import cv2
 
-    from voar.simulate.dense import dense_points
+    from voar.simulate.dense import dense_points, patch_match_points, use_patch_match
     from voar.simulate.measure import accuracy, completeness, element_lengths, face_index
     from voar.simulate.ply import write_ply
     from voar.simulate.render import intrinsics_for, look_at_points, render_photo
@@ -193,15 +193,21 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
     timings["sfm"] = time.perf_counter() - t
     say(f"{label}: {sparse.n_registered} of {n} photos registered, {sparse.points.shape[0]:,} sparse points")
     write_ply(out_dir / "sparse.ply", sparse.points)
-    shutil.rmtree(images_dir)  # the thumbnails stay; full renders are cheap to make again
 
     dense = np.zeros((0, 3))
+    dense_method = None
     if profile.dense and sparse.aligned:
         t = time.perf_counter()
         _stage(bar, f"{label}: dense stereo", max(sparse.n_registered, 1))
-        dense = dense_points(images, sparse, intr, profile, say=lambda m: say(f"{label}: {m}"), progress=lambda d, tot: _done(bar, d))
+        if use_patch_match():
+            dense_method = "COLMAP PatchMatch (CUDA)"
+            dense = patch_match_points(images_dir, out_dir / "colmap", caster.origin, say=lambda m: say(f"{label}: {m}"))
+        else:
+            dense_method = "two-pair SGBM stereo (CPU)"
+            dense = dense_points(images, sparse, intr, profile, say=lambda m: say(f"{label}: {m}"), progress=lambda d, tot: _done(bar, d))
         timings["dense"] = time.perf_counter() - t
         write_ply(out_dir / "dense.ply", dense)
+    shutil.rmtree(images_dir)  # the thumbnails stay; full renders are cheap to make again
 
     t = time.perf_counter()
     _stage(bar, f"{label}: measuring against the truth", 1)
@@ -233,6 +239,7 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
             "sparse_points": int(sparse.points.shape[0]),
             "dense_points": int(dense.shape[0]),
             "model": "dense" if dense.shape[0] else "sparse",
+            "dense_method": dense_method,
             "accuracy": acc.summary,
             "sparse_accuracy": sparse_acc,
             "completeness": comp,

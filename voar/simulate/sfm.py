@@ -172,6 +172,9 @@ def run_sfm(image_dir: Path, names: list[str], intr, planned_centres: np.ndarray
         if sim is not None:
             rec.transform(sim)
             aligned = True
+            # The georeferenced model (shifted by ``origin``), for COLMAP's own dense step.
+            (work_dir / "aligned").mkdir(exist_ok=True)
+            rec.write(work_dir / "aligned")
     if not aligned:
         notes.append(f"The model ({len(reg_names)} photos) could not be aligned to the planned camera centres, so it is not in the site's frame.")
     for img in rec.images.values():
