@@ -214,3 +214,14 @@ def test_missing_extra_is_one_sentence(monkeypatch, simulated):
     line = err.strip().splitlines()[-1]
     assert "pycolmap" in line and "pip install -e '.[simulate]'" in line and "Traceback" not in err
     assert sorted(str(p) for p in Path(store).rglob("*")) == before
+
+
+def test_visibility_only_reports_and_leaves_the_simulation_in_place(simulated):
+    store, run_id, report, cli = simulated
+    before = {str(p): p.stat().st_mtime_ns for p in Path(store).rglob("*")}
+    code, out, err = cli("simulate", run_id, "--store", store, "--visibility-only", "--quiet", "--json")
+    assert code == 0, err
+    checked = json.loads(out)
+    assert checked["visibility_only"] and "accuracy" not in checked["networks"]["plan"]
+    assert checked["networks"]["plan"]["visibility"] == report["networks"]["plan"]["visibility"]
+    assert {str(p): p.stat().st_mtime_ns for p in Path(store).rglob("*")} == before

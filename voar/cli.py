@@ -423,7 +423,7 @@ def audit(run_id: str, store_path: Path, as_json: bool) -> None:
 @cli.command()
 @click.argument("run_id")
 @click.option("--profile", "profile_name", default="quick", show_default=True, type=click.Choice(["quick", "full"]), help="quick: small renders, for a first look and CI; full: the accuracy to report.")
-@click.option("--visibility-only", is_flag=True, help="Only check the kernels' visibility against the true scene (no renders, no SfM).")
+@click.option("--visibility-only", is_flag=True, help="Only check the kernels' visibility against the true scene (no renders, no SfM; writes nothing).")
 @click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @json_option
@@ -442,7 +442,8 @@ def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: 
         _print_json(report)
         return
     _print_simulation(report)
-    click.echo(f"files       {folder}/simulate.json" + ("" if visibility_only else ", */error-map.png, */sparse.ply, */dense.ply, */thumbnails/, */colmap/"))
+    if folder is not None:
+        click.echo(f"files       {folder}/simulate.json, */error-map.png, */sparse.ply, */dense.ply, */thumbnails/, */colmap/")
 
 
 def _print_simulation(report: dict) -> None:

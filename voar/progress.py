@@ -50,13 +50,9 @@ class OptimizerProgress:
 
 
 class StageProgress:
-    """A progress bar for work in named stages (``voar simulate``): one task line per stage.
+    """A progress bar for work in named stages (``voar simulate``): one task line per stage."""
 
-    ``log`` (a callable taking one line) also receives every stage start and end, so a log
-    file follows the same work as the terminal.
-    """
-
-    def __init__(self, enabled: bool = True, log=None):
+    def __init__(self, enabled: bool = True):
         self._progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -66,9 +62,7 @@ class StageProgress:
             transient=False,
             disable=not enabled,
         )
-        self._log = log or (lambda line: None)
         self._task = None
-        self._name = ""
 
     def __enter__(self) -> "StageProgress":
         self._progress.__enter__()
@@ -79,13 +73,8 @@ class StageProgress:
 
     def stage(self, name: str, total: int = 1) -> None:
         """Start a stage of ``total`` steps (the previous one is left as it ended)."""
-        self._name = name
         self._task = self._progress.add_task(name, total=max(int(total), 1))
-        self._log(f"start {name} ({total} steps)")
 
-    def update(self, done: int, total: int | None = None) -> None:
-        if self._task is None:
-            return
-        self._progress.update(self._task, completed=done, **({"total": max(int(total), 1)} if total else {}))
-        if total and done >= total:
-            self._log(f"done  {self._name}")
+    def update(self, done: int) -> None:
+        if self._task is not None:
+            self._progress.update(self._task, completed=done)

@@ -12,7 +12,6 @@ Embree works in single precision, so the mesh is handed over relative to a local
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,7 +151,3 @@ def look_at_points(poses: np.ndarray, ground_z: float, max_range_m: float) -> np
         out[i] = np.asarray(pose[:3]) + max(rng, 0.0) * f
     return out
 
-
-def pixel_angle_rad(intr: Intrinsics) -> float:
-    """Angle one pixel subtends at the image centre."""
-    return math.atan(1.0 / intr.fx)

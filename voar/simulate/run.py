@@ -66,8 +66,11 @@ def load_run(store, run_id: str):
     return job, site, camera, networks
 
 
-def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None, visibility_only: bool = False) -> tuple[dict, Path]:
-    """Simulate a recorded run's network and grid; returns (simulate.json contents, folder)."""
+def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None, visibility_only: bool = False) -> tuple[dict, Path | None]:
+    """Simulate a recorded run's network and grid; returns (simulate.json contents, folder).
+
+    ``visibility_only`` runs just the visibility check and writes nothing (folder None).
+    """
     from voar.kernels.scene import scene_for
     from voar.pipeline import package_versions
     from voar.simulate.render import RayCaster
@@ -80,7 +83,8 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
     started = time.perf_counter()
     for stale in run_dir.glob(".simulate.*"):  # left by a simulation that was killed
         shutil.rmtree(stale, ignore_errors=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".simulate.", dir=run_dir))
+    # A visibility check writes nothing to the run, so it works outside it.
+    tmp = Path(tempfile.mkdtemp(prefix=".simulate.", dir=None if visibility_only else run_dir))
     log_path = tmp / "simulate.log"
     log_file = open(log_path, "a", encoding="utf-8")
 
@@ -117,6 +121,9 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
             "networks": results,
             "wall_s": time.perf_counter() - started,
         }
+        if visibility_only:
+            # A check, not a simulation: it must not replace an earlier simulation's files or rows.
+            return report, None
         (tmp / "simulate.json").write_text(json.dumps(report, indent=2, default=_json_default), encoding="utf-8")
         log_file.close()
         target = _swap_in(tmp, run_dir / "simulate")
@@ -311,9 +318,9 @@ class _LoggedBar:
         if self._bar is not None:
             self._bar.stage(name, total)
 
-    def update(self, done, total=None):
+    def update(self, done):
         if self._bar is not None:
-            self._bar.update(done, total)
+            self._bar.update(done)
 
 
 def _stage(bar, name, total):

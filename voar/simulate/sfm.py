@@ -10,7 +10,6 @@ COLMAP runs in a frame shifted to ``origin`` (the scene's), which keeps its numb
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -202,4 +201,4 @@ def _log_to(pycolmap, path: Path) -> None:
 
 def footprint_diameter_m(intr, distance_m: float) -> float:
     """Ground width one photo covers at ``distance_m`` (the larger image side)."""
-    return 2.0 * distance_m * math.tan(math.atan(max(intr.width, intr.height) / (2.0 * max(intr.fx, intr.fy))))
+    return distance_m * max(intr.width, intr.height) / max(intr.fx, intr.fy)

@@ -23,7 +23,7 @@ import numpy as np
 from voar.kernels.visibility import camera_views
 from voar.simulate.render import RayCaster
 from voar.simulate.scene import CLASS_WALL
-from voar.site.samples import KIND_GROUND, KIND_ROOF, KIND_WALL
+from voar.site.samples import KIND_ROOF, KIND_WALL
 
 __all__ = ["CLASSES", "true_points", "visibility_agreement"]
 
@@ -61,7 +61,6 @@ def sample_classes(kind: np.ndarray, sample_normal: np.ndarray, true_normal: np.
     """(n,) index into ``CLASSES``: ground/roof by the sample's kind, walls split by orientation."""
     out = np.where(kind == KIND_ROOF, 1, 0)
     wall = (kind == KIND_WALL) | (true_class == CLASS_WALL)
-    out = np.where(kind == KIND_GROUND, 0, out)
     straight = _axis_aligned(sample_normal) & _axis_aligned(true_normal)
     out = np.where(wall & straight, 2, out)
     out = np.where(wall & ~straight, 3, out)
