@@ -3,11 +3,11 @@
 
 Rows:
 - ``kernels (bilinear)``: the numba kernels as the optimiser runs them;
-- ``steps``: the same rules with the line of sight cast (Embree) over the DSM's own step
-  mesh (a pixel per node, vertical faces half-way between nodes), an emulation of a
-  step-aware occlusion model;
-- ``steps + faces``: that, with every wall sample moved onto the face half-way between its
-  two nodes.
+- ``DSM mesh``: the same rules with the line of sight cast (Embree) over the DSM's own mesh
+  (``raster_scene``: a pixel per node, vertical faces along the walls), an emulation of an
+  occlusion model that knows the steps;
+- ``DSM mesh + faces``: that, with every wall sample moved onto the nearest mesh wall face on
+  its side and given that face's normal (samples on the surface the line of sight uses).
 
 The network is the job's standard grid (``voar simulate`` reports the same agreement for any
 run's networks).  Target (issue 13): >= 99 % on ground and roofs, >= 97 % on walls.
@@ -67,17 +67,6 @@ def _rules(pose, points, normals, scene, caster, eps):
     return seen, in_view
 
 
-def _faces_half_way(site, xyz, normal, wall):
-    """Wall samples moved along their normal's main axis onto the face between their nodes."""
-    out = xyz.copy()
-    t, c = site.terrain, site.terrain.cell_m
-    along_x = np.abs(normal[:, 0]) >= np.abs(normal[:, 1])
-    for axis, origin, sign in ((0, t.x0_m, 1.0), (1, t.y0_m, -1.0)):
-        m = wall & (along_x if axis == 0 else ~along_x)
-        out[m, axis] = origin + sign * c * (np.floor((xyz[m, axis] - origin) * sign / c) + 0.5)
-    return out
-
-
 def agreement(job) -> dict:
     site = site_for(job)
     camera = camera_for(job)
@@ -86,14 +75,18 @@ def agreement(job) -> dict:
     poses = standard_grid(site, camera, grid_spec_for(job), spec.network).poses
     truth = true_scene(site)
     true_caster = RayCaster(truth)
-    dsm_caster = RayCaster(raster_scene(site))
+    dsm_mesh = raster_scene(site)
+    dsm_caster = RayCaster(dsm_mesh)
     s = site.samples
     wall = s.kind == KIND_WALL
-    tp, tf, ok = true_points(truth, s.xyz, reach_for(site.terrain.cell_m), on_wall=wall)
+    reach = reach_for(site.terrain.cell_m)
+    tp, tf, ok = true_points(truth, s.xyz, s.normal, reach)
     tn = truth.face_normals()[tf]
-    cls = sample_classes(s.kind, s.normal, tn, truth.face_class[tf])
-    moved = _faces_half_way(site, s.xyz, s.normal, wall)
-    counts = {m: np.zeros((len(CLASSES), 2)) for m in ("kernels (bilinear)", "steps", "steps + faces")}
+    cls = sample_classes(s.kind, s.normal, tn)
+    on_mesh, mesh_face, _ = true_points(dsm_mesh, s.xyz, s.normal, reach)
+    moved = np.where(wall[:, None], on_mesh, s.xyz)
+    moved_normal = np.where(wall[:, None], dsm_mesh.face_normals()[mesh_face], s.normal)
+    counts = {m: np.zeros((len(CLASSES), 2)) for m in ("kernels (bilinear)", "DSM mesh", "DSM mesh + faces")}
     for pose in poses:
         views = camera_views(scene, pose)
         kernel = np.zeros(s.n, bool)
@@ -103,8 +96,8 @@ def agreement(job) -> dict:
         truly &= ok
         verdicts = {
             "kernels (bilinear)": kernel,
-            "steps": _rules(pose, s.xyz, s.normal, scene, dsm_caster, scene.eps_m + 0.02)[0],
-            "steps + faces": _rules(pose, moved, s.normal, scene, dsm_caster, scene.eps_m + 0.02)[0],
+            "DSM mesh": _rules(pose, s.xyz, s.normal, scene, dsm_caster, scene.eps_m + 0.02)[0],
+            "DSM mesh + faces": _rules(pose, moved, moved_normal, scene, dsm_caster, 0.02)[0],
         }
         for model, said in verdicts.items():
             cand = (in_view & ok) | said

@@ -87,7 +87,7 @@ def test_raster_step_mesh_holds_every_node_and_stands_walls_half_way():
     # Straight down at every node: its own height.
     xs, ys = np.meshgrid(grid.xs_m, grid.ys_m)
     h, face = _heights_from_above(caster, xs.ravel() + 0.1, ys.ravel() - 0.1)
-    assert np.allclose(h, z.ravel(), atol=1e-4)
+    assert np.allclose(h, z.ravel(), atol=5e-4)  # Embree is single precision: 1e-4 m at 1,900 m
     # Sideways at 103 m, from the west: the block's face stands half-way between columns 5 and 6.
     row = 8
     y = grid.ys_m[row]
@@ -117,6 +117,87 @@ def test_rendered_rays_follow_the_kernels_camera_axes():
     assert tan == pytest.approx(math.tan(math.radians(cam.hfov_deg) / 2) * (399.5 - 200) / 200, rel=1e-6)
     rot, centre_xyz = world_to_camera(pose)
     assert rot @ f == pytest.approx([0, 0, 1], abs=1e-12) and np.allclose(centre_xyz, pose[:3])
+
+
+def _oblique_block_site(bearing_deg=20.0, height=5.0, n=60):
+    """A DSM whose east part is a block ``height`` m high, its west face at ``bearing_deg``."""
+    from types import SimpleNamespace
+
+    import shapely
+
+    from voar.site.terrain import TerrainGrid
+
+    xs = np.arange(n, dtype=float)
+    ys = (n - 1) - np.arange(n, dtype=float)
+    gx, gy = np.meshgrid(xs, ys)
+    normal = np.array([-math.cos(math.radians(bearing_deg)), math.sin(math.radians(bearing_deg))])
+    # The face passes through the centre; the block lies on the side its normal points away from.
+    inside = (gx - 30.0) * normal[0] + (gy - 30.0) * normal[1] < 0.0
+    z = np.where(inside, 10.0 + height, 10.0)
+    grid = TerrainGrid(heights_m=z, x0_m=0.0, y0_m=float(n - 1), cell_m=1.0, epsg=32612)
+    return SimpleNamespace(terrain=grid, aoi_local=shapely.box(10, 10, n - 10, n - 10)), normal
+
+
+def test_raster_walls_follow_an_oblique_wall_not_a_staircase():
+    site, normal = _oblique_block_site()
+    scene = raster_scene(site)
+    wall = scene.face_class == CLASS_WALL
+    centre = scene.vertices[scene.faces].mean(axis=1)
+    middle = wall & (np.abs(centre[:, 0] - 30) < 15) & (np.abs(centre[:, 1] - 30) < 15)
+    area = scene.face_areas()[middle]
+    off = np.degrees(np.arccos(np.clip(scene.face_normals()[middle, :2] @ normal, -1, 1)))
+    # A staircase puts every face 20 or 70 degrees off (area-weighted 36); the fitted faces
+    # lie along the wall, up to a few pieces at the clamp (measured 4.9).
+    assert np.average(off, weights=area) < 6.0
+    # Horizontal rays from the open side meet the face on the wall's line, within 0.3 m.
+    caster = RayCaster(scene)
+    along = np.array([normal[1], -normal[0]])
+    starts = np.array([[30.0, 30.0] + t * along + 8.0 * normal for t in np.linspace(-10, 10, 21)])
+    origins = np.column_stack([starts, np.full(len(starts), 12.5)])
+    dist, face = caster.cast(origins, np.tile(np.append(-normal, 0.0), (len(starts), 1)))
+    assert np.all(scene.face_class[face] == CLASS_WALL)
+    assert np.abs(dist - 8.0).max() < 0.3
+    # Still a closed surface: straight down everywhere meets it at a node's height.
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(5, 55, 5000), rng.uniform(5, 55, 5000)
+    h, face = _heights_from_above(caster, x, y)
+    assert (face >= 0).all()
+    assert np.all(np.isclose(h, 10.0, atol=5e-4) | np.isclose(h, 15.0, atol=5e-4))
+
+
+def test_wall_sample_normals_follow_an_oblique_wall():
+    from voar.site.samples import KIND_WALL, make_samples
+
+    for bearing in (0.0, 20.0, 35.0):
+        site, normal = _oblique_block_site(bearing)
+        s = make_samples(site.terrain, site.aoi_local)
+        wall = (s.kind == KIND_WALL) & (np.hypot(s.xyz[:, 0] - 30, s.xyz[:, 1] - 30) < 12)
+        off = np.degrees(np.arccos(np.clip(s.normal[wall, :2] @ normal, -1, 1)))
+        assert np.median(off) < 3.0 and np.percentile(off, 90) < 8.0, bearing
+
+
+def test_true_points_face_the_samples_way():
+    """A wall sample matches the face on its own side of a thin wall; a ground sample beside a
+    wall matches the ground, not the wall's side, even where that side is nearer."""
+    from types import SimpleNamespace
+
+    import shapely
+
+    from voar.simulate.visibility import true_points
+    from voar.site.terrain import TerrainGrid
+
+    z = np.full((20, 20), 0.0)
+    z[:, 10] = 3.0  # a wall one cell thick along column 10 (x = 10)
+    grid = TerrainGrid(heights_m=z, x0_m=0.0, y0_m=19.0, cell_m=1.0, epsg=32612)
+    scene = raster_scene(SimpleNamespace(terrain=grid, aoi_local=shapely.box(0, 0, 19, 19)))
+    xyz = np.array([[10.45, 9.0, 1.5], [9.55, 9.0, 1.5], [9.6, 9.0, 0.2]])
+    normal = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 0, 1.0]])
+    points, face, ok = true_points(scene, xyz, normal, reach_m=1.5)
+    assert ok.all()
+    fn = scene.face_normals()[face]
+    assert fn[0] == pytest.approx([1, 0, 0], abs=1e-6) and points[0, 0] == pytest.approx(10.5)
+    assert fn[1] == pytest.approx([-1, 0, 0], abs=1e-6) and points[1, 0] == pytest.approx(9.5)
+    assert fn[2, 2] > 0.99 and points[2, 2] == pytest.approx(0.0)
 
 
 def test_visibility_agrees_exactly_on_flat_open_ground():

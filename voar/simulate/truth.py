@@ -8,7 +8,8 @@
   from the truth and not the other way round.
 - Any raster site: each DSM node becomes a flat pixel tilted with the local slope (steps left
   out of the slope, as the surface samples do), and neighbouring pixels are joined by vertical
-  faces, so a step between nodes is a wall standing half-way between them.
+  faces, so a step between nodes is a wall between them; the pixel corners are fitted to the
+  steps around them, so a wall runs along its own bearing rather than as a staircase.
 
 Meshes are tessellated to at most ``max_edge_m`` so that nearest-face searches stay local.
 """
@@ -23,7 +24,7 @@ from scipy import ndimage
 
 from voar.errors import SimulateError
 from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL, Element, TrueScene
-from voar.site.samples import _one_sided_mean, wall_step_m
+from voar.site.samples import GRADIENT_SIGMA_CELLS, on_axis_run, step_face_normals, step_free_slope, wall_step_m
 
 __all__ = ["true_scene", "mill_scene", "raster_scene"]
 
@@ -193,7 +194,16 @@ def _grid_mesh(points: np.ndarray):
 
 
 def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0, roof_window_m: float = 20.0) -> TrueScene:
-    """Step mesh of the site's DSM: a tilted pixel per node, vertical faces between pixels."""
+    """Mesh of the site's DSM with vertical faces at the steps, following the walls' bearings.
+
+    Every node becomes a tilted pixel (its step-free slope) and neighbouring pixels are joined
+    by vertical faces, so a step between two nodes is a wall.  Left there, an oblique wall
+    would be a staircase of pixel edges, every face on a grid axis, which no real wall is.
+    So the pixel corners are moved as in dual contouring: each corner goes to the point that
+    best fits the step crossings around it (their midpoints, with the normals the surface
+    samples give their faces), kept inside its own cell so the mesh stays watertight and
+    unfolded.  Away from steps the corners stay put.
+    """
     t = site.terrain
     z = np.asarray(t.heights_m, dtype=np.float64)
     c = float(t.cell_m)
@@ -201,27 +211,30 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     if ny < 2 or nx < 2:
         raise SimulateError(f"The site's terrain grid is only {ny} x {nx} nodes: give a DSM that covers the AOI with at least 2 x 2 cells.")
     step = wall_step_m(c, wall_slope_deg)
-    dzdx = _one_sided_mean(z, step, axis=1) / c
-    dzdy = -_one_sided_mean(z, step, axis=0) / c
+    dzdx = step_free_slope(z, step, axis=1) / c
+    dzdy = -step_free_slope(z, step, axis=0) / c
     xs = t.x0_m + c * np.arange(nx)
     ys = t.y0_m - c * np.arange(ny)
     gx, gy = np.meshgrid(xs, ys)
-    h = c / 2.0
-    # Corners NW, NE, SE, SW of every node's pixel: vertex 4 * node + k.
-    offsets = np.array([[-h, h], [h, h], [h, -h], [-h, -h]])
-    cx = gx[..., None] + offsets[:, 0]
-    cy = gy[..., None] + offsets[:, 1]
-    cz = z[..., None] + dzdx[..., None] * offsets[:, 0] + dzdy[..., None] * offsets[:, 1]
-    verts = np.stack([cx, cy, cz], axis=-1).reshape(-1, 3)
+    # Corner (i, j) of the dual grid is the NW corner of node (i, j); moved to fit the walls.
+    dual_x, dual_y = _fitted_corners(z, step, t.x0_m, t.y0_m, c)
     node = np.arange(ny * nx).reshape(ny, nx)
-    v = lambda n, k: 4 * n + k  # noqa: E731 - a vertex of a node's pixel
-    nw, ne, se, sw = 0, 1, 2, 3
+    ii, jj = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+    # Vertices per node: its pixel's corners NW, NE, SE, SW, then its centre.
+    corner_ij = ((ii, jj), (ii, jj + 1), (ii + 1, jj + 1), (ii + 1, jj))
+    cx = np.stack([dual_x[i, j] for i, j in corner_ij] + [gx], axis=-1)
+    cy = np.stack([dual_y[i, j] for i, j in corner_ij] + [gy], axis=-1)
+    cz = z[..., None] + dzdx[..., None] * (cx - gx[..., None]) + dzdy[..., None] * (cy - gy[..., None])
+    verts = np.stack([cx, cy, cz], axis=-1).reshape(-1, 3)
+    v = lambda n, k: 5 * n + k  # noqa: E731 - a vertex of a node's pixel
+    nw, ne, se, sw, centre = 0, 1, 2, 3, 4
     flat = node.ravel()
-    tops = np.concatenate([np.stack([v(flat, sw), v(flat, se), v(flat, ne)], 1), np.stack([v(flat, sw), v(flat, ne), v(flat, nw)], 1)])
+    # A fan from the node: its corners lie one per quadrant around it, so no triangle folds.
+    tops = np.concatenate([np.stack([v(flat, centre), v(flat, k2), v(flat, k1)], 1) for k1, k2 in ((nw, ne), (ne, se), (se, sw), (sw, nw))])
     window = max(int(round(roof_window_m / c)), 1)
     raised = z - ndimage.grey_opening(z, size=(window, window), mode="nearest")
     node_class = np.where(raised > roof_min_m, CLASS_ROOF, CLASS_GROUND).astype(np.int8).ravel()
-    top_class = np.concatenate([node_class, node_class])
+    top_class = np.tile(node_class, 4)
     # East faces: pixel A's NE-SE edge against its eastern neighbour B's NW-SW edge.
     a, b = node[:, :-1].ravel(), node[:, 1:].ravel()
     east = _skirts(verts, (v(a, ne), v(a, se)), (v(b, nw), v(b, sw)), z.ravel()[a] - z.ravel()[b], np.array([1.0, 0.0]))
@@ -236,7 +249,78 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
         classes.append(np.where(np.abs(lower) > step, CLASS_WALL, CLASS_GROUND).astype(np.int8))
     faces = np.concatenate(faces)
     face_class = np.concatenate(classes)
-    return _assemble([(verts, faces, face_class)], site.aoi_local, [], f"DSM step mesh ({c:g} m pixels, vertical faces at steps)")
+    return _assemble([(verts, faces, face_class)], site.aoi_local, [], f"DSM mesh ({c:g} m pixels, vertical faces at steps along the walls)")
+
+
+#: Pull of a corner towards its cell's centre, against the fit to the crossings around it.
+CORNER_PULL = 0.05
+#: How far a corner may move from its cell's centre, in cells along each axis.
+CORNER_REACH = 0.4
+
+
+def _crossing_points(rows, cols, t, axis, x0, y0, c):
+    """(k, 2) points a fraction t along each crossing's node pair, from (rows, cols)."""
+    if axis == 1:
+        return np.stack([x0 + c * (cols + t), y0 - c * rows], axis=-1)
+    return np.stack([x0 + c * cols, y0 - c * (rows + t)], axis=-1)
+
+
+def _mid_level_crossing(z, smooth, r0, c0, r1, c1):
+    """Where along node pair (r0, c0)-(r1, c1), from 0 to 1, the smoothed DSM passes mid step."""
+    mid = 0.5 * (z[r0, c0] + z[r1, c1])
+    s0, s1 = smooth[r0, c0], smooth[r1, c1]
+    span = s1 - s0
+    t = np.where(np.abs(span) > 1e-9, (mid - s0) / np.where(np.abs(span) > 1e-9, span, 1.0), 0.5)
+    return np.clip(t, 0.1, 0.9)
+
+
+def _fitted_corners(z, step, x0, y0, c):
+    """(ny + 1, nx + 1) x and y of the pixel corners, each fitted to its cell's step crossings.
+
+    The corner between nodes (i-1, j-1), (i-1, j), (i, j-1) and (i, j) minimises
+    sum_k (n_k . (v - p_k))^2 + CORNER_PULL |v - centre|^2 over the crossings k on those four
+    node pairs (n_k the face normal the surface samples use, p_k where the DSM smoothed over a
+    cell passes the step's mid height, or the midpoint on a face along the grid axis): on a
+    straight wall it lands on the wall's line, at a corner of two walls on their intersection.  It is then kept within
+    ``CORNER_REACH`` cell of the centre, so every pixel keeps its node and a tenth of a cell
+    around it (smoothing rounds a block's corners; the clamp keeps them square enough).
+    """
+    ny, nx = z.shape
+    jj, ii = np.meshgrid(np.arange(nx + 1), np.arange(ny + 1))
+    centre_x = x0 + c * (jj - 0.5)
+    centre_y = y0 - c * (ii - 0.5)
+    a = np.zeros((ny + 1, nx + 1, 2, 2))
+    b = np.zeros((ny + 1, nx + 1, 2))
+    smooth = ndimage.gaussian_filter(z, sigma=GRADIENT_SIGMA_CELLS, mode="nearest")
+    for axis in (1, 0):
+        d = np.diff(z, axis=axis)
+        rows, cols = np.nonzero(np.abs(d) > step)
+        if rows.size == 0:
+            continue
+        rising = d[rows, cols] > 0
+        if axis == 1:
+            outward = np.stack([np.where(rising, -1.0, 1.0), np.zeros(rows.size)], axis=-1)
+            t = _mid_level_crossing(z, smooth, rows, cols, rows, cols + 1)
+            touched = ((rows, cols + 1), (rows + 1, cols + 1))
+        else:
+            outward = np.stack([np.zeros(rows.size), np.where(rising, 1.0, -1.0)], axis=-1)
+            t = _mid_level_crossing(z, smooth, rows, cols, rows + 1, cols)
+            touched = ((rows + 1, cols), (rows + 1, cols + 1))
+        n = step_face_normals(z, step, rows, cols, axis, outward)
+        # A face along the axis (a box side) stays exactly half-way, as its normal stays on the axis.
+        t = np.where(on_axis_run(z, step, rows, cols, axis), 0.5, t)
+        mid = _crossing_points(rows, cols, t, axis, x0, y0, c)
+        nn = n[:, :, None] * n[:, None, :]
+        nnp = n * (n * mid).sum(axis=1, keepdims=True)
+        for i, j in touched:
+            np.add.at(a, (i, j), nn)
+            np.add.at(b, (i, j), nnp)
+    centre = np.stack([centre_x, centre_y], axis=-1)
+    a = a + CORNER_PULL * np.eye(2)
+    b = b + CORNER_PULL * centre
+    fit = np.linalg.solve(a, b[..., None])[..., 0]
+    fit = np.clip(fit, centre - CORNER_REACH * c, centre + CORNER_REACH * c)
+    return fit[..., 0], fit[..., 1]
 
 
 def _skirts(verts, edge_a, edge_b, drop, direction):

@@ -1,7 +1,8 @@
 """The kernels' visibility verdicts checked against ray casting on the true scene.
 
-For every surface sample the true point is the nearest point of the true surface; its true
-normal is that face's.  A (camera, sample) pair is then *truly visible* under the kernels' own rules applied
+For every surface sample the true point is the nearest point of the true surface facing the
+same way (an up-facing face for ground and roofs, a wall face on the sample's side for walls);
+its true normal is that face's.  A (camera, sample) pair is then *truly visible* under the kernels' own rules applied
 to the truth: range within [near, far], inside the frustum, incidence within the limit on
 the true normal, and nothing of the true scene between the camera and the true point.
 
@@ -31,36 +32,63 @@ CLASSES = ("ground", "roof", "straight wall", "oblique wall")
 STRAIGHT_DEG = 10.0
 
 
-def true_points(scene, xyz: np.ndarray, reach_m: float, on_wall: np.ndarray | None = None):
-    """The nearest point of the true surface to each sample (of a true wall, for wall samples).
+def true_points(scene, xyz: np.ndarray, normal: np.ndarray, reach_m: float):
+    """The nearest point of the true surface that faces the same way as each sample.
+
+    A sample claims a piece of surface facing along its normal, so its true point is sought
+    among the true faces that could be that piece: faces turned up (``FACING_UP_MIN_Z``) for
+    a ground or roof sample, and for a wall sample the vertical wall faces within about 45-67
+    degrees of its normal (one of ``WALL_SECTORS`` azimuth sectors, widened by half a sector
+    plus 45 degrees), which keeps a sample on the near side of a thin wall or a ring.
 
     Returns (points (n, 3), face (n,), ok (n,) bool): ``ok`` is False for a sample farther
-    than ``reach_m`` from any true surface it could stand for (a phantom of the DSM, e.g. a
-    wall top spread over a coarse cell); such samples are counted apart and left out.
+    than ``reach_m`` from any such face (a phantom of the DSM, e.g. a thin wall's top spread
+    over a whole cell); such samples are counted apart and left out.
     """
-    from voar.simulate.measure import closest_point_on_triangles, face_index, point_to_mesh
+    from voar.simulate.measure import closest_point_on_triangles, point_to_mesh
 
+    xyz = np.asarray(xyz, np.float64)
+    normal = np.asarray(normal, np.float64)
     n = xyz.shape[0]
-    on_wall = np.zeros(n, bool) if on_wall is None else np.asarray(on_wall, bool)
     face = np.zeros(n, np.int64)
     dist = np.full(n, np.inf)
-    walls = np.nonzero(scene.face_class == CLASS_WALL)[0]
-    for mask, faces in ((~on_wall, None), (on_wall, walls)):
-        if not mask.any() or (faces is not None and faces.size == 0):
+    fn = scene.face_normals()
+    for rows, faces in _facing_groups(normal, fn, scene.face_class == CLASS_WALL):
+        if rows.size == 0 or faces.size == 0:
             continue
-        sub = scene if faces is None else dataclasses.replace(scene, faces=scene.faces[faces], face_class=scene.face_class[faces], in_aoi=scene.in_aoi[faces])
-        d, _, f = point_to_mesh(sub, xyz[mask], index=face_index(sub) if faces is None else None)
-        dist[mask] = d
-        face[mask] = f if faces is None else faces[f]
+        sub = dataclasses.replace(scene, faces=scene.faces[faces], face_class=scene.face_class[faces], in_aoi=scene.in_aoi[faces])
+        d, _, f = point_to_mesh(sub, xyz[rows])
+        dist[rows] = d
+        face[rows] = faces[f]
     tri = scene.vertices[scene.faces[face]]
     points = closest_point_on_triangles(xyz, tri[:, 0], tri[:, 1], tri[:, 2])
     return points, face, dist <= reach_m
 
 
-def sample_classes(kind: np.ndarray, sample_normal: np.ndarray, true_normal: np.ndarray, true_class: np.ndarray) -> np.ndarray:
+FACING_UP_MIN_Z = 0.5
+WALL_SECTORS = 8
+
+
+def _facing_groups(sample_normal: np.ndarray, face_normal: np.ndarray, is_wall: np.ndarray):
+    """(sample rows, candidate faces) pairs: up-facing samples, then one per wall sector."""
+    up = sample_normal[:, 2] >= FACING_UP_MIN_Z
+    yield np.nonzero(up)[0], np.nonzero(face_normal[:, 2] >= FACING_UP_MIN_Z)[0]
+    az = np.arctan2(sample_normal[:, 0], sample_normal[:, 1])
+    sector = np.floor((az + math.pi) / (2 * math.pi) * WALL_SECTORS).astype(np.intp) % WALL_SECTORS
+    vertical = is_wall & (np.abs(face_normal[:, 2]) < FACING_UP_MIN_Z)
+    half_width = math.pi / WALL_SECTORS + math.radians(45.0)
+    for k in range(WALL_SECTORS):
+        centre = -math.pi + (k + 0.5) * 2 * math.pi / WALL_SECTORS
+        towards = face_normal[:, 0] * math.sin(centre) + face_normal[:, 1] * math.cos(centre)
+        horiz = np.hypot(face_normal[:, 0], face_normal[:, 1])
+        faces = np.nonzero(vertical & (towards >= math.cos(half_width) * horiz))[0]
+        yield np.nonzero(~up & (sector == k))[0], faces
+
+
+def sample_classes(kind: np.ndarray, sample_normal: np.ndarray, true_normal: np.ndarray) -> np.ndarray:
     """(n,) index into ``CLASSES``: ground/roof by the sample's kind, walls split by orientation."""
     out = np.where(kind == KIND_ROOF, 1, 0)
-    wall = (kind == KIND_WALL) | (true_class == CLASS_WALL)
+    wall = kind == KIND_WALL
     straight = _axis_aligned(sample_normal) & _axis_aligned(true_normal)
     out = np.where(wall & straight, 2, out)
     out = np.where(wall & ~straight, 3, out)
@@ -97,9 +125,9 @@ def visibility_agreement(kernel_scene, caster: RayCaster, samples, poses: np.nda
     """
     sc = kernel_scene
     n = samples.n
-    tp, tface, ok = true_points(caster.scene, samples.xyz, reach_m, on_wall=samples.kind == KIND_WALL)
+    tp, tface, ok = true_points(caster.scene, samples.xyz, samples.normal, reach_m)
     tnormal = caster.scene.face_normals()[np.maximum(tface, 0)]
-    cls = sample_classes(samples.kind, samples.normal, tnormal, caster.scene.face_class[np.maximum(tface, 0)])
+    cls = sample_classes(samples.kind, samples.normal, tnormal)
     counts = np.zeros((len(CLASSES), 4), np.int64)  # pairs, agree, false visible, false hidden
     near, far = sc.near_m, sc.far_m
     tan_h, tan_v = sc.tan_half_h, sc.tan_half_v
