@@ -200,9 +200,8 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     by vertical faces, so a step between two nodes is a wall.  Left there, an oblique wall
     would be a staircase of pixel edges, every face on a grid axis, which no real wall is.
     So the pixel corners are moved as in dual contouring: each corner goes to the point that
-    best fits the step crossings around it (their midpoints, with the normals the surface
-    samples give their faces), kept inside its own cell so the mesh stays watertight and
-    unfolded.  Away from steps the corners stay put.
+    best fits the step crossings around it (``_fitted_corners``), kept inside its own cell so
+    the mesh stays watertight and unfolded.  Away from steps the corners stay put.
     """
     t = site.terrain
     z = np.asarray(t.heights_m, dtype=np.float64)
@@ -281,9 +280,9 @@ def _fitted_corners(z, step, x0, y0, c):
     sum_k (n_k . (v - p_k))^2 + CORNER_PULL |v - centre|^2 over the crossings k on those four
     node pairs (n_k the face normal the surface samples use, p_k where the DSM smoothed over a
     cell passes the step's mid height, or the midpoint on a face along the grid axis): on a
-    straight wall it lands on the wall's line, at a corner of two walls on their intersection.  It is then kept within
-    ``CORNER_REACH`` cell of the centre, so every pixel keeps its node and a tenth of a cell
-    around it (smoothing rounds a block's corners; the clamp keeps them square enough).
+    straight wall it lands on the wall's line, at a corner of two walls on their intersection.
+    It is then kept within ``CORNER_REACH`` cell of the centre, so every pixel keeps its node
+    and a tenth of a cell around it.
     """
     ny, nx = z.shape
     jj, ii = np.meshgrid(np.arange(nx + 1), np.arange(ny + 1))
