@@ -9,7 +9,8 @@ Targets: full evaluation >= 40x the NumPy twin at 1 m; incremental re-evaluation
 with 1-3 changed cameras <= 1 ms at 1 m on one thread; 2 threads >= 1.8x on a population;
 the line of sight agrees with a quarter-cell point march on >= 99.8% of candidate views and
 marks visible what the fine march finds occluded in <= 0.1% of them.  VOAR's line of sight is
-the exact cell walk (one piece per cell crossed, tested exactly against the bilinear patch);
+the exact cell walk (one piece per cell crossed, tested exactly against the bilinear patch, or
+the pixels and walls of a cell holding a step); both marches sample that same surface;
 the plain one-cell point march is shown beside it for comparison.
 """
 

@@ -2,12 +2,12 @@
 (camera, sample) pair matches ray casting on the true scene, by surface class.
 
 Rows:
-- ``kernels (bilinear)``: the numba kernels as the optimiser runs them;
-- ``DSM mesh``: the same rules with the line of sight cast (Embree) over the DSM's own mesh
-  (``raster_scene``: a pixel per node, vertical faces along the walls), an emulation of an
-  occlusion model that knows the steps;
-- ``DSM mesh + faces``: that, with every wall sample moved onto the nearest mesh wall face on
-  its side and given that face's normal (samples on the surface the line of sight uses).
+- ``kernels``: the numba kernels as the optimiser runs them (the line of sight over the step
+  surface where a cell holds a step, the bilinear DSM elsewhere);
+- ``Embree, DSM mesh``: the same rules and samples with the line of sight cast by Embree over
+  the DSM's own mesh (``raster_scene``), an independent check of the kernels' walk;
+- ``Embree, face normals``: that, with each wall sample given the normal of the mesh face it
+  stands on instead of the wall's (structure tensor) normal.
 
 The network is the job's standard grid (``voar simulate`` reports the same agreement for any
 run's networks).  Target (issue 13): >= 99 % on ground and roofs, >= 97 % on walls.
@@ -83,10 +83,9 @@ def agreement(job) -> dict:
     tp, tf, ok = true_points(truth, s.xyz, s.normal, reach)
     tn = truth.face_normals()[tf]
     cls = sample_classes(s.kind, s.normal, tn)
-    on_mesh, mesh_face, _ = true_points(dsm_mesh, s.xyz, s.normal, reach)
-    moved = np.where(wall[:, None], on_mesh, s.xyz)
-    moved_normal = np.where(wall[:, None], dsm_mesh.face_normals()[mesh_face], s.normal)
-    counts = {m: np.zeros((len(CLASSES), 2)) for m in ("kernels (bilinear)", "DSM mesh", "DSM mesh + faces")}
+    _, mesh_face, _ = true_points(dsm_mesh, s.xyz, s.normal, reach)
+    face_normal = np.where(wall[:, None], dsm_mesh.face_normals()[mesh_face], s.normal)
+    counts = {m: np.zeros((len(CLASSES), 2)) for m in ("kernels", "Embree, DSM mesh", "Embree, face normals")}
     for pose in poses:
         views = camera_views(scene, pose)
         kernel = np.zeros(s.n, bool)
@@ -95,9 +94,9 @@ def agreement(job) -> dict:
         truly, in_view = _rules(pose, tp, tn, scene, true_caster, 0.01)
         truly &= ok
         verdicts = {
-            "kernels (bilinear)": kernel,
-            "DSM mesh": _rules(pose, s.xyz, s.normal, scene, dsm_caster, scene.eps_m + 0.02)[0],
-            "DSM mesh + faces": _rules(pose, moved, moved_normal, scene, dsm_caster, 0.02)[0],
+            "kernels": kernel,
+            "Embree, DSM mesh": _rules(pose, s.xyz, s.normal, scene, dsm_caster, scene.eps_m)[0],
+            "Embree, face normals": _rules(pose, s.xyz, face_normal, scene, dsm_caster, scene.eps_m)[0],
         }
         for model, said in verdicts.items():
             cand = (in_view & ok) | said
@@ -115,7 +114,7 @@ def main() -> None:
         t = time.perf_counter()
         rows, n = agreement(job)
         for model, values in rows.items():
-            print(f"| {job.spec.site.demo or job.spec.name} ({n} grid photos) | {model} | " + " | ".join(f"{100 * v:.1f} %" for v in values) + " |")
+            print(f"| {job.spec.site.demo or job.spec.name} ({n} grid photos) | {model} | " + " | ".join(f"{100 * v:.2f} %" for v in values) + " |")
         print(f"|  | ({time.perf_counter() - t:.0f} s) |" + " |" * len(CLASSES))
 
 

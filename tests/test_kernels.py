@@ -210,6 +210,32 @@ def test_a_wall_hides_the_ground_behind_it():
     assert np.any((open_xyz[:, 0] > 31.5) & (open_xyz[:, 0] < 40.0))
 
 
+def test_the_line_of_sight_meets_a_step_as_a_vertical_face():
+    """A 6 m step between columns 10 and 11 stands as a face at x = 10.5, not the bilinear ramp."""
+    from voar.kernels.visibility import _line_of_sight
+    from voar.kernels.scene import BLOCK_CELLS
+
+    z = np.zeros((21, 21))
+    z[:, 11:] = 6.0
+    terrain = TerrainGrid(heights_m=z, x0_m=0.0, y0_m=20.0, cell_m=1.0, epsg=32612)
+    samples = make_samples(terrain, shapely.box(1, 1, 19, 19))
+    scene = build_scene(samples, terrain, CAMERA)
+    cases = [
+        # (start, camera, clear): the ramp would hide the first and show the last.
+        ((10.4, 10.0, 0.05), (2.0, 10.0, 30.0), True),
+        ((9.0, 10.0, 0.1), (16.0, 10.0, 4.0), False),
+        ((9.0, 10.0, 0.1), (16.0, 10.0, 28.6), True),
+        ((9.0, 10.0, 0.1), (16.0, 10.0, 27.2), False),
+    ]
+    for start, cam, clear in cases:
+        kernel = _line_of_sight(*start, *cam, scene.heights, scene.surface_arrays, scene.gx0, scene.gy0, scene.cell, scene.block_max, BLOCK_CELLS, scene.zmax, scene.step_m)
+        twin = ref.line_of_sight(np.array([start]), np.array(cam), scene.heights, scene.gx0, scene.gy0, scene.cell, scene.step_m, scene.surface)[0]
+        assert kernel == twin == clear, (start, cam)
+    # The wall's samples stand on that face, facing west.
+    wall = samples.kind == 2
+    assert np.allclose(samples.xyz[wall, 0], 10.5) and np.allclose(samples.normal[wall], [-1.0, 0.0, 0.0])
+
+
 def test_sample_exactly_at_the_far_limit():
     terrain = _flat(n=21, z0=0.0)
     samples = make_samples(terrain, shapely.box(9.5, 9.5, 10.5, 10.5))  # one node at (10, 10)

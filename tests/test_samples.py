@@ -66,22 +66,30 @@ def test_wall_samples_are_spaced_at_the_cell_size_up_the_face():
     assert np.allclose(np.diff(heights), 1.0)
 
 
-def test_ring_wall_area_is_close_to_the_cylinder():
+@pytest.mark.parametrize("max_coarsened", [False, True])
+def test_ring_wall_area_is_close_to_the_cylinder(max_coarsened):
+    import dataclasses
+
     n = 61
     gx, gy = _nodes(n)
     r = np.hypot(gx - 30.1, gy - 30.2)
     z = np.where((r < 12) & (r > 10), 3.0, 0.0)
-    s = make_samples(_grid(z), shapely.box(5, 5, 55, 55))
+    s = make_samples(dataclasses.replace(_grid(z), max_coarsened=max_coarsened), shapely.box(5, 5, 55, 55))
     wall = s.kind == KIND_WALL
     analytic = 2 * np.pi * (12 + 10) * 3.0
     assert s.area_m2[wall].sum() == pytest.approx(analytic, rel=0.1)
-    # Outer-face normals point away from the centre, inner-face normals towards it.
+    # Outer-face normals point away from the centre, inner-face normals towards it.  At the
+    # raster's own resolution they are the faces' own, and a few short faces at the jags of
+    # the ring (1 % of samples, less of the area) turn further.
     radial = np.stack([s.xyz[:, 0] - 30.1, s.xyz[:, 1] - 30.2], axis=1)
     radial /= np.linalg.norm(radial, axis=1)[:, None]
     dot = (s.normal[:, :2] * radial).sum(axis=1)
     dist = np.hypot(s.xyz[:, 0] - 30.1, s.xyz[:, 1] - 30.2)
-    assert np.all(dot[wall & (dist > 11.5)] > 0.5)
-    assert np.all(dot[wall & (dist < 10.5)] < -0.5)
+    outer, inner = wall & (dist > 11.5), wall & (dist < 10.5)
+    assert np.all(dot[outer] > 0.0) and np.all(dot[inner] < 0.0)
+    share = 1.0 if max_coarsened else 0.98
+    assert np.average(dot[outer] > 0.5, weights=s.area_m2[outer]) >= share
+    assert np.average(dot[inner] < -0.5, weights=s.area_m2[inner]) >= share
 
 
 def test_tilted_plane_has_tilted_normals_and_stretched_areas():

@@ -166,14 +166,30 @@ def test_raster_walls_follow_an_oblique_wall_not_a_staircase():
 
 
 def test_wall_sample_normals_follow_an_oblique_wall():
+    """On a DSM coarsened by the maximum, the wall's smoothed direction; at the data's own
+    resolution, the normal of the DSM mesh face the sample stands on."""
+    import dataclasses
+
+    from voar.simulate.visibility import true_points
     from voar.site.samples import KIND_WALL, make_samples
 
     for bearing in (0.0, 20.0, 35.0):
         site, normal = _oblique_block_site(bearing)
-        s = make_samples(site.terrain, site.aoi_local)
+        coarse = dataclasses.replace(site.terrain, max_coarsened=True)
+        s = make_samples(coarse, site.aoi_local)
         wall = (s.kind == KIND_WALL) & (np.hypot(s.xyz[:, 0] - 30, s.xyz[:, 1] - 30) < 12)
         off = np.degrees(np.arccos(np.clip(s.normal[wall, :2] @ normal, -1, 1)))
         assert np.median(off) < 3.0 and np.percentile(off, 90) < 8.0, bearing
+
+        s = make_samples(site.terrain, site.aoi_local)
+        wall = (s.kind == KIND_WALL) & (np.hypot(s.xyz[:, 0] - 30, s.xyz[:, 1] - 30) < 12)
+        off = np.degrees(np.arccos(np.clip(s.normal[wall, :2] @ normal, -1, 1)))
+        assert np.median(off) < 6.0, bearing
+        mesh = raster_scene(site)
+        points, face, ok = true_points(mesh, s.xyz[wall], s.normal[wall], reach_m=0.5)
+        on_face = np.linalg.norm(points - s.xyz[wall], axis=1) < 1e-6
+        same = np.abs(mesh.face_normals()[face] - s.normal[wall]).max(axis=1) < 1e-6
+        assert ok.all() and on_face.all() and same.mean() > 0.99, bearing
 
 
 def test_true_points_face_the_samples_way():

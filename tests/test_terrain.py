@@ -164,6 +164,10 @@ def test_fine_dsm_is_coarsened_by_maximum_so_thin_walls_survive(tmp_path):
     grid, notes = load_terrain(path, _request(centre, cell_m=1.0))
     assert grid.heights_m.max() == pytest.approx(1003.0)
     assert any("maximum" in note for note in notes)
+    # The grid remembers it, so the step surface puts the wall inside its raised cells.
+    assert grid.max_coarsened
+    same, _ = load_terrain(path, _request(centre, cell_m=0.25))
+    assert not same.max_coarsened
 
 
 @pytest.fixture

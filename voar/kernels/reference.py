@@ -35,9 +35,56 @@ def bilinear(heights: np.ndarray, gx0: float, gy0: float, cell: float, x, y) -> 
     return top * (1.0 - fr) + bottom * fr
 
 
-def point_march(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, cell, step) -> np.ndarray:
+def surface_height(heights: np.ndarray, surface, gx0: float, gy0: float, cell: float, x, y) -> np.ndarray:
+    """Height of the DSM's surface at points (clamped to the grid): bilinear, except in cells
+    holding a step, where the point takes the pixel plane of the node whose sector around the
+    cell's fitted corner holds it (the surface the kernels' line of sight walks)."""
+    h = bilinear(heights, gx0, gy0, cell, x, y)
+    if surface is None:
+        return h
+    ny, nx = heights.shape
+    col = np.clip((np.asarray(x, np.float64) - gx0) / cell, 0.0, nx - 1.0)
+    row = np.clip((gy0 - np.asarray(y, np.float64)) / cell, 0.0, ny - 1.0)
+    c0 = np.minimum(np.floor(col).astype(np.int64), nx - 2)
+    r0 = np.minimum(np.floor(row).astype(np.int64), ny - 2)
+    st = surface.step_cell[r0, c0] != 0
+    if not np.any(st):
+        return h
+    col, row, c0, r0 = col[st], row[st], c0[st], r0[st]
+    cc, cr = surface.corner_col, surface.corner_row
+    vc, vr = cc[r0 + 1, c0 + 1], cr[r0 + 1, c0 + 1]
+
+    def on_row(ac, ar, bc, br, value):
+        return ac + (value - ar) / (br - ar) * (bc - ac), value
+
+    def on_col(ac, ar, bc, br, value):
+        return value, ar + (value - ac) / (bc - ac) * (br - ar)
+
+    ends = [
+        on_row(cc[r0, c0 + 1], cr[r0, c0 + 1], vc, vr, r0.astype(np.float64)),
+        on_col(vc, vr, cc[r0 + 1, c0 + 2], cr[r0 + 1, c0 + 2], (c0 + 1).astype(np.float64)),
+        on_row(vc, vr, cc[r0 + 2, c0 + 1], cr[r0 + 2, c0 + 1], (r0 + 1).astype(np.float64)),
+        on_col(cc[r0 + 1, c0], cr[r0 + 1, c0], vc, vr, c0.astype(np.float64)),
+    ]
+    th = [np.arctan2(er - vr, ec - vc) for ec, er in ends]
+    th[3] = np.where(th[3] <= 0.0, th[3] + 2.0 * math.pi, th[3])
+    phi = np.arctan2(row - vr, col - vc)
+    tr = (th[0] <= phi) & (phi < th[1])
+    br = ~tr & (th[1] <= phi) & (phi < th[2])
+    rest = np.where(phi < th[2], phi + 2.0 * math.pi, phi)
+    bl = ~tr & ~br & (rest < th[3])
+    rn = np.where(tr, r0, np.where(br | bl, r0 + 1, r0))
+    cn = np.where(tr | br, c0 + 1, c0)
+    plane = heights[rn, cn] + surface.grad_col[rn, cn] * (col - cn) + surface.grad_row[rn, cn] * (row - rn)
+    out = np.array(h, dtype=np.float64, copy=True)
+    out[st] = plane
+    return out
+
+
+def point_march(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, cell, step, surface=None) -> np.ndarray:
     """(k,) bool: every interior point at t = j / n (n = ceil(horizontal length / step)) is on
-    or above the (clamped) DSM, for rays from ``start`` (k, 3) to the camera."""
+    or above the (clamped) DSM's surface (``surface_height``; bilinear without ``surface``),
+    for rays from ``start`` (k, 3) to the camera."""
     out = np.ones(start.shape[0], bool)
     for i, p in enumerate(start):
         d = camera_xyz - p
@@ -46,16 +93,17 @@ def point_march(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, ce
         dt = 1.0 / n_steps
         t = np.arange(1, n_steps) * dt
         x, y, z = p[0] + t * d[0], p[1] + t * d[1], p[2] + t * d[2]
-        out[i] = not np.any(z < bilinear(heights, gx0, gy0, cell, x, y))
+        out[i] = not np.any(z < surface_height(heights, surface, gx0, gy0, cell, x, y))
     return out
 
 
-def line_of_sight(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, cell, step) -> np.ndarray:
-    """(k,) bool: the segment from each start to the camera never passes below the bilinear DSM.
+def line_of_sight(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, cell, step, surface=None) -> np.ndarray:
+    """(k,) bool: the segment from each start to the camera never passes below the DSM's surface.
 
     Cut every ray where it crosses grid lines; on each piece the patch height is quadratic in
     the ray parameter and the ray linear, so the gap's minimum is at an end or the vertex.
-    Rays with an end outside the grid use the point march.
+    Pieces in a cell holding a step (``surface.step_cell``) are tested against its pixels and
+    walls instead (``step_cell_clear``).  Rays with an end outside the grid use the point march.
     """
     ny, nx = heights.shape
     qx, qy, qz = camera_xyz
@@ -102,8 +150,68 @@ def line_of_sight(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, 
             s = slope / (2.0 * h2)
             inner = (h2 < 0.0) & (s > 0.0) & (s < length)
             g_vertex = np.where(inner, g0 + slope * s - h2 * s * s, 0.0)
-        out[i] = not (np.any(g0 < 0.0) or np.any(g_end < 0.0) or np.any(g_vertex < 0.0))
+        bad = (g0 < 0.0) | (g_end < 0.0) | (g_vertex < 0.0)
+        if surface is not None:
+            stepped = surface.step_cell[r0, c0] != 0
+            bad = bad & ~stepped
+            for k in np.nonzero(stepped)[0]:
+                pc, pr = cp + t_a[k] * dc, rp + t_a[k] * dr
+                bad[k] = not step_cell_clear(heights, surface, int(r0[k]), int(c0[k]), pc, pr, dc, dr, z0[k], dz, length[k])
+        out[i] = not np.any(bad)
     return out
+
+
+def step_cell_clear(heights, surface, r0, c0, pc, pr, dc, dr, z0, dz, length) -> bool:
+    """Whether a ray piece in a step cell stays on or above its pixels (see the kernel's
+    ``_step_cell_clear``): cut the piece at every pixel edge leaving the fitted corner, find
+    each part's node by its midpoint's angle around the corner, compare both ends."""
+    cc, cr = surface.corner_col, surface.corner_row
+    vc, vr = cc[r0 + 1, c0 + 1], cr[r0 + 1, c0 + 1]
+
+    def edge_point(ac, ar, bc, br, on_col, value):
+        if on_col:
+            w = (value - ac) / (bc - ac)
+            return value, ar + w * (br - ar)
+        w = (value - ar) / (br - ar)
+        return ac + w * (bc - ac), value
+
+    ends = [
+        edge_point(cc[r0, c0 + 1], cr[r0, c0 + 1], vc, vr, False, float(r0)),
+        edge_point(vc, vr, cc[r0 + 1, c0 + 2], cr[r0 + 1, c0 + 2], True, float(c0 + 1)),
+        edge_point(vc, vr, cc[r0 + 2, c0 + 1], cr[r0 + 2, c0 + 1], False, float(r0 + 1)),
+        edge_point(cc[r0 + 1, c0], cr[r0 + 1, c0], vc, vr, True, float(c0)),
+    ]
+    th = [math.atan2(er - vr, ec - vc) for ec, er in ends]
+    if th[3] <= 0.0:
+        th[3] += 2.0 * math.pi
+    cuts = []
+    for ec, er in ends:
+        wc, wr = ec - vc, er - vr
+        den = dc * wr - dr * wc
+        if den == 0.0:
+            continue
+        oc, orow = vc - pc, vr - pr
+        s = (oc * wr - orow * wc) / den
+        w = (oc * dr - orow * dc) / den
+        if 0.0 < s < length and 0.0 <= w <= 1.0:
+            cuts.append(s)
+    bounds = [0.0] + sorted(set(cuts)) + [length]
+    for s_a, s_b in zip(bounds[:-1], bounds[1:]):
+        s_mid = 0.5 * (s_a + s_b)
+        phi = math.atan2(pr + s_mid * dr - vr, pc + s_mid * dc - vc)
+        if th[0] <= phi < th[1]:
+            rn, cn = r0, c0 + 1
+        elif th[1] <= phi < th[2]:
+            rn, cn = r0 + 1, c0 + 1
+        else:
+            if phi < th[2]:
+                phi += 2.0 * math.pi
+            rn, cn = (r0 + 1, c0) if phi < th[3] else (r0, c0)
+        base, gc, gr = heights[rn, cn], surface.grad_col[rn, cn], surface.grad_row[rn, cn]
+        for s in (s_a, s_b):
+            if z0 + dz * s < base + gc * (pc + s * dc - cn) + gr * (pr + s * dr - rn):
+                return False
+    return True
 
 
 def camera_views(scene, pose, step_m: float | None = None):
@@ -137,9 +245,9 @@ def camera_views(scene, pose, step_m: float | None = None):
         start = scene.xyz[index] + scene.eps_m * scene.normal[index]
         camera_xyz = np.array([cx, cy, cz])
         if step_m is None:
-            clear = line_of_sight(start, camera_xyz, scene.heights, scene.gx0, scene.gy0, scene.cell, scene.step_m)
+            clear = line_of_sight(start, camera_xyz, scene.heights, scene.gx0, scene.gy0, scene.cell, scene.step_m, scene.surface)
         else:
-            clear = point_march(start, camera_xyz, scene.heights, scene.gx0, scene.gy0, scene.cell, step_m)
+            clear = point_march(start, camera_xyz, scene.heights, scene.gx0, scene.gy0, scene.cell, step_m, scene.surface)
         index = index[clear]
     width = 2.0 * math.pi / scene.sectors
     sector = np.empty(index.size, np.int8)

@@ -14,6 +14,7 @@ import numpy as np
 
 from voar.errors import CameraError
 from voar.kernels.fitness import OBJECTIVES
+from voar.site.surface import StepSurface, step_surface
 
 #: Terrain blocks (in cells) whose maximum height lets a line of sight skip a whole block.
 BLOCK_CELLS = 16
@@ -38,7 +39,10 @@ class Scene:
     heights : (ny, nx) float64
         DSM, row 0 north; node (r, c) at (gx0 + c cell, gy0 - r cell).
     block_max : (nby_blk, nbx_blk) float64
-        Maximum height of each BLOCK_CELLS block's nodes (plus the next node on each side).
+        Maximum height of each BLOCK_CELLS block's surface (nodes plus the next node on each
+        side, pixel corners included).
+    surface : voar.site.surface.StepSurface
+        The DSM's pixels and walls where cells hold a step; the line of sight uses them there.
     """
 
     xyz: np.ndarray
@@ -56,6 +60,7 @@ class Scene:
     gx0: float
     gy0: float
     cell: float
+    surface: StepSurface
     block_max: np.ndarray
     zmax: float
     tan_half_h: float
@@ -77,6 +82,12 @@ class Scene:
     @property
     def n(self) -> int:
         return int(self.xyz.shape[0])
+
+    @property
+    def surface_arrays(self) -> tuple:
+        """The step surface as the kernel reads it: grad_col, grad_row, corner_col, corner_row, step_cell."""
+        sf = self.surface
+        return (sf.grad_col, sf.grad_row, sf.corner_col, sf.corner_row, sf.step_cell)
 
     @property
     def fparams(self) -> np.ndarray:
@@ -126,6 +137,7 @@ def build_scene(
     march_step: float = 1.0,
     weights: np.ndarray | None = None,
     private=None,
+    wall_slope_deg: float = 50.0,
 ) -> Scene:
     """Pack samples, terrain and camera constants into a ``Scene``.
 
@@ -165,6 +177,7 @@ def build_scene(
     bin_start = np.zeros(nbx * nby + 1, np.int64)
     np.cumsum(np.bincount(key, minlength=nbx * nby), out=bin_start[1:])
     heights = np.ascontiguousarray(terrain.heights_m, dtype=np.float64)
+    surface = step_surface(heights, cell, wall_slope_deg, terrain.max_coarsened)
     return Scene(
         xyz=np.ascontiguousarray(xyz[order]),
         normal=np.ascontiguousarray(normal[order]),
@@ -181,8 +194,9 @@ def build_scene(
         gx0=float(terrain.x0_m),
         gy0=float(terrain.y0_m),
         cell=cell,
-        block_max=block_maxima(heights, BLOCK_CELLS),
-        zmax=float(heights.max()),
+        surface=surface,
+        block_max=block_maxima(surface.top, BLOCK_CELLS),
+        zmax=float(surface.top.max()),
         tan_half_h=math.tan(math.radians(camera.hfov_deg) / 2),
         tan_half_v=math.tan(math.radians(camera.vfov_deg) / 2),
         near_m=float(near_m),
@@ -204,7 +218,8 @@ def block_maxima(heights: np.ndarray, k: int) -> np.ndarray:
     """(ceil(ny/k), ceil(nx/k)) max over nodes [b k, b k + k] (inclusive) in both axes.
 
     The extra node means every cell whose first node lies in a block has all four of its nodes
-    counted, so the bilinear height anywhere in that cell is at most the block's maximum.
+    counted, so the bilinear height anywhere in that cell is at most the block's maximum; given
+    each pixel's highest point (``StepSurface.top``) the step surface is bounded too.
     """
     ny, nx = heights.shape
     nby, nbx = -(-ny // k), -(-nx // k)
@@ -233,4 +248,5 @@ def scene_for(site, camera, camera_spec, fitness_spec, weights=None, private=Non
         march_step=fitness_spec.march_step,
         weights=weights,
         private=private,
+        wall_slope_deg=getattr(site, "wall_slope_deg", 50.0),
     )

@@ -6,12 +6,15 @@ A sample is seen by a camera at pose (x, y, z, yaw, pitch), roll 0, when
 2. it projects inside the image: |right| <= depth tan(hfov/2), |up| <= depth tan(vfov/2);
 3. its normal faces the camera within the maximum incidence angle;
 4. the DSM does not block the line of sight: the segment from the sample, offset by ``eps``
-   along its normal, to the camera never passes below the bilinear DSM.  The segment is cut
-   where it crosses grid lines (steps never longer than a cell) and each piece is tested
-   exactly against its cell's bilinear patch; pieces over terrain blocks lower than the ray
-   are not tested and the walk stops once the ray is above the highest terrain, which changes
-   only the work, not the answer (``reference.py`` tests every piece).  Rays leaving the grid
-   use a point march at the cell size against the clamped DSM.
+   along its normal, to the camera never passes below the DSM's surface.  That surface is
+   the bilinear DSM, except in cells holding a step (``voar.site.surface``), where each node
+   is a tilted pixel and walls stand between them along the walls' own bearings, as the
+   truth of ``voar simulate`` has it.  The segment is cut where it crosses grid lines and
+   each piece is tested exactly against its cell (the bilinear patch, or the pixels and walls
+   of a step cell); pieces over terrain blocks lower than the ray are not tested and the walk
+   stops once the ray is above the highest terrain, which changes only the work, not the
+   answer (``reference.py`` tests every piece).  Rays leaving the grid use a point march at
+   the cell size against the clamped bilinear DSM.
 
 Camera axes (yaw from north clockwise, pitch from the horizon, -90 = nadir):
 forward f = (sin yaw cos pitch, cos yaw cos pitch, sin pitch), right r = (cos yaw, -sin yaw, 0),
@@ -133,11 +136,99 @@ def _segment_clear(heights, c0, r0, u0, v0, dc, dr, z0, dz, length):
 
 
 @jit
-def _line_of_sight(px, py, pz, qx, qy, qz, heights, gx0, gy0, cell, block_max, block, zmax, step):
-    """True when the segment from p to the camera q never passes below the bilinear DSM.
+def _boundary_hit(pc, pr, dc, dr, length, vc, vr, ec, er):
+    """Ray parameter in (0, length) where the piece from (pc, pr) along (dc, dr) crosses the
+    segment from the corner (vc, vr) to the edge point (ec, er); -1 where it does not."""
+    wc = ec - vc
+    wr = er - vr
+    den = dc * wr - dr * wc
+    if den == 0.0:
+        return -1.0
+    oc = vc - pc
+    orow = vr - pr
+    s = (oc * wr - orow * wc) / den
+    w = (oc * dr - orow * dc) / den
+    if 0.0 < s < length and 0.0 <= w <= 1.0:
+        return s
+    return -1.0
+
+
+@jit
+def _edge_point(ac, ar, bc, br, on_col, value):
+    """Where the segment from corner a to corner b meets the grid line col = value (on_col) or
+    row = value: the point a pixel edge crosses the line between two nodes."""
+    if on_col:
+        w = (value - ac) / (bc - ac)
+        return value, ar + w * (br - ar)
+    w = (value - ar) / (br - ar)
+    return ac + w * (bc - ac), value
+
+
+@jit
+def _step_cell_clear(heights, grad_col, grad_row, corner_col, corner_row, r0, c0, pc, pr, dc, dr, z0, dz, length):
+    """Whether the ray stays on or above the step surface in cell (r0, c0) over a piece.
+
+    The cell holds a step, so its four nodes' pixels meet at the fitted corner V with walls
+    between them (``voar.site.surface``).  The pixel edges leave V for one point on each side
+    of the cell, cutting it into four angular sectors, one per node.  The piece (from grid
+    position (pc, pr) along (dc, dr) per unit of the ray parameter, height z0 + dz s, for s in
+    [0, length]) is cut where it crosses those edges; on each part the node's pixel is a plane
+    and the ray a line, so testing both ends is exact.
+    """
+    vc = corner_col[r0 + 1, c0 + 1]
+    vr = corner_row[r0 + 1, c0 + 1]
+    top_c, top_r = _edge_point(corner_col[r0, c0 + 1], corner_row[r0, c0 + 1], vc, vr, False, float(r0))
+    right_c, right_r = _edge_point(vc, vr, corner_col[r0 + 1, c0 + 2], corner_row[r0 + 1, c0 + 2], True, float(c0 + 1))
+    bottom_c, bottom_r = _edge_point(vc, vr, corner_col[r0 + 2, c0 + 1], corner_row[r0 + 2, c0 + 1], False, float(r0 + 1))
+    left_c, left_r = _edge_point(corner_col[r0 + 1, c0], corner_row[r0 + 1, c0], vc, vr, True, float(c0))
+    th_top = math.atan2(top_r - vr, top_c - vc)
+    th_right = math.atan2(right_r - vr, right_c - vc)
+    th_bottom = math.atan2(bottom_r - vr, bottom_c - vc)
+    th_left = math.atan2(left_r - vr, left_c - vc)
+    if th_left <= 0.0:
+        th_left += 2.0 * math.pi
+    h1 = _boundary_hit(pc, pr, dc, dr, length, vc, vr, top_c, top_r)
+    h2 = _boundary_hit(pc, pr, dc, dr, length, vc, vr, right_c, right_r)
+    h3 = _boundary_hit(pc, pr, dc, dr, length, vc, vr, bottom_c, bottom_r)
+    h4 = _boundary_hit(pc, pr, dc, dr, length, vc, vr, left_c, left_r)
+    s_a = 0.0
+    while True:
+        # The next cut after s_a, or the end of the piece.
+        s_b = length
+        for h in (h1, h2, h3, h4):
+            if s_a < h < s_b:
+                s_b = h
+        s_mid = 0.5 * (s_a + s_b)
+        phi = math.atan2(pr + s_mid * dr - vr, pc + s_mid * dc - vc)
+        if th_top <= phi < th_right:
+            rn, cn = r0, c0 + 1
+        elif th_right <= phi < th_bottom:
+            rn, cn = r0 + 1, c0 + 1
+        else:
+            if phi < th_bottom:
+                phi += 2.0 * math.pi
+            if phi < th_left:
+                rn, cn = r0 + 1, c0
+            else:
+                rn, cn = r0, c0
+        base = heights[rn, cn]
+        gc = grad_col[rn, cn]
+        gr = grad_row[rn, cn]
+        for s in (s_a, s_b):
+            if z0 + dz * s < base + gc * (pc + s * dc - cn) + gr * (pr + s * dr - rn):
+                return False
+        if s_b >= length:
+            return True
+        s_a = s_b
+
+
+@jit
+def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_max, block, zmax, step):
+    """True when the segment from p to the camera q never passes below the DSM's surface.
 
     Exact: the ray is split where it crosses grid lines and each piece is tested against its
-    cell's bilinear patch (``_segment_clear``).  Pieces over a block whose maximum is below the
+    cell: the bilinear patch (``_segment_clear``), or where the cell holds a step, the pixels
+    and walls of the step surface (``_step_cell_clear``; ``surf`` packs its arrays).  Pieces over a block whose maximum is below the
     ray are not tested, and the walk stops once the ray is above the highest terrain; neither
     changes the answer.  Rays that leave the grid fall back to the clamped point march.
     """
@@ -200,6 +291,9 @@ def _line_of_sight(px, py, pz, qx, qy, qz, heights, gx0, gy0, cell, block_max, b
                         kr = math.floor(row) + 1.0 if dr > 0.0 else math.ceil(row) - 1.0
                         tr = (kr - rp) * inv_dr
                     continue
+            elif surf[4][r0, c0] != 0:
+                if not _step_cell_clear(heights, surf[0], surf[1], surf[2], surf[3], r0, c0, cp + t_a * dc, rp + t_a * dr, dc, dr, z_a, dz, t_b - t_a):
+                    return False
             else:
                 u0 = (cp + t_a * dc) - c0
                 v0 = (rp + t_a * dr) - r0
@@ -226,7 +320,7 @@ def _cone_reach(cos_axis, half_angle):
 
 
 @jit
-def _camera_views(pose, xyz, normal, bin_start, heights, block_max, fparams, iparams, out_index, out_sector, out_dist):
+def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, fparams, iparams, out_index, out_sector, out_dist):
     """Fill the outputs with the samples seen from ``pose``; return their count or a status < 0.
 
     Scalars come packed (see ``Scene.fparams`` / ``Scene.iparams``) to keep the call cheap.
@@ -281,7 +375,7 @@ def _camera_views(pose, xyz, normal, bin_start, heights, block_max, fparams, ipa
                     px = xyz[i, 0] + eps * normal[i, 0]
                     py = xyz[i, 1] + eps * normal[i, 1]
                     pz = xyz[i, 2] + eps * normal[i, 2]
-                    if not _line_of_sight(px, py, pz, cx, cy, cz, heights, gx0, gy0, cell, block_max, block, zmax, step):
+                    if not _line_of_sight(px, py, pz, cx, cy, cz, heights, surf, gx0, gy0, cell, block_max, block, zmax, step):
                         continue
                 azimuth = math.atan2(-dx, -dy)
                 if azimuth < 0.0:
@@ -310,7 +404,7 @@ def camera_views(scene, pose) -> CameraViews:
     sector = np.empty(n, np.int8)
     dist = np.empty(n, np.float64)
     count = _camera_views(
-        pose, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.block_max,
+        pose, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max,
         scene.fparams, scene.iparams, index, sector, dist,
     )
     if count < 0:

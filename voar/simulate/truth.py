@@ -24,7 +24,7 @@ from scipy import ndimage
 
 from voar.errors import SimulateError
 from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL, Element, TrueScene
-from voar.site.samples import GRADIENT_SIGMA_CELLS, on_axis_run, step_face_normals, step_free_slope, wall_step_m
+from voar.site.surface import face_inset, fitted_corners, step_free_slope, wall_step_m
 
 __all__ = ["true_scene", "mill_scene", "raster_scene"]
 
@@ -200,7 +200,7 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     by vertical faces, so a step between two nodes is a wall.  Left there, an oblique wall
     would be a staircase of pixel edges, every face on a grid axis, which no real wall is.
     So the pixel corners are moved as in dual contouring: each corner goes to the point that
-    best fits the step crossings around it (``_fitted_corners``), kept inside its own cell so
+    best fits the step crossings around it (``fitted_corners``), kept inside its own cell so
     the mesh stays watertight and unfolded.  Away from steps the corners stay put.
     """
     t = site.terrain
@@ -216,7 +216,7 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     ys = t.y0_m - c * np.arange(ny)
     gx, gy = np.meshgrid(xs, ys)
     # Corner (i, j) of the dual grid is the NW corner of node (i, j); moved to fit the walls.
-    dual_x, dual_y = _fitted_corners(z, step, t.x0_m, t.y0_m, c)
+    dual_x, dual_y = fitted_corners(z, step, t.x0_m, t.y0_m, c, face_inset(t.max_coarsened))
     node = np.arange(ny * nx).reshape(ny, nx)
     ii, jj = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
     # Vertices per node: its pixel's corners NW, NE, SE, SW, then its centre.
@@ -249,77 +249,6 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     faces = np.concatenate(faces)
     face_class = np.concatenate(classes)
     return _assemble([(verts, faces, face_class)], site.aoi_local, [], f"DSM mesh ({c:g} m pixels, vertical faces at steps along the walls)")
-
-
-#: Pull of a corner towards its cell's centre, against the fit to the crossings around it.
-CORNER_PULL = 0.05
-#: How far a corner may move from its cell's centre, in cells along each axis.
-CORNER_REACH = 0.4
-
-
-def _crossing_points(rows, cols, t, axis, x0, y0, c):
-    """(k, 2) points a fraction t along each crossing's node pair, from (rows, cols)."""
-    if axis == 1:
-        return np.stack([x0 + c * (cols + t), y0 - c * rows], axis=-1)
-    return np.stack([x0 + c * cols, y0 - c * (rows + t)], axis=-1)
-
-
-def _mid_level_crossing(z, smooth, r0, c0, r1, c1):
-    """Where along node pair (r0, c0)-(r1, c1), from 0 to 1, the smoothed DSM passes mid step."""
-    mid = 0.5 * (z[r0, c0] + z[r1, c1])
-    s0, s1 = smooth[r0, c0], smooth[r1, c1]
-    span = s1 - s0
-    t = np.where(np.abs(span) > 1e-9, (mid - s0) / np.where(np.abs(span) > 1e-9, span, 1.0), 0.5)
-    return np.clip(t, 0.1, 0.9)
-
-
-def _fitted_corners(z, step, x0, y0, c):
-    """(ny + 1, nx + 1) x and y of the pixel corners, each fitted to its cell's step crossings.
-
-    The corner between nodes (i-1, j-1), (i-1, j), (i, j-1) and (i, j) minimises
-    sum_k (n_k . (v - p_k))^2 + CORNER_PULL |v - centre|^2 over the crossings k on those four
-    node pairs (n_k the face normal the surface samples use, p_k where the DSM smoothed over a
-    cell passes the step's mid height, or the midpoint on a face along the grid axis): on a
-    straight wall it lands on the wall's line, at a corner of two walls on their intersection.
-    It is then kept within ``CORNER_REACH`` cell of the centre, so every pixel keeps its node
-    and a tenth of a cell around it.
-    """
-    ny, nx = z.shape
-    jj, ii = np.meshgrid(np.arange(nx + 1), np.arange(ny + 1))
-    centre_x = x0 + c * (jj - 0.5)
-    centre_y = y0 - c * (ii - 0.5)
-    a = np.zeros((ny + 1, nx + 1, 2, 2))
-    b = np.zeros((ny + 1, nx + 1, 2))
-    smooth = ndimage.gaussian_filter(z, sigma=GRADIENT_SIGMA_CELLS, mode="nearest")
-    for axis in (1, 0):
-        d = np.diff(z, axis=axis)
-        rows, cols = np.nonzero(np.abs(d) > step)
-        if rows.size == 0:
-            continue
-        rising = d[rows, cols] > 0
-        if axis == 1:
-            outward = np.stack([np.where(rising, -1.0, 1.0), np.zeros(rows.size)], axis=-1)
-            t = _mid_level_crossing(z, smooth, rows, cols, rows, cols + 1)
-            touched = ((rows, cols + 1), (rows + 1, cols + 1))
-        else:
-            outward = np.stack([np.zeros(rows.size), np.where(rising, 1.0, -1.0)], axis=-1)
-            t = _mid_level_crossing(z, smooth, rows, cols, rows + 1, cols)
-            touched = ((rows + 1, cols), (rows + 1, cols + 1))
-        n = step_face_normals(z, step, rows, cols, axis, outward)
-        # A face along the axis (a box side) stays exactly half-way, as its normal stays on the axis.
-        t = np.where(on_axis_run(z, step, rows, cols, axis), 0.5, t)
-        mid = _crossing_points(rows, cols, t, axis, x0, y0, c)
-        nn = n[:, :, None] * n[:, None, :]
-        nnp = n * (n * mid).sum(axis=1, keepdims=True)
-        for i, j in touched:
-            np.add.at(a, (i, j), nn)
-            np.add.at(b, (i, j), nnp)
-    centre = np.stack([centre_x, centre_y], axis=-1)
-    a = a + CORNER_PULL * np.eye(2)
-    b = b + CORNER_PULL * centre
-    fit = np.linalg.solve(a, b[..., None])[..., 0]
-    fit = np.clip(fit, centre - CORNER_REACH * c, centre + CORNER_REACH * c)
-    return fit[..., 0], fit[..., 1]
 
 
 def _skirts(verts, edge_a, edge_b, drop, direction):

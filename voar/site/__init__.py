@@ -41,6 +41,8 @@ class Site:
         Things the user should know (conversions, filled holes, choices made).
     timings_s : dict
         Seconds spent per loading stage.
+    wall_slope_deg : float
+        Steeper steps between neighbouring nodes are walls (samples and line of sight agree).
     """
 
     name: str
@@ -52,6 +54,7 @@ class Site:
     dem_source: str
     notes: tuple[str, ...] = ()
     timings_s: dict = field(default_factory=dict)
+    wall_slope_deg: float = 50.0
 
     def summary(self) -> dict:
         """Plain-data description for printing or ``--json``."""
@@ -132,6 +135,7 @@ def build_site(spec, resolve: Callable[[str], str] = str) -> Site:
         dem_source=dem_label,
         notes=tuple(notes),
         timings_s=timings,
+        wall_slope_deg=float(spec.wall_slope_deg),
     )
 
 

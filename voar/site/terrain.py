@@ -45,6 +45,9 @@ class TerrainGrid:
         Node spacing in both axes.
     epsg : int
         EPSG code of the local frame.
+    max_coarsened : bool
+        The source was coarsened onto this grid by the maximum in each cell, so a raised cell
+        says a structure reaches into it (its walls stand inside it, see ``voar.site.surface``).
     """
 
     heights_m: np.ndarray
@@ -52,6 +55,7 @@ class TerrainGrid:
     y0_m: float
     cell_m: float
     epsg: int
+    max_coarsened: bool = False
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -165,6 +169,7 @@ def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str
         y0_m=dst_transform.f - request.cell_m / 2,
         cell_m=float(request.cell_m),
         epsg=request.frame.epsg,
+        max_coarsened=method == Resampling.max and src_cell_m < request.cell_m / 1.5,
     )
     return grid, notes
 
