@@ -34,7 +34,8 @@ class StepSurface:
     step_cell : (ny - 1, nx - 1) uint8
         1 where the cell between nodes (r, c) and (r + 1, c + 1) has a step on an edge.
     top : (ny, nx) float64
-        Highest point of each node's pixel (its height where the cell holds no step).
+        Highest point of each node's pixel, never below the node: block maxima of it bound
+        the bilinear patches and the pixels alike, so the line of sight may skip a block.
     """
 
     grad_col: np.ndarray
