@@ -137,14 +137,15 @@ def build_scene(
     march_step: float = 1.0,
     weights: np.ndarray | None = None,
     private=None,
-    wall_slope_deg: float = 50.0,
+    surface: StepSurface | None = None,
 ) -> Scene:
     """Pack samples, terrain and camera constants into a ``Scene``.
 
     ``weights`` (n,) multiplies the default area weights (reward maps; 0 takes a sample out of
     the survey).  ``private``, an object with ``xyz``, ``normal`` and ``weight`` (negative, in
     units of an average sample's weight), appends privacy samples, which subtract when seen at
-    all; they have no area, so coverage ignores them.
+    all; they have no area, so coverage ignores them.  ``surface`` is the terrain's step
+    surface (``Site.surface``); without one it is built with the default wall slope.
     """
     far = far_limit_m(camera, far_m, target_gsd_m)
     if far <= near_m:
@@ -177,7 +178,8 @@ def build_scene(
     bin_start = np.zeros(nbx * nby + 1, np.int64)
     np.cumsum(np.bincount(key, minlength=nbx * nby), out=bin_start[1:])
     heights = np.ascontiguousarray(terrain.heights_m, dtype=np.float64)
-    surface = step_surface(heights, cell, wall_slope_deg, terrain.max_coarsened)
+    if surface is None:
+        surface = step_surface(heights, cell, max_coarsened=terrain.max_coarsened)
     return Scene(
         xyz=np.ascontiguousarray(xyz[order]),
         normal=np.ascontiguousarray(normal[order]),
@@ -248,5 +250,5 @@ def scene_for(site, camera, camera_spec, fitness_spec, weights=None, private=Non
         march_step=fitness_spec.march_step,
         weights=weights,
         private=private,
-        wall_slope_deg=getattr(site, "wall_slope_deg", 50.0),
+        surface=site.surface,
     )

@@ -98,6 +98,7 @@ def privacy_scene(site, camera, spec, sectors):
         occlusion=spec.fitness.occlusion == "los",
         march_step=spec.fitness.march_step,
         private=dataclasses.replace(sectors, weight=-np.ones(sectors.n)),
+        surface=site.surface,
     )
 
 

@@ -24,7 +24,7 @@ from scipy import ndimage
 
 from voar.errors import SimulateError
 from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL, Element, TrueScene
-from voar.site.surface import face_inset, fitted_corners, step_free_slope, wall_step_m
+from voar.site.surface import step_surface, wall_step_m
 
 __all__ = ["true_scene", "mill_scene", "raster_scene"]
 
@@ -201,7 +201,9 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     would be a staircase of pixel edges, every face on a grid axis, which no real wall is.
     So the pixel corners are moved as in dual contouring: each corner goes to the point that
     best fits the step crossings around it (``fitted_corners``), kept inside its own cell so
-    the mesh stays watertight and unfolded.  Away from steps the corners stay put.
+    the mesh stays watertight and unfolded.  Away from steps the corners stay put.  This is
+    the site's step surface (``site.surface``, the one its samples and kernels use; built with
+    ``wall_slope_deg`` for a site without one), as a mesh.
     """
     t = site.terrain
     z = np.asarray(t.heights_m, dtype=np.float64)
@@ -210,13 +212,15 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     if ny < 2 or nx < 2:
         raise SimulateError(f"The site's terrain grid is only {ny} x {nx} nodes: give a DSM that covers the AOI with at least 2 x 2 cells.")
     step = wall_step_m(c, wall_slope_deg)
-    dzdx = step_free_slope(z, step, axis=1) / c
-    dzdy = -step_free_slope(z, step, axis=0) / c
+    surface = getattr(site, "surface", None) or step_surface(z, c, wall_slope_deg, t.max_coarsened)
+    dzdx = surface.grad_col / c
+    dzdy = -surface.grad_row / c
     xs = t.x0_m + c * np.arange(nx)
     ys = t.y0_m - c * np.arange(ny)
     gx, gy = np.meshgrid(xs, ys)
     # Corner (i, j) of the dual grid is the NW corner of node (i, j); moved to fit the walls.
-    dual_x, dual_y = fitted_corners(z, step, t.x0_m, t.y0_m, c, face_inset(t.max_coarsened))
+    dual_x = t.x0_m + c * surface.corner_col
+    dual_y = t.y0_m - c * surface.corner_row
     node = np.arange(ny * nx).reshape(ny, nx)
     ii, jj = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
     # Vertices per node: its pixel's corners NW, NE, SE, SW, then its centre.

@@ -12,6 +12,7 @@ import shapely
 
 from voar.site.crs import LocalFrame
 from voar.site.samples import SurfaceSamples, make_samples
+from voar.site.surface import StepSurface, step_surface
 from voar.site.terrain import TerrainGrid, TerrainRequest, load_terrain
 
 __all__ = ["Site", "build_site", "LocalFrame", "SurfaceSamples", "TerrainGrid"]
@@ -41,8 +42,9 @@ class Site:
         Things the user should know (conversions, filled holes, choices made).
     timings_s : dict
         Seconds spent per loading stage.
-    wall_slope_deg : float
-        Steeper steps between neighbouring nodes are walls (samples and line of sight agree).
+    surface : StepSurface
+        The DSM with its steps as walls (``voar.site.surface``): the surface the samples lie
+        on, the kernels' line of sight walks and ``voar simulate`` meshes.
     """
 
     name: str
@@ -54,7 +56,7 @@ class Site:
     dem_source: str
     notes: tuple[str, ...] = ()
     timings_s: dict = field(default_factory=dict)
-    wall_slope_deg: float = 50.0
+    surface: StepSurface | None = None
 
     def summary(self) -> dict:
         """Plain-data description for printing or ``--json``."""
@@ -122,7 +124,8 @@ def build_site(spec, resolve: Callable[[str], str] = str) -> Site:
         terrain, notes = load_terrain(dem, request)
     timings["terrain"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    samples = make_samples(terrain, aoi_local, wall_slope_deg=spec.wall_slope_deg)
+    surface = step_surface(terrain.heights_m, terrain.cell_m, spec.wall_slope_deg, terrain.max_coarsened)
+    samples = make_samples(terrain, aoi_local, wall_slope_deg=spec.wall_slope_deg, surface=surface)
     timings["samples"] = time.perf_counter() - t0
     notes = [aoi.note, *notes] if aoi.note else notes
     return Site(
@@ -135,7 +138,7 @@ def build_site(spec, resolve: Callable[[str], str] = str) -> Site:
         dem_source=dem_label,
         notes=tuple(notes),
         timings_s=timings,
-        wall_slope_deg=float(spec.wall_slope_deg),
+        surface=surface,
     )
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
-from voar.site.surface import StepSurface, face_crossings, face_normals_xy, pixel_height, step_face_normals, step_free_slope, step_surface, wall_step_m
+from voar.site.surface import StepSurface, face_crossings, face_normals_xy, pixel_height, step_face_normals, step_surface, wall_step_m
 from voar.site.terrain import TerrainGrid
 
 KIND_GROUND = 0
@@ -63,6 +63,7 @@ def make_samples(
     wall_slope_deg: float = 50.0,
     roof_min_m: float = 2.0,
     roof_window_m: float = 20.0,
+    surface: StepSurface | None = None,
 ) -> SurfaceSamples:
     """Sample the DSM inside the AOI: ground/roof nodes plus vertical faces.
 
@@ -77,10 +78,13 @@ def make_samples(
     roof_min_m, roof_window_m : float
         A node standing more than ``roof_min_m`` above the morphological opening of the DSM
         (window ``roof_window_m``) is a roof (top of a structure) rather than ground.
+    surface : StepSurface, optional
+        The grid's step surface (built with ``wall_slope_deg``), if the caller holds it.
     """
     step = wall_step_m(grid.cell_m, wall_slope_deg)
-    surface = step_surface(grid.heights_m, grid.cell_m, wall_slope_deg, grid.max_coarsened)
-    parts = [_node_samples(grid, aoi_local, step, roof_min_m, roof_window_m)]
+    if surface is None:
+        surface = step_surface(grid.heights_m, grid.cell_m, wall_slope_deg, grid.max_coarsened)
+    parts = [_node_samples(grid, aoi_local, surface, roof_min_m, roof_window_m)]
     parts.append(_wall_samples(grid, aoi_local, step, 1, surface))
     parts.append(_wall_samples(grid, aoi_local, step, 0, surface))
     xyz = np.concatenate([p[0] for p in parts])
@@ -95,17 +99,16 @@ def make_samples(
     )
 
 
-def _node_samples(grid, aoi_local, step, roof_min_m, roof_window_m):
-    """One sample per node inside the AOI; normals from the non-step neighbour differences."""
+def _node_samples(grid, aoi_local, surface, roof_min_m, roof_window_m):
+    """One sample per node inside the AOI; normals from its pixel's step-free slope."""
     z = grid.heights_m
     c = grid.cell_m
-    ny, nx = z.shape
     gx_m, gy_m = np.meshgrid(grid.xs_m, grid.ys_m)
     share = _cell_share_inside(aoi_local, gx_m, gy_m, c)
     inside = share > 0.0
-    dzdx = step_free_slope(z, step, axis=1) / c
-    # Rows run south, so the row difference is minus the northward slope.
-    dzdy = -step_free_slope(z, step, axis=0) / c
+    dzdx = surface.grad_col / c
+    # Rows run south, so the change per row is minus the northward slope.
+    dzdy = -surface.grad_row / c
     stretch = np.sqrt(1.0 + dzdx**2 + dzdy**2)
     normal = np.stack([-dzdx, -dzdy, np.ones_like(z)], axis=-1) / stretch[..., None]
     window = max(int(round(roof_window_m / c)), 1)

@@ -57,9 +57,7 @@ def step_surface(heights: np.ndarray, cell_m: float, wall_slope_deg: float = 50.
     step = wall_step_m(cell_m, wall_slope_deg)
     grad_col = step_free_slope(z, step, axis=1)
     grad_row = step_free_slope(z, step, axis=0)
-    x, y = fitted_corners(z, step, 0.0, 0.0, 1.0, face_inset(max_coarsened))
-    # fitted_corners works in metres east and north; with origin 0 and cell 1, col = x, row = -y.
-    corner_col, corner_row = x, -y
+    corner_col, corner_row = fitted_corners(z, step, face_inset(max_coarsened))
     steps_h = np.abs(np.diff(z, axis=1)) > step  # (ny, nx - 1)
     steps_v = np.abs(np.diff(z, axis=0)) > step  # (ny - 1, nx)
     step_cell = (steps_h[:-1, :] | steps_h[1:, :] | steps_v[:, :-1] | steps_v[:, 1:]).astype(np.uint8)
@@ -136,11 +134,12 @@ CORNER_PULL = 0.05
 CORNER_REACH = 0.4
 
 
-def _crossing_points(rows, cols, t, axis, x0, y0, c):
-    """(k, 2) points a fraction t along each crossing's node pair, from (rows, cols)."""
+def _crossing_points(rows, cols, t, axis):
+    """(k, 2) points a fraction t along each crossing's node pair from (rows, cols), as x = col
+    and y = -row (a frame east and north, so the face normals apply unchanged)."""
     if axis == 1:
-        return np.stack([x0 + c * (cols + t), y0 - c * rows], axis=-1)
-    return np.stack([x0 + c * cols, y0 - c * (rows + t)], axis=-1)
+        return np.stack([cols + t, -rows.astype(np.float64)], axis=-1)
+    return np.stack([cols.astype(np.float64), -(rows + t)], axis=-1)
 
 
 def _mid_level_crossing(z, smooth, r0, c0, r1, c1):
@@ -152,8 +151,8 @@ def _mid_level_crossing(z, smooth, r0, c0, r1, c1):
     return np.clip(t, 0.1, 0.9)
 
 
-def fitted_corners(z, step, x0, y0, c, inset=0.0):
-    """(ny + 1, nx + 1) x and y of the pixel corners, each fitted to its cell's step crossings.
+def fitted_corners(z, step, inset=0.0):
+    """(ny + 1, nx + 1) column and row of the pixel corners, each fitted to its cell's steps.
 
     The corner between nodes (i-1, j-1), (i-1, j), (i, j-1) and (i, j) minimises
     sum_k (n_k . (v - p_k))^2 + CORNER_PULL |v - centre|^2 over the crossings k on those four
@@ -166,8 +165,8 @@ def fitted_corners(z, step, x0, y0, c, inset=0.0):
     """
     ny, nx = z.shape
     jj, ii = np.meshgrid(np.arange(nx + 1), np.arange(ny + 1))
-    centre_x = x0 + c * (jj - 0.5)
-    centre_y = y0 - c * (ii - 0.5)
+    centre_x = jj - 0.5
+    centre_y = -(ii - 0.5)
     a = np.zeros((ny + 1, nx + 1, 2, 2))
     b = np.zeros((ny + 1, nx + 1, 2))
     smooth = ndimage.gaussian_filter(z, sigma=GRADIENT_SIGMA_CELLS, mode="nearest")
@@ -193,7 +192,7 @@ def fitted_corners(z, step, x0, y0, c, inset=0.0):
         # A face along the axis (a box side) stays exactly half-way, as its normal stays on the axis.
         t = np.where(on_axis, 0.5, t)
         t = np.clip(t + np.where(rising, inset, -inset), 0.05, 0.95)
-        mid = _crossing_points(rows, cols, t, axis, x0, y0, c)
+        mid = _crossing_points(rows, cols, t, axis)
         nn = n[:, :, None] * n[:, None, :]
         nnp = n * (n * mid).sum(axis=1, keepdims=True)
         for i, j in touched:
@@ -203,8 +202,8 @@ def fitted_corners(z, step, x0, y0, c, inset=0.0):
     a = a + CORNER_PULL * np.eye(2)
     b = b + CORNER_PULL * centre
     fit = np.linalg.solve(a, b[..., None])[..., 0]
-    fit = np.clip(fit, centre - CORNER_REACH * c, centre + CORNER_REACH * c)
-    return fit[..., 0], fit[..., 1]
+    fit = np.clip(fit, centre - CORNER_REACH, centre + CORNER_REACH)
+    return fit[..., 0], -fit[..., 1]
 
 
 def wall_step_m(cell_m: float, wall_slope_deg: float) -> float:
