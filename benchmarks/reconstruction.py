@@ -53,12 +53,18 @@ def networks_of(store, run_ids, baselines=True):
     return job, site, camera, out
 
 
+def slug(label: str) -> str:
+    """A folder name for a network's label: "VOAR thesis (from the grid)" -> "voar-thesis-from-the-grid"."""
+    return "-".join("".join(c if c.isalnum() else " " for c in label.lower()).split())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--store", default="runs")
     ap.add_argument("--profile", default="full", choices=["quick", "full"])
     ap.add_argument("--json", type=Path, help="also write every figure here (rows already there are kept and shown)")
+    ap.add_argument("--keep", type=Path, help="keep each network's simulation (dense.ply, error map, COLMAP workspace) in this folder")
     ap.add_argument("--no-baselines", action="store_true", help="simulate only the runs' plans, not the grid and the grid with obliques")
     args = ap.parse_args()
     store = RunStore(args.store)
@@ -72,8 +78,9 @@ def main() -> None:
         t = time.perf_counter()
         m = evaluate(site, camera, poses, job.spec.fitness, job.spec.camera, scene=kernel_scene).metrics
         with tempfile.TemporaryDirectory() as tmp:
+            out_dir = args.keep / slug(label) if args.keep else Path(tmp) / "net"
             sim = simulate_network(label, poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
-                                   profile=profile, out_dir=Path(tmp) / "net", seed=int(job.spec.optimizer.seed))
+                                   profile=profile, out_dir=out_dir, seed=int(job.spec.optimizer.seed))
         comp = sim["completeness"]["by_class"]
         rows[label] = {
             "photos": len(poses),

@@ -156,3 +156,24 @@ def test_pairs_whose_optical_axes_part_too_far_are_worth_nothing():
     assert near > 0 and opposite == 0.0
     a, b = rc.camera_axes(90.0, -80.0), rc.camera_axes(90.0, -40.0)
     assert rc.convergence_weight(np.array(a), np.array(b)) == pytest.approx(1.0 - (40 - rc.CONV_FREE_DEG) / (rc.CONV_ZERO_DEG - rc.CONV_FREE_DEG))
+
+
+def test_overlap_rotations_are_those_of_overlapping_pairs_only():
+    """Three nadir photos over one spot, one turned 30 degrees, and a fourth far away: the
+    report's rotations are the three overlapping pairs' (0, 30, 30), none with the far photo."""
+    scene = _flat_scene()
+    poses = [[60, 60, 25, 90, -90], [62, 60, 25, 90, -90], [61, 61, 25, 120, -90], [25, 25, 6, 45, -90]]
+    pairs = Evaluator(scene).state(np.asarray(poses, dtype=np.float64)).pairs
+    got = np.sort(rc.overlap_rotations(pairs.active, pairs.shared, pairs.n_views, pairs.cam_axes))
+    assert got == pytest.approx([0.0, 30.0, 30.0], abs=1e-6)
+
+
+def test_sample_value_rises_with_every_pair_and_pays_most_for_the_first():
+    """The credit is concave in h, keeps rising past the first good pairs, and matches its twin."""
+    h = np.linspace(0.0, 6.0, 61)
+    v = np.array([rc.sample_value(x) for x in h])
+    gains = np.diff(v)
+    assert v[0] == 0.0 and v[-1] < 1.0
+    assert (gains > 0).all() and (np.diff(gains) < 0).all()
+    assert rc.sample_value(2.0) - rc.sample_value(1.0) > 0.15  # a single 1 - exp(-h / 0.5) gives 0.12
+    assert [ref._sample_value(x) for x in h] == pytest.approx(v, rel=1e-12)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,7 +135,7 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site, pairs=None) ->
     ``pairs`` is the network's ``PairState`` if its scene scores the reconstruction objective,
     else the cameras' ``CameraViews`` (or None), from which it is built without computing
     their visibility again.  ``reconstructability`` (and ``wall_``): area-weighted mean over the surface of a sample's
-    credit 1 - exp(-h / H_SAT), h its pairs' triangulation credit; ``photos_with_partner`` and
+    credit ``sample_value(h)``, h its pairs' triangulation credit; ``photos_with_partner`` and
     ``photos_with_two_partners``: shares of photos with stereo partners; ``sky_share``: mean
     share of an image that sees nothing of the site; ``overlap_rotation_deg``: median in-plane
     rotation between photos sharing at least ``PARTNER_OVERLAP`` of their samples.
@@ -145,7 +144,7 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site, pairs=None) ->
         pairs = _pair_state(scene, poses, pairs)
     credit = np.zeros(scene.n)
     positive = pairs.pair_q > 0
-    credit[positive] = 1.0 - np.exp(-(pairs.pair_q[positive] / rc.Q_SCALE) / rc.H_SAT)
+    credit[positive] = [rc.sample_value(h) for h in pairs.pair_q[positive] / rc.Q_SCALE]
     n_site = site.samples.n
     per_sample = np.empty(scene.n)
     per_sample[scene.order] = credit
@@ -160,12 +159,8 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site, pairs=None) ->
     out["photos_with_partner"] = float((partners >= 1).mean()) if active.size else 0.0
     out["photos_with_two_partners"] = float((partners >= 2).mean()) if active.size else 0.0
     out["sky_share"] = float(pairs.sky[active].sum() / (rc.SKY_RAYS**2 * active.size)) if active.size else 0.0
-    rotations = []
-    for a in active:
-        for b in active:
-            if b > a and pairs.shared[a, b] >= rc.PARTNER_OVERLAP * max(min(pairs.n_views[a], pairs.n_views[b]), 1):
-                rotations.append(math.degrees(rc.in_plane_rotation(pairs.cam_axes[a], pairs.cam_axes[b])))
-    out["overlap_rotation_deg"] = float(np.median(rotations)) if rotations else float("nan")
+    rotations = rc.overlap_rotations(pairs.active, pairs.shared, pairs.n_views, pairs.cam_axes)
+    out["overlap_rotation_deg"] = float(np.median(rotations)) if rotations.size else float("nan")
     return out
 
 

@@ -6,16 +6,22 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
 - per surface sample i, its *reconstructability* h_i: the sum over pairs of cameras (a, b)
   seeing it of
 
-      q = w1(alpha) w3(alpha) (1 - max(d_a, d_b) / far) min(cos theta_a, cos theta_b) w_rot(kappa)
+      q = w1(alpha) w3(alpha) w2 min(cos theta_a, cos theta_b) w_rot(kappa)
 
   (Smith et al. 2018, "Aerial path planning for urban scene reconstruction": alpha the
   parallax angle at the sample, w1 = 1 / (1 + exp(-k1 (alpha - alpha1))) rising through
   alpha1 = pi/16, w3 = 1 - 1 / (1 + exp(-k3 (alpha - alpha3))) falling through alpha3 = pi/4;
-  d the ranges, theta the incidence angles), times ``rotation_weight`` of kappa, the in-plane
-  rotation between the two images, which costs a stereo matcher dearly once it passes 15
-  degrees, and ``convergence_weight`` of the angle between their optical axes (a rectified
+  theta the incidence angles).  Smith's range term is 1 - d / far; here w2 is the pair's
+  *accuracy*, 1 - e / e_max with e = max(d_a, d_b) / sin(alpha) (the depth error of a
+  triangulation grows with the range times the pixel's angle, over the sine of the parallax)
+  and e_max that of the weakest useful pair, at the far limit and alpha1.  So between two pairs
+  the heuristic finds equally good, the wider baseline wins: a network flown lower with short
+  baselines measures the ground worse than the grid flown higher with long ones.  Last,
+  ``rotation_weight`` of kappa, the in-plane rotation between the two images, which costs a
+  stereo matcher dearly once it passes 15 degrees, and ``convergence_weight`` of the angle between their optical axes (a rectified
   pair whose axes part by more than 45 degrees shares too little to match).  A sample earns
-  w_i (1 - exp(-h_i / H_SAT)): the first good pair is worth most.
+  w_i ``sample_value(h_i)``, concave: the first good pair is worth most, the next few still
+  count.
 - per photo, credit for up to two *stereo partners*: photos sharing at least
   ``PARTNER_OVERLAP`` of its samples, optical axes within ``PARTNER_CONVERGENCE_DEG``, in-plane
   rotation within ``PARTNER_ROTATION_DEG`` and baseline / depth in ``PARTNER_BASE_DEPTH``.
@@ -40,10 +46,18 @@ from voar.kernels.visibility import _bilinear, camera_axes
 ALPHA1 = math.pi / 16.0
 K1 = 32.0
 ALPHA3 = math.pi / 4.0
+SIN_ALPHA1 = math.sin(ALPHA1)
 K3 = 8.0
-#: Reconstructability at which a sample has 63 % of its credit (a good pair at half the far
-#: limit gives about 0.3-0.4).
-H_SAT = 0.5
+#: A sample's credit is FIRST_SHARE (1 - exp(-h / H_FIRST)) + (1 - FIRST_SHARE) (1 - exp(-h /
+#: H_REDUNDANT)).  A good pair at half the far limit gives h of about 0.3-0.4, so the first
+#: term pays for the first pair or two, which spreads a sparse network over the whole site; the
+#: second keeps paying up to five or six, the redundancy a dense matcher needs where it fuses a
+#: reference photo with two partners (measured on synthetic-blocks, where the first term alone
+#: let the roofs fall 3-7 pp below the grid's, and on the demo, where the second alone left a
+#: fifth of the site unseen: benchmarks/reconstruction.py).
+H_FIRST = 0.5
+H_REDUNDANT = 2.0
+FIRST_SHARE = 0.5
 #: Fixed point of the pair sums.
 Q_SCALE = float(1 << 24)
 #: In-plane rotation (deg) a stereo pair takes at no cost, and beyond which it keeps ROT_FLOOR.
@@ -155,7 +169,8 @@ def pair_credit(px, py, pz, nx, ny, nz, a_pos, b_pos, rot_w, far, table):
         return 0
     cos_alpha = (ax * bx + ay * by + az * bz) / (da * db)
     w13 = parallax_weight(cos_alpha, table)
-    w2 = 1.0 - min(max(da, db) / far, 1.0)
+    sin_alpha = math.sqrt(max(1.0 - cos_alpha * cos_alpha, 1e-12))
+    w2 = 1.0 - min(max(da, db) * SIN_ALPHA1 / (far * sin_alpha), 1.0)
     cos_a = (nx * ax + ny * ay + nz * az) / da
     cos_b = (nx * bx + ny * by + nz * bz) / db
     cos_t = max(min(cos_a, cos_b), 0.0)
@@ -199,15 +214,21 @@ def add_pairs(index, handle, sign, views, slots, pair_q, shared, xyz, normal, ca
 
 
 @jit
+def sample_value(h):
+    """A sample's credit in [0, 1) for its reconstructability ``h`` (see H_FIRST)."""
+    return FIRST_SHARE * (1.0 - math.exp(-h / H_FIRST)) + (1.0 - FIRST_SHARE) * (1.0 - math.exp(-h / H_REDUNDANT))
+
+
+@jit
 def sample_credit(views, pair_q, weight):
-    """Sum over samples in scene order: w (1 - exp(-h / H_SAT)) for the surface, and the
+    """Sum over samples in scene order: w ``sample_value(h)`` for the surface, and the
     privacy samples' (negative) weight where any camera sees them."""
     total = 0.0
     for i in range(views.shape[0]):
         w = weight[i]
         if w > 0.0:
             if pair_q[i] > 0:
-                total += w * (1.0 - math.exp(-(pair_q[i] / Q_SCALE) / H_SAT))
+                total += w * sample_value(pair_q[i] / Q_SCALE)
         elif w < 0.0 and views[i] >= 1:
             total += w
     return total
@@ -243,6 +264,23 @@ def partner_counts(active, shared, n_views, depth, cam_pos, cam_axes, out):
             if found == 2:
                 break
         out[a] = found
+
+
+@jit
+def overlap_rotations(active, shared, n_views, cam_axes):
+    """In-plane rotation (deg) of every pair of active cameras sharing at least PARTNER_OVERLAP
+    of the smaller one's samples (the report's ``overlap_rotation_deg``)."""
+    n = active.shape[0]
+    out = np.empty(n * (n - 1) // 2)
+    k = 0
+    for a in range(n):
+        if not active[a]:
+            continue
+        for b in range(a + 1, n):
+            if active[b] and shared[a, b] >= PARTNER_OVERLAP * max(min(n_views[a], n_views[b]), 1):
+                out[k] = math.degrees(in_plane_rotation(cam_axes[a], cam_axes[b]))
+                k += 1
+    return out[:k]
 
 
 @jit

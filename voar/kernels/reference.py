@@ -395,7 +395,7 @@ def reconstruction_score(scene, poses) -> float:
     for i in range(scene.n):
         w = scene.weight[i]
         if w > 0.0 and pair_q[i] > 0:
-            total += w * (1.0 - math.exp(-(pair_q[i] / rc.Q_SCALE) / rc.H_SAT))
+            total += w * _sample_value(pair_q[i] / rc.Q_SCALE)
         elif w < 0.0 and views[i] >= 1:
             total += w
     n_cam = len(poses)
@@ -434,6 +434,15 @@ def _in_plane_rotation(a, b) -> float:
     return min(k, math.pi - k)
 
 
+def _sample_value(h: float) -> float:
+    """A sample's credit for its reconstructability h (``reconstruction.sample_value``)."""
+    from voar.kernels import reconstruction as rc
+
+    first = 1.0 - math.exp(-h / rc.H_FIRST)
+    redundant = 1.0 - math.exp(-h / rc.H_REDUNDANT)
+    return rc.FIRST_SHARE * first + (1.0 - rc.FIRST_SHARE) * redundant
+
+
 def _pair_q(point, normal, a, a_axes, b, b_axes, far) -> float:
     from voar.kernels import reconstruction as rc
 
@@ -447,7 +456,7 @@ def _pair_q(point, normal, a, a_axes, b, b_axes, far) -> float:
     t = math.sqrt(0.5 * (1.0 - cos_alpha)) * rc.PARALLAX_TABLE_SIZE
     k = min(int(math.floor(t)), rc.PARALLAX_TABLE_SIZE - 1)
     w13 = table[k] * (1.0 - (t - k)) + table[k + 1] * (t - k)
-    w2 = 1.0 - min(max(da, db) / far, 1.0)
+    w2 = 1.0 - min(max(da, db) * math.sin(rc.ALPHA1) / (far * math.sqrt(max(1.0 - cos_alpha * cos_alpha, 1e-12))), 1.0)
     cos_t = max(min(float(normal @ va) / da, float(normal @ vb) / db), 0.0)
     kappa = math.degrees(0.5 * (_in_plane_rotation(a_axes, b_axes) + _in_plane_rotation(b_axes, a_axes)))
     conv = math.degrees(math.acos(min(max(float(a_axes[0] @ b_axes[0]), -1.0), 1.0)))
