@@ -53,6 +53,10 @@ def networks_of(store, run_ids, baselines=True):
     return job, site, camera, out
 
 
+#: VOAR's own figures of a network, beside the simulated ones.
+SCORES = ("functional_coverage", "wall_functional_coverage", "reconstructability", "wall_reconstructability", "photos_with_partner")
+
+
 def slug(label: str) -> str:
     """A folder name for a network's label: "VOAR thesis (from the grid)" -> "voar-thesis-from-the-grid"."""
     return "-".join("".join(c if c.isalnum() else " " for c in label.lower()).split())
@@ -65,6 +69,7 @@ def main() -> None:
     ap.add_argument("--profile", default="full", choices=["quick", "full"])
     ap.add_argument("--json", type=Path, help="also write every figure here (rows already there are kept and shown)")
     ap.add_argument("--keep", type=Path, help="keep each network's simulation (dense.ply, error map, COLMAP workspace) in this folder")
+    ap.add_argument("--rescore", action="store_true", help="networks already in --json keep their simulated figures and get only VOAR's scores again (after a change to the objective)")
     ap.add_argument("--no-baselines", action="store_true", help="simulate only the runs' plans, not the grid and the grid with obliques")
     args = ap.parse_args()
     store = RunStore(args.store)
@@ -77,6 +82,10 @@ def main() -> None:
     for label, poses in networks.items():
         t = time.perf_counter()
         m = evaluate(site, camera, poses, job.spec.fitness, job.spec.camera, scene=kernel_scene).metrics
+        if args.rescore and label in rows:
+            rows[label].update({key: m.get(key, float("nan")) for key in SCORES})
+            print(f"{label}: scored again, simulated figures kept", flush=True)
+            continue
         with tempfile.TemporaryDirectory() as tmp:
             out_dir = args.keep / slug(label) if args.keep else Path(tmp) / "net"
             sim = simulate_network(label, poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
@@ -84,11 +93,7 @@ def main() -> None:
         comp = sim["completeness"]["by_class"]
         rows[label] = {
             "photos": len(poses),
-            "functional_coverage": m["functional_coverage"],
-            "wall_functional_coverage": m.get("wall_functional_coverage", float("nan")),
-            "reconstructability": m["reconstructability"],
-            "wall_reconstructability": m.get("wall_reconstructability", float("nan")),
-            "photos_with_partner": m["photos_with_partner"],
+            **{key: m.get(key, float("nan")) for key in SCORES},
             "registered": sim["registered"],
             "mean_cm": 100 * sim["accuracy"]["mean_m"] if sim["accuracy"].get("mean_m") is not None else float("nan"),
             "p95_cm": 100 * sim["accuracy"]["p95_m"] if sim["accuracy"].get("p95_m") is not None else float("nan"),

@@ -3,7 +3,8 @@
 The CPU path is a plain multi-view stereo: every registered photo is a reference; its two
 best partners (a baseline of ``min_base_ratio``-``max_base_ratio`` of the depth, axes within
 ``max_axis_deg``, most shared sparse points) are rectified against it with the SfM poses
-(OpenCV ``stereoRectify``) and matched with semi-global block matching (``StereoSGBM``); the
+(OpenCV ``stereoRectify``) and matched with semi-global block matching (``StereoSGBM``, dropping
+disparities SGBM clamped at either end of its search range); the
 two depth maps are brought back into the reference view and a pixel is kept only where they
 agree within ``fuse_rel`` of its depth (two independent pairs agreeing), so one pair's
 mismatches are dropped.  Poses are the reconstruction's own, never the plan's.
@@ -203,7 +204,9 @@ def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
     a = cv2.copyMakeBorder(a, 0, 0, pad, pad, cv2.BORDER_CONSTANT, value=0)
     b = cv2.copyMakeBorder(b, 0, 0, pad, pad, cv2.BORDER_CONSTANT, value=0)
     disp = sgbm.compute(a, b)[:, pad:-pad].astype(np.float32) / 16.0
-    valid = disp > d_min
+    # A disparity at either end of the search range is a match that wanted to go further (SGBM
+    # clamps there), not a measurement: it puts points metres under the ground.
+    valid = (disp >= d_min + 1) & (disp <= d_min + d_span - 2)
     if vertical:
         disp, valid = disp.T, valid.T
     with np.errstate(divide="ignore", invalid="ignore"):
