@@ -107,7 +107,7 @@ class NetworkSpec(_Section):
 class FitnessSpec(_Section):
     """How a camera network is scored (thesis eq. 3.2)."""
 
-    objective: Literal["thesis", "coverage", "reconstruction"] = "thesis"
+    objective: Literal["thesis", "coverage", "reconstruction"] = "reconstruction"
     sectors: int = Field(default=5, ge=1, le=72)
     min_views: int = Field(default=3, ge=1, le=1000)
     views_cap: int = Field(default=0, ge=0)
