@@ -179,13 +179,14 @@ def pair_credit(px, py, pz, nx, ny, nz, a_pos, b_pos, rot_w, far, table):
 
 
 @jit
-def add_pairs(index, handle, sign, views, slots, pair_q, shared, xyz, normal, cam_pos, cam_axes, far, table):
+def add_pairs(index, handle, sign, views, slots, pair_q, shared, xyz, normal, weight, cam_pos, cam_axes, far, table):
     """Add (sign 1) or remove (sign -1) camera ``handle``'s pairs on the samples it sees.
 
     ``slots[i, :views[i]]`` are the handles of the cameras seeing sample i, ``views`` counted
     before this change (the caller updates it after, and makes room for an addition).  Adding
     appends ``handle``; removing takes it out and moves the last handle into its place.  For
-    every other camera b there, pair_q[i] and shared[handle, b] change by ``sign``.
+    every other camera b there, pair_q[i] changes by ``sign``, and shared[handle, b] too on
+    the surface (samples of positive ``weight``; privacy samples count toward no overlap).
     """
     # The rotation weight depends on the two cameras only: once per other camera, not per sample.
     rot_w = np.empty(cam_pos.shape[0])
@@ -204,8 +205,9 @@ def add_pairs(index, handle, sign, views, slots, pair_q, shared, xyz, normal, ca
                 continue
             q = pair_credit(px, py, pz, nx, ny, nz, cam_pos[handle], cam_pos[b], rot_w[b], far, table)
             pair_q[i] += sign * q
-            shared[handle, b] += sign
-            shared[b, handle] += sign
+            if weight[i] > 0.0:
+                shared[handle, b] += sign
+                shared[b, handle] += sign
         if sign > 0:
             slots[i, count] = handle
         else:
@@ -364,8 +366,9 @@ class PairState:
         pose = np.asarray(pose, dtype=np.float64)
         self.cam_pos[h] = pose[:3]
         self.cam_axes[h] = camera_axes(float(pose[3]), float(pose[4]))
-        self.n_views[h] = cam.n
-        self.depth[h] = float(cam.dist_m.mean()) if cam.n else 0.0
+        surface = scene.weight[cam.index] > 0
+        self.n_views[h] = int(surface.sum())
+        self.depth[h] = float(cam.dist_m[surface].mean()) if surface.any() else 0.0
         self.sky[h] = cam.sky
         self.active[h] = True
         if cam.n:
@@ -373,7 +376,7 @@ class PairState:
             if need > self.slots.shape[1]:
                 extra = -(-(need - self.slots.shape[1]) // self.SLOT_STEP) * self.SLOT_STEP
                 self.slots = np.pad(self.slots, ((0, 0), (0, extra)), constant_values=-1)
-        add_pairs(cam.index, h, 1, views, self.slots, self.pair_q, self.shared, scene.xyz, scene.normal, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
+        add_pairs(cam.index, h, 1, views, self.slots, self.pair_q, self.shared, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
         self.handles.setdefault(key, []).append(h)
 
     def remove(self, key: bytes, cam, views: np.ndarray, scene) -> None:
@@ -381,7 +384,7 @@ class PairState:
         h = self.handles[key].pop()
         if not self.handles[key]:
             del self.handles[key]
-        add_pairs(cam.index, h, -1, views, self.slots, self.pair_q, self.shared, scene.xyz, scene.normal, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
+        add_pairs(cam.index, h, -1, views, self.slots, self.pair_q, self.shared, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
         self.active[h] = False
         self.n_views[h] = 0
         self.sky[h] = 0

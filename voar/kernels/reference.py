@@ -401,11 +401,13 @@ def reconstruction_score(scene, poses) -> float:
     n_cam = len(poses)
     if n_cam == 0:
         return total
-    sets = [set(index.tolist()) for index, _, _ in seen]
+    # Only the surface counts toward a partner's overlap and depth, not privacy samples.
+    surface = [scene.weight[index] > 0 for index, _, _ in seen]
+    sets = [set(index[keep].tolist()) for (index, _, _), keep in zip(seen, surface)]
     partners = 0
     for a in range(n_cam):
         found = 0
-        depth = seen[a][2].mean() if seen[a][2].size else 0.0
+        depth = seen[a][2][surface[a]].mean() if surface[a].any() else 0.0
         for b in range(n_cam):
             if b == a or not sets[a]:
                 continue
