@@ -34,7 +34,7 @@ def setup(overrides):
     job = load_job(DEMO, overrides)
     site, camera = site_for(job), camera_for(job)
     scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
-    problem = problem_for(site, camera, job.spec.network)
+    problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
     return job, site, camera, scene, problem
 
 

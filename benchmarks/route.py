@@ -31,7 +31,7 @@ def optimised_network(job, site, camera):
     from voar.optimize.problem import problem_for
 
     scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
-    problem = problem_for(site, camera, job.spec.network)
+    problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
     settings = GASettings.from_spec(job.spec.optimizer)
     backend = make_backend(job.spec.optimizer.backend, scene, problem, settings)
     try:

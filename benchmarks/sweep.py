@@ -59,7 +59,7 @@ def state_sizes(generations: int) -> dict:
     job = load_job(DEMO, ["site.cell_m=3", f"optimizer.generations={generations}", f"optimizer.migration_interval={generations}"])
     site, camera = site_for(job), camera_for(job)
     scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
-    problem = problem_for(site, camera, job.spec.network)
+    problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
     settings = GASettings.from_spec(job.spec.optimizer)
     backend = InProcessBackend(scene, problem, settings)
     try:

@@ -177,3 +177,5 @@ def test_sample_value_rises_with_every_pair_and_pays_most_for_the_first():
     assert (gains > 0).all() and (np.diff(gains) < 0).all()
     assert rc.sample_value(2.0) - rc.sample_value(1.0) > 0.15  # a single 1 - exp(-h / 0.5) gives 0.12
     assert [ref._sample_value(x) for x in h] == pytest.approx(v, rel=1e-12)
+    fixed = np.round(h * rc.Q_SCALE).astype(np.int64)
+    assert rc.sample_values(fixed) == pytest.approx([rc.sample_value(q / rc.Q_SCALE) for q in fixed], rel=1e-12)

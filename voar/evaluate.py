@@ -134,17 +134,16 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site, pairs=None) ->
 
     ``pairs`` is the network's ``PairState`` if its scene scores the reconstruction objective,
     else the cameras' ``CameraViews`` (or None), from which it is built without computing
-    their visibility again.  ``reconstructability`` (and ``wall_``): area-weighted mean over the surface of a sample's
-    credit ``sample_value(h)``, h its pairs' triangulation credit; ``photos_with_partner`` and
-    ``photos_with_two_partners``: shares of photos with stereo partners; ``sky_share``: mean
-    share of an image that sees nothing of the site; ``overlap_rotation_deg``: median in-plane
-    rotation between photos sharing at least ``PARTNER_OVERLAP`` of their samples.
+    their visibility again.  ``reconstructability`` (and ``wall_``): area-weighted mean over
+    the surface of a sample's credit ``sample_value(h)``, h its pairs' triangulation credit;
+    ``photos_with_partner`` and ``photos_with_two_partners``: shares of photos with stereo
+    partners; ``sky_share``: mean share of an image that sees nothing of the site;
+    ``overlap_rotation_deg``: median in-plane rotation between photos sharing at least
+    ``PARTNER_OVERLAP`` of their samples.
     """
     if not isinstance(pairs, rc.PairState):
         pairs = _pair_state(scene, poses, pairs)
-    credit = np.zeros(scene.n)
-    positive = pairs.pair_q > 0
-    credit[positive] = [rc.sample_value(h) for h in pairs.pair_q[positive] / rc.Q_SCALE]
+    credit = rc.sample_values(pairs.pair_q)
     n_site = site.samples.n
     per_sample = np.empty(scene.n)
     per_sample[scene.order] = credit

@@ -18,8 +18,9 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   the heuristic finds equally good, the wider baseline wins: a network flown lower with short
   baselines measures the ground worse than the grid flown higher with long ones.  Last,
   ``rotation_weight`` of kappa, the in-plane rotation between the two images, which costs a
-  stereo matcher dearly once it passes 15 degrees, and ``convergence_weight`` of the angle between their optical axes (a rectified
-  pair whose axes part by more than 45 degrees shares too little to match).  A sample earns
+  stereo matcher dearly once it passes 15 degrees, and ``convergence_weight`` of the angle
+  between their optical axes (a rectified pair whose axes part by more than 45 degrees shares
+  too little to match).  A sample earns
   w_i ``sample_value(h_i)``, concave: the first good pair is worth most, the next few still
   count.
 - per photo, credit for up to two *stereo partners*: photos sharing at least
@@ -222,6 +223,16 @@ def sample_value(h):
 
 
 @jit
+def sample_values(pair_q):
+    """``sample_value`` of every sample's fixed-point pair sum (0 where it has no pair)."""
+    out = np.zeros(pair_q.shape[0])
+    for i in range(pair_q.shape[0]):
+        if pair_q[i] > 0:
+            out[i] = sample_value(pair_q[i] / Q_SCALE)
+    return out
+
+
+@jit
 def sample_credit(views, pair_q, weight):
     """Sum over samples in scene order: w ``sample_value(h)`` for the surface, and the
     privacy samples' (negative) weight where any camera sees them."""
@@ -273,16 +284,20 @@ def overlap_rotations(active, shared, n_views, cam_axes):
     """In-plane rotation (deg) of every pair of active cameras sharing at least PARTNER_OVERLAP
     of the smaller one's samples (the report's ``overlap_rotation_deg``)."""
     n = active.shape[0]
-    out = np.empty(n * (n - 1) // 2)
+    # Counted first: an array for every possible pair would take gigabytes on a large grid.
+    count = 0
+    for a in range(n):
+        for b in range(a + 1, n):
+            if active[a] and active[b] and shared[a, b] >= PARTNER_OVERLAP * max(min(n_views[a], n_views[b]), 1):
+                count += 1
+    out = np.empty(count)
     k = 0
     for a in range(n):
-        if not active[a]:
-            continue
         for b in range(a + 1, n):
-            if active[b] and shared[a, b] >= PARTNER_OVERLAP * max(min(n_views[a], n_views[b]), 1):
+            if active[a] and active[b] and shared[a, b] >= PARTNER_OVERLAP * max(min(n_views[a], n_views[b]), 1):
                 out[k] = math.degrees(in_plane_rotation(cam_axes[a], cam_axes[b]))
                 k += 1
-    return out[:k]
+    return out
 
 
 @jit

@@ -3,11 +3,11 @@
 The CPU path is a plain multi-view stereo: every registered photo is a reference; its two
 best partners (a baseline of ``min_base_ratio``-``max_base_ratio`` of the depth, axes within
 ``max_axis_deg``, most shared sparse points) are rectified against it with the SfM poses
-(OpenCV ``stereoRectify``) and matched with semi-global block matching (``StereoSGBM``, dropping
-disparities SGBM clamped at either end of its search range); the
-two depth maps are brought back into the reference view and a pixel is kept only where they
-agree within ``fuse_rel`` of its depth (two independent pairs agreeing), so one pair's
-mismatches are dropped.  Poses are the reconstruction's own, never the plan's.
+(OpenCV ``stereoRectify``) and matched with semi-global block matching (``StereoSGBM``,
+dropping disparities SGBM clamped at either end of its search range); the two depth maps are
+brought back into the reference view and a pixel is kept only where they agree within
+``fuse_rel`` of its depth (two independent pairs agreeing), so one pair's mismatches are
+dropped.  Poses are the reconstruction's own, never the plan's.
 """
 
 from __future__ import annotations
