@@ -46,12 +46,20 @@ if [[ -f "$pidfile" ]] && kill -0 "$(cat "$pidfile")" 2>/dev/null; then
     exit 2
 fi
 
-# Free loopback ports for everything this script does not name (bind port 0, read it back).
+# Free loopback ports for everything this script does not name (bind port 0, read it back),
+# never one of the named ports: a caller that picked those free and let them go (the tests do)
+# may be handed one of them again here, and Ray refuses to start on a port given twice.
 read -r agent_http agent_grpc metrics runtime_env node_manager object_manager autoscaler_metrics dashboard_metrics < <(
-    "$python" -c 'import socket
-socks = [socket.socket() for _ in range(8)]
-for s in socks: s.bind(("127.0.0.1", 0))
-print(*[s.getsockname()[1] for s in socks])'
+    "$python" -c 'import socket, sys
+named = {int(p) for p in sys.argv[1:]}
+held, picked = [], []
+while len(picked) < 8:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    held.append(s)
+    if s.getsockname()[1] not in named:
+        picked.append(s.getsockname()[1])
+print(*picked)' "$port" "$dashboard_port" "$client_port"
 )
 
 # RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 makes Ray use the loopback address as this node's IP

@@ -154,8 +154,22 @@ def test_pairs_whose_optical_axes_part_too_far_are_worth_nothing():
     near = _pair_sum(scene, [[55, 60, 25, 90, -80], [65, 60, 25, 90, -80]])
     opposite = _pair_sum(scene, [[40, 60, 20, 90, -45], [80, 60, 20, 270, -45]])
     assert near > 0 and opposite == 0.0
-    a, b = rc.camera_axes(90.0, -80.0), rc.camera_axes(90.0, -40.0)
-    assert rc.convergence_weight(np.array(a), np.array(b)) == pytest.approx(1.0 - (40 - rc.CONV_FREE_DEG) / (rc.CONV_ZERO_DEG - rc.CONV_FREE_DEG))
+
+
+@pytest.mark.parametrize("case, pair", [
+    ("axes 35 degrees apart", [[120, 120, 25, 90, -90], [122, 120, 25, 90, -55]]),
+    ("baseline 0.02 of the depth", [[120, 120, 25, 90, -90], [120.5, 120, 25, 90, -90]]),
+    ("baseline 1.14 of the depth, 63 % shared", [[100, 120, 25, 90, -76], [140, 120, 25, 270, -76]]),
+    ("partner along the optical axis", [[120, 120, 25, 90, -90], [120, 120, 10, 90, -90]]),
+    ("27 % shared", [[110, 120, 25, 90, -90], [140, 120, 25, 90, -90]]),
+])
+def test_pairs_the_stereo_step_would_not_match_earn_nothing(case, pair):
+    """Pairs the dense step would not take as partners (its rules) earn nothing, while pairs
+    just inside each limit earn credit."""
+    scene = _flat_scene(n=241)
+    assert _pair_sum(scene, pair) == 0.0, case
+    inside = [[120, 120, 25, 90, -90], [125, 120, 25, 90, -90]], [[104, 120, 25, 90, -76], [136, 120, 25, 270, -76]], [[112, 120, 25, 90, -90], [138, 120, 25, 90, -90]]
+    assert all(_pair_sum(scene, p) > 0 for p in inside)
 
 
 def test_overlap_rotations_are_those_of_overlapping_pairs_only():

@@ -368,6 +368,22 @@ def test_completeness_of_half_the_ground_is_half(block_scene):
     assert list(result) == ["thresholds_m", "n_samples", "area_m2", "10cm", "by_class"]
 
 
+def test_a_class_is_complete_only_where_its_own_points_are(block_scene):
+    """Points on the ground alone: counted toward every class, the 10 cm band at the wall's foot
+    makes the 2 m wall about 5 % complete; counted by the class of their nearest face, it is
+    not complete at all, and the ground is as complete as before."""
+    pts, face = sample_surface(block_scene, 300_000, seed=3)
+    ground = pts[face < 2]
+    anyone = completeness(block_scene, ground, thresholds_m=(0.1,), n_samples=20_000, seed=0)
+    cls = np.asarray(block_scene.face_class)[accuracy(block_scene, ground).face]
+    own = completeness(block_scene, ground, thresholds_m=(0.1,), n_samples=20_000, seed=0, point_class=cls)
+    assert anyone["by_class"]["wall"]["10cm"] == pytest.approx(0.05, abs=0.015)
+    assert own["by_class"]["wall"]["10cm"] == 0.0 and own["by_class"]["roof"]["10cm"] == 0.0
+    assert own["by_class"]["ground"]["10cm"] == anyone["by_class"]["ground"]["10cm"] > 0.99
+    with pytest.raises(SimulateError, match="point_class"):
+        completeness(block_scene, ground, point_class=cls[:-1])
+
+
 def test_completeness_without_points_is_zero_not_an_error(block_scene):
     result = completeness(block_scene, np.zeros((0, 3)), n_samples=1_000)
     assert result["5cm"] == result["10cm"] == result["20cm"] == 0.0

@@ -18,11 +18,10 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   the heuristic finds equally good, the wider baseline wins: a network flown lower with short
   baselines measures the ground worse than the grid flown higher with long ones.  Last,
   ``rotation_weight`` of kappa, the in-plane rotation between the two images, which costs a
-  stereo matcher dearly once it passes 15 degrees, and ``convergence_weight`` of the angle
-  between their optical axes (a rectified pair whose axes part by more than 45 degrees shares
-  too little to match).  A sample earns
-  w_i ``sample_value(h_i)``, concave: the first good pair is worth most, the next few still
-  count.
+  stereo matcher dearly once it passes 15 degrees.  Only a ``stereo_pair``, two photos a dense
+  matcher would rectify and match (axes, baseline and overlap as the stereo step picks its
+  partners), earns q at all.  A sample earns w_i ``sample_value(h_i)``, concave: the first
+  good pair is worth most, the next few still count.
 - per photo, credit for up to two *stereo partners*: photos sharing at least
   ``PARTNER_OVERLAP`` of its samples, optical axes within ``PARTNER_CONVERGENCE_DEG``, in-plane
   rotation within ``PARTNER_ROTATION_DEG`` and baseline / depth in ``PARTNER_BASE_DEPTH``.
@@ -32,7 +31,7 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
 Each pair's q is rounded to a multiple of 2**-24 and summed in integers, and partners and
 sky rays are counted in integers, so a network's score is the same number however it was
 reached: from scratch, or by removing and adding cameras (a changed camera updates only its
-own pairs).  ``voar.kernels.reference.reconstruction_score`` is the plain NumPy twin.
+own pairs, whose gates depend on the two cameras alone).  ``voar.kernels.reference.reconstruction_score`` is the plain NumPy twin.
 """
 
 from __future__ import annotations
@@ -65,14 +64,17 @@ Q_SCALE = float(1 << 24)
 ROT_FREE_DEG = 15.0
 ROT_ZERO_DEG = 60.0
 ROT_FLOOR = 0.25
-#: Convergence of the optical axes (deg) a pair takes at no cost, and beyond which it gives
-#: nothing: the CPU stereo step rectifies pairs, and their common view shrinks as the axes
-#: part.  Measured on the five networks of the demo and synthetic-blocks (benchmarks/
-#: reconstruction.py), it makes the wall score rank them as the simulated walls do on the
-#: blocks (Spearman 1.0, was 0.7), and 0.7 on the demo (was 0.6).
-CONV_FREE_DEG = 30.0
-CONV_ZERO_DEG = 45.0
-CONV_FLOOR = 0.0
+#: A pair earns credit only where a dense matcher can use it, as the CPU stereo step picks
+#: its partners (``voar.simulate.dense``): optical axes within STEREO_AXES_DEG, and from at
+#: least one of the two photos, the other at a baseline of STEREO_BASE_DEPTH of its mean depth,
+#: not along its optical axis (rectification degenerates there: the baseline's component
+#: along the axis at most STEREO_ALONG_AXIS of its length), sharing STEREO_OVERLAP of its
+#: samples.  Two photos of a wall from opposite sides, or an orbit's neighbours 45 degrees
+#: round, triangulate on paper and give the matcher nothing.
+STEREO_AXES_DEG = 30.0
+STEREO_BASE_DEPTH = (0.05, 1.0)
+STEREO_ALONG_AXIS = 0.7
+STEREO_OVERLAP = 0.3
 PARTNER_OVERLAP = 0.6
 PARTNER_CONVERGENCE_DEG = 30.0
 PARTNER_ROTATION_DEG = 15.0
@@ -117,19 +119,39 @@ def rotation_weight(kappa):
 
 
 @jit
-def convergence_weight(a_axes, b_axes):
-    """1 while the optical axes are within CONV_FREE_DEG, falling linearly to CONV_FLOOR at
-    CONV_ZERO_DEG: a rectified stereo pair loses its overlap as the axes part."""
-    c = a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2]
-    return ramp(math.degrees(math.acos(min(max(c, -1.0), 1.0))), CONV_FREE_DEG, CONV_ZERO_DEG, CONV_FLOOR)
+def pair_rotation_weight(a_axes, b_axes):
+    """``rotation_weight`` of the in-plane rotation between two images, the same both ways round."""
+    kappa = 0.5 * (in_plane_rotation(a_axes, b_axes) + in_plane_rotation(b_axes, a_axes))
+    return rotation_weight(kappa)
 
 
 @jit
-def pair_rotation_weight(a_axes, b_axes):
-    """``rotation_weight`` of the in-plane rotation between two images times their
-    ``convergence_weight``, the same both ways round."""
-    kappa = 0.5 * (in_plane_rotation(a_axes, b_axes) + in_plane_rotation(b_axes, a_axes))
-    return rotation_weight(kappa) * convergence_weight(a_axes, b_axes)
+def _stereo_from(r_pos, r_axes, r_views, r_depth, o_pos, shared):
+    """Whether photo r (position, axes, samples seen, mean depth), as the stereo step's
+    reference, can take the photo at ``o_pos`` as a partner, sharing ``shared`` samples."""
+    if r_views == 0 or shared < STEREO_OVERLAP * r_views:
+        return False
+    dx, dy, dz = o_pos[0] - r_pos[0], o_pos[1] - r_pos[1], o_pos[2] - r_pos[2]
+    base = math.sqrt(dx * dx + dy * dy + dz * dz)
+    lo, hi = STEREO_BASE_DEPTH
+    if base < lo * r_depth or base > hi * r_depth:
+        return False
+    return abs(dx * r_axes[0] + dy * r_axes[1] + dz * r_axes[2]) <= STEREO_ALONG_AXIS * base
+
+
+@jit
+def stereo_pair_of(a_pos, a_axes, a_views, a_depth, b_pos, b_axes, b_views, b_depth, shared):
+    """Whether two photos sharing ``shared`` samples make a stereo pair the dense step can use
+    (see STEREO_AXES_DEG)."""
+    if a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2] < math.cos(math.radians(STEREO_AXES_DEG)):
+        return False
+    return _stereo_from(a_pos, a_axes, a_views, a_depth, b_pos, shared) or _stereo_from(b_pos, b_axes, b_views, b_depth, a_pos, shared)
+
+
+@jit
+def stereo_pair(a, b, shared_ab, n_views, depth, cam_pos, cam_axes):
+    """``stereo_pair_of`` cameras a and b of the per-camera tables."""
+    return stereo_pair_of(cam_pos[a], cam_axes[a], n_views[a], depth[a], cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_ab)
 
 
 #: w1 w3 tabulated over sin(alpha / 2) = sqrt((1 - cos alpha) / 2) in [0, 1], which is
@@ -180,19 +202,31 @@ def pair_credit(px, py, pz, nx, ny, nz, a_pos, b_pos, rot_w, far, table):
 
 
 @jit
-def add_pairs(index, handle, sign, views, slots, pair_q, shared, xyz, normal, weight, cam_pos, cam_axes, far, table):
+def add_pairs(index, handle, sign, views, slots, pair_q, shared, n_views, depth, xyz, normal, weight, cam_pos, cam_axes, far, table):
     """Add (sign 1) or remove (sign -1) camera ``handle``'s pairs on the samples it sees.
 
     ``slots[i, :views[i]]`` are the handles of the cameras seeing sample i, ``views`` counted
     before this change (the caller updates it after, and makes room for an addition).  Adding
-    appends ``handle``; removing takes it out and moves the last handle into its place.  For
-    every other camera b there, pair_q[i] changes by ``sign``, and shared[handle, b] too on
-    the surface (samples of positive ``weight``; privacy samples count toward no overlap).
+    appends ``handle``; removing takes it out and moves the last handle into its place.
+    shared[handle, b] counts the surface samples (positive ``weight``; privacy samples count
+    toward no overlap) the two cameras share; for every other camera b that makes a
+    ``stereo_pair`` with ``handle`` (decided on their whole overlap, so an addition counts it
+    first, and a removal decides before it uncounts), pair_q[i] changes by ``sign`` q.
     """
-    # The rotation weight depends on the two cameras only: once per other camera, not per sample.
-    rot_w = np.empty(cam_pos.shape[0])
-    for b in range(cam_pos.shape[0]):
-        rot_w[b] = pair_rotation_weight(cam_axes[handle], cam_axes[b])
+    n = cam_pos.shape[0]
+    if sign > 0:
+        for k in range(index.shape[0]):
+            i = index[k]
+            if weight[i] > 0.0:
+                for s in range(views[i]):
+                    b = slots[i, s]
+                    shared[handle, b] += 1
+                    shared[b, handle] += 1
+    # The pair's gate and rotation weight depend on the two cameras only: once per other camera.
+    rot_w = np.zeros(n)
+    for b in range(n):
+        if b != handle and shared[handle, b] > 0 and stereo_pair(handle, b, shared[handle, b], n_views, depth, cam_pos, cam_axes):
+            rot_w[b] = pair_rotation_weight(cam_axes[handle], cam_axes[b])
     for k in range(index.shape[0]):
         i = index[k]
         px, py, pz = xyz[i, 0], xyz[i, 1], xyz[i, 2]
@@ -204,11 +238,11 @@ def add_pairs(index, handle, sign, views, slots, pair_q, shared, xyz, normal, we
             if b == handle and own < 0 and sign < 0:
                 own = s
                 continue
-            q = pair_credit(px, py, pz, nx, ny, nz, cam_pos[handle], cam_pos[b], rot_w[b], far, table)
-            pair_q[i] += sign * q
-            if weight[i] > 0.0:
-                shared[handle, b] += sign
-                shared[b, handle] += sign
+            if rot_w[b] > 0.0:
+                pair_q[i] += sign * pair_credit(px, py, pz, nx, ny, nz, cam_pos[handle], cam_pos[b], rot_w[b], far, table)
+            if sign < 0 and weight[i] > 0.0:
+                shared[handle, b] -= 1
+                shared[b, handle] -= 1
         if sign > 0:
             slots[i, count] = handle
         else:
@@ -248,11 +282,24 @@ def sample_credit(views, pair_q, weight):
 
 
 @jit
+def is_partner(a_pos, a_axes, a_views, a_depth, b_pos, b_axes, shared):
+    """Whether the photo at ``b_pos`` is a stereo partner of photo a (module docstring), the
+    two sharing ``shared`` samples."""
+    if a_views == 0 or shared < PARTNER_OVERLAP * a_views:
+        return False
+    if a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2] < math.cos(math.radians(PARTNER_CONVERGENCE_DEG)):
+        return False
+    if in_plane_rotation(a_axes, b_axes) > math.radians(PARTNER_ROTATION_DEG):
+        return False
+    dx, dy, dz = b_pos[0] - a_pos[0], b_pos[1] - a_pos[1], b_pos[2] - a_pos[2]
+    ratio = math.sqrt(dx * dx + dy * dy + dz * dz) / max(a_depth, 1e-9)
+    lo, hi = PARTNER_BASE_DEPTH
+    return lo <= ratio <= hi
+
+
+@jit
 def partner_counts(active, shared, n_views, depth, cam_pos, cam_axes, out):
     """out[h] = stereo partners of camera h (capped at 2; see the module docstring)."""
-    cos_conv = math.cos(math.radians(PARTNER_CONVERGENCE_DEG))
-    max_rot = math.radians(PARTNER_ROTATION_DEG)
-    lo, hi = PARTNER_BASE_DEPTH
     n = active.shape[0]
     for a in range(n):
         out[a] = 0
@@ -262,20 +309,10 @@ def partner_counts(active, shared, n_views, depth, cam_pos, cam_axes, out):
         for b in range(n):
             if b == a or not active[b]:
                 continue
-            if shared[a, b] < PARTNER_OVERLAP * n_views[a]:
-                continue
-            fa, fb = cam_axes[a], cam_axes[b]
-            if fa[0] * fb[0] + fa[1] * fb[1] + fa[2] * fb[2] < cos_conv:
-                continue
-            if in_plane_rotation(fa, fb) > max_rot:
-                continue
-            dx, dy, dz = cam_pos[b, 0] - cam_pos[a, 0], cam_pos[b, 1] - cam_pos[a, 1], cam_pos[b, 2] - cam_pos[a, 2]
-            ratio = math.sqrt(dx * dx + dy * dy + dz * dz) / max(depth[a], 1e-9)
-            if ratio < lo or ratio > hi:
-                continue
-            found += 1
-            if found == 2:
-                break
+            if is_partner(cam_pos[a], cam_axes[a], n_views[a], depth[a], cam_pos[b], cam_axes[b], shared[a, b]):
+                found += 1
+                if found == 2:
+                    break
         out[a] = found
 
 
@@ -391,7 +428,7 @@ class PairState:
             if need > self.slots.shape[1]:
                 extra = -(-(need - self.slots.shape[1]) // self.SLOT_STEP) * self.SLOT_STEP
                 self.slots = np.pad(self.slots, ((0, 0), (0, extra)), constant_values=-1)
-        add_pairs(cam.index, h, 1, views, self.slots, self.pair_q, self.shared, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
+        add_pairs(cam.index, h, 1, views, self.slots, self.pair_q, self.shared, self.n_views, self.depth, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
         self.handles.setdefault(key, []).append(h)
 
     def remove(self, key: bytes, cam, views: np.ndarray, scene) -> None:
@@ -399,7 +436,7 @@ class PairState:
         h = self.handles[key].pop()
         if not self.handles[key]:
             del self.handles[key]
-        add_pairs(cam.index, h, -1, views, self.slots, self.pair_q, self.shared, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
+        add_pairs(cam.index, h, -1, views, self.slots, self.pair_q, self.shared, self.n_views, self.depth, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
         self.active[h] = False
         self.n_views[h] = 0
         self.sky[h] = 0

@@ -385,10 +385,21 @@ def reconstruction_score(scene, poses) -> float:
         for i in index:
             cams[i].append(c)
     views = np.array([len(c) for c in cams])
+    # Only the surface counts toward a pair's overlap and a photo's depth, not privacy samples.
+    surface = [scene.weight[index] > 0 for index, _, _ in seen]
+    sets = [set(index[keep].tolist()) for (index, _, _), keep in zip(seen, surface)]
+    depths = [dist[keep].mean() if keep.any() else 0.0 for (_, _, dist), keep in zip(seen, surface)]
+    n_cam = len(poses)
+    stereo = np.zeros((n_cam, n_cam), bool)
+    for a in range(n_cam):
+        for b in range(a + 1, n_cam):
+            stereo[a, b] = stereo[b, a] = _stereo_pair(a, b, poses, axes, sets, depths)
     pair_q = np.zeros(scene.n, np.int64)
     for i, cs in enumerate(cams):
         for ka in range(len(cs)):
             for kb in range(ka + 1, len(cs)):
+                if not stereo[cs[ka], cs[kb]]:
+                    continue
                 q = _pair_q(scene.xyz[i], scene.normal[i], poses[cs[ka], :3], axes[cs[ka]], poses[cs[kb], :3], axes[cs[kb]], scene.far_m)
                 pair_q[i] += int(math.floor(q * rc.Q_SCALE + 0.5))
     total = 0.0
@@ -398,16 +409,12 @@ def reconstruction_score(scene, poses) -> float:
             total += w * _sample_value(pair_q[i] / rc.Q_SCALE)
         elif w < 0.0 and views[i] >= 1:
             total += w
-    n_cam = len(poses)
     if n_cam == 0:
         return total
-    # Only the surface counts toward a partner's overlap and depth, not privacy samples.
-    surface = [scene.weight[index] > 0 for index, _, _ in seen]
-    sets = [set(index[keep].tolist()) for (index, _, _), keep in zip(seen, surface)]
     partners = 0
     for a in range(n_cam):
         found = 0
-        depth = seen[a][2][surface[a]].mean() if surface[a].any() else 0.0
+        depth = depths[a]
         for b in range(n_cam):
             if b == a or not sets[a]:
                 continue
@@ -426,6 +433,24 @@ def reconstruction_score(scene, poses) -> float:
     total += rc.PARTNER_WEIGHT * weight / n_cam * partners / 2.0
     total -= rc.SKY_WEIGHT * weight / n_cam * sky / (rc.SKY_RAYS * rc.SKY_RAYS)
     return total
+
+
+def _stereo_pair(a, b, poses, axes, sets, depths) -> bool:
+    """Whether photos a and b make a pair the dense step can use (``reconstruction.stereo_pair``)."""
+    from voar.kernels import reconstruction as rc
+
+    if axes[a][0] @ axes[b][0] < math.cos(math.radians(rc.STEREO_AXES_DEG)):
+        return False
+    shared = len(sets[a] & sets[b])
+    for r, o in ((a, b), (b, a)):
+        if not sets[r] or shared < rc.STEREO_OVERLAP * len(sets[r]):
+            continue
+        base = poses[o, :3] - poses[r, :3]
+        length = np.linalg.norm(base)
+        lo, hi = rc.STEREO_BASE_DEPTH
+        if lo * depths[r] <= length <= hi * depths[r] and abs(base @ axes[r][0]) <= rc.STEREO_ALONG_AXIS * length:
+            return True
+    return False
 
 
 def _in_plane_rotation(a, b) -> float:
@@ -461,8 +486,7 @@ def _pair_q(point, normal, a, a_axes, b, b_axes, far) -> float:
     w2 = 1.0 - min(max(da, db) * math.sin(rc.ALPHA1) / (far * math.sqrt(max(1.0 - cos_alpha * cos_alpha, 1e-12))), 1.0)
     cos_t = max(min(float(normal @ va) / da, float(normal @ vb) / db), 0.0)
     kappa = math.degrees(0.5 * (_in_plane_rotation(a_axes, b_axes) + _in_plane_rotation(b_axes, a_axes)))
-    conv = math.degrees(math.acos(min(max(float(a_axes[0] @ b_axes[0]), -1.0), 1.0)))
-    rot = _ramp(kappa, rc.ROT_FREE_DEG, rc.ROT_ZERO_DEG, rc.ROT_FLOOR) * _ramp(conv, rc.CONV_FREE_DEG, rc.CONV_ZERO_DEG, rc.CONV_FLOOR)
+    rot = _ramp(kappa, rc.ROT_FREE_DEG, rc.ROT_ZERO_DEG, rc.ROT_FLOOR)
     return w13 * w2 * cos_t * rot
 
 

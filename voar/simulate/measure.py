@@ -638,13 +638,15 @@ def completeness(
     thresholds_m=COMPLETENESS_THRESHOLDS_M,
     n_samples: int = 200_000,
     seed: int = 0,
+    point_class: np.ndarray | None = None,
 ) -> dict:
     """Share of the true surface in the AOI that has a reconstructed point nearby.
 
     The surface of each class is sampled area-uniformly (every class with area gets at least
     ``min(n_samples, MIN_CLASS_SAMPLES)`` samples, the rest shared by area, so thin wall
     surfaces are not left to chance); a sample is *complete* at a threshold when a
-    reconstructed point lies within it.  The total share weights the classes by their area.
+    reconstructed point lies within it, and with ``point_class`` a point of its own class.
+    The total share weights the classes by their area.
 
     Parameters
     ----------
@@ -658,6 +660,10 @@ def completeness(
         Samples of the true surface, about (see above).
     seed : int
         Seed of the sampling.
+    point_class : (n,) int, optional
+        Class code of each point's nearest true face (``accuracy``'s ``face``).  Without it,
+        the ground's points at a wall's foot and the roof's at its top count toward the wall:
+        on a 4 m wall a model with no wall point at all is then 5 % complete within 10 cm.
 
     Returns
     -------
@@ -685,8 +691,11 @@ def completeness(
     total_area = sum(class_area.values())
     if not total_area > 0.0:
         raise SimulateError("the AOI holds no true surface (no face with area): check the scene and the AOI.")
+    if point_class is not None:
+        point_class = np.asarray(point_class)
+        if point_class.shape != (pts.shape[0],):
+            raise SimulateError(f"point_class has shape {point_class.shape}: give one class code per point ({pts.shape[0]}).")
     rng = np.random.default_rng(seed)
-    tree = cKDTree(pts) if pts.shape[0] else None
     by_class, total = {}, np.zeros(len(thresholds))
     for code, name in CLASS_NAMES.items():
         area = class_area[code]
@@ -695,6 +704,8 @@ def completeness(
             continue
         n_c = max(int(round(n_samples * area / total_area)), min(int(n_samples), MIN_CLASS_SAMPLES))
         samples, _ = _sample_faces(scene, np.flatnonzero(in_aoi & (cls == code)), n_c, rng)
+        own = pts if point_class is None else pts[point_class == code]
+        tree = cKDTree(own) if own.shape[0] else None
         if tree is None:
             shares = np.zeros(len(thresholds))
         else:

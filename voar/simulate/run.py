@@ -223,7 +223,8 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
         model = np.zeros((0, 3))
     index = face_index(truth)
     acc = accuracy(truth, model, index=index)
-    comp = completeness(truth, model, n_samples=profile.completeness_samples, seed=seed)
+    # Each class's completeness counts its own points only (the class of their nearest true face).
+    comp = completeness(truth, model, n_samples=profile.completeness_samples, seed=seed, point_class=np.asarray(truth.face_class)[acc.face])
     elements = element_lengths(truth.elements, model, seed=seed) if truth.elements else []
     sparse_acc = accuracy(truth, sparse.points if sparse.aligned else np.zeros((0, 3)), index=index).summary
     if model.shape[0]:
