@@ -310,11 +310,11 @@ def test_grid_seeding_puts_the_grid_network_on_every_island(small):
     from voar.grid import standard_grid
     from voar.pipeline import _seed_genomes, grid_spec_for
 
-    job, site, _, problem = small
+    job, site, scene, problem = small
     job = job_from_text(DEMO.read_text(), path=DEMO, overrides=SMALL + ['optimizer.init="grid"'])
     camera = camera_for(job)
     plan = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
-    seeds = _seed_genomes(job, problem, plan)
+    seeds = _seed_genomes(job, problem, plan, scene, site, camera, print)
     assert seeds[0].shape == (problem.n_cam, 5)
     result = _run(small, InProcessBackend, seed_genomes=seeds)
     for island in result.first:

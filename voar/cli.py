@@ -165,10 +165,14 @@ def _print_site(summary: dict) -> None:
 @click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--resume", "resume_dir", type=click.Path(file_okay=False, path_type=Path), help="Continue an interrupted run from its .partial-<run id> directory.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--method", type=click.Choice(["ga", "greedy"]), default=None,
+              help="ga: the islands (the default); greedy: the lazy greedy network alone, a quick preview (optimizer.method).")
 @set_option
 @json_option
-def plan(job_path: Path, resume_dir: Path | None, quiet: bool, overrides, as_json: bool) -> None:
+def plan(job_path: Path, resume_dir: Path | None, quiet: bool, method: str | None, overrides, as_json: bool) -> None:
     """Plan a survey: optimise the camera network and write a run directory under store.path."""
+    if method is not None:
+        overrides = (*overrides, f'optimizer.method="{method}"')
     _plan(_load(job_path, overrides), as_json, resume_dir, quiet)
 
 
@@ -199,7 +203,10 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
     cam = result.camera
     click.echo(f"camera      {cam.label}: {cam.hfov_deg:.1f}° x {cam.vfov_deg:.1f}° FOV, far limit {summary['metrics']['far_m']:g} m")
     opt = summary["optimizer"]
-    click.echo(f"optimiser   {opt['islands']} islands, {opt['generations']} generations ({opt['stopped']}), {opt['evaluations']:,} evaluations in {opt['wall_s']:.1f} s on {opt['backend']}")
+    if opt["stopped"] == "greedy":
+        click.echo(f"optimiser   lazy greedy over the candidate lattice, {opt['wall_s']:.1f} s (no islands: --method greedy)")
+    else:
+        click.echo(f"optimiser   {opt['islands']} islands, {opt['generations']} generations ({opt['stopped']}), {opt['evaluations']:,} evaluations in {opt['wall_s']:.1f} s on {opt['backend']}")
     m, g = summary["metrics"], summary["grid"]["metrics"]
     click.echo(f"{'':<28}{'optimised':>12}{'standard grid':>16}")
     rows = [

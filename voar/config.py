@@ -149,7 +149,13 @@ class OptimizerSpec(_Section):
     mutation_b: float = Field(default=0.2, gt=0)
     mutation_cameras: int = Field(default=1, ge=1)
     crossover: Literal["exchange", "blend"] = "exchange"
-    init: Literal["random", "grid"] = "random"
+    #: "greedy" skips the islands: the lazy greedy network alone, a quick preview.
+    method: Literal["ga", "greedy"] = "ga"
+    init: Literal["random", "grid", "greedy"] = "random"
+    #: Share of generations in which the best network tries a local-search move: one camera
+    #: replaced by the best of ``local_search_proposals`` nearby poses, kept if the score rises.
+    local_search: float = Field(default=0.0, ge=0, le=1)
+    local_search_proposals: int = Field(default=8, ge=1)
     islands: int = Field(default=2, ge=1, le=1024)
     topology: Literal["ring", "full"] = "ring"
     migration_interval: int = Field(default=50, ge=1)

@@ -83,16 +83,42 @@ def package_versions(names=VERSIONED) -> dict:
     return out
 
 
-def _seed_genomes(job: Job, problem, grid_plan):
-    """The grid network as a starting individual (optimizer.init = "grid"), padded or trimmed."""
-    if job.spec.optimizer.init != "grid":
+def _seed_genomes(job: Job, problem, grid_plan, scene, site, camera, say):
+    """Starting individuals: the grid network (optimizer.init = "grid") or the lazy greedy
+    network over the candidate lattice ("greedy"), padded with random cameras or trimmed."""
+    init = "greedy" if job.spec.optimizer.method == "greedy" else job.spec.optimizer.init
+    if init == "random":
         return None
-    genome = problem.encode(grid_plan.poses)
+    if init == "grid":
+        genome = problem.encode(grid_plan.poses)
+    else:
+        from voar.optimize.greedy import greedy
+
+        found = greedy(scene, problem, site, camera, threads=_threads(job), say=say)
+        say(f"greedy: {len(found.chosen)} photos from {found.candidates:,} candidates in {sum(found.timings.values()):.1f} s")
+        genome = found.genomes
     n = problem.n_cam
     if genome.shape[0] >= n:
         return [genome[:n]]
     rng = np.random.default_rng(job.spec.optimizer.seed)
     return [np.concatenate([genome, problem.random(rng, n - genome.shape[0])])]
+
+
+def _greedy_result(genome, backend, wall_s: float):
+    """The greedy network as the run's result (``optimizer.method = "greedy"``): one scored
+    population of one network, no generations."""
+    from voar.optimize.archipelago import ArchipelagoResult
+    from voar.optimize.island import IslandState
+
+    start = IslandState(index=0, generation=0, genomes=genome[None], scores=np.full(1, np.nan), rng_state={})
+    islands = backend.score([start])
+    return ArchipelagoResult(champion=islands[0].genomes[0], score=float(islands[0].scores[0]), islands=islands, first=islands,
+                             migrations=[], generations=0, stopped="greedy", wall_s=wall_s)
+
+
+def _threads(job: Job) -> int:
+    """Threads for work outside the islands: the cores, unless the job runs in one process."""
+    return 1 if job.spec.optimizer.backend == "inprocess" else max(os.cpu_count() or 1, 1)
 
 
 def _run_dir(job: Job, root: Path, resume_dir: Path | None, run_id: str | None = None) -> tuple[str, Path, bool]:
@@ -168,18 +194,27 @@ def run_job(
     try:
         run_id, work, resuming = _run_dir(job, root, resume_dir, run_id)
         t = time.perf_counter()
-        say(f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, {settings.generations} generations, backend {spec.optimizer.backend}")
-        result = run_archipelago(
-            problem,
-            settings,
-            arch,
-            backend,
-            seed_genomes=_seed_genomes(job, problem, grid_plan),
-            checkpoint=work / "checkpoint.pkl",
-            fingerprint=fingerprint,
-            resume=resuming,
-            progress=progress,
-        )
+        greedy_only = spec.optimizer.method == "greedy"
+        # A resumed run's islands already hold their start.
+        seeds = None if resuming and not greedy_only else _seed_genomes(job, problem, grid_plan, scene, site, camera, say)
+        timings["seed"] = time.perf_counter() - t
+        t = time.perf_counter()
+        if greedy_only:
+            result = _greedy_result(seeds[0], backend, timings["seed"])
+        else:
+            say(f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, {settings.generations} generations, backend {spec.optimizer.backend}")
+            result = run_archipelago(
+                problem,
+                settings,
+                arch,
+                backend,
+                seed_genomes=seeds,
+                perturb_seeds=spec.optimizer.init == "greedy",
+                checkpoint=work / "checkpoint.pkl",
+                fingerprint=fingerprint,
+                resume=resuming,
+                progress=progress,
+            )
     finally:
         backend.close()
     timings["optimise"] = time.perf_counter() - t

@@ -53,6 +53,26 @@ OBJECTIVES = {"thesis": OBJECTIVE_THESIS, "coverage": OBJECTIVE_COVERAGE, "recon
 
 
 @jit
+def sample_score(w, v, occupied, min_views, views_cap, objective, n_sectors):
+    """One sample's term of ``score``: weight ``w``, ``v`` views, ``occupied`` sectors."""
+    if w > 0.0:
+        if objective == OBJECTIVE_COVERAGE:
+            if v >= min_views:
+                return w * (min_views + 1.0 + occupied / n_sectors)
+            if v > 0:
+                return w * v
+            return 0.0
+        if v >= min_views:
+            if views_cap > 0 and v > views_cap:
+                v = views_cap
+            return w * ((v - (min_views - 1)) + occupied)
+        return 0.0
+    if w < 0.0 and v >= 1:
+        return w
+    return 0.0
+
+
+@jit
 def score(views, occupied, weight, min_views, views_cap, objective, n_sectors):
     """The network's fitness summed over all samples in scene order.
 
@@ -63,21 +83,7 @@ def score(views, occupied, weight, min_views, views_cap, objective, n_sectors):
     """
     total = 0.0
     for i in range(views.shape[0]):
-        w = weight[i]
-        v = views[i]
-        if w > 0.0:
-            if objective == OBJECTIVE_COVERAGE:
-                if v >= min_views:
-                    total += w * (min_views + 1.0 + occupied[i] / n_sectors)
-                elif v > 0:
-                    total += w * v
-            elif v >= min_views:
-                if views_cap > 0 and v > views_cap:
-                    v = views_cap
-                total += w * ((v - (min_views - 1)) + occupied[i])
-        elif w < 0.0:
-            if v >= 1:
-                total += w
+        total += sample_score(weight[i], views[i], occupied[i], min_views, views_cap, objective, n_sectors)
     return total
 
 

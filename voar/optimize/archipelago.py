@@ -138,19 +138,23 @@ def run_archipelago(
     backend,
     *,
     seed_genomes=None,
+    perturb_seeds: bool = False,
     checkpoint: Path | None = None,
     fingerprint: str = "",
     resume: bool = False,
     progress=None,
 ) -> ArchipelagoResult:
-    """Evolve the archipelago to the end; ``progress(done, total, islands, elapsed_s)`` per epoch."""
+    """Evolve the archipelago to the end; ``progress(done, total, islands, elapsed_s)`` per epoch.
+
+    ``seed_genomes`` start every island's population; with ``perturb_seeds`` the rest of each
+    population are perturbations of the first seed (``island.new_island``)."""
     t0 = time.perf_counter()
     if resume:
         data = load_checkpoint(checkpoint, fingerprint)
         islands, first, migrations = data["islands"], data["first"], data["migrations"]
     else:
         streams = np.random.SeedSequence(arch.seed).spawn(arch.islands)
-        islands = [new_island(i, streams[i], problem, settings, seed_genomes) for i in range(arch.islands)]
+        islands = [new_island(i, streams[i], problem, settings, seed_genomes, perturb=perturb_seeds) for i in range(arch.islands)]
         islands = backend.score(islands)
         first = islands
         migrations = []

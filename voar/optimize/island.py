@@ -32,6 +32,8 @@ class GASettings:
     mutation_b: float = 0.2
     mutation_cameras: int = 1
     crossover: str = "exchange"
+    local_search: float = 0.0
+    local_search_proposals: int = 8
 
     @classmethod
     def from_spec(cls, spec) -> "GASettings":
@@ -71,13 +73,28 @@ class IslandState:
         return self.genomes[0], float(self.scores[0])
 
 
-def new_island(index: int, seed_sequence: np.random.SeedSequence, problem: Problem, settings: GASettings, seed_genomes=None) -> IslandState:
-    """A fresh island: random population (optionally starting with given genomes), unscored."""
+#: Share of a seed network's cameras drawn again at random in each of its perturbations.
+PERTURB_SHARE = 0.1
+
+
+def new_island(index: int, seed_sequence: np.random.SeedSequence, problem: Problem, settings: GASettings, seed_genomes=None,
+               perturb: bool = False) -> IslandState:
+    """A fresh island, unscored: random population, optionally starting with given genomes;
+    with ``perturb``, the rest of the population are perturbations of the first seed (each
+    with ``PERTURB_SHARE`` of its cameras, at least one, drawn again), so the island starts
+    around it rather than among random networks."""
     rng = np.random.Generator(np.random.PCG64(seed_sequence))
     genomes = np.stack([problem.random(rng) for _ in range(settings.population)])
     if seed_genomes is not None:
         for i, g in enumerate(seed_genomes[: settings.population]):
             genomes[i] = g
+        if perturb and len(seed_genomes):
+            n_cam = genomes.shape[1]
+            k = max(1, int(round(PERTURB_SHARE * n_cam)))
+            for i in range(len(seed_genomes), settings.population):
+                genomes[i] = seed_genomes[0]
+                which = rng.choice(n_cam, size=k, replace=False)
+                genomes[i, which] = problem.random(rng, k)
     return IslandState(
         index=index,
         generation=0,
@@ -158,6 +175,13 @@ class IslandRunner:
             genomes = pool_genomes[keep]
             scores = pool_scores[keep]
             parents = [(genomes[i].tobytes(), pool_states[j], pool_poses[j]) for i, j in enumerate(keep)]
+            if s.local_search > 0.0 and rng.random() < s.local_search:
+                better = self._local_search(rng, genomes[0], parents[0][1], parents[0][2], generation)
+                evaluations += s.local_search_proposals
+                if better is not None:
+                    genomes[0], state, poses = better
+                    scores[0] = state.score
+                    parents[0] = (genomes[0].tobytes(), state, poses)
             best_cov = coverage_metrics(parents[0][1].views, self.scene)["functional_coverage"]
             history.append(
                 {
@@ -180,6 +204,27 @@ class IslandRunner:
             history=tuple(history),
             evaluations=evaluations,
         )
+
+    def _local_search(self, rng, genome, state, poses, generation):
+        """(genome, state, poses) of the best network with one camera replaced by the best of
+        ``local_search_proposals`` perturbations of it (steps as the mutation's at this
+        generation, at least a tenth of each gene's range), or None if none scores higher."""
+        s, problem = self.settings, self.problem
+        c = int(rng.integers(genome.shape[0]))
+        span = problem.upper - problem.lower
+        shrink = max((1.0 - generation / max(s.generations, 1)) ** s.mutation_b, 0.1)
+        best = None
+        best_score = state.score
+        for _ in range(s.local_search_proposals):
+            child = genome.copy()
+            step = rng.normal(0.0, 0.25, 5) * span * shrink
+            child[c] = problem.clip((child[c] + np.where(problem.free, step, 0.0))[None])[0]
+            trial = poses.copy()
+            trial[c] = problem.decode(child[c][None])[0]
+            st = self.evaluator.derive(state, trial, np.array([c]))
+            if st.score > best_score:
+                best, best_score = (child, st, trial), st.score
+        return best
 
     def score(self, island: IslandState) -> IslandState:
         """Score an unscored population (generation 0) without evolving it."""

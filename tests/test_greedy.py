@@ -1,0 +1,208 @@
+"""The lazy greedy construction: its gains against the evaluator's scores, its choices against
+a plain greedy that scores every candidate every time, and its lattice."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.test_kernels import CAMERA, random_poses, random_scene
+from voar.config import job_from_text
+from voar.kernels.evaluator import Evaluator
+from voar.kernels.fitness import coverage_metrics
+from voar.kernels.scene import scene_for
+from voar.optimize.greedy import Gains, candidate_lattice, candidate_views, greedy
+from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem, problem_for
+from voar.pipeline import camera_for, site_for
+from voar.site.samples import KIND_WALL
+
+DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
+
+
+def _problem(terrain, pitch=(-90.0, -30.0)) -> Problem:
+    extent = float(terrain.xs_m[-1])
+    lower = np.array([0.0, 0.0, 6.0, 0.0, pitch[0]])
+    upper = np.array([extent, extent, 20.0, np.nextafter(360.0, 0.0), pitch[1]])
+    return Problem(n_cam=12, lower=lower, upper=upper, free=np.array([True, True, True, True, pitch[1] > pitch[0]]), terrain=terrain)
+
+
+@pytest.mark.parametrize("objective", ["coverage", "thesis", "reconstruction"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_every_gain_is_the_change_of_the_score(objective, seed):
+    """The gain greedy ranks a candidate by is the evaluator's score with it minus without, on
+    networks of 0 to 12 random photos (some of them nadir neighbours, so that partners form)."""
+    scene, terrain = random_scene(seed, objective=objective, sectors=5)
+    problem = _problem(terrain)
+    rng = np.random.default_rng(seed)
+    cands = candidate_views(scene, problem, problem.encode(random_poses(rng, terrain, 20)))
+    ev = Evaluator(scene)
+    gains = Gains(scene, cands)
+    for n in (0, 1, 4, 12):
+        poses = random_poses(rng, terrain, n)
+        poses[: n // 2, 4] = -90.0
+        poses[: n // 2, :2] = poses[0, :2] + rng.uniform(-3, 3, (n // 2, 2)) if n else poses[: n // 2, :2]
+        state = ev.state(poses)
+        gains.on(state)
+        for c in range(cands.m):
+            expected = ev.state(np.vstack([poses, cands.poses[c][None]])).score - state.score
+            assert gains.of(c)[0] == pytest.approx(expected, abs=1e-9 * max(abs(state.score), 1.0)), (n, c)
+
+
+def test_greedy_result_is_scored_as_the_evaluator_scores_it():
+    scene, terrain = random_scene(3, objective="reconstruction", sectors=5)
+    problem = _problem(terrain)
+    cands = candidate_views(scene, problem, problem.encode(random_poses(np.random.default_rng(3), terrain, 30)))
+    result = greedy(scene, problem, None, CAMERA, n_photos=8, candidates=cands)
+    assert len(result.chosen) == 8 and len(set(result.chosen.tolist())) == 8
+    assert result.score == Evaluator(scene).state(result.poses).score
+
+
+def test_lazy_greedy_chooses_as_the_plain_greedy_does():
+    """Scoring only candidates whose samples changed gives the same network as scoring every
+    candidate at every step (the coverage objective: a candidate's gain depends only on its
+    own samples)."""
+    scene, terrain = random_scene(5, objective="coverage", sectors=5)
+    problem = _problem(terrain)
+    cands = candidate_views(scene, problem, problem.encode(random_poses(np.random.default_rng(5), terrain, 40)))
+    result = greedy(scene, problem, None, CAMERA, n_photos=10, candidates=cands)
+    ev = Evaluator(scene)
+    chosen: list[int] = []
+    for _ in range(10):
+        base = ev.state(cands.poses[chosen]).score
+        gains = {c: ev.state(cands.poses[chosen + [c]]).score - base for c in range(cands.m) if c not in chosen}
+        top = max(gains.values())
+        # Ties go to the candidate seeing more of the coverage objective, then the lowest index.
+        chosen.append(min(c for c, g in gains.items() if g >= top - 1e-9))
+    assert len(set(result.chosen.tolist())) == len(result.chosen) == 10
+    assert ev.state(result.poses).score == pytest.approx(ev.state(cands.poses[chosen]).score, rel=1e-12)
+
+
+def test_greedy_stops_at_the_target_coverage():
+    scene, terrain = random_scene(2, objective="coverage", sectors=5)
+    problem = _problem(terrain)
+    cands = candidate_views(scene, problem, problem.encode(random_poses(np.random.default_rng(2), terrain, 60)))
+    full = greedy(scene, problem, None, CAMERA, n_photos=30, candidates=cands)
+    target = full.curve[len(full.curve) // 2]["functional_coverage"]
+    short = greedy(scene, problem, None, CAMERA, n_photos=30, candidates=cands, target_fc=target)
+    fc = coverage_metrics(Evaluator(scene).state(short.poses).views, scene)["functional_coverage"]
+    assert fc >= target and len(short.chosen) <= len(full.curve) // 2 + 1
+    assert [row["photos"] for row in full.curve] == list(range(1, len(full.curve) + 1))
+
+
+@pytest.fixture(scope="module")
+def demo():
+    job = job_from_text(DEMO.read_text(), path=DEMO, overrides=["site.cell_m=3", "network.pitch=\"free\""])
+    site, camera = site_for(job), camera_for(job)
+    return job, site, camera
+
+
+def test_the_lattice_covers_the_bounds_at_every_height_with_nadir_oblique_and_wall_photos(demo):
+    job, site, camera = demo
+    problem = problem_for(site, camera, job.spec.network, "coverage")
+    lattice = candidate_lattice(site, camera, problem)
+    assert np.all(lattice >= problem.lower) and np.all(lattice <= problem.upper)
+    heights = np.unique(np.round(lattice[lattice[:, PITCH] > -80.0, AGL], 6))
+    assert heights.max() == pytest.approx(problem.upper[AGL]) and heights.min() >= problem.lower[AGL]
+    nadir = lattice[lattice[:, PITCH] == -90.0]
+    top = nadir[nadir[:, AGL] == nadir[:, AGL].max()]
+    # Top-level nadir positions span the bounds.
+    assert top[:, X].min() - problem.lower[X] < 0.5 * (problem.upper[X] - problem.lower[X]) / 3
+    assert problem.upper[Y] - top[:, Y].max() < 0.5 * (problem.upper[Y] - problem.lower[Y]) / 3
+    obliques = lattice[(lattice[:, PITCH] > -90.0) & (lattice[:, PITCH] < -40.0)]
+    assert len(np.unique(np.round(obliques[:, YAW], 6))) >= 8
+    # Wall photos face a wall sample: it lies ahead of them.
+    wall_cams = lattice[lattice[:, PITCH] == -30.0]
+    assert wall_cams.shape[0] > 0 and (site.samples.kind == KIND_WALL).any()
+    nadir_only = problem_for(site, camera, job.spec.network.model_copy(update={"pitch": "nadir"}), "coverage")
+    assert np.all(candidate_lattice(site, camera, nadir_only)[:, PITCH] == -90.0)
+
+
+def test_greedy_on_the_demo_gives_distinct_photos_inside_the_bounds(demo):
+    job, site, camera = demo
+    fitness = job.spec.fitness.model_copy(update={"objective": "coverage"})
+    scene = scene_for(site, camera, job.spec.camera, fitness)
+    problem = problem_for(site, camera, job.spec.network.model_copy(update={"photos": 20}), "coverage")
+    result = greedy(scene, problem, site, camera, threads=2)
+    assert result.poses.shape == (20, 5) and len({p.tobytes() for p in result.poses}) == 20
+    assert np.all(result.genomes >= problem.lower) and np.all(result.genomes <= problem.upper)
+    assert np.allclose(problem.decode(result.genomes), result.poses)
+    curve = [row["score"] for row in result.curve]
+    assert all(b >= a for a, b in zip(curve, curve[1:]))
+    assert result.candidate_bytes > 0 and result.candidates > 100
+
+
+# -- the greedy network as the islands' start, and alone -------------------------------------
+
+SMALL = ["site.cell_m=3", "network.photos=20", "optimizer.population=8", "optimizer.generations=30", "optimizer.islands=2",
+         "optimizer.migration_interval=10", 'optimizer.init="greedy"', "optimizer.local_search=0.5"]
+
+
+@pytest.fixture(scope="module")
+def memetic():
+    job = job_from_text(DEMO.read_text(), path=DEMO, overrides=SMALL)
+    site, camera = site_for(job), camera_for(job)
+    scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
+    problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
+    from voar.grid import standard_grid
+    from voar.pipeline import _seed_genomes, grid_spec_for
+
+    seeds = _seed_genomes(job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print)
+    return job, scene, problem, seeds
+
+
+def _islands(memetic, backend_cls):
+    from voar.optimize.archipelago import ArchipelagoSettings, run_archipelago
+    from voar.optimize.island import GASettings
+
+    job, scene, problem, seeds = memetic
+    settings = GASettings.from_spec(job.spec.optimizer)
+    backend = backend_cls(scene, problem, settings)
+    try:
+        return run_archipelago(problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), backend, seed_genomes=seeds, perturb_seeds=True)
+    finally:
+        backend.close()
+
+
+def test_islands_started_from_greedy_end_no_worse_than_it_and_the_same_on_every_backend(memetic):
+    from voar.optimize.backends import InProcessBackend, ThreadBackend
+
+    job, scene, problem, seeds = memetic
+    greedy_score = Evaluator(scene).state(problem.decode(seeds[0])).score
+    a = _islands(memetic, InProcessBackend)
+    b = _islands(memetic, ThreadBackend)
+    assert a.score >= greedy_score and np.array_equal(a.champion, b.champion) and a.score == b.score
+    for island in a.first:
+        # The greedy network, and perturbations of it that keep most of its cameras.
+        assert any(np.array_equal(g, seeds[0]) for g in island.genomes)
+        seed_rows = {r.tobytes() for r in seeds[0]}
+        kept = [np.mean([r.tobytes() in seed_rows for r in g]) for g in island.genomes]
+        assert min(kept) >= 0.85
+
+
+def test_the_local_search_move_keeps_only_a_higher_score(memetic):
+    from voar.optimize.island import GASettings, IslandRunner
+
+    job, scene, problem, seeds = memetic
+    runner = IslandRunner(scene, problem, GASettings.from_spec(job.spec.optimizer))
+    poses = problem.decode(seeds[0])
+    state = runner.evaluator.state(poses)
+    rng = np.random.default_rng(0)
+    found = [runner._local_search(rng, seeds[0], state, poses, 0) for _ in range(20)]
+    better = [f for f in found if f is not None]
+    assert better, "twenty tries of eight nearby poses never raised the greedy network's score"
+    for genome, st, trial in better:
+        assert st.score > state.score and st.score == Evaluator(scene).state(trial).score
+        assert np.allclose(problem.decode(genome), trial) and (genome != seeds[0]).any(axis=1).sum() == 1
+
+
+def test_plan_method_greedy_writes_a_run_with_the_greedy_network(tmp_path, cli):
+    code, out, err = cli("plan", str(DEMO), "--method", "greedy", "--quiet", "--set", "site.cell_m=3", "--set", "network.photos=20",
+                         "--set", f"store.path={tmp_path.as_posix()!r}".replace("'", '"'))
+    assert code == 0, err
+    assert "lazy greedy" in out
+    run_dir = next(p for p in tmp_path.iterdir() if p.name.startswith("2") and p.is_dir())
+    assert (run_dir / "network.csv").is_file() and (run_dir / "missions").is_dir()
+    code, _, err = cli("plan", str(DEMO), "--method", "annealing", "--set", f"store.path={tmp_path.as_posix()!r}".replace("'", '"'))
+    assert code == 2 and "annealing" in err

@@ -1,0 +1,393 @@
+"""Lazy greedy construction of a camera network over a lattice of candidate poses.
+
+The textbook baseline for coverage problems: start from no photo and add, one at a time, the
+candidate whose addition raises the job's objective most (its exact marginal gain, from the
+same kernels the optimiser scores with).  Gains are kept in a priority queue (the lazy greedy,
+"CELF" in Leskovec et al. 2007).  None of VOAR's objectives is submodular (a sample's third
+view earns more than its second; a photo's first partner makes pairs), so a stale gain is no
+upper bound: every candidate sharing samples with the photo just chosen is scored again before
+the next choice.  The others keep their gains exactly under the count-based objectives (so the
+lazy greedy chooses as the plain one does); under the reconstruction objective the photo
+terms, spread over one photo more, move every gain a little, and a gain is scored again when
+it reaches the top of the queue stale.
+
+The lattice (``candidate_lattice``): height levels within the job's bounds, a factor
+``LEVEL_RATIO`` apart; at each level positions over the AOI and its margin at ``NADIR_STEP``
+(obliques ``OBLIQUE_STEP``) of the footprint's short side; nadir photos, and where the gimbal may tilt, obliques at
+``OBLIQUE_PITCHES`` on ``YAWS`` headings plus the AOI's edge directions; and for sites with
+walls, photos looking at wall samples along their normals.  Candidate visibility is computed
+once by the visibility kernel (threads: it releases the GIL) and kept as one CSR table.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from voar.grid import longest_edge_angle_deg
+from voar.kernels._jit import jit
+from voar.kernels.evaluator import Evaluator
+from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, coverage_metrics, sample_score
+from voar.kernels import reconstruction as rc
+from voar.kernels.reconstruction import camera_sky
+from voar.kernels.visibility import CameraViews, camera_axes, camera_views
+from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
+from voar.site.samples import KIND_WALL
+
+#: Height levels from the ceiling down, each this factor lower, while within the bounds.
+LEVEL_RATIO = 1.5
+#: Positions at each level these shares of the nadir footprint's short side apart: nadir
+#: neighbours overlap by 65 %, so each has stereo partners at its own height (the
+#: reconstruction objective's greedy reached 60 % of the GA's score from a lattice as coarse
+#: as the obliques' and 98 % from this one, on the demo).
+NADIR_STEP = 0.35
+OBLIQUE_STEP = 0.7
+OBLIQUE_PITCHES = (-60.0, -45.0)
+#: Oblique headings (a multiple of 4 keeps the AOI's edge directions among them).
+YAWS = 8
+#: Wall candidates: one per this many metres of wall (thinned on a grid), per height level.
+WALL_SPACING_M = 6.0
+WALL_PITCH_DEG = -30.0
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Candidate poses and what each sees, as a CSR table.
+
+    Attributes
+    ----------
+    genomes : (m, 5) float64
+        Candidates in genome form (x, y, height above ground, yaw, pitch).
+    poses : (m, 5) float64
+        The same decoded (absolute height, the site heading where the job fixes one).
+    indptr : (m + 1,) int64
+        Candidate c sees samples ``index[indptr[c]:indptr[c + 1]]``.
+    index : int32, sector : int8, dist_m : float64
+        Seen samples and azimuth sectors, candidate after candidate; distances only for the
+        reconstruction objective (else empty).
+    sky : (m,) int32
+        Sky rays of each candidate (reconstruction objective; else 0).
+    """
+
+    genomes: np.ndarray
+    poses: np.ndarray
+    indptr: np.ndarray
+    index: np.ndarray
+    sector: np.ndarray
+    dist_m: np.ndarray
+    sky: np.ndarray
+
+    @property
+    def m(self) -> int:
+        return int(self.genomes.shape[0])
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.genomes, self.poses, self.indptr, self.index, self.sector, self.dist_m, self.sky))
+
+    def views(self, c: int) -> CameraViews:
+        lo, hi = self.indptr[c], self.indptr[c + 1]
+        dist = self.dist_m[lo:hi] if self.dist_m.size else np.zeros(hi - lo)
+        return CameraViews(index=self.index[lo:hi], sector=self.sector[lo:hi], dist_m=dist, sky=int(self.sky[c]))
+
+
+def height_levels(problem: Problem) -> np.ndarray:
+    """Heights above ground from the ceiling down, LEVEL_RATIO apart, within the bounds."""
+    lo, hi = float(problem.lower[AGL]), float(problem.upper[AGL])
+    levels = [hi]
+    while levels[-1] / LEVEL_RATIO >= lo:
+        levels.append(levels[-1] / LEVEL_RATIO)
+    if lo < hi and len(levels) == 1:
+        levels.append(lo)
+    return np.array(levels)
+
+
+def candidate_lattice(site, camera, problem: Problem) -> np.ndarray:
+    """(m, 5) candidate genomes: the lattice of the module docstring, inside the bounds."""
+    pitch_lo, pitch_hi = float(problem.lower[PITCH]), float(problem.upper[PITCH])
+    pitches = [p for p in (-90.0, *OBLIQUE_PITCHES) if pitch_lo <= p <= pitch_hi] or [pitch_hi]
+    edge = longest_edge_angle_deg(site.aoi_local)
+    # Oblique headings start at the AOI's longest edge, so they hold its four edge directions.
+    yaws = np.mod(edge + np.arange(YAWS) * 360.0 / YAWS, 360.0)
+    # A nadir footprint repeats every half turn: along the edge and across it (one heading
+    # where the job fixes the nadir photos' yaw).
+    nadir_yaws = [edge] if not problem.free[YAW] else np.mod([edge, edge + 90.0], 360.0)
+    tan_short = math.tan(math.radians(min(camera.hfov_deg, camera.vfov_deg)) / 2.0)
+    out = []
+    for h in height_levels(problem):
+        for p in pitches:
+            step = max((NADIR_STEP if p <= -80.0 else OBLIQUE_STEP) * 2.0 * h * tan_short, 1.0)
+            xs = _axis(problem.lower[X], problem.upper[X], step)
+            ys = _axis(problem.lower[Y], problem.upper[Y], step)
+            gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+            for yaw in (nadir_yaws if p <= -80.0 else yaws):
+                out.append(np.column_stack([gx, gy, np.full(gx.size, h), np.full(gx.size, yaw), np.full(gx.size, p)]))
+    if pitch_lo <= WALL_PITCH_DEG <= pitch_hi or pitch_hi > -80.0:
+        out.append(_wall_candidates(site, problem, max(min(WALL_PITCH_DEG, pitch_hi), pitch_lo)))
+    genomes = np.concatenate([g for g in out if g.size]) if out else np.zeros((0, 5))
+    inside = np.all((genomes >= problem.lower) & (genomes <= problem.upper), axis=1)
+    return np.ascontiguousarray(genomes[inside])
+
+
+def _axis(lo: float, hi: float, step: float) -> np.ndarray:
+    """Positions from lo to hi about ``step`` apart, centred."""
+    n = max(int(math.floor((hi - lo) / step)) + 1, 1)
+    return np.linspace(lo, hi, n + 1)[:-1] + (hi - lo) / (2 * n) if n > 1 else np.array([(lo + hi) / 2.0])
+
+
+def _wall_candidates(site, problem: Problem, pitch: float) -> np.ndarray:
+    """Photos facing wall samples along their normals, from each height level that frames them."""
+    s = site.samples
+    wall = np.flatnonzero((s.kind == KIND_WALL))
+    if wall.size == 0:
+        return np.zeros((0, 5))
+    xyz, normal = s.xyz[wall], s.normal[wall]
+    # One sample per WALL_SPACING_M cell and facing (quarter of the compass), the first found.
+    facing = np.floor(np.mod(np.degrees(np.arctan2(normal[:, 0], normal[:, 1])) + 45.0, 360.0) / 90.0).astype(int)
+    cell = np.floor(xyz[:, :2] / WALL_SPACING_M).astype(np.int64)
+    _, keep = np.unique(np.column_stack([cell, facing]), axis=0, return_index=True)
+    xyz, normal = xyz[keep], normal[keep]
+    out = []
+    t = site.terrain
+    for h in height_levels(problem):
+        # The camera stands out along the normal so that it looks down at ``pitch`` onto the sample.
+        ground = t.height_at(xyz[:, 0], xyz[:, 1])
+        rise = np.maximum(ground + h - xyz[:, 2], 1.0)
+        run = rise / math.tan(math.radians(-pitch))
+        cx, cy = xyz[:, 0] + normal[:, 0] * run, xyz[:, 1] + normal[:, 1] * run
+        yaw = np.mod(np.degrees(np.arctan2(-normal[:, 0], -normal[:, 1])), 360.0)
+        inside = (cx >= problem.lower[X]) & (cx <= problem.upper[X]) & (cy >= problem.lower[Y]) & (cy <= problem.upper[Y])
+        if not inside.any():
+            continue
+        agl = xyz[inside, 2] + rise[inside] - t.height_at(cx[inside], cy[inside])
+        out.append(np.column_stack([cx[inside], cy[inside], agl, yaw[inside], np.full(inside.sum(), pitch)]))
+    return np.concatenate(out) if out else np.zeros((0, 5))
+
+
+def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int = 1) -> Candidates:
+    """Every candidate's visibility, computed once (threads: the kernel releases the GIL).
+
+    Genomes that decode to one pose (a nadir photo's yaw where the job fixes the heading) are
+    kept once, so no network of candidates holds a photo twice.
+    """
+    poses = problem.decode(genomes) if genomes.size else np.zeros((0, 5))
+    _, first = np.unique(poses, axis=0, return_index=True)
+    keep = np.sort(first)
+    genomes, poses = np.ascontiguousarray(genomes[keep]), np.ascontiguousarray(poses[keep])
+    pairs = scene.objective == OBJECTIVE_RECONSTRUCTION
+
+    def one(c: int):
+        cam = camera_views(scene, poses[c])
+        return cam, (camera_sky(scene, poses[c]) if pairs else 0)
+
+    if threads > 1 and len(poses) > 1:
+        with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="voar-greedy") as pool:
+            found = list(pool.map(one, range(len(poses))))
+    else:
+        found = [one(c) for c in range(len(poses))]
+    counts = np.array([cam.n for cam, _ in found], np.int64)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    cat = lambda name, dtype: np.concatenate([getattr(cam, name) for cam, _ in found]).astype(dtype) if found else np.zeros(0, dtype)  # noqa: E731
+    # Distances only feed the reconstruction objective's photo depths (kept exact, as the evaluator's).
+    dist = cat("dist_m", np.float64) if pairs else np.zeros(0)
+    return Candidates(genomes=genomes, poses=poses, indptr=indptr, index=cat("index", np.int32), sector=cat("sector", np.int8),
+                      dist_m=dist, sky=np.array([s for _, s in found], np.int32))
+
+
+@jit
+def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+    """Exact change of a count-based objective (``fitness.score``) if one camera were added."""
+    gain = 0.0
+    for k in range(index.shape[0]):
+        i = index[k]
+        w = weight[i]
+        if w == 0.0:
+            continue
+        v = views[i]
+        occ = occupied[i]
+        grown = occ + 1 if sector_counts[i, sector[k]] == 0 else occ
+        gain += sample_score(w, v + 1, grown, min_views, views_cap, objective, n_sectors) - sample_score(w, v, occ, min_views, views_cap, objective, n_sectors)
+    return gain
+
+
+@jit
+def pair_gain(index, dist, sky_c, c_pos, c_axes, views, slots, pair_q, n_views, depth, active, partners, cam_pos, cam_axes,
+              xyz, normal, weight, far, table, total_w, n_cam, partner_sum, sky_sum):
+    """Exact change of the reconstruction objective (``reconstruction.network_score``) if a
+    camera at ``c_pos`` seeing ``index`` (distances ``dist``, ``sky_c`` sky rays) were added:
+    its pairs' credit on its samples, its own partners and those it gives others, its sky, and
+    the photo terms spread over one photo more."""
+    n = cam_pos.shape[0]
+    shared_c = np.zeros(n, np.int64)
+    c_views = 0
+    dsum = 0.0
+    for k in range(index.shape[0]):
+        i = index[k]
+        if weight[i] > 0.0:
+            c_views += 1
+            dsum += dist[k]
+            for s in range(views[i]):
+                shared_c[slots[i, s]] += 1
+    c_depth = dsum / c_views if c_views else 0.0
+    rot_w = np.zeros(n)
+    for b in range(n):
+        if shared_c[b] > 0 and rc.stereo_pair_of(c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_c[b]):
+            rot_w[b] = rc.pair_rotation_weight(c_axes, cam_axes[b])
+    delta = 0.0
+    for k in range(index.shape[0]):
+        i = index[k]
+        w = weight[i]
+        if w > 0.0:
+            add = 0
+            for s in range(views[i]):
+                b = slots[i, s]
+                if rot_w[b] > 0.0:
+                    add += rc.pair_credit(xyz[i, 0], xyz[i, 1], xyz[i, 2], normal[i, 0], normal[i, 1], normal[i, 2], c_pos, cam_pos[b], rot_w[b], far, table)
+            if add > 0:
+                old = pair_q[i]
+                before = rc.sample_value(old / rc.Q_SCALE) if old > 0 else 0.0
+                delta += w * (rc.sample_value((old + add) / rc.Q_SCALE) - before)
+        elif w < 0.0 and views[i] == 0:
+            delta += w
+    own = 0
+    given = 0
+    for b in range(n):
+        if not active[b] or shared_c[b] == 0:
+            continue
+        if own < 2 and rc.is_partner(c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], shared_c[b]):
+            own += 1
+        if partners[b] < 2 and rc.is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], c_pos, c_axes, shared_c[b]):
+            given += 1
+    rays = rc.SKY_RAYS * rc.SKY_RAYS
+    before = (rc.PARTNER_WEIGHT * partner_sum / 2.0 - rc.SKY_WEIGHT * sky_sum / rays) * total_w / n_cam if n_cam else 0.0
+    after = (rc.PARTNER_WEIGHT * (partner_sum + own + given) / 2.0 - rc.SKY_WEIGHT * (sky_sum + sky_c) / rays) * total_w / (n_cam + 1)
+    return delta + after - before
+
+
+@jit
+def touching(index, inv_ptr, inv_cand, mark, stamp):
+    """mark[k] = stamp for every candidate k sharing a sample with ``index``."""
+    for t in range(index.shape[0]):
+        i = index[t]
+        for j in range(inv_ptr[i], inv_ptr[i + 1]):
+            mark[inv_cand[j]] = stamp
+
+
+@dataclass(frozen=True)
+class GreedyResult:
+    genomes: np.ndarray
+    poses: np.ndarray
+    score: float
+    chosen: np.ndarray
+    candidates: int
+    candidate_bytes: int
+    gain_evaluations: int
+    curve: list
+    timings: dict
+
+
+class Gains:
+    """Exact marginal gains of candidates on one network state (the job's objective, and the
+    coverage objective's beside it to break ties where the objective's is zero)."""
+
+    def __init__(self, scene, cands: Candidates):
+        self.scene = scene
+        self.cands = cands
+        self.pairs = scene.objective == OBJECTIVE_RECONSTRUCTION
+        self.axes = np.array([camera_axes(float(p[3]), float(p[4])) for p in cands.poses]) if cands.m else np.zeros((0, 9))
+        self.total_w = rc.total_weight(scene)
+        self.evaluations = 0
+        self.state = None
+
+    def on(self, state) -> None:
+        """Score gains against ``state`` from now on."""
+        self.state = state
+        if self.pairs:
+            self.partners = state.pairs.partners()
+            self.partner_sum = int(self.partners.sum())
+            self.sky_sum = int(state.pairs.sky.sum())
+
+    def of(self, c: int) -> tuple[float, float]:
+        """(objective gain, coverage-objective gain) of adding candidate c."""
+        self.evaluations += 1
+        s, st, cands = self.scene, self.state, self.cands
+        lo, hi = cands.indptr[c], cands.indptr[c + 1]
+        index, sector = cands.index[lo:hi], cands.sector[lo:hi]
+        cover = view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors)
+        if self.pairs:
+            p = st.pairs
+            gain = pair_gain(index, cands.dist_m[lo:hi], int(cands.sky[c]), cands.poses[c, :3], self.axes[c], st.views, p.slots, p.pair_q,
+                             p.n_views, p.depth, p.active, self.partners, p.cam_pos, p.cam_axes, s.xyz, s.normal, s.weight, s.far_m,
+                             rc.PARALLAX, self.total_w, len(st.keys), self.partner_sum, self.sky_sum)
+        elif s.objective == OBJECTIVE_COVERAGE:
+            gain = cover
+        else:
+            gain = view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors)
+        return gain, cover
+
+
+def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, threads: int = 1,
+           target_fc: float | None = None, say=lambda msg: None, candidates: Candidates | None = None) -> GreedyResult:
+    """Lazy greedy network of up to ``n_photos`` (default ``problem.n_cam``) distinct candidates.
+
+    Stops early once ``target_fc`` functional coverage holds, or when no candidate adds
+    anything.  Where the objective's gain is zero for every candidate (the thesis' eq. 3.2
+    before a sample's third view, the reconstruction objective before a photo's first
+    partner), the coverage objective's gain decides.  ``curve`` holds, after each photo, the
+    score and functional coverage.
+    """
+    t0 = time.perf_counter()
+    n_photos = problem.n_cam if n_photos is None else int(n_photos)
+    cands = candidates if candidates is not None else candidate_views(scene, problem, candidate_lattice(site, camera, problem), threads)
+    t_views = time.perf_counter() - t0
+    say(f"greedy: {cands.m:,} candidates, their visibility {cands.nbytes / 1e6:.0f} MB, in {t_views:.1f} s")
+    ev = Evaluator(scene)
+    state = ev.state(np.zeros((0, 5)))
+    gains = Gains(scene, cands)
+    gains.on(state)
+    chosen: list[int] = []
+    inv_ptr, inv_cand = _inverse(cands, scene.n)
+    mark = np.full(cands.m, -1, np.int64)
+    heap = [(-g, -cover, c, 0) for c in range(cands.m) for g, cover in [gains.of(c)]]
+    heapq.heapify(heap)
+    curve = []
+    while heap and len(chosen) < n_photos:
+        neg, neg_cover, c, fresh = heapq.heappop(heap)
+        if fresh != len(chosen):
+            g, cover = gains.of(c)
+            heapq.heappush(heap, (-g, -cover, c, len(chosen)))
+            continue
+        if neg >= 0.0 and neg_cover >= 0.0:
+            break
+        chosen.append(c)
+        state = ev.derive(state, cands.poses[chosen])
+        gains.on(state)
+        fc = coverage_metrics(state.views, scene)["functional_coverage"]
+        curve.append({"photos": len(chosen), "score": float(state.score), "functional_coverage": fc})
+        if target_fc is not None and fc >= target_fc:
+            break
+        # A candidate's gain changes only where it shares samples with the new photo (and, for
+        # the reconstruction objective, a little everywhere as the photo terms are spread over
+        # one photo more); those sharing samples may gain (a partner, a sample's third view),
+        # so they are scored again now, the rest when they reach the top.
+        lo, hi = cands.indptr[c], cands.indptr[c + 1]
+        touching(cands.index[lo:hi], inv_ptr, inv_cand, mark, len(chosen))
+        heap = [(*(-v for v in gains.of(k)), k, len(chosen)) if mark[k] == len(chosen) else entry for entry in heap for k in [entry[2]]]
+        heapq.heapify(heap)
+    ev.close()
+    return GreedyResult(genomes=cands.genomes[chosen], poses=cands.poses[chosen], score=float(state.score), chosen=np.array(chosen, np.int64),
+                        candidates=cands.m, candidate_bytes=cands.nbytes, gain_evaluations=gains.evaluations, curve=curve,
+                        timings={"views_s": t_views, "greedy_s": time.perf_counter() - t0 - t_views})
+
+
+def _inverse(cands: Candidates, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """(inv_ptr, inv_cand): the candidates seeing sample i are inv_cand[inv_ptr[i]:inv_ptr[i + 1]]."""
+    owner = np.repeat(np.arange(cands.m, dtype=np.int32), np.diff(cands.indptr))
+    order = np.argsort(cands.index, kind="stable")
+    inv_ptr = np.concatenate([[0], np.cumsum(np.bincount(cands.index, minlength=n_samples))]).astype(np.int64)
+    return inv_ptr, owner[order]
