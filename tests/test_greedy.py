@@ -117,6 +117,11 @@ def test_the_lattice_covers_the_bounds_at_every_height_with_nadir_oblique_and_wa
     assert wall_cams.shape[0] > 0 and (site.samples.kind == KIND_WALL).any()
     nadir_only = problem_for(site, camera, job.spec.network.model_copy(update={"pitch": "nadir"}), "coverage")
     assert np.all(candidate_lattice(site, camera, nadir_only)[:, PITCH] == -90.0)
+    # A cap spreads the positions out, still over the whole bounds, every pitch kept.
+    capped = candidate_lattice(site, camera, problem, max_candidates=2000)
+    assert 1000 < capped.shape[0] <= 2000 < lattice.shape[0]
+    assert set(np.unique(capped[:, PITCH])) == set(np.unique(lattice[:, PITCH]))
+    assert capped[:, X].max() - capped[:, X].min() > 0.6 * (problem.upper[X] - problem.lower[X])
 
 
 def test_greedy_on_the_demo_gives_distinct_photos_inside_the_bounds(demo):

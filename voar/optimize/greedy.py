@@ -52,6 +52,8 @@ OBLIQUE_PITCHES = (-60.0, -45.0)
 YAWS = 8
 #: Wall candidates: one per this many metres of wall (thinned on a grid), per height level.
 WALL_SPACING_M = 6.0
+#: Most candidates a lattice holds (their visibility and the queue stay within memory and seconds).
+MAX_CANDIDATES = 60_000
 WALL_PITCH_DEG = -30.0
 
 
@@ -107,8 +109,13 @@ def height_levels(problem: Problem) -> np.ndarray:
     return np.array(levels)
 
 
-def candidate_lattice(site, camera, problem: Problem) -> np.ndarray:
-    """(m, 5) candidate genomes: the lattice of the module docstring, inside the bounds."""
+def candidate_lattice(site, camera, problem: Problem, max_candidates: int = MAX_CANDIDATES) -> np.ndarray:
+    """(m, 5) candidate genomes: the lattice of the module docstring, inside the bounds.
+
+    On a site too large for the lattice's spacing (jacksboro-srtm's 8 km square would take 11
+    million), the positions are spread further apart, all by one factor, until at most
+    ``max_candidates`` remain; wall photos take at most a quarter of them.
+    """
     pitch_lo, pitch_hi = float(problem.lower[PITCH]), float(problem.upper[PITCH])
     pitches = [p for p in (-90.0, *OBLIQUE_PITCHES) if pitch_lo <= p <= pitch_hi] or [pitch_hi]
     edge = longest_edge_angle_deg(site.aoi_local)
@@ -118,18 +125,26 @@ def candidate_lattice(site, camera, problem: Problem) -> np.ndarray:
     # where the job fixes the nadir photos' yaw).
     nadir_yaws = [edge] if not problem.free[YAW] else np.mod([edge, edge + 90.0], 360.0)
     tan_short = math.tan(math.radians(min(camera.hfov_deg, camera.vfov_deg)) / 2.0)
-    out = []
-    for h in height_levels(problem):
-        for p in pitches:
-            step = max((NADIR_STEP if p <= -80.0 else OBLIQUE_STEP) * 2.0 * h * tan_short, 1.0)
-            xs = _axis(problem.lower[X], problem.upper[X], step)
-            ys = _axis(problem.lower[Y], problem.upper[Y], step)
-            gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
-            for yaw in (nadir_yaws if p <= -80.0 else yaws):
-                out.append(np.column_stack([gx, gy, np.full(gx.size, h), np.full(gx.size, yaw), np.full(gx.size, p)]))
+    walls = np.zeros((0, 5))
     if pitch_lo <= WALL_PITCH_DEG <= pitch_hi or pitch_hi > -80.0:
-        out.append(_wall_candidates(site, problem, max(min(WALL_PITCH_DEG, pitch_hi), pitch_lo)))
-    genomes = np.concatenate([g for g in out if g.size]) if out else np.zeros((0, 5))
+        walls = _wall_candidates(site, problem, max(min(WALL_PITCH_DEG, pitch_hi), pitch_lo))
+        walls = walls[:: -(-walls.shape[0] // max(max_candidates // 4, 1))] if walls.shape[0] > max_candidates // 4 else walls
+    scale = 1.0
+    while True:
+        out = []
+        for h in height_levels(problem):
+            for p in pitches:
+                step = scale * max((NADIR_STEP if p <= -80.0 else OBLIQUE_STEP) * 2.0 * h * tan_short, 1.0)
+                gx, gy = (a.ravel() for a in np.meshgrid(_axis(problem.lower[X], problem.upper[X], step), _axis(problem.lower[Y], problem.upper[Y], step)))
+                for yaw in (nadir_yaws if p <= -80.0 else yaws):
+                    out.append(np.column_stack([gx, gy, np.full(gx.size, h), np.full(gx.size, yaw), np.full(gx.size, p)]))
+        out.append(walls)
+        total = sum(g.shape[0] for g in out)
+        if total <= max_candidates:
+            break
+        # Positions go as 1 / step^2.
+        scale *= 1.02 * math.sqrt((total - walls.shape[0]) / max(max_candidates - walls.shape[0], 1))
+    genomes = np.concatenate([g for g in out if g.size]) if total else np.zeros((0, 5))
     inside = np.all((genomes >= problem.lower) & (genomes <= problem.upper), axis=1)
     return np.ascontiguousarray(genomes[inside])
 
