@@ -9,6 +9,7 @@ the gains measured in the same run first (memetic over greedy, memetic over the 
 functional coverage), then functional coverage and wall time of each.
 
     .venv/bin/python benchmarks/memetic.py [--generations 2000] [--local-search 0.2] [--sites tintic-mill ...]
+    .venv/bin/python benchmarks/memetic.py --greedy-only --sites jacksboro-srtm --pitches free
 
 Targets (the optimiser issue): memetic >= greedy + 3 pp (or >= 99 %) everywhere; greedy alone
 <= 10 s; each memetic run <= 60 s.
@@ -17,6 +18,7 @@ Targets (the optimiser issue): memetic >= greedy + 3 pp (or >= 99 %) everywhere;
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 from pathlib import Path
 
@@ -32,7 +34,8 @@ from voar.optimize.problem import problem_for
 from voar.pipeline import camera_for, grid_spec_for, site_for
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
-SITES = {"tintic-mill": 80, "minnesota-lidar": 80, "amsterdam-ahn3": 40}
+SITES = {"tintic-mill": 80, "minnesota-lidar": 80, "amsterdam-ahn3": 40, "jacksboro-srtm": 80}
+DEFAULT_SITES = ["tintic-mill", "minnesota-lidar", "amsterdam-ahn3"]
 
 
 def islands(job, scene, problem, seeds=None):
@@ -45,7 +48,7 @@ def islands(job, scene, problem, seeds=None):
         backend.close()
 
 
-def fc(site, camera, job, scene, poses) -> dict:
+def metrics_of(site, camera, job, scene, poses) -> dict:
     return evaluate(site, camera, poses, job.spec.fitness, job.spec.camera, scene=scene).metrics
 
 
@@ -53,7 +56,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--generations", type=int, default=2000)
     ap.add_argument("--local-search", type=float, default=0.2)
-    ap.add_argument("--sites", nargs="+", default=list(SITES), choices=list(SITES))
+    ap.add_argument("--sites", nargs="+", default=DEFAULT_SITES, choices=list(SITES))
+    ap.add_argument("--greedy-only", action="store_true", help="only the greedy, with its lattice's size and the peak memory (e.g. for jacksboro-srtm, the largest site)")
     ap.add_argument("--pitches", nargs="+", default=["free", "nadir"], choices=["free", "nadir"])
     args = ap.parse_args()
     rows = []
@@ -67,24 +71,31 @@ def main() -> None:
             problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
             grid = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
             row = {"site": name, "pitch": pitch, "photos": problem.n_cam, "grid_photos": grid.n,
-                   "grid": fc(site, camera, job, scene, grid.poses)["functional_coverage"]}
+                   "grid": metrics_of(site, camera, job, scene, grid.poses)["functional_coverage"]}
             t = time.perf_counter()
             g = greedy(scene, problem, site, camera, threads=2)
             row["greedy_s"] = time.perf_counter() - t
-            row["greedy"] = fc(site, camera, job, scene, g.poses)["functional_coverage"]
+            row["greedy"] = metrics_of(site, camera, job, scene, g.poses)["functional_coverage"]
             row["candidates"], row["candidate_mb"] = g.candidates, g.candidate_bytes / 1e6
+            if args.greedy_only:
+                peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+                print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s, {g.candidates:,} candidates, "
+                      f"visibility {row['candidate_mb']:.0f} MB, peak memory of this process so far {peak:,.0f} MB", flush=True)
+                continue
             memetic_job = load_job(DEMO, overrides + ['optimizer.init="greedy"', f"optimizer.local_search={args.local_search}"])
             t = time.perf_counter()
             result = islands(memetic_job, scene, problem, [g.genomes])
             row["memetic_s"] = row["greedy_s"] + time.perf_counter() - t
-            row["memetic"] = fc(site, camera, job, scene, problem.decode(result.champion))["functional_coverage"]
+            row["memetic"] = metrics_of(site, camera, job, scene, problem.decode(result.champion))["functional_coverage"]
             t = time.perf_counter()
             result = islands(job, scene, problem)
             row["ga_s"] = time.perf_counter() - t
-            row["ga"] = fc(site, camera, job, scene, problem.decode(result.champion))["functional_coverage"]
+            row["ga"] = metrics_of(site, camera, job, scene, problem.decode(result.champion))["functional_coverage"]
             rows.append(row)
             print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s, memetic {100 * row['memetic']:.1f} % "
                   f"in {row['memetic_s']:.1f} s, GA {100 * row['ga']:.1f} % in {row['ga_s']:.1f} s", flush=True)
+    if not rows:
+        return
     print(f"\ncoverage objective, {args.generations} generations, 2 islands x 20 on threads, local search {args.local_search}\n")
     print("gains (same run), functional coverage")
     print(f"{'site':<16} {'pitch':<6} {'memetic - greedy':>17} {'memetic - GA':>13} {'memetic / GA time':>18}")

@@ -35,7 +35,7 @@ from voar.kernels.evaluator import Evaluator
 from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, coverage_metrics, sample_score
 from voar.kernels import reconstruction as rc
 from voar.kernels.reconstruction import camera_sky
-from voar.kernels.visibility import CameraViews, camera_axes, camera_views
+from voar.kernels.visibility import camera_axes, camera_views
 from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
 from voar.site.samples import KIND_WALL
 
@@ -92,11 +92,6 @@ class Candidates:
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.genomes, self.poses, self.indptr, self.index, self.sector, self.dist_m, self.sky))
 
-    def views(self, c: int) -> CameraViews:
-        lo, hi = self.indptr[c], self.indptr[c + 1]
-        dist = self.dist_m[lo:hi] if self.dist_m.size else np.zeros(hi - lo)
-        return CameraViews(index=self.index[lo:hi], sector=self.sector[lo:hi], dist_m=dist, sky=int(self.sky[c]))
-
 
 def height_levels(problem: Problem) -> np.ndarray:
     """Heights above ground from the ceiling down, LEVEL_RATIO apart, within the bounds."""
@@ -128,7 +123,9 @@ def candidate_lattice(site, camera, problem: Problem, max_candidates: int = MAX_
     walls = np.zeros((0, 5))
     if pitch_lo <= WALL_PITCH_DEG <= pitch_hi or pitch_hi > -80.0:
         walls = _wall_candidates(site, problem, max(min(WALL_PITCH_DEG, pitch_hi), pitch_lo))
-        walls = walls[:: -(-walls.shape[0] // max(max_candidates // 4, 1))] if walls.shape[0] > max_candidates // 4 else walls
+        quota = max(max_candidates // 4, 1)
+        if walls.shape[0] > quota:
+            walls = walls[:: math.ceil(walls.shape[0] / quota)]
     scale = 1.0
     while True:
         out = []
@@ -366,34 +363,48 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
     gains = Gains(scene, cands)
     gains.on(state)
     chosen: list[int] = []
+    chosen_set: set[int] = set()
     inv_ptr, inv_cand = _inverse(cands, scene.n)
     mark = np.full(cands.m, -1, np.int64)
-    heap = [(-g, -cover, c, 0) for c in range(cands.m) for g, cover in [gains.of(c)]]
+    # Entries are (-gain, -coverage gain, candidate, round scored, version); scoring a candidate
+    # again pushes a new entry and retires the old one (its version no longer the candidate's).
+    version = np.zeros(cands.m, np.int64)
+
+    def entry(k: int):
+        g, cover = gains.of(k)
+        version[k] += 1
+        return (-g, -cover, k, len(chosen), version[k])
+
+    heap = [entry(c) for c in range(cands.m)]
     heapq.heapify(heap)
     curve = []
     while heap and len(chosen) < n_photos:
-        neg, neg_cover, c, fresh = heapq.heappop(heap)
-        if fresh != len(chosen):
-            g, cover = gains.of(c)
-            heapq.heappush(heap, (-g, -cover, c, len(chosen)))
+        neg, neg_cover, c, scored, v = heapq.heappop(heap)
+        if v != version[c]:
+            continue
+        # Under the count-based objectives an untouched gain is exact; under the reconstruction
+        # objective it went stale when the photo terms were spread over one photo more.
+        if gains.pairs and scored != len(chosen):
+            heapq.heappush(heap, entry(c))
             continue
         if neg >= 0.0 and neg_cover >= 0.0:
             break
+        version[c] += 1  # chosen: no entry of it is live any more
         chosen.append(c)
+        chosen_set.add(c)
         state = ev.derive(state, cands.poses[chosen])
         gains.on(state)
         fc = coverage_metrics(state.views, scene)["functional_coverage"]
         curve.append({"photos": len(chosen), "score": float(state.score), "functional_coverage": fc})
         if target_fc is not None and fc >= target_fc:
             break
-        # A candidate's gain changes only where it shares samples with the new photo (and, for
-        # the reconstruction objective, a little everywhere as the photo terms are spread over
-        # one photo more); those sharing samples may gain (a partner, a sample's third view),
-        # so they are scored again now, the rest when they reach the top.
+        # A candidate's gain changes where it shares samples with the new photo, and may grow
+        # there (a partner, a sample's third view): those are scored again now.
         lo, hi = cands.indptr[c], cands.indptr[c + 1]
         touching(cands.index[lo:hi], inv_ptr, inv_cand, mark, len(chosen))
-        heap = [(*(-v for v in gains.of(k)), k, len(chosen)) if mark[k] == len(chosen) else entry for entry in heap for k in [entry[2]]]
-        heapq.heapify(heap)
+        for k in np.flatnonzero(mark == len(chosen)):
+            if k not in chosen_set:
+                heapq.heappush(heap, entry(int(k)))
     ev.close()
     return GreedyResult(genomes=cands.genomes[chosen], poses=cands.poses[chosen], score=float(state.score), chosen=np.array(chosen, np.int64),
                         candidates=cands.m, candidate_bytes=cands.nbytes, gain_evaluations=gains.evaluations, curve=curve,
