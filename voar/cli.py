@@ -230,6 +230,12 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
     rows.append(("min clearance", f"{r['min_clearance_m']:.1f} m", f"{gr['min_clearance_m']:.1f} m"))
     for label, a, b in rows:
         click.echo(f"  {label:<26}{a:>12}{b:>16}")
+    if "photos" in summary:
+        ph = summary["photos"]
+        verdict = "holds" if ph["reached"] else "misses"
+        grid_needs = f"the standard grid needs {ph['grid_photos']}" if ph["grid_photos"] else "no standard grid within the altitude bounds reaches it"
+        click.echo(f"target      {ph['photos']} photos {verdict} {100 * ph['target_fc']:.1f}% functional coverage after {ph['steps']} optimisations; "
+                   f"{grid_needs} (photos.png)")
     missions = [m for m in summary.get("missions", []) if not m.endswith(("mission.json", "SKIPPED.txt"))]
     skipped = ", ".join(summary.get("missions_skipped", {}))
     click.echo(f"missions    {len(missions)} files in missions/ ({', '.join(sorted({Path(m).suffix for m in missions}))})" + (f"; not written: {skipped} (see missions/SKIPPED.txt)" if skipped else ""))

@@ -90,6 +90,12 @@ class NetworkSpec(_Section):
     #: (default) is "site" for the reconstruction objective, which scores image rotation, and
     #: "free" for the objectives that count views and are blind to it.
     heading: Literal["auto", "site", "free"] = "auto"
+    #: Fewest photos for this functional coverage (``voar.optimize.fewest``), ``photos`` the
+    #: cap; unset, the network has exactly ``photos``.
+    target_fc: float | None = Field(default=None, gt=0, le=1)
+    #: Generations of each re-optimisation after a photo is taken out (default a tenth of
+    #: ``optimizer.generations``, at least 50).
+    target_step_generations: int | None = Field(default=None, ge=1)
 
     @model_validator(mode="after")
     def _ranges(self) -> "NetworkSpec":

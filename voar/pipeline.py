@@ -94,9 +94,12 @@ def _seed_genomes(job: Job, problem, grid_plan, scene, site, camera, say):
     else:
         from voar.optimize.greedy import greedy
 
-        found = greedy(scene, problem, site, camera, threads=_threads(job), say=say)
+        target = job.spec.network.target_fc if job.spec.optimizer.method == "greedy" else None
+        found = greedy(scene, problem, site, camera, threads=_threads(job), target_fc=target, say=say)
         say(f"greedy: {len(found.chosen)} photos from {found.candidates:,} candidates in {sum(found.timings.values()):.1f} s")
         genome = found.genomes
+        if target is not None:
+            return [genome]  # the fewest photos the greedy found for the target
     n = problem.n_cam
     if genome.shape[0] >= n:
         return [genome[:n]]
@@ -195,12 +198,24 @@ def run_job(
         run_id, work, resuming = _run_dir(job, root, resume_dir, run_id)
         t = time.perf_counter()
         greedy_only = spec.optimizer.method == "greedy"
-        # A resumed run's islands already hold their start.
-        seeds = None if resuming and not greedy_only else _seed_genomes(job, problem, grid_plan, scene, site, camera, say)
+        target = spec.network.target_fc
+        fewest = None
+        # A resumed run's islands already hold their start; a target search seeds each step.
+        seeds = None if (resuming and not greedy_only) or (target is not None and not greedy_only) else _seed_genomes(job, problem, grid_plan, scene, site, camera, say)
         timings["seed"] = time.perf_counter() - t
         t = time.perf_counter()
         if greedy_only:
             result = _greedy_result(seeds[0], backend, timings["seed"])
+            problem = dataclasses.replace(problem, n_cam=len(seeds[0]))
+        elif target is not None:
+            from voar.optimize.fewest import fewest_photos, step_generations
+
+            say(f"fewest photos for {100 * target:.1f} % functional coverage (at most {problem.n_cam}): {arch.islands} islands x {settings.population}, backend {spec.optimizer.backend}")
+            fewest = fewest_photos(
+                scene, problem, site, camera, settings, arch, lambda p, s: make_backend(spec.optimizer.backend, scene, p, s), target,
+                step_generations(settings.generations, spec.network.target_step_generations), threads=_threads(job), say=say, progress=progress,
+            )
+            result, problem = fewest.result, fewest.problem
         else:
             say(f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, {settings.generations} generations, backend {spec.optimizer.backend}")
             result = run_archipelago(
@@ -218,6 +233,21 @@ def run_job(
     finally:
         backend.close()
     timings["optimise"] = time.perf_counter() - t
+    photos_summary = None
+    if fewest is not None:
+        from voar.optimize.fewest import grid_curve
+
+        t = time.perf_counter()
+        grid_photos, grid_points = grid_curve(site, camera, grid_spec_for(job), spec.network, scene, target, spec.network.photos)
+        timings["grid_target"] = time.perf_counter() - t
+        photos_summary = {
+            "target_fc": target, "photos": fewest.photos, "reached": fewest.reached, "steps": fewest.steps,
+            "grid_photos": grid_photos, "curve": fewest.curve, "grid_curve": grid_points,
+        }
+        if grid_photos is None:
+            say(f"no standard grid within the altitude bounds reaches {100 * target:.1f} % functional coverage")
+        else:
+            say(f"{fewest.photos} photos hold {100 * target:.1f} % functional coverage; the standard grid needs {grid_photos}")
 
     def failed(exc: VoarError) -> None:
         store.record_failure(_run_row(job, run_id, started, {}, {}, sweep_id=sweep_id), str(exc))
@@ -293,16 +323,26 @@ def run_job(
             "route": _route_summary(grid_route),
         },
     }
+    if photos_summary is not None:
+        summary["photos"] = photos_summary
     summary["missions"] = sorted(str(p.relative_to(work)) for p in mission_files)
     summary["missions_skipped"] = skipped_formats
     summary["job_dir"] = str(job.base_dir)
     tables = _store_tables(site, poses, evaluation, route, result)
+    if photos_summary is not None:
+        from voar.optimize.fewest import curve_rows
+
+        tables["photos"] = curve_rows(photos_summary["curve"], photos_summary["grid_curve"])
     if audit is not None:
         summary["privacy"] = {"mode": privacy.mode, "repairs": repairs, **{k: v for k, v in audit.summary().items() if not k.startswith("per_")}}
         tables["privacy"] = sector_rows(site, audit)
 
     t = time.perf_counter()
     _write_outputs(work, site, job, poses, first_poses, evaluation, grid_plan, grid_eval, result, route)
+    if photos_summary is not None:
+        from voar.plots.photos import plot_photos
+
+        plot_photos(photos_summary, work / "photos.png", title=f"{site.name}: photos for {100 * target:.0f} % functional coverage")
     if audit is not None:
         write_audit(work / "privacy", site, audit, privacy.zones, [s.path for s in route.sorties], local_footprints(mission, site.frame), site.name)
     timings["outputs"] = time.perf_counter() - t
@@ -315,6 +355,10 @@ def run_job(
     metrics.update({f"route_{k}": v for k, v in _route_summary(route).items() if isinstance(v, (int, float))})
     metrics.update({f"grid_{k}": v for k, v in grid_eval.metrics.items() if isinstance(v, (int, float))})
     metrics.update({f"grid_route_{k}": v for k, v in _route_summary(grid_route).items() if isinstance(v, (int, float))})
+    if photos_summary is not None:
+        metrics.update({"target_fc": target, "target_reached": int(fewest.reached)})
+        if photos_summary["grid_photos"] is not None:
+            metrics["grid_target_photos"] = photos_summary["grid_photos"]
     if audit is not None:
         metrics.update({"privacy_sectors": audit.sectors.n, "privacy_violated": audit.n_violated})
     files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*") if p.is_file())
