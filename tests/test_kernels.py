@@ -94,12 +94,13 @@ def test_score_and_coverage_match_reference(seed, sectors, cap, objective):
     poses = random_poses(np.random.default_rng(seed), terrain, 8 if JIT_DISABLED else 30)
     ev = Evaluator(scene)
     state = ev.state(poses)
-    assert state.score == ref.score(scene, poses)
-    views, sector_counts = ref.network_counts(scene, poses)
+    counts = ref.network_counts(scene, poses)  # the reference's visibility is the slow part: once
+    assert state.score == ref.score(scene, poses, counts)
+    views, sector_counts = counts
     assert np.array_equal(state.views, views)
     assert np.array_equal(state.sector_counts, sector_counts)
     got = ev.metrics(state)
-    want = ref.coverage(scene, poses)
+    want = ref.coverage(scene, poses, counts)
     for key, value in want.items():
         assert got[key] == pytest.approx(value, rel=1e-12), key
     assert state.score > 0

@@ -270,9 +270,10 @@ def network_counts(scene, poses):
     return views, sectors
 
 
-def score(scene, poses) -> float:
-    """The fitness of ``fitness.score`` (thesis eq. 3.2 or the coverage objective), summed in scene order."""
-    views, sectors = network_counts(scene, poses)
+def score(scene, poses, counts=None) -> float:
+    """The fitness of ``fitness.score`` (thesis eq. 3.2 or the coverage objective), summed in
+    scene order; ``counts`` the network's ``network_counts`` if already known."""
+    views, sectors = counts if counts is not None else network_counts(scene, poses)
     m, cap = scene.min_views, scene.views_cap
     v = np.minimum(views, cap) if cap > 0 else views
     occupied = (sectors > 0).sum(axis=1)
@@ -287,8 +288,8 @@ def score(scene, poses) -> float:
     return total
 
 
-def coverage(scene, poses) -> dict:
-    views, _ = network_counts(scene, poses)
+def coverage(scene, poses, counts=None) -> dict:
+    views, _ = counts if counts is not None else network_counts(scene, poses)
     positive = scene.weight > 0
     area = scene.area_m2[positive]
     v = views[positive]

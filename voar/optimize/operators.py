@@ -26,7 +26,7 @@ def exchange_crossover(rng: np.random.Generator, mother: np.ndarray, father: np.
 
     The child keeps the mother's camera order; each mother camera on the far side of the line
     is replaced by a father camera from that side (as many as both sides allow).  Returns the
-    child and the indices of the replaced slots.
+    child and the indices of the slots whose camera changed.
     """
     x = problem.lower[X] + rng.random() * (problem.upper[X] - problem.lower[X])
     y = problem.lower[Y] + rng.random() * (problem.upper[Y] - problem.lower[Y])
@@ -45,7 +45,8 @@ def exchange_crossover(rng: np.random.Generator, mother: np.ndarray, father: np.
         donors = np.sort(rng.choice(donors, n, replace=False))
     child = mother.copy()
     child[slots] = father[donors]
-    return child, slots
+    # A converged population donates cameras the mother already has there: not a change.
+    return child, slots[np.any(child[slots] != mother[slots], axis=1)]
 
 
 def match_cameras(mother: np.ndarray, father: np.ndarray) -> np.ndarray:
