@@ -110,6 +110,24 @@ def test_exchange_crossover_passes_whole_cameras(small):
         assert np.array_equal(child[keep], mother[keep])
         father_rows = {row.tobytes() for row in father}
         assert all(row.tobytes() in father_rows for row in child[slots])
+        assert (child[slots] != mother[slots]).any(axis=1).all()
+
+
+def test_exchange_crossover_of_parents_sharing_cameras_reports_only_real_changes(small):
+    """A converged population's parents hold many of the same cameras: the slots reported are
+    exactly those whose camera differs from the mother's, so nothing unchanged is re-scored."""
+    _, _, _, problem = small
+    rng = np.random.default_rng(3)
+    mother = problem.random(rng)
+    father = mother.copy()
+    father[::3] = problem.random(rng, len(father[::3]))
+    reported = 0
+    for _ in range(50):
+        child, slots = exchange_crossover(rng, mother, father, problem)
+        differs = np.flatnonzero((child != mother).any(axis=1))
+        assert np.array_equal(slots, differs)
+        reported += slots.size
+    assert reported > 0
 
 
 def test_blend_crossover_pairs_nearest_cameras(small):
