@@ -43,9 +43,9 @@ def small():
     return job, site, scene, problem
 
 
-def _run(small, backend_cls, **kw):
+def _run(small, backend_cls, variety="none", **kw):
     job, _, scene, problem = small
-    settings = GASettings.from_spec(job.spec.optimizer)
+    settings = GASettings.from_spec(job.spec.optimizer.model_copy(update={"island_variety": variety}))
     arch = ArchipelagoSettings.from_spec(job.spec.optimizer)
     backend = backend_cls(scene, problem, settings)
     try:
@@ -226,6 +226,23 @@ def test_ray_backend_gives_the_same_champion(small, ray_cluster):
     assert np.array_equal(a.champion, b.champion)
     assert a.score == b.score
     assert ray_cluster.is_initialized()
+    # Islands of different rates: each actor is built with its own island's settings.
+    c = _run(small, InProcessBackend, variety="rates")
+    d = _run(small, RayBackend, variety="rates")
+    e = _run(small, ThreadBackend, variety="rates")
+    assert np.array_equal(c.champion, d.champion) and np.array_equal(c.champion, e.champion) and c.score == d.score == e.score
+    assert not np.array_equal(a.champion, c.champion)
+
+
+def test_island_variety_keeps_island_0_and_varies_the_others():
+    base = GASettings(mutation_b=3.0, p_mutation=0.3, mutation_cameras=1, local_search=0.1, island_variety="rates")
+    assert base.for_island(0) == base
+    explorer, exploiter = base.for_island(1), base.for_island(2)
+    assert explorer.mutation_b == 0.75 and explorer.mutation_cameras == 2 and explorer.p_mutation == pytest.approx(0.45)
+    assert exploiter.mutation_b == 12.0 and exploiter.p_mutation == pytest.approx(0.15) and exploiter.local_search == pytest.approx(0.3)
+    assert base.for_island(3) == base and base.for_island(4) == explorer
+    same = GASettings(mutation_b=3.0)
+    assert all(same.for_island(k) is same for k in range(4))
 
 
 # -- checkpoint and resume --------------------------------------------------------------------

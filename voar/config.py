@@ -162,6 +162,9 @@ class OptimizerSpec(_Section):
     #: replaced by the best of ``local_search_proposals`` nearby poses, kept if the score rises.
     local_search: float = Field(default=0.0, ge=0, le=1)
     local_search_proposals: int = Field(default=8, ge=1)
+    #: "rates": islands evolve with different mutation rates and steps (``GASettings.for_island``);
+    #: "none": every island with the settings above.
+    island_variety: Literal["none", "rates"] = "none"
     islands: int = Field(default=2, ge=1, le=1024)
     topology: Literal["ring", "full"] = "ring"
     migration_interval: int = Field(default=50, ge=1)

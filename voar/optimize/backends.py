@@ -29,7 +29,7 @@ class InProcessBackend:
 
     def _runner(self, index: int) -> IslandRunner:
         if index not in self._runners:
-            self._runners[index] = IslandRunner(self.scene, self.problem, self.settings)
+            self._runners[index] = IslandRunner(self.scene, self.problem, self.settings.for_island(index))
         return self._runners[index]
 
     def _call(self, island: IslandState, method: str, *args) -> IslandState:
@@ -49,7 +49,8 @@ class InProcessBackend:
 
 
 class ThreadBackend(InProcessBackend):
-    """One thread per island; the numba kernels release the GIL, so islands use all cores."""
+    """One thread per island; the numba kernels release the GIL, so islands use all cores.
+    Fewer islands than cores: each island scores its children on its share of the cores."""
 
     name = "threads"
 
@@ -66,7 +67,7 @@ class ThreadBackend(InProcessBackend):
         return self._map(islands, "score")
 
     def evolve(self, islands, generations: int):
-        return self._map(islands, "evolve", generations)
+        return self._map(islands, "evolve", generations, max(1, self.threads // max(len(islands), 1)))
 
     def close(self) -> None:
         self._pool.shutdown()
@@ -138,7 +139,7 @@ class RayBackend:
             if self._cpus is None:
                 total = float(self._ray.cluster_resources().get("CPU", 1.0))
                 self._cpus = 1.0 if n_islands <= total else total / n_islands
-            self._actors[index] = self._actor_cls.options(num_cpus=self._cpus).remote(self._scene_ref, self._problem_ref, self._settings)
+            self._actors[index] = self._actor_cls.options(num_cpus=self._cpus).remote(self._scene_ref, self._problem_ref, self._settings.for_island(index))
         return self._actors[index]
 
     def _submit(self, island, n_islands: int, method: str, args):

@@ -34,10 +34,27 @@ class GASettings:
     crossover: str = "exchange"
     local_search: float = 0.0
     local_search_proposals: int = 8
+    island_variety: str = "none"
 
     @classmethod
     def from_spec(cls, spec) -> "GASettings":
         return cls(**section_values(cls, spec))
+
+    def for_island(self, index: int) -> "GASettings":
+        """The settings island ``index`` evolves with: the job's own, or with
+        ``island_variety = "rates"`` one of ``VARIETY`` in turn (island 0 keeps the job's)."""
+        if self.island_variety == "none":
+            return self
+        b_factor, cameras_add, p_factor, local = VARIETY[index % len(VARIETY)]
+        return replace(self, mutation_b=self.mutation_b * b_factor, mutation_cameras=self.mutation_cameras + cameras_add,
+                       p_mutation=min(1.0, self.p_mutation * p_factor), local_search=min(1.0, self.local_search + local))
+
+
+#: Per-island changes of ``island_variety = "rates"``: (factor on mutation_b, cameras added to
+#: mutation_cameras, factor on p_mutation, share added to local_search).  The job's settings;
+#: an explorer whose mutation steps stay large (b / 4) and move two cameras more often; an
+#: exploiter whose steps narrow early (4 b), mutating less and searching locally more.
+VARIETY = ((1.0, 0, 1.0, 0.0), (0.25, 1, 1.5, 0.0), (4.0, 0, 0.5, 0.2))
 
 
 @dataclass(frozen=True)
@@ -123,14 +140,15 @@ class IslandRunner:
         poses = self.problem.decode(genome)
         return key, self.evaluator.state(poses), poses
 
-    def evolve(self, island: IslandState, generations: int) -> IslandState:
+    def evolve(self, island: IslandState, generations: int, threads: int = 1) -> IslandState:
         """Run ``generations`` more generations of the thesis GA on ``island``.
 
         Each generation breeds ``population`` children (tournament selection, crossover with
         probability p_c, mutation with probability p_m of ``mutation_cameras`` cameras), scores
         them incrementally from their mother's state, and keeps the best ``population`` of
         parents and children.  History rows: island, generation, best, mean, best functional
-        coverage, evaluations, wall time.
+        coverage, evaluations, wall time.  The children are bred first, in one random stream,
+        and then scored, on ``threads`` threads: the result does not depend on the count.
         """
         s, problem = self.settings, self.problem
         rng = np.random.Generator(np.random.PCG64())
@@ -147,8 +165,8 @@ class IslandRunner:
         for _ in range(generations):
             generation += 1
             children = np.empty_like(genomes)
-            child_states = []
             child_poses = []
+            bred = []
             for c in range(s.population):
                 mother = tournament(rng, scores, s.tournament)
                 child = genomes[mother]
@@ -164,8 +182,9 @@ class IslandRunner:
                 poses = parents[mother][2].copy()
                 if changed.size:
                     poses[changed] = problem.decode(child[changed])
-                child_states.append(self.evaluator.derive(parents[mother][1], poses, changed))
+                bred.append((parents[mother][1], poses, changed))
                 child_poses.append(poses)
+            child_states = self._derive(bred, threads)
             evaluations += s.population
             pool_genomes = np.concatenate([genomes, children])
             pool_states = [p[1] for p in parents] + child_states
@@ -204,6 +223,12 @@ class IslandRunner:
             history=tuple(history),
             evaluations=evaluations,
         )
+
+    def _derive(self, bred: list, threads: int) -> list:
+        """States of the children (mother's state, poses, changed slots), in order."""
+        if threads <= 1:
+            return [self.evaluator.derive(*child) for child in bred]
+        return list(self.evaluator._threads(threads).map(lambda child: self.evaluator.derive(*child), bred))
 
     def _local_search(self, rng, genome, state, poses, generation):
         """(genome, state, poses) of the best network with one camera replaced by the best of
