@@ -16,6 +16,7 @@ import numpy as np
 from voar.config import section_values
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.fitness import coverage_metrics
+from voar.optimize.breed import breed_children
 from voar.optimize.operators import CROSSOVERS, nonuniform_mutation, survivors, tournament
 from voar.optimize.problem import Problem
 
@@ -159,31 +160,20 @@ class IslandRunner:
         evaluations = island.evaluations + sum(1 for g in genomes if g.tobytes() not in self._states)
         history = list(island.history)
         crossover = CROSSOVERS[s.crossover]
+        # The exchange crossover's generations are bred in one compiled call; the thesis' blend
+        # crossover (an assignment per child) stays in Python.
+        compiled = s.crossover == "exchange"
         wall_before = history[-1]["wall_s"] if history else 0.0
         t0 = time.perf_counter()
         generation = island.generation
         for _ in range(generations):
             generation += 1
-            children = np.empty_like(genomes)
-            child_poses = []
-            bred = []
-            for c in range(s.population):
-                mother = tournament(rng, scores, s.tournament)
-                child = genomes[mother]
-                changed = np.zeros(0, np.intp)
-                if rng.random() < s.p_crossover:
-                    father = tournament(rng, scores, s.tournament)
-                    child, changed = crossover(rng, genomes[mother], genomes[father], problem)
-                if rng.random() < s.p_mutation:
-                    child, mutated = nonuniform_mutation(rng, child, problem, generation, s.generations, s.mutation_b, s.mutation_cameras)
-                    changed = np.union1d(changed, mutated)
-                children[c] = child
-                # Only the changed cameras are decoded and re-evaluated; the rest is the mother's.
-                poses = parents[mother][2].copy()
-                if changed.size:
-                    poses[changed] = problem.decode(child[changed])
-                bred.append((parents[mother][1], poses, changed))
-                child_poses.append(poses)
+            if compiled:
+                children, stacked, changed, mothers = breed_children(rng, genomes, np.stack([p[2] for p in parents]), scores, problem, s, generation)
+                child_poses = list(stacked)
+                bred = [(parents[m][1], child_poses[c], np.flatnonzero(changed[c])) for c, m in enumerate(mothers)]
+            else:
+                children, child_poses, bred = self._breed_python(rng, genomes, scores, parents, generation, crossover)
             child_states = self._derive(bred, threads)
             evaluations += s.population
             pool_genomes = np.concatenate([genomes, children])
@@ -223,6 +213,32 @@ class IslandRunner:
             history=tuple(history),
             evaluations=evaluations,
         )
+
+    def _breed_python(self, rng, genomes, scores, parents, generation, crossover):
+        """(children, their poses, [(mother's state, poses, changed slots)]) of one generation,
+        from the operators of ``voar.optimize.operators`` one child at a time."""
+        s, problem = self.settings, self.problem
+        children = np.empty_like(genomes)
+        child_poses = []
+        bred = []
+        for c in range(s.population):
+            mother = tournament(rng, scores, s.tournament)
+            child = genomes[mother]
+            changed = np.zeros(0, np.intp)
+            if rng.random() < s.p_crossover:
+                father = tournament(rng, scores, s.tournament)
+                child, changed = crossover(rng, genomes[mother], genomes[father], problem)
+            if rng.random() < s.p_mutation:
+                child, mutated = nonuniform_mutation(rng, child, problem, generation, s.generations, s.mutation_b, s.mutation_cameras)
+                changed = np.union1d(changed, mutated)
+            children[c] = child
+            # Only the changed cameras are decoded and re-evaluated; the rest is the mother's.
+            poses = parents[mother][2].copy()
+            if changed.size:
+                poses[changed] = problem.decode(child[changed])
+            bred.append((parents[mother][1], poses, changed))
+            child_poses.append(poses)
+        return children, child_poses, bred
 
     def _derive(self, bred: list, threads: int) -> list:
         """States of the children (mother's state, poses, changed slots), in order."""

@@ -1,0 +1,163 @@
+"""One generation's children, bred in a compiled kernel: the GA's operators without the GIL.
+
+The same operators as ``voar.optimize.operators`` (tournament selection, the camera-exchange
+crossover, Michalewicz's non-uniform mutation, the problem's clip and decode), for the whole
+population in one call.  Their random numbers come drawn beforehand, ``UNIFORMS_PER_CHILD(n_cam,
+k, cameras)`` uniforms per child from the island's own generator, each operator reading its
+fixed share whether it uses it or not, so a generation's children depend only on the
+generator's state.  Where the operators draw a subset (the slots and donors of a crossover,
+the cameras to mutate) the kernel takes the members with the smallest random keys, which is a
+uniform draw without replacement as ``Generator.choice`` is.
+
+A camera passed from the father keeps the father's decoded pose, bytes and all, so its cached
+visibility is found again; only mutated cameras are decoded, with the arithmetic of
+``TerrainGrid.height_at`` and ``Problem.decode``, so the pose is the one they give.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from voar.kernels._jit import jit
+from voar.optimize.problem import NEAR_NADIR_DEG, Problem
+
+GENES = 5
+
+
+def uniforms_per_child(n_cam: int, k: int, cameras: int) -> int:
+    """Random numbers one child takes: two tournaments, the crossover's coin, line and two sets
+    of keys, the mutation's coin, keys and two per gene of each mutated camera."""
+    return 2 * k + 1 + 3 + 2 * n_cam + 1 + n_cam + 2 * GENES * cameras
+
+
+@jit
+def _tournament(scores, u, at, k):
+    """Best of k drawn with replacement (ties: first drawn)."""
+    n = scores.shape[0]
+    best = -1
+    for j in range(k):
+        pick = min(int(u[at + j] * n), n - 1)
+        if best < 0 or scores[pick] > scores[best]:
+            best = pick
+    return best
+
+
+@jit
+def _smallest_keys(keys, members, m):
+    """The ``m`` members with the smallest keys, in increasing member order."""
+    order = np.argsort(keys[members], kind="mergesort")
+    return np.sort(members[order[:m]])
+
+
+@jit
+def _height_at(z, x0, y0, cell, x, y):
+    """``TerrainGrid.height_at`` for one point, operation for operation."""
+    ny, nx = z.shape
+    col = min(max((x - x0) / cell, 0.0), nx - 1.0)
+    row = min(max((y0 - y) / cell, 0.0), ny - 1.0)
+    c0 = min(int(math.floor(col)), nx - 2)
+    r0 = min(int(math.floor(row)), ny - 2)
+    fc, fr = col - c0, row - r0
+    top = z[r0, c0] * (1 - fc) + z[r0, c0 + 1] * fc
+    bottom = z[r0 + 1, c0] * (1 - fc) + z[r0 + 1, c0 + 1] * fc
+    return top * (1 - fr) + bottom * fr
+
+
+@jit
+def breed(genomes, poses, scores, u, lower, upper, free, k, p_crossover, p_mutation, a, cameras, z, x0, y0, cell, heading,
+          children, child_poses, changed, mothers):
+    """Fill ``children`` (P, n_cam, 5), their decoded ``child_poses``, ``changed`` (P, n_cam)
+    (slots whose camera differs from the mother's) and ``mothers`` (P,) from the parents'
+    ``genomes``, ``poses`` and ``scores``; ``u`` (P, uniforms_per_child) the random numbers,
+    ``a`` the mutation's exponent (1 - g / G)^b, ``heading`` the nadir yaw (nan: the genome's)."""
+    n_children, n_cam = children.shape[0], children.shape[1]
+    everyone = np.arange(n_cam)
+    for c in range(n_children):
+        uc = u[c]
+        at = 0
+        mother = _tournament(scores, uc, at, k)
+        at += k
+        father = _tournament(scores, uc, at, k)
+        at += k
+        mothers[c] = mother
+        children[c] = genomes[mother]
+        child_poses[c] = poses[mother]
+        do_cross = uc[at] < p_crossover
+        at += 1
+        if do_cross:
+            lx, ly, angle = uc[at], uc[at + 1], uc[at + 2]
+            x = lower[0] + lx * (upper[0] - lower[0])
+            y = lower[1] + ly * (upper[1] - lower[1])
+            nx, ny = math.cos(angle * math.pi), math.sin(angle * math.pi)
+            far_m = np.zeros(n_cam, np.bool_)
+            far_f = np.zeros(n_cam, np.bool_)
+            for i in range(n_cam):
+                far_m[i] = not ((genomes[mother, i, 0] - x) * nx + (genomes[mother, i, 1] - y) * ny > 0.0)
+                far_f[i] = not ((genomes[father, i, 0] - x) * nx + (genomes[father, i, 1] - y) * ny > 0.0)
+            slots = everyone[far_m]
+            donors = everyone[far_f]
+            n = min(slots.size, donors.size)
+            if n > 0:
+                if slots.size > n:
+                    slots = _smallest_keys(uc[at + 3: at + 3 + n_cam], slots, n)
+                if donors.size > n:
+                    donors = _smallest_keys(uc[at + 3 + n_cam: at + 3 + 2 * n_cam], donors, n)
+                for j in range(n):
+                    children[c, slots[j]] = genomes[father, donors[j]]
+                    child_poses[c, slots[j]] = poses[father, donors[j]]
+        at += 3 + 2 * n_cam
+        do_mutate = uc[at] < p_mutation
+        at += 1
+        if do_mutate:
+            chosen = _smallest_keys(uc[at: at + n_cam], everyone, min(cameras, n_cam))
+            g_at = at + n_cam
+            for i in chosen:
+                for gene in range(GENES):
+                    if not free[gene]:
+                        continue
+                    r, side = uc[g_at], uc[g_at + 1]
+                    g_at += 2
+                    step = 1.0 - r ** a
+                    v = children[c, i, gene]
+                    if side < 0.5:
+                        v += (upper[gene] - v) * step
+                    else:
+                        v -= (v - lower[gene]) * step
+                    children[c, i, gene] = v
+                # Problem.clip, then Problem.decode.
+                for gene in range(GENES):
+                    if gene == 3:
+                        children[c, i, gene] = children[c, i, gene] % 360.0
+                    else:
+                        children[c, i, gene] = min(max(children[c, i, gene], lower[gene]), upper[gene])
+                for gene in range(GENES):
+                    child_poses[c, i, gene] = children[c, i, gene]
+                child_poses[c, i, 2] = _height_at(z, x0, y0, cell, children[c, i, 0], children[c, i, 1]) + children[c, i, 2]
+                if not math.isnan(heading) and children[c, i, 4] <= NEAR_NADIR_DEG:
+                    child_poses[c, i, 3] = heading
+        for i in range(n_cam):
+            same = True
+            for gene in range(GENES):
+                if children[c, i, gene] != genomes[mother, i, gene]:
+                    same = False
+            changed[c, i] = not same
+
+
+def breed_children(rng: np.random.Generator, genomes: np.ndarray, poses: np.ndarray, scores: np.ndarray, problem: Problem, settings,
+                   generation: int):
+    """(children, child_poses, changed, mothers) of one generation (module docstring)."""
+    n_children, n_cam = settings.population, genomes.shape[1]
+    cameras = min(settings.mutation_cameras, n_cam)
+    u = rng.random((n_children, uniforms_per_child(n_cam, settings.tournament, cameras)))
+    a = (1.0 - min(generation, settings.generations) / settings.generations) ** settings.mutation_b
+    children = np.empty((n_children, n_cam, GENES))
+    child_poses = np.empty((n_children, n_cam, GENES))
+    changed = np.empty((n_children, n_cam), np.bool_)
+    mothers = np.empty(n_children, np.int64)
+    t = problem.terrain
+    heading = np.nan if problem.heading_deg is None else float(problem.heading_deg)
+    breed(genomes, poses, scores, u, problem.lower, problem.upper, problem.free, settings.tournament, settings.p_crossover, settings.p_mutation,
+          a, cameras, t.heights_m, float(t.x0_m), float(t.y0_m), float(t.cell_m), heading, children, child_poses, changed, mothers)
+    return children, child_poses, changed, mothers
