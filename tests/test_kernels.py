@@ -154,6 +154,33 @@ def test_incremental_derive_equals_full_evaluation():
     assert np.array_equal(ev.derive(parent, doubled).views, Evaluator(scene).state(doubled).views)
 
 
+@pytest.mark.parametrize("objective, cap, private", [("coverage", 0, False), ("thesis", 0, False), ("thesis", 4, True)])
+def test_chains_of_derived_networks_keep_the_exact_score_and_build_the_right_counts(objective, cap, private):
+    """A derived state holds only its score and its changes until its counts are read; a chain
+    of them (children of children, as generations make) scores exactly as full evaluations."""
+    scene, terrain = random_scene(7, objective=objective, views_cap=cap, sectors=5)
+    if private:
+        weights = np.ones(scene.n)
+        weights[: scene.n // 5] = -1.5
+        scene = build_scene(make_samples(terrain, shapely.box(3, 3, terrain.xs_m[-1] - 3, terrain.xs_m[-1] - 3)), terrain, CAMERA,
+                            far_m=30.0, weights=weights, objective=objective, views_cap=cap, sectors=5)
+    rng = np.random.default_rng(7)
+    poses = random_poses(rng, terrain, 15)
+    ev = Evaluator(scene)
+    states = [ev.state(poses)]
+    for step in range(8):
+        child = poses.copy()
+        which = rng.choice(len(poses), size=1 + step % 3, replace=False)
+        child[which] = random_poses(rng, terrain, which.size)
+        derived = ev.derive(states[-1], child, which)
+        full = Evaluator(scene).state(child)
+        assert derived.score == full.score and derived.fixed == full.fixed
+        states.append(derived)
+        poses = child
+    for state in reversed(states[1:]):  # built last-first: each from a base built on demand
+        assert np.array_equal(state.views, Evaluator(scene).state(np.array([np.frombuffer(k) for k in state.keys])).views)
+
+
 def test_population_results_do_not_depend_on_threads():
     scene, terrain = random_scene(6)
     rng = np.random.default_rng(6)

@@ -16,16 +16,16 @@ import dataclasses
 import threading
 from collections import Counter, OrderedDict
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 
-from voar.kernels.fitness import OBJECTIVE_RECONSTRUCTION, add_views, copy_state, coverage_metrics, score
+from voar.kernels.fitness import (
+    OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, add_views, apply_changes, copy_state, coverage_metrics, delta_score, score_fixed,
+)
 from voar.kernels.reconstruction import PairState, camera_sky, network_score
 from voar.kernels.visibility import CameraViews, camera_views
 
 
-@dataclass(frozen=True)
 class NetworkState:
     """Per-sample counts of one camera network, and its score.
 
@@ -41,16 +41,53 @@ class NetworkState:
         Non-empty sectors around each sample.
     score : float
         The scene's objective (``fitness``, or ``reconstruction``).
+    fixed : int or None
+        The count-based objectives' score times ``SCORE_SCALE``, exact (None for the other).
     pairs : PairState or None
         The reconstruction objective's pair sums and partner counts (None for the others).
+
+    A state derived under a count-based objective holds only its score and the changes from
+    the state it came from; its counts are built the first time they are read (most children
+    of a generation are scored and dropped without that).
     """
 
-    keys: tuple
-    views: np.ndarray
-    sector_counts: np.ndarray
-    occupied: np.ndarray
-    score: float
-    pairs: PairState | None = None
+    __slots__ = ("keys", "score", "fixed", "pairs", "_counts", "_base", "_changes")
+
+    def __init__(self, keys, views, sector_counts, occupied, score, pairs=None, fixed=None):
+        self.keys, self.score, self.fixed, self.pairs = keys, score, fixed, pairs
+        self._counts = (views, sector_counts, occupied)
+        self._base = self._changes = None
+
+    @classmethod
+    def derived(cls, keys, fixed: int, base: "NetworkState", changes: tuple) -> "NetworkState":
+        """The state of ``base`` changed by ``changes`` (``apply_changes``' camera arguments)."""
+        state = cls.__new__(cls)
+        state.keys, state.fixed, state.score, state.pairs = keys, fixed, fixed / SCORE_SCALE, None
+        state._counts, state._base, state._changes = None, base, changes
+        return state
+
+    def _built(self):
+        counts = self._counts
+        if counts is None:
+            base, changes = self._base, self._changes
+            if base is None:  # another thread built them meanwhile
+                return self._counts
+            counts = apply_changes(base.views, base.sector_counts, base.occupied, *changes)
+            self._counts = counts
+            self._base = self._changes = None
+        return counts
+
+    @property
+    def views(self) -> np.ndarray:
+        return self._built()[0]
+
+    @property
+    def sector_counts(self) -> np.ndarray:
+        return self._built()[1]
+
+    @property
+    def occupied(self) -> np.ndarray:
+        return self._built()[2]
 
 
 def _multiset_diff(old: list, new: list) -> tuple[dict, dict]:
@@ -90,6 +127,7 @@ class Evaluator:
         self._pool: ThreadPoolExecutor | None = None
         self._pool_size = 0
         self._pairs = scene.objective == OBJECTIVE_RECONSTRUCTION
+        self._local = threading.local()
 
     # -- camera visibility -------------------------------------------------------------------
     def camera(self, pose) -> CameraViews:
@@ -169,6 +207,8 @@ class Evaluator:
         n_changed = sum(removed.values()) + sum(added.values())
         if n_changed >= len(keys):
             return self.state(poses)
+        if parent.pairs is None:
+            return self._derive_counts(parent, keys, poses, changed, removed, added)
         views, sectors, occupied = copy_state(parent.views, parent.sector_counts, parent.occupied)
         pairs = parent.pairs.copy() if parent.pairs is not None else None
         for key, count in removed.items():
@@ -187,15 +227,48 @@ class Evaluator:
                 add_views(cam.index, cam.sector, 1, views, sectors, occupied)
         return self._finish(keys, views, sectors, occupied, pairs)
 
+    def _derive_counts(self, parent, keys, poses, changed, removed, added) -> NetworkState:
+        """``derive`` under a count-based objective: the score changed by the samples the
+        changed cameras see, the counts left to build when they are read."""
+        position = {keys[i]: i for i in (changed if changed is not None else range(len(keys))) if keys[i] in added}
+        ops = [(k, -1) for k, c in removed.items() for _ in range(c)] + [(k, 1) for k, c in added.items() for _ in range(c)]
+        where = np.array([np.frombuffer(k, np.float64) if sign < 0 else poses[position[k]] for k, sign in ops]).reshape(len(ops), 5)
+        cams = self.cameras(where, [k for k, _ in ops])
+        ptr = np.zeros(len(cams) + 1, np.int64)
+        np.cumsum([c.n for c in cams], out=ptr[1:])
+        index = np.concatenate([c.index for c in cams]) if cams else np.zeros(0, np.int32)
+        sector = np.concatenate([c.sector for c in cams]) if cams else np.zeros(0, np.int8)
+        signs = np.array([sign for _, sign in ops], np.int64)
+        s, scratch = self.scene, self._scratch_arrays()
+        scratch[1] += 1
+        stamp, mark, slot, touched, new_views, new_sectors, new_occupied = scratch
+        delta = delta_score(parent.views, parent.sector_counts, parent.occupied, index, sector, ptr, signs, s.weight, s.min_views,
+                            s.views_cap, s.objective, s.sectors, stamp, mark, slot, touched, new_views, new_sectors, new_occupied)
+        with self._lock:
+            self.evaluations += 1
+        return NetworkState.derived(keys, parent.fixed + int(delta), parent, (index, sector, ptr, signs))
+
+    def _scratch_arrays(self) -> list:
+        """This thread's scratch for ``delta_score`` (threads score children at once)."""
+        scratch = getattr(self._local, "scratch", None)
+        if scratch is None:
+            n = self.scene.n
+            scratch = [np.full(n, -1, np.int64), 0, np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32),
+                       np.zeros((n, self.scene.sectors), np.int16), np.zeros(n, np.int8)]
+            self._local.scratch = scratch
+        return scratch
+
     def _finish(self, keys, views, sectors, occupied, pairs=None) -> NetworkState:
         s = self.scene
+        fixed = None
         if pairs is not None:
             value = network_score(views, pairs, s, len(keys))
         else:
-            value = score(views, occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors)
+            fixed = int(score_fixed(views, occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors))
+            value = fixed / SCORE_SCALE
         with self._lock:
             self.evaluations += 1
-        return NetworkState(keys=keys, views=views, sector_counts=sectors, occupied=occupied, score=float(value), pairs=pairs)
+        return NetworkState(keys=keys, views=views, sector_counts=sectors, occupied=occupied, score=float(value), pairs=pairs, fixed=fixed)
 
     def evaluate_population(self, population, parents=None, threads: int = 1) -> list[NetworkState]:
         """States of every candidate network in ``population`` (P, n_cam, 5).

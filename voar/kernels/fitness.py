@@ -9,11 +9,14 @@ and for every privacy sample (w_i < 0) seen at all, f += w_i.  With m = 3, w = 1
 is eq. 3.2 exactly.  Coverage is the share of (positive-weight) sample area seen at least once;
 functional coverage the share seen by at least m cameras; both also as sample counts.
 
-The score is always summed over all samples in scene order, also after an incremental update,
-so a network's score does not depend on how it was reached.
+Each sample's term is rounded to a multiple of 2**-28 and the terms are summed as integers, so
+a network's score is the same number whether it was summed over every sample or updated by
+the terms of the samples a changed camera sees: it does not depend on how it was reached.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -72,19 +75,85 @@ def sample_score(w, v, occupied, min_views, views_cap, objective, n_sectors):
     return 0.0
 
 
+#: Each sample's term is rounded to a multiple of 1 / SCORE_SCALE and the terms are summed as
+#: integers, so a network's score is the same number whether it was summed over every sample
+#: or reached by adding the changes of the samples a changed camera sees (``delta_score``).
+SCORE_SCALE = float(1 << 28)
+
+
+@jit
+def fixed_term(value):
+    return np.int64(math.floor(value * SCORE_SCALE + 0.5))
+
+
+@jit
+def score_fixed(views, occupied, weight, min_views, views_cap, objective, n_sectors):
+    """``score`` times SCORE_SCALE, as the exact integer sum of the rounded sample terms."""
+    total = np.int64(0)
+    for i in range(views.shape[0]):
+        total += fixed_term(sample_score(weight[i], views[i], occupied[i], min_views, views_cap, objective, n_sectors))
+    return total
+
+
 @jit
 def score(views, occupied, weight, min_views, views_cap, objective, n_sectors):
-    """The network's fitness summed over all samples in scene order.
+    """The network's fitness: the sum over all samples of ``sample_score``, each rounded to a
+    multiple of 1 / SCORE_SCALE.
 
     ``objective`` 0 is thesis eq. 3.2 (generalised as in the module docstring).  1 is the
     coverage objective: each view up to ``min_views`` earns 1, reaching ``min_views`` earns
     1 more plus the share of occupied sectors, and further views earn nothing.  It rewards
     the first views of a poorly seen sample, which eq. 3.2 ignores until the third.
     """
-    total = 0.0
-    for i in range(views.shape[0]):
-        total += sample_score(weight[i], views[i], occupied[i], min_views, views_cap, objective, n_sectors)
-    return total
+    return score_fixed(views, occupied, weight, min_views, views_cap, objective, n_sectors) / SCORE_SCALE
+
+
+@jit
+def delta_score(views, sectors, occupied, index, sector, ptr, signs, weight, min_views, views_cap, objective, n_sectors,
+                stamp, mark, slot, touched, new_views, new_sectors, new_occupied):
+    """Change of ``score_fixed`` when cameras are added (sign 1) or removed (-1) from the
+    network whose counts are given, without copying them: camera k's samples are
+    index[ptr[k]:ptr[k + 1]] and their sectors.  The samples it touches get their new counts
+    in the scratch arrays (``stamp[i] == mark`` marks sample i as touched in this call)."""
+    m = 0
+    for k in range(signs.shape[0]):
+        sign = signs[k]
+        for j in range(ptr[k], ptr[k + 1]):
+            i = index[j]
+            if stamp[i] != mark:
+                stamp[i] = mark
+                slot[i] = m
+                touched[m] = i
+                new_views[m] = views[i]
+                new_occupied[m] = occupied[i]
+                for t in range(n_sectors):
+                    new_sectors[m, t] = sectors[i, t]
+                m += 1
+            q = slot[i]
+            s = sector[j]
+            new_views[q] += sign
+            before = new_sectors[q, s]
+            new_sectors[q, s] = before + sign
+            if before == 0:
+                new_occupied[q] += 1
+            elif before + sign == 0:
+                new_occupied[q] -= 1
+    delta = np.int64(0)
+    for q in range(m):
+        i = touched[q]
+        w = weight[i]
+        delta += fixed_term(sample_score(w, new_views[q], new_occupied[q], min_views, views_cap, objective, n_sectors))
+        delta -= fixed_term(sample_score(w, views[i], occupied[i], min_views, views_cap, objective, n_sectors))
+    return delta
+
+
+@jit
+def apply_changes(views0, sectors0, occupied0, index, sector, ptr, signs):
+    """Copies of a network's counts with the cameras of ``delta_score``'s arguments added or removed."""
+    views, sectors, occupied = views0.copy(), sectors0.copy(), occupied0.copy()
+    for k in range(signs.shape[0]):
+        add_views(index[ptr[k]:ptr[k + 1]], sector[ptr[k]:ptr[k + 1]], signs[k], views, sectors, occupied)
+    return views, sectors, occupied
 
 
 @jit

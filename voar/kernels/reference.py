@@ -282,10 +282,10 @@ def score(scene, poses, counts=None) -> float:
     else:  # thesis eq. 3.2
         positive = np.where(views >= m, scene.weight * ((v - (m - 1)) + occupied), 0.0)
     per_sample = np.where(scene.weight > 0, positive, np.where(views >= 1, scene.weight, 0.0))
-    total = 0.0
-    for value in per_sample:  # sequential, as the kernel sums
-        total += value
-    return total
+    # Each term rounded to a multiple of 2**-28 and summed exactly, as the kernel sums.
+    scale = float(1 << 28)
+    total = sum(int(v) for v in np.floor(per_sample * scale + 0.5))
+    return total / scale
 
 
 def coverage(scene, poses, counts=None) -> dict:

@@ -32,7 +32,7 @@ import numpy as np
 from voar.grid import longest_edge_angle_deg
 from voar.kernels._jit import jit
 from voar.kernels.evaluator import Evaluator
-from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, coverage_metrics, sample_score
+from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics, fixed_term, sample_score
 from voar.kernels import reconstruction as rc
 from voar.kernels.reconstruction import camera_sky
 from voar.kernels.visibility import camera_axes, camera_views
@@ -213,8 +213,8 @@ def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int =
 
 @jit
 def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
-    """Exact change of a count-based objective (``fitness.score``) if one camera were added."""
-    gain = 0.0
+    """Exact change of a count-based objective (``fitness.score``, its rounded terms) if one camera were added."""
+    gain = np.int64(0)
     for k in range(index.shape[0]):
         i = index[k]
         w = weight[i]
@@ -223,8 +223,9 @@ def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, 
         v = views[i]
         occ = occupied[i]
         grown = occ + 1 if sector_counts[i, sector[k]] == 0 else occ
-        gain += sample_score(w, v + 1, grown, min_views, views_cap, objective, n_sectors) - sample_score(w, v, occ, min_views, views_cap, objective, n_sectors)
-    return gain
+        gain += fixed_term(sample_score(w, v + 1, grown, min_views, views_cap, objective, n_sectors))
+        gain -= fixed_term(sample_score(w, v, occ, min_views, views_cap, objective, n_sectors))
+    return gain / SCORE_SCALE
 
 
 @jit
