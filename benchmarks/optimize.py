@@ -1,19 +1,35 @@
-"""Optimiser benchmark: the thesis' setting on tintic-mill, per backend, against the grid.
+"""The optimiser issue's table: greedy, memetic islands and the thesis GA on the built-in sites,
+island scaling on 2 cores, and the fewest photos for a target, in one run.
 
-tintic-mill, 80 photos, population 20, 4,000 generations, 1 m cells, GoPro Hero3 12 MP,
-nadir (the thesis' field trial) and free pitch.  Prints ratios measured in the same run first
-(2-core island scaling, crossover comparison at equal wall time), then absolute figures.
+- For tintic-mill (80 photos), minnesota-lidar (80) and amsterdam-ahn3 (40), free pitch and
+  nadir, coverage objective, the demo job's camera and settings: the lazy greedy alone
+  (``voar plan --method greedy``), the islands started from it with the local-search move
+  (``optimizer.init = "greedy"``), and the GA from random networks (``init = "random"``), each
+  for the same generations.
+- Island scaling: evaluations per second of two islands against one, on threads and on Ray,
+  beside two independent one-island processes at once (what the machine itself gives two
+  workers that share nothing).
+- ``network.target_fc = 0.9`` on the demo against the standard grid's photo count.
 
-    .venv/bin/python benchmarks/optimize.py [--generations 4000] [--backends inprocess threads ray]
+Prints the ratios measured in the same run first, then functional coverage and wall times.
 
-Targets: <= 60 s wall for the full run with threads on 2 cores; functional coverage >= 95%
-(the thesis reached 64%) and above the grid's at the same photo count; islands on 2 cores
->= 1.8x the work of one.
+    .venv/bin/python benchmarks/optimize.py [--generations 2000] [--local-search 0.2] [--sites ...] [--pitches ...]
+        [--skip scaling target]
+    .venv/bin/python benchmarks/optimize.py --greedy-only --sites jacksboro-srtm --pitches free
+
+Targets (the optimiser issue): the demo <= 20 s and >= 98 %; memetic >= greedy + 3 pp (or
+>= 99 %) everywhere, each run <= 60 s, greedy alone <= 10 s; free pitch >= nadir where there
+are walls; scaling >= 1.8x on threads and Ray; the target run <= 0.6x the grid's photos.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -23,11 +39,15 @@ from voar.grid import standard_grid
 from voar.kernels.scene import scene_for
 from voar.optimize.archipelago import ArchipelagoSettings, run_archipelago
 from voar.optimize.backends import make_backend
+from voar.optimize.greedy import greedy
 from voar.optimize.island import GASettings
 from voar.optimize.problem import problem_for
 from voar.pipeline import camera_for, grid_spec_for, site_for
 
-DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
+ROOT = Path(__file__).parents[1]
+DEMO = ROOT / "jobs" / "demo-mill.toml"
+SITES = {"tintic-mill": 80, "minnesota-lidar": 80, "amsterdam-ahn3": 40, "jacksboro-srtm": 80}
+DEFAULT_SITES = ["tintic-mill", "minnesota-lidar", "amsterdam-ahn3"]
 
 
 def setup(overrides):
@@ -38,75 +58,135 @@ def setup(overrides):
     return job, site, camera, scene, problem
 
 
-def run(job, site, camera, scene, problem, backend_name, seed_genomes=None):
+def islands(job, scene, problem, backend="threads", seeds=None):
+    """(result, wall_s, evaluations) of the job's archipelago, started from ``seeds`` if given."""
     settings = GASettings.from_spec(job.spec.optimizer)
-    arch = ArchipelagoSettings.from_spec(job.spec.optimizer)
-    t0 = time.perf_counter()
-    backend = make_backend(backend_name, scene, problem, settings)
+    b = make_backend(backend, scene, problem, settings)  # Ray's start is not the islands' work
+    t = time.perf_counter()
     try:
-        result = run_archipelago(problem, settings, arch, backend, seed_genomes=seed_genomes)
+        result = run_archipelago(problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), b, seed_genomes=seeds,
+                                 perturb_seeds=seeds is not None)
     finally:
-        backend.close()
-    wall = time.perf_counter() - t0
-    metrics = evaluate(site, camera, problem.decode(result.champion), job.spec.fitness, job.spec.camera, scene=scene).metrics
-    evaluations = sum(i.evaluations for i in result.islands)
-    return {"wall_s": wall, "evals": evaluations, "evals_per_s": evaluations / wall, "metrics": metrics, "generations": result.generations}
+        b.close()
+    return result, time.perf_counter() - t, sum(i.evaluations for i in result.islands)
+
+
+def functional(site, camera, job, scene, poses) -> float:
+    return evaluate(site, camera, poses, job.spec.fitness, job.spec.camera, scene=scene).metrics["functional_coverage"]
+
+
+def site_rows(args) -> list[dict]:
+    rows = []
+    for name in args.sites:
+        for pitch in args.pitches:
+            overrides = [f'site.demo="{name}"', f"network.photos={SITES[name]}", f'network.pitch="{pitch}"', 'fitness.objective="coverage"',
+                         f"optimizer.generations={args.generations}"]
+            job, site, camera, scene, problem = setup(overrides)
+            grid = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
+            row = {"site": name, "pitch": pitch, "photos": problem.n_cam, "grid_photos": grid.n, "grid": functional(site, camera, job, scene, grid.poses)}
+            t = time.perf_counter()
+            g = greedy(scene, problem, site, camera, threads=2)
+            row["greedy_s"] = time.perf_counter() - t
+            row["greedy"] = functional(site, camera, job, scene, g.poses)
+            row["candidates"], row["candidate_mb"] = g.candidates, g.candidate_bytes / 1e6
+            if args.greedy_only:
+                peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+                print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s, {g.candidates:,} candidates, "
+                      f"visibility {row['candidate_mb']:.0f} MB, peak memory of this process so far {peak:,.0f} MB", flush=True)
+                continue
+            memetic_job = load_job(DEMO, overrides + ['optimizer.init="greedy"', f"optimizer.local_search={args.local_search}"])
+            result, wall, _ = islands(memetic_job, scene, problem, seeds=[g.genomes])
+            row["memetic_s"] = row["greedy_s"] + wall
+            row["memetic"] = functional(site, camera, job, scene, problem.decode(result.champion))
+            result, row["ga_s"], _ = islands(job, scene, problem)
+            row["ga"] = functional(site, camera, job, scene, problem.decode(result.champion))
+            rows.append(row)
+            print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s, memetic {100 * row['memetic']:.1f} % "
+                  f"in {row['memetic_s']:.1f} s, GA {100 * row['ga']:.1f} % in {row['ga_s']:.1f} s", flush=True)
+    return rows
+
+
+def _one_island_process(generations: int) -> float:
+    """Evaluations per second of one island in a fresh process (``--one-island``)."""
+    out = subprocess.run([sys.executable, __file__, "--one-island", str(generations)], check=True, capture_output=True, text=True).stdout
+    return json.loads(out.splitlines()[-1])["evals_per_s"]
+
+
+def scaling(generations: int) -> dict:
+    """Evaluations per second, two islands against one (threads, Ray), and two processes at once."""
+    base = ['fitness.objective="coverage"', f"optimizer.generations={generations}"]
+    out = {}
+    for backend in ("threads", "ray"):
+        rates = []
+        for n in (1, 2):
+            job, _, _, scene, problem = setup(base + [f"optimizer.islands={n}"])
+            _, wall, evals = islands(job, scene, problem, backend)
+            rates.append(evals / wall)
+        out[backend] = rates[1] / rates[0]
+    alone = _one_island_process(generations)
+    procs = [subprocess.Popen([sys.executable, __file__, "--one-island", str(generations)], stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    together = sum(json.loads(p.communicate()[0].splitlines()[-1])["evals_per_s"] for p in procs)
+    out["processes"] = together / alone
+    return out
+
+
+def target_row(generations: int) -> dict:
+    from voar.optimize.fewest import fewest_photos, grid_curve, step_generations
+
+    job, site, camera, scene, problem = setup([f"optimizer.generations={generations}", "network.target_fc=0.9"])
+    settings, arch = GASettings.from_spec(job.spec.optimizer), ArchipelagoSettings.from_spec(job.spec.optimizer)
+    t = time.perf_counter()
+    found = fewest_photos(scene, problem, site, camera, settings, arch, lambda p, s: make_backend("threads", scene, p, s), 0.9,
+                          step_generations(generations, None), threads=2)
+    wall = time.perf_counter() - t
+    grid_photos, _ = grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, 0.9, problem.n_cam)
+    greedy_photos = max(r["photos"] for r in found.curve if r["source"] == "greedy")
+    return {"photos": found.photos, "greedy_photos": greedy_photos, "grid_photos": grid_photos, "reached": found.reached, "wall_s": wall}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--generations", type=int, default=4000)
-    ap.add_argument("--backends", nargs="+", default=["inprocess", "threads", "ray"])
-    ap.add_argument("--objective", default="coverage", choices=["coverage", "thesis"])
+    ap.add_argument("--generations", type=int, default=2000)
+    ap.add_argument("--local-search", type=float, default=0.2)
+    ap.add_argument("--sites", nargs="+", default=DEFAULT_SITES, choices=list(SITES))
+    ap.add_argument("--pitches", nargs="+", default=["free", "nadir"], choices=["free", "nadir"])
+    ap.add_argument("--greedy-only", action="store_true", help="only the greedy, with its lattice's size and the peak memory (e.g. for jacksboro-srtm, the largest site)")
+    ap.add_argument("--skip", nargs="*", default=[], choices=["sites", "scaling", "target"])
+    ap.add_argument("--one-island", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    base = [f"optimizer.generations={args.generations}", f'fitness.objective="{args.objective}"', "network.photos=80"]
+    if args.one_island:
+        job, _, _, scene, problem = setup(['fitness.objective="coverage"', f"optimizer.generations={args.one_island}", "optimizer.islands=1",
+                                           'optimizer.backend="inprocess"'])
+        _, wall, evals = islands(job, scene, problem, "inprocess")
+        print(json.dumps({"evals_per_s": evals / wall}))
+        return
+    rows = site_rows(args) if "sites" not in args.skip else []
+    if args.greedy_only:
+        return
+    scale = scaling(max(args.generations // 4, 200)) if "scaling" not in args.skip else None
+    target = target_row(args.generations) if "target" not in args.skip else None
 
-    rows = {}
-    grids = {}
-    for pitch in ("nadir", "free"):
-        job, site, camera, scene, problem = setup(base + [f'network.pitch="{pitch}"'])
-        plan = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
-        grids[pitch] = (plan.n, evaluate(site, camera, plan.poses, job.spec.fitness, job.spec.camera, scene=scene).metrics)
-        for backend in args.backends:
-            rows[(pitch, backend)] = run(job, site, camera, scene, problem, backend)
-
-    # 2-core scaling: evaluations per second, 1 island vs 2 islands (threads), shorter runs.
-    short = [f"optimizer.generations={min(args.generations, 500)}", f'fitness.objective="{args.objective}"']
-    one = run(*setup(short + ["optimizer.islands=1"]), "threads")
-    two = run(*setup(short + ["optimizer.islands=2"]), "threads")
-
-    # Crossover comparison at equal wall time: blend gets the exchange run's time as its budget.
-    xo = {}
-    ex = run(*setup(short + ['optimizer.crossover="exchange"']), "threads")
-    budget = ex["wall_s"]
-    bl = run(*setup(short + ['optimizer.crossover="blend"', f"optimizer.time_budget_s={budget}", "optimizer.migration_interval=5"]), "threads")
-    xo["exchange"], xo["blend"] = ex, bl
-
-    print(f"tintic-mill, 80 photos, population 20, {args.generations} generations, 1 m, GoPro Hero3 12 MP, objective {args.objective}\n")
+    print(f"\ncoverage objective, {args.generations} generations, 2 islands x 20 on threads, local search {args.local_search}, "
+          f"{os.cpu_count()} cores\n")
     print("ratios (same run)")
-    print(f"  2 islands / 1 island on 2 cores (threads, evaluations/s): {two['evals_per_s'] / one['evals_per_s']:.2f}x")
-    f_ex, f_bl = xo["exchange"]["metrics"]["functional_coverage"], xo["blend"]["metrics"]["functional_coverage"]
-    print(
-        f"  crossover at equal wall time ({budget:.1f} s): exchange {100 * f_ex:.1f}% vs blend {100 * f_bl:.1f}% functional coverage "
-        f"(exchange {xo['exchange']['generations']} generations, blend {xo['blend']['generations']})"
-    )
-    for pitch in ("nadir", "free"):
-        if ("inprocess" in args.backends) and ("threads" in args.backends):
-            r = rows[(pitch, "inprocess")]["wall_s"] / rows[(pitch, "threads")]["wall_s"]
-            print(f"  {pitch}: threads speed-up over in-process: {r:.2f}x")
-    print("\nabsolute")
-    print(f"{'pitch':<6} {'backend':<10} {'wall':>8} {'evals':>9} {'evals/s':>9} {'coverage':>9} {'functional':>11} {'walls func.':>12}")
-    for (pitch, backend), r in rows.items():
-        m = r["metrics"]
-        print(
-            f"{pitch:<6} {backend:<10} {r['wall_s']:>7.1f}s {r['evals']:>9,} {r['evals_per_s']:>9,.0f} {100 * m['coverage']:>8.1f}% "
-            f"{100 * m['functional_coverage']:>10.1f}% {100 * m.get('wall_functional_coverage', float('nan')):>11.1f}%"
-        )
-    for pitch, (n, m) in grids.items():
-        print(
-            f"{pitch:<6} {'grid':<10} {'':>8} {n:>9} {'':>9} {100 * m['coverage']:>8.1f}% {100 * m['functional_coverage']:>10.1f}% "
-            f"{100 * m.get('wall_functional_coverage', float('nan')):>11.1f}%"
-        )
+    if scale:
+        print(f"  island scaling, 2 islands / 1 (evaluations/s): threads {scale['threads']:.2f}x, Ray {scale['ray']:.2f}x; "
+              f"two one-island processes at once {scale['processes']:.2f}x (the machine's own)")
+    if target:
+        print(f"  target 90 % on the demo: {target['photos']} photos / the grid's {target['grid_photos']} = "
+              f"{target['photos'] / target['grid_photos']:.2f}x (greedy {target['greedy_photos']}; {target['wall_s']:.0f} s)")
+    if rows:
+        print(f"  {'site':<16} {'pitch':<6} {'memetic - greedy':>17} {'memetic - GA':>13} {'free - nadir':>13}")
+        for r in rows:
+            other = next((o for o in rows if o["site"] == r["site"] and o["pitch"] != r["pitch"]), None)
+            free_gap = f"{100 * (r['memetic'] - other['memetic']):>+11.1f}pp" if other and r["pitch"] == "free" else f"{'':>13}"
+            print(f"  {r['site']:<16} {r['pitch']:<6} {100 * (r['memetic'] - r['greedy']):>+15.1f}pp {100 * (r['memetic'] - r['ga']):>+11.1f}pp {free_gap}")
+        print("\nabsolute: functional coverage and wall time")
+        print(f"{'site':<16} {'pitch':<6} {'photos':>6} {'grid':>13} {'candidates':>16} {'greedy':>14} {'memetic':>14} {'GA (random)':>14}")
+        for r in rows:
+            print(f"{r['site']:<16} {r['pitch']:<6} {r['photos']:>6} {100 * r['grid']:>5.1f}% ({r['grid_photos']:>3}) "
+                  f"{r['candidates']:>7,} {r['candidate_mb']:>5.0f} MB {100 * r['greedy']:>5.1f}% {r['greedy_s']:>5.1f}s "
+                  f"{100 * r['memetic']:>5.1f}% {r['memetic_s']:>5.1f}s {100 * r['ga']:>5.1f}% {r['ga_s']:>5.1f}s")
 
 
 if __name__ == "__main__":

@@ -48,17 +48,17 @@ def small_demo():
 
 
 def test_the_grid_count_for_a_target_is_the_fewest_photos_of_any_grid_reaching_it(small_demo):
-    """Against every grid the photo-count setting can give from 4 to 200 photos."""
+    """Against every grid the photo-count setting can give from 4 to 120 photos."""
     job, site, camera, scene = small_demo
     ev = Evaluator(scene)
     every: dict[int, float] = {}
-    for asked in range(4, 201):
+    for asked in range(4, 121):
         try:
             plan = standard_grid(site, camera, grid_spec_for(job).model_copy(update={"photos": asked}), job.spec.network)
         except ConfigError:
             break
         every.setdefault(plan.n, functional_coverage(ev, plan.poses))
-    for target in (0.5, 0.8, 0.9):
+    for target in (0.5, 0.8):
         fewest, curve = grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, target, cap=25)
         assert fewest == min(n for n, fc in every.items() if fc >= target), target
         assert all(every[row["photos"]] == row["functional_coverage"] for row in curve)

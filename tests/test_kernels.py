@@ -165,10 +165,10 @@ def test_chains_of_derived_networks_keep_the_exact_score_and_build_the_right_cou
         scene = build_scene(make_samples(terrain, shapely.box(3, 3, terrain.xs_m[-1] - 3, terrain.xs_m[-1] - 3)), terrain, CAMERA,
                             far_m=30.0, weights=weights, objective=objective, views_cap=cap, sectors=5)
     rng = np.random.default_rng(7)
-    poses = random_poses(rng, terrain, 15)
+    poses = random_poses(rng, terrain, 6 if JIT_DISABLED else 15)
     ev = Evaluator(scene)
     states = [ev.state(poses)]
-    for step in range(8):
+    for step in range(3 if JIT_DISABLED else 8):
         child = poses.copy()
         which = rng.choice(len(poses), size=1 + step % 3, replace=False)
         child[which] = random_poses(rng, terrain, which.size)
