@@ -80,7 +80,7 @@ def site_rows(args) -> list[dict]:
     for name in args.sites:
         for pitch in args.pitches:
             overrides = [f'site.demo="{name}"', f"network.photos={SITES[name]}", f'network.pitch="{pitch}"', 'fitness.objective="coverage"',
-                         f"optimizer.generations={args.generations}"]
+                         f"optimizer.generations={args.generations}", 'optimizer.init="random"', "optimizer.local_search=0"]
             job, site, camera, scene, problem = setup(overrides)
             grid = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
             row = {"site": name, "pitch": pitch, "photos": problem.n_cam, "grid_photos": grid.n, "grid": functional(site, camera, job, scene, grid.poses)}
@@ -114,7 +114,7 @@ def _one_island_process(generations: int) -> float:
 
 def scaling(generations: int) -> dict:
     """Evaluations per second, two islands against one (threads, Ray), and two processes at once."""
-    base = ['fitness.objective="coverage"', f"optimizer.generations={generations}"]
+    base = ['fitness.objective="coverage"', f"optimizer.generations={generations}", "optimizer.local_search=0"]
     out = {}
     for backend in ("threads", "ray"):
         rates = []
@@ -156,7 +156,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.one_island:
         job, _, _, scene, problem = setup(['fitness.objective="coverage"', f"optimizer.generations={args.one_island}", "optimizer.islands=1",
-                                           'optimizer.backend="inprocess"'])
+                                           'optimizer.backend="inprocess"', "optimizer.local_search=0"])
         _, wall, evals = islands(job, scene, problem, "inprocess")
         print(json.dumps({"evals_per_s": evals / wall}))
         return

@@ -157,10 +157,12 @@ class OptimizerSpec(_Section):
     crossover: Literal["exchange", "blend"] = "exchange"
     #: "greedy" skips the islands: the lazy greedy network alone, a quick preview.
     method: Literal["ga", "greedy"] = "ga"
-    init: Literal["random", "grid", "greedy"] = "random"
+    #: "greedy": islands start from the lazy greedy network and perturbations of it (the
+    #: memetic search); "random" is the thesis' start, "grid" the standard grid's network.
+    init: Literal["random", "grid", "greedy"] = "greedy"
     #: Share of generations in which the best network tries a local-search move: one camera
     #: replaced by the best of ``local_search_proposals`` nearby poses, kept if the score rises.
-    local_search: float = Field(default=0.0, ge=0, le=1)
+    local_search: float = Field(default=0.2, ge=0, le=1)
     local_search_proposals: int = Field(default=8, ge=1)
     #: "rates": islands evolve with different mutation rates and steps (``GASettings.for_island``);
     #: "none": every island with the settings above.

@@ -18,7 +18,7 @@ from voar.kernels.evaluator import Evaluator
 from voar.kernels.fitness import coverage_metrics
 from voar.optimize.breed import breed_children
 from voar.optimize.operators import CROSSOVERS, nonuniform_mutation, survivors, tournament
-from voar.optimize.problem import Problem
+from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,9 @@ class IslandState:
     def best(self) -> tuple[np.ndarray, float]:
         return self.genomes[0], float(self.scores[0])
 
+
+#: Cameras drawn at random for a local-search move, of which the weakest is moved.
+LOCAL_SEARCH_CANDIDATES = 3
 
 #: Share of a seed network's cameras drawn again at random in each of its perturbations.
 PERTURB_SHARE = 0.1
@@ -248,24 +251,74 @@ class IslandRunner:
 
     def _local_search(self, rng, genome, state, poses, generation):
         """(genome, state, poses) of the best network with one camera replaced by the best of
-        ``local_search_proposals`` perturbations of it (steps as the mutation's at this
-        generation, at least a tenth of each gene's range), or None if none scores higher."""
+        ``local_search_proposals`` proposals, or None if none scores higher.
+
+        The camera is the weakest (its removal costs least) of ``LOCAL_SEARCH_CANDIDATES``
+        drawn at random.  Proposals alternate between perturbations of it (steps as the
+        mutation's at this generation, at least a tenth of each gene's range) and poses aimed
+        at a sample short of ``min_views`` (``_aimed``): the perturbations polish, the aimed
+        poses move a redundant photo to where one is missing, which no small step can do.
+        """
         s, problem = self.settings, self.problem
-        c = int(rng.integers(genome.shape[0]))
+        c = self._weakest(rng, state, poses)
+        short = self._short_samples(state)
         span = problem.upper - problem.lower
         shrink = max((1.0 - generation / max(s.generations, 1)) ** s.mutation_b, 0.1)
         best = None
         best_score = state.score
-        for _ in range(s.local_search_proposals):
+        for k in range(s.local_search_proposals):
             child = genome.copy()
-            step = rng.normal(0.0, 0.25, 5) * span * shrink
-            child[c] = problem.clip((child[c] + np.where(problem.free, step, 0.0))[None])[0]
+            if k % 2 == 1 and short.size:
+                child[c] = self._aimed(rng, short[rng.integers(short.size)])
+            else:
+                step = rng.normal(0.0, 0.25, 5) * span * shrink
+                child[c] = problem.clip((child[c] + np.where(problem.free, step, 0.0))[None])[0]
             trial = poses.copy()
             trial[c] = problem.decode(child[c][None])[0]
             st = self.evaluator.derive(state, trial, np.array([c]))
             if st.score > best_score:
                 best, best_score = (child, st, trial), st.score
         return best
+
+    def _weakest(self, rng, state, poses) -> int:
+        """The camera, of a few drawn at random, whose removal lowers the score least."""
+        n = poses.shape[0]
+        drawn = rng.choice(n, size=min(LOCAL_SEARCH_CANDIDATES, n), replace=False)
+        if n == 1:
+            return int(drawn[0])
+        kept = [self.evaluator.derive(state, np.delete(poses, j, axis=0)).score for j in drawn]
+        return int(drawn[int(np.argmax(kept))])
+
+    def _short_samples(self, state) -> np.ndarray:
+        """Scene indices of the rewarded samples seen fewer than ``min_views`` times."""
+        scene = self.scene
+        return np.flatnonzero((state.views < scene.min_views) & (scene.weight > 0))
+
+    def _aimed(self, rng, sample: int) -> np.ndarray:
+        """A camera gene looking at scene sample ``sample``: from along its normal (tilted at
+        random, for a free gimbal) at a random distance within reach, or for a fixed pitch from
+        above it at a random height, the sample within the central half of the footprint."""
+        scene, problem = self.scene, self.problem
+        p, normal = scene.xyz[sample], scene.normal[sample]
+        lo, hi = problem.lower, problem.upper
+        gene = problem.random(rng, 1)[0]
+        if not problem.free[PITCH]:
+            agl = rng.uniform(lo[AGL], hi[AGL])
+            reach = 0.5 * agl * min(scene.tan_half_h, scene.tan_half_v)
+            angle, radius = rng.uniform(0.0, 2.0 * np.pi), reach * np.sqrt(rng.random())
+            gene[[X, Y, AGL]] = p[0] + radius * np.cos(angle), p[1] + radius * np.sin(angle), agl
+        else:
+            direction = normal + rng.normal(0.0, 0.4, 3)
+            direction[2] = max(direction[2], 0.05)
+            direction /= np.linalg.norm(direction)
+            distance = rng.uniform(0.3, 0.8) * scene.far_m
+            cam = p + distance * direction
+            look = p - cam
+            ground = float(problem.terrain.height_at(np.array([cam[0]]), np.array([cam[1]]))[0])
+            gene[[X, Y, AGL]] = cam[0], cam[1], cam[2] - ground
+            gene[YAW] = np.degrees(np.arctan2(look[0], look[1]))
+            gene[PITCH] = np.degrees(np.arctan2(look[2], np.hypot(look[0], look[1])))
+        return problem.clip(gene[None])[0]
 
     def score(self, island: IslandState) -> IslandState:
         """Score an unscored population (generation 0) without evolving it."""
