@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+
+# Ray on this machine stays on loopback: with this set (before Ray is imported) a local Ray
+# instance takes 127.0.0.1 as its node's address, where Ray 2.61 would otherwise resolve
+# 127.0.0.1 to the machine's outward interface and listen there.  Ray workers inherit it.
+os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
 from pathlib import Path
 
 import numpy as np

@@ -61,7 +61,9 @@ def test_the_grid_count_for_a_target_is_the_fewest_photos_of_any_grid_reaching_i
     for target in (0.5, 0.8):
         fewest, curve = grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, target, cap=25)
         assert fewest == min(n for n, fc in every.items() if fc >= target), target
-        assert all(every[row["photos"]] == row["functional_coverage"] for row in curve)
+        # The scan goes past the 120 photos asked here; the grids both reach agree.
+        shared = [row for row in curve if row["photos"] in every]
+        assert len(shared) >= 5 and all(every[row["photos"]] == row["functional_coverage"] for row in shared)
     assert grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, 1.0, cap=25)[0] is None
 
 

@@ -214,6 +214,9 @@ def ray_cluster():
     import ray
 
     ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    # Ray 2.61 turns a 127.0.0.1 node address into the machine's outward one unless told, as
+    # conftest.py does, that this is a one-machine instance.
+    assert ray.util.get_node_ip_address() == "127.0.0.1"
     yield ray
     ray.shutdown()
 

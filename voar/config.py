@@ -118,6 +118,9 @@ class FitnessSpec(_Section):
     min_views: int = Field(default=3, ge=1, le=1000)
     views_cap: int = Field(default=0, ge=0)
     max_incidence_deg: float = Field(default=70.0, gt=0, le=90)
+    #: Under the count-based objectives a sample's views closer than this (as seen from the
+    #: sample) count as one: a second photo from the same spot adds no parallax.  0 turns it off.
+    min_parallax_deg: float = Field(default=5.0, ge=0, lt=90)
     occlusion: Literal["los", "none"] = "los"
     march_step: float = Field(default=1.0, gt=0, le=1)
 

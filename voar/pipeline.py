@@ -107,6 +107,15 @@ def _seed_genomes(job: Job, problem, grid_plan, scene, site, camera, say):
     return [np.concatenate([genome, problem.random(rng, n - genome.shape[0])])]
 
 
+def distinct_poses(poses: np.ndarray) -> tuple[np.ndarray, int]:
+    """(poses without exact repeats, in their order; how many repeats were left out).
+
+    A second photo from the same pose adds no parallax, so no plan flies one."""
+    _, first = np.unique(np.ascontiguousarray(poses), axis=0, return_index=True)
+    keep = np.sort(first)
+    return poses[keep], len(poses) - len(keep)
+
+
 def _greedy_result(genome, backend, wall_s: float):
     """The greedy network as the run's result (``optimizer.method = "greedy"``): one scored
     population of one network, no generations."""
@@ -254,7 +263,9 @@ def run_job(
         shutil.rmtree(work, ignore_errors=True)
 
     t = time.perf_counter()
-    poses = problem.decode(result.champion)
+    poses, repeated = distinct_poses(problem.decode(result.champion))
+    if repeated:
+        say(f"{repeated} photos repeated another photo's pose exactly and were left out")
     repairs: list[str] = []
     if privacy.mode == "forbid" and privacy.sectors.n:
         try:

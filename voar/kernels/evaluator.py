@@ -22,6 +22,7 @@ import numpy as np
 from voar.kernels.fitness import (
     OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, add_views, apply_changes, copy_state, coverage_metrics, delta_score, score_fixed,
 )
+from voar.kernels.parallax import any_close, close_pairs, redundant_views
 from voar.kernels.reconstruction import PairState, camera_sky, network_score
 from voar.kernels.visibility import CameraViews, camera_views
 
@@ -34,11 +35,16 @@ class NetworkState:
     keys : tuple of bytes
         Exact pose bytes of each camera, in the network's order.
     views : (n,) int32
+        Effective views of each scene sample: cameras seeing it, less those that add no
+        parallax to another (``voar.kernels.parallax``; the count-based objectives only).
+    raw_views : (n,) int32
         Cameras seeing each scene sample.
     sector_counts : (n, sectors) int16
         Cameras per azimuth sector around each sample.
     occupied : (n,) int8
         Non-empty sectors around each sample.
+    redundant : (n,) int32 or None
+        ``raw_views - views`` (None where every view counts).
     score : float
         The scene's objective (``fitness``, or ``reconstruction``).
     fixed : int or None
@@ -51,19 +57,20 @@ class NetworkState:
     of a generation are scored and dropped without that).
     """
 
-    __slots__ = ("keys", "score", "fixed", "pairs", "_counts", "_base", "_changes")
+    __slots__ = ("keys", "score", "fixed", "pairs", "redundant", "_counts", "_base", "_changes", "_views")
 
-    def __init__(self, keys, views, sector_counts, occupied, score, pairs=None, fixed=None):
-        self.keys, self.score, self.fixed, self.pairs = keys, score, fixed, pairs
+    def __init__(self, keys, views, sector_counts, occupied, score, pairs=None, fixed=None, redundant=None):
+        self.keys, self.score, self.fixed, self.pairs, self.redundant = keys, score, fixed, pairs, redundant
         self._counts = (views, sector_counts, occupied)
-        self._base = self._changes = None
+        self._base = self._changes = self._views = None
 
     @classmethod
     def derived(cls, keys, fixed: int, base: "NetworkState", changes: tuple) -> "NetworkState":
         """The state of ``base`` changed by ``changes`` (``apply_changes``' camera arguments)."""
         state = cls.__new__(cls)
         state.keys, state.fixed, state.score, state.pairs = keys, fixed, fixed / SCORE_SCALE, None
-        state._counts, state._base, state._changes = None, base, changes
+        state.redundant = base.redundant
+        state._counts, state._base, state._changes, state._views = None, base, changes, None
         return state
 
     def _built(self):
@@ -72,13 +79,21 @@ class NetworkState:
             base, changes = self._base, self._changes
             if base is None:  # another thread built them meanwhile
                 return self._counts
-            counts = apply_changes(base.views, base.sector_counts, base.occupied, *changes)
+            counts = apply_changes(base.raw_views, base.sector_counts, base.occupied, *changes)
             self._counts = counts
             self._base = self._changes = None
         return counts
 
     @property
     def views(self) -> np.ndarray:
+        if self.redundant is None:
+            return self._built()[0]
+        if self._views is None:
+            self._views = self._built()[0] - self.redundant
+        return self._views
+
+    @property
+    def raw_views(self) -> np.ndarray:
         return self._built()[0]
 
     @property
@@ -100,6 +115,15 @@ def _multiset_diff(old: list, new: list) -> tuple[dict, dict]:
     removed = {k: c for k, c in count.items() if c > 0}
     added = {k: -c for k, c in count.items() if c < 0}
     return removed, added
+
+
+def _concatenated(cams: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(index, sector, ptr): the cameras' samples end to end, camera k's at ptr[k]:ptr[k + 1]."""
+    ptr = np.zeros(len(cams) + 1, np.int64)
+    np.cumsum([c.n for c in cams], out=ptr[1:])
+    index = np.concatenate([c.index for c in cams]) if cams else np.zeros(0, np.int32)
+    sector = np.concatenate([c.sector for c in cams]) if cams else np.zeros(0, np.int8)
+    return index, sector, ptr
 
 
 def pose_key(pose: np.ndarray) -> bytes:
@@ -127,6 +151,9 @@ class Evaluator:
         self._pool: ThreadPoolExecutor | None = None
         self._pool_size = 0
         self._pairs = scene.objective == OBJECTIVE_RECONSTRUCTION
+        # The reconstruction objective weighs each pair of views by its own parallax already.
+        self._parallax = scene.parallax_radius_m > 0.0 and not self._pairs
+        self._no_redundancy = np.zeros(scene.n, np.int32)
         self._local = threading.local()
 
     # -- camera visibility -------------------------------------------------------------------
@@ -174,11 +201,48 @@ class Evaluator:
         poses = np.asarray(poses, dtype=np.float64)
         keys = tuple(pose_key(p) for p in poses)
         pairs = PairState(s.n, len(keys) + PairState.SLOT_STEP) if self._pairs else None
-        for key, pose, cam in zip(keys, poses, self.cameras(poses, keys)):
+        cams = self.cameras(poses, keys)
+        for key, pose, cam in zip(keys, poses, cams):
             if pairs is not None:
                 pairs.add(key, pose, cam, views, s)
             add_views(cam.index, cam.sector, 1, views, sectors, occupied)
-        return self._finish(keys, views, sectors, occupied, pairs)
+        redundant = self._redundancy(poses, cams) if self._parallax else None
+        return self._finish(keys, views, sectors, occupied, pairs, redundant)
+
+    def _redundancy(self, poses: np.ndarray, cams: list) -> np.ndarray | None:
+        """Views per sample that add no parallax to another (None if there are none)."""
+        s = self.scene
+        positions = np.ascontiguousarray(poses[:, :3])
+        pairs = close_pairs(positions, s.parallax_radius_m)
+        if pairs.shape[0] == 0:
+            return None
+        index, _, ptr = _concatenated(cams)
+        redundant = np.zeros(s.n, np.int32)
+        stamp = np.full(s.n, -1, np.int64)
+        if redundant_views(positions, pairs, index, ptr, s.xyz, s.min_parallax_cos, stamp, redundant) == 0:
+            return None
+        return redundant
+
+    def _changes_parallax(self, parent, poses, removed, added, changed) -> bool:
+        """Whether a changed camera, in the parent or the child, has a camera close enough
+        to share views without parallax (then the child's redundancy is counted afresh)."""
+        radius = self.scene.parallax_radius_m
+        slots = list(changed) if changed is not None else range(len(poses))
+        new = [i for i in slots if pose_key(poses[i]) in added]
+        positions = np.ascontiguousarray(poses[:, :3])
+        if new and any_close(positions[new], positions, np.array(new, np.int64), radius):
+            return True
+        if not removed:
+            return False
+        if changed is not None and len(poses) == len(parent.keys):
+            before = positions.copy()
+            for i in slots:
+                before[i] = np.frombuffer(parent.keys[i], np.float64)[:3]
+        else:
+            before = np.array([np.frombuffer(k, np.float64)[:3] for k in parent.keys]).reshape(len(parent.keys), 3)
+        gone = [i for i in (slots if changed is not None and len(poses) == len(parent.keys) else range(len(parent.keys)))
+                if parent.keys[i] in removed]
+        return bool(any_close(before[gone], before, np.array(gone, np.int64), radius))
 
     def derive(self, parent: NetworkState, poses: np.ndarray, changed=None) -> NetworkState:
         """Evaluate ``poses`` starting from a related network's state.
@@ -207,9 +271,11 @@ class Evaluator:
         n_changed = sum(removed.values()) + sum(added.values())
         if n_changed >= len(keys):
             return self.state(poses)
+        if self._parallax and self._changes_parallax(parent, poses, removed, added, changed):
+            return self.state(poses)
         if parent.pairs is None:
             return self._derive_counts(parent, keys, poses, changed, removed, added)
-        views, sectors, occupied = copy_state(parent.views, parent.sector_counts, parent.occupied)
+        views, sectors, occupied = copy_state(parent.raw_views, parent.sector_counts, parent.occupied)
         pairs = parent.pairs.copy() if parent.pairs is not None else None
         for key, count in removed.items():
             cam = self.camera(np.frombuffer(key, np.float64))
@@ -233,16 +299,13 @@ class Evaluator:
         position = {keys[i]: i for i in (changed if changed is not None else range(len(keys))) if keys[i] in added}
         ops = [(k, -1) for k, c in removed.items() for _ in range(c)] + [(k, 1) for k, c in added.items() for _ in range(c)]
         where = np.array([np.frombuffer(k, np.float64) if sign < 0 else poses[position[k]] for k, sign in ops]).reshape(len(ops), 5)
-        cams = self.cameras(where, [k for k, _ in ops])
-        ptr = np.zeros(len(cams) + 1, np.int64)
-        np.cumsum([c.n for c in cams], out=ptr[1:])
-        index = np.concatenate([c.index for c in cams]) if cams else np.zeros(0, np.int32)
-        sector = np.concatenate([c.sector for c in cams]) if cams else np.zeros(0, np.int8)
+        index, sector, ptr = _concatenated(self.cameras(where, [k for k, _ in ops]))
         signs = np.array([sign for _, sign in ops], np.int64)
         s, scratch = self.scene, self._scratch_arrays()
         scratch[1] += 1
         stamp, mark, slot, touched, new_views, new_sectors, new_occupied = scratch
-        delta = delta_score(parent.views, parent.sector_counts, parent.occupied, index, sector, ptr, signs, s.weight, s.min_views,
+        redundant = parent.redundant if parent.redundant is not None else self._no_redundancy
+        delta = delta_score(parent.raw_views, parent.sector_counts, parent.occupied, redundant, index, sector, ptr, signs, s.weight, s.min_views,
                             s.views_cap, s.objective, s.sectors, stamp, mark, slot, touched, new_views, new_sectors, new_occupied)
         with self._lock:
             self.evaluations += 1
@@ -258,17 +321,19 @@ class Evaluator:
             self._local.scratch = scratch
         return scratch
 
-    def _finish(self, keys, views, sectors, occupied, pairs=None) -> NetworkState:
+    def _finish(self, keys, views, sectors, occupied, pairs=None, redundant=None) -> NetworkState:
         s = self.scene
         fixed = None
         if pairs is not None:
             value = network_score(views, pairs, s, len(keys))
         else:
-            fixed = int(score_fixed(views, occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors))
+            effective = views if redundant is None else views - redundant
+            fixed = int(score_fixed(effective, occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors))
             value = fixed / SCORE_SCALE
         with self._lock:
             self.evaluations += 1
-        return NetworkState(keys=keys, views=views, sector_counts=sectors, occupied=occupied, score=float(value), pairs=pairs, fixed=fixed)
+        return NetworkState(keys=keys, views=views, sector_counts=sectors, occupied=occupied, score=float(value), pairs=pairs, fixed=fixed,
+                            redundant=redundant)
 
     def evaluate_population(self, population, parents=None, threads: int = 1) -> list[NetworkState]:
         """States of every candidate network in ``population`` (P, n_cam, 5).

@@ -109,12 +109,13 @@ def score(views, occupied, weight, min_views, views_cap, objective, n_sectors):
 
 
 @jit
-def delta_score(views, sectors, occupied, index, sector, ptr, signs, weight, min_views, views_cap, objective, n_sectors,
+def delta_score(views, sectors, occupied, redundant, index, sector, ptr, signs, weight, min_views, views_cap, objective, n_sectors,
                 stamp, mark, slot, touched, new_views, new_sectors, new_occupied):
     """Change of ``score_fixed`` when cameras are added (sign 1) or removed (-1) from the
     network whose counts are given, without copying them: camera k's samples are
     index[ptr[k]:ptr[k + 1]] and their sectors.  The samples it touches get their new counts
-    in the scratch arrays (``stamp[i] == mark`` marks sample i as touched in this call)."""
+    in the scratch arrays (``stamp[i] == mark`` marks sample i as touched in this call).
+    ``redundant`` holds the views per sample that add no parallax, the same before and after."""
     m = 0
     for k in range(signs.shape[0]):
         sign = signs[k]
@@ -142,8 +143,9 @@ def delta_score(views, sectors, occupied, index, sector, ptr, signs, weight, min
     for q in range(m):
         i = touched[q]
         w = weight[i]
-        delta += fixed_term(sample_score(w, new_views[q], new_occupied[q], min_views, views_cap, objective, n_sectors))
-        delta -= fixed_term(sample_score(w, views[i], occupied[i], min_views, views_cap, objective, n_sectors))
+        r = redundant[i]
+        delta += fixed_term(sample_score(w, new_views[q] - r, new_occupied[q], min_views, views_cap, objective, n_sectors))
+        delta -= fixed_term(sample_score(w, views[i] - r, occupied[i], min_views, views_cap, objective, n_sectors))
     return delta
 
 

@@ -260,14 +260,45 @@ def camera_views(scene, pose, step_m: float | None = None):
 
 
 def network_counts(scene, poses):
-    """(views (n,), sector_counts (n, sectors)) for a whole network."""
+    """(views (n,), sector_counts (n, sectors)) for a whole network; under the count-based
+    objectives views are effective views (``parallax_redundancy`` taken off)."""
     views = np.zeros(scene.n, np.int64)
     sectors = np.zeros((scene.n, scene.sectors), np.int64)
     for pose in poses:
         index, sector, _ = camera_views(scene, pose)
         views[index] += 1
         np.add.at(sectors, (index, sector.astype(np.int64)), 1)
+    if scene.parallax_radius_m > 0 and scene.objective != 2:
+        views -= parallax_redundancy(scene, poses)
     return views, sectors
+
+
+def parallax_redundancy(scene, poses) -> np.ndarray:
+    """Per sample, its views less its classes of alike views: two views are alike when their
+    cameras are closer than ``scene.parallax_radius_m`` and the rays from the sample to them
+    are less than the threshold apart; classes are the connected groups of alike views."""
+    poses = np.asarray(poses, np.float64)
+    seen = [set(camera_views(scene, pose)[0].tolist()) for pose in poses]
+    out = np.zeros(scene.n, np.int64)
+    for i in range(scene.n):
+        cams = [k for k in range(len(poses)) if i in seen[k]]
+        group = {k: k for k in cams}
+
+        def root(k):
+            while group[k] != k:
+                k = group[k]
+            return k
+
+        for x, a in enumerate(cams):
+            for b in cams[x + 1:]:
+                if np.linalg.norm(poses[a, :3] - poses[b, :3]) >= scene.parallax_radius_m:
+                    continue
+                ra, rb = poses[a, :3] - scene.xyz[i], poses[b, :3] - scene.xyz[i]
+                cos = ra @ rb / (np.linalg.norm(ra) * np.linalg.norm(rb))
+                if cos > scene.min_parallax_cos and root(a) != root(b):
+                    group[root(b)] = root(a)
+        out[i] = len(cams) - len({root(k) for k in cams})
+    return out
 
 
 def score(scene, poses, counts=None) -> float:

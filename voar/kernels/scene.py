@@ -14,6 +14,7 @@ import numpy as np
 
 from voar.errors import CameraError
 from voar.kernels.fitness import OBJECTIVES
+from voar.kernels.parallax import pair_radius_m
 from voar.site.surface import StepSurface, step_surface
 
 #: Terrain blocks (in cells) whose maximum height lets a line of sight skip a whole block.
@@ -78,6 +79,10 @@ class Scene:
     pixel_pitch_over_focal: float
     #: Original indices >= this are privacy sectors, appended after the surface samples.
     n_surface: int = -1
+    #: Views of a sample closer than ``fitness.min_parallax_deg`` count once (``voar.kernels.parallax``):
+    #: the threshold's cosine, and the camera spacing below which views are compared (0: off).
+    min_parallax_cos: float = 1.0
+    parallax_radius_m: float = 0.0
 
     @property
     def n(self) -> int:
@@ -135,6 +140,7 @@ def build_scene(
     objective: str = "thesis",
     occlusion: bool = True,
     march_step: float = 1.0,
+    min_parallax_deg: float = 0.0,
     weights: np.ndarray | None = None,
     private=None,
     surface: StepSurface | None = None,
@@ -213,6 +219,8 @@ def build_scene(
         occlusion=bool(occlusion),
         pixel_pitch_over_focal=camera.pixel_pitch_mm / camera.focal_mm,
         n_surface=int(n_surface),
+        min_parallax_cos=math.cos(math.radians(min_parallax_deg)),
+        parallax_radius_m=pair_radius_m(far, min_parallax_deg),
     )
 
 
@@ -248,6 +256,7 @@ def scene_for(site, camera, camera_spec, fitness_spec, weights=None, private=Non
         objective=fitness_spec.objective,
         occlusion=fitness_spec.occlusion == "los",
         march_step=fitness_spec.march_step,
+        min_parallax_deg=fitness_spec.min_parallax_deg,
         weights=weights,
         private=private,
         surface=site.surface,

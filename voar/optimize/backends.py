@@ -109,6 +109,10 @@ class RayBackend:
     name = "ray"
 
     def __init__(self, scene, problem, settings, address: str | None = None, num_cpus: int | None = None, max_restarts: int = 3):
+        if not (address or os.environ.get("RAY_ADDRESS")):
+            # A Ray started here is this machine's alone: keep it on loopback (Ray 2.61 resolves
+            # 127.0.0.1 to the outward interface otherwise).  Read when Ray is first imported.
+            os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
         try:
             import ray
         except ImportError as exc:

@@ -32,6 +32,7 @@ import numpy as np
 from voar.grid import longest_edge_angle_deg
 from voar.kernels._jit import jit
 from voar.kernels.evaluator import Evaluator
+from voar.kernels.parallax import any_close
 from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics, fixed_term, sample_score
 from voar.kernels import reconstruction as rc
 from voar.kernels.reconstruction import camera_sky
@@ -316,10 +317,16 @@ class Gains:
         self.total_w = rc.total_weight(scene)
         self.evaluations = 0
         self.state = None
+        # Under the parallax rule a candidate close to a chosen photo may see samples that
+        # photo already sees from (nearly) the same direction; its gain is then the
+        # evaluator's own difference of scores, exact but slower.
+        self.evaluator = Evaluator(scene) if scene.parallax_radius_m > 0.0 and not self.pairs else None
 
     def on(self, state) -> None:
         """Score gains against ``state`` from now on."""
         self.state = state
+        if self.evaluator is not None:
+            self.chosen_poses = np.array([np.frombuffer(k, np.float64) for k in state.keys]).reshape(len(state.keys), 5)
         if self.pairs:
             self.partners = state.pairs.partners()
             self.partner_sum = int(self.partners.sum())
@@ -331,7 +338,10 @@ class Gains:
         s, st, cands = self.scene, self.state, self.cands
         lo, hi = cands.indptr[c], cands.indptr[c + 1]
         index, sector = cands.index[lo:hi], cands.sector[lo:hi]
-        cover = view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors)
+        if self.evaluator is not None and self._near_chosen(c):
+            gain = self.evaluator.derive(st, np.vstack([self.chosen_poses, cands.poses[c][None]])).score - st.score
+            return gain, gain if s.objective == OBJECTIVE_COVERAGE else self._cover(index, sector)
+        cover = self._cover(index, sector)
         if self.pairs:
             p = st.pairs
             gain = pair_gain(index, cands.dist_m[lo:hi], int(cands.sky[c]), cands.poses[c, :3], self.axes[c], st.views, p.slots, p.pair_q,
@@ -342,6 +352,16 @@ class Gains:
         else:
             gain = view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors)
         return gain, cover
+
+    def _cover(self, index, sector) -> float:
+        s, st = self.scene, self.state
+        return view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors)
+
+    def _near_chosen(self, c: int) -> bool:
+        if not len(self.chosen_poses):
+            return False
+        return bool(any_close(self.cands.poses[c, :3][None], np.ascontiguousarray(self.chosen_poses[:, :3]), np.array([-1], np.int64),
+                              self.scene.parallax_radius_m))
 
 
 def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, threads: int = 1,
@@ -407,6 +427,8 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
             if k not in chosen_set:
                 heapq.heappush(heap, entry(int(k)))
     ev.close()
+    if gains.evaluator is not None:
+        gains.evaluator.close()
     return GreedyResult(genomes=cands.genomes[chosen], poses=cands.poses[chosen], score=float(state.score), chosen=np.array(chosen, np.int64),
                         candidates=cands.m, candidate_bytes=cands.nbytes, gain_evaluations=gains.evaluations, curve=curve,
                         timings={"views_s": t_views, "greedy_s": time.perf_counter() - t0 - t_views})

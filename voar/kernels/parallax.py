@@ -1,0 +1,151 @@
+"""Views that add no parallax: a sample's views within ``fitness.min_parallax_deg`` of each other count once.
+
+Two photos taken from (nearly) one spot see a point along (nearly) one ray: they fix nothing
+that one of them does not, yet a plain view count rewards the second as much as the first.
+Here two views of a sample are *alike* when the angle between them, as seen from the sample,
+is below the threshold; the views of a sample that are linked by alike pairs (transitively)
+form one class, and the sample's effective view count is its number of classes.  So a pose
+taken twice counts once, and so do three photos 2 degrees apart.
+
+Only cameras closer together than ``pair_radius_m`` (twice the far limit times the sine of
+half the threshold: the widest spacing at which two cameras equally far from a sample can be
+alike) are compared.  Cameras farther apart are alike only at the samples on the line through
+them (one behind the other on a line of sight), a patch a few degrees wide; they are left
+alone.  The rule is order-free, so a network's count does not depend on its cameras' order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from voar.kernels._jit import jit
+
+
+def pair_radius_m(far_m: float, min_parallax_deg: float) -> float:
+    """Spacing below which two cameras can be alike at a sample within ``far_m`` of both."""
+    if min_parallax_deg <= 0.0:
+        return 0.0
+    return 2.0 * far_m * math.sin(math.radians(min_parallax_deg) / 2.0)
+
+
+@jit
+def close_pairs(positions, radius):
+    """(k, 2) camera index pairs a < b whose centres are less than ``radius`` apart."""
+    n = positions.shape[0]
+    r2 = radius * radius
+    count = 0
+    for a in range(n):
+        for b in range(a + 1, n):
+            dx = positions[a, 0] - positions[b, 0]
+            dy = positions[a, 1] - positions[b, 1]
+            dz = positions[a, 2] - positions[b, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                count += 1
+    out = np.empty((count, 2), np.int64)
+    k = 0
+    for a in range(n):
+        for b in range(a + 1, n):
+            dx = positions[a, 0] - positions[b, 0]
+            dy = positions[a, 1] - positions[b, 1]
+            dz = positions[a, 2] - positions[b, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                out[k, 0] = a
+                out[k, 1] = b
+                k += 1
+    return out
+
+
+@jit
+def _alike(xyz, i, pa, pb, cos_min):
+    """Whether the rays from sample i to camera centres pa and pb are closer than the threshold."""
+    ax, ay, az = pa[0] - xyz[i, 0], pa[1] - xyz[i, 1], pa[2] - xyz[i, 2]
+    bx, by, bz = pb[0] - xyz[i, 0], pb[1] - xyz[i, 1], pb[2] - xyz[i, 2]
+    na = math.sqrt(ax * ax + ay * ay + az * az)
+    nb = math.sqrt(bx * bx + by * by + bz * bz)
+    if na == 0.0 or nb == 0.0:
+        return True
+    return (ax * bx + ay * by + az * bz) / (na * nb) > cos_min
+
+
+@jit
+def redundant_views(positions, pairs, index, ptr, xyz, cos_min, stamp, redundant):
+    """Add to ``redundant`` (n_samples,) each sample's views minus its classes of alike views.
+
+    Camera k's samples are index[ptr[k]:ptr[k + 1]]; ``pairs`` are ``close_pairs``;
+    ``stamp`` (n_samples,) int64 is scratch holding values below 0 on entry (left so).
+    """
+    n_pairs = pairs.shape[0]
+    # Alike (sample, a, b) edges, counted and then filled.
+    n_edges = 0
+    for p in range(n_pairs):
+        a, b = pairs[p, 0], pairs[p, 1]
+        for j in range(ptr[a], ptr[a + 1]):
+            stamp[index[j]] = p
+        for j in range(ptr[b], ptr[b + 1]):
+            i = index[j]
+            if stamp[i] == p and _alike(xyz, i, positions[a], positions[b], cos_min):
+                n_edges += 1
+        for j in range(ptr[a], ptr[a + 1]):
+            stamp[index[j]] = -1
+    if n_edges == 0:
+        return 0
+    edge_sample = np.empty(n_edges, np.int64)
+    edge_a = np.empty(n_edges, np.int64)
+    edge_b = np.empty(n_edges, np.int64)
+    e = 0
+    for p in range(n_pairs):
+        a, b = pairs[p, 0], pairs[p, 1]
+        for j in range(ptr[a], ptr[a + 1]):
+            stamp[index[j]] = p
+        for j in range(ptr[b], ptr[b + 1]):
+            i = index[j]
+            if stamp[i] == p and _alike(xyz, i, positions[a], positions[b], cos_min):
+                edge_sample[e], edge_a[e], edge_b[e] = i, a, b
+                e += 1
+        for j in range(ptr[a], ptr[a + 1]):
+            stamp[index[j]] = -1
+    # Per sample, a union-find over its cameras: each union that joins two classes is one
+    # view that adds nothing.
+    order = np.argsort(edge_sample, kind="mergesort")
+    parent = np.arange(positions.shape[0])
+    total = 0
+    start = 0
+    while start < n_edges:
+        i = edge_sample[order[start]]
+        stop = start
+        while stop < n_edges and edge_sample[order[stop]] == i:
+            stop += 1
+        for q in range(start, stop):
+            ra, rb = edge_a[order[q]], edge_b[order[q]]
+            while parent[ra] != ra:
+                ra = parent[ra]
+            while parent[rb] != rb:
+                rb = parent[rb]
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+                redundant[i] += 1
+                total += 1
+        for q in range(start, stop):
+            parent[edge_a[order[q]]] = edge_a[order[q]]
+            parent[edge_b[order[q]]] = edge_b[order[q]]
+        start = stop
+    return total
+
+
+@jit
+def any_close(points, positions, skip, radius):
+    """Whether any of ``points`` (k, 3) is closer than ``radius`` to one of ``positions``
+    (n, 3) other than the one ``skip[k]`` names (-1: none)."""
+    r2 = radius * radius
+    for k in range(points.shape[0]):
+        for c in range(positions.shape[0]):
+            if c == skip[k]:
+                continue
+            dx = points[k, 0] - positions[c, 0]
+            dy = points[k, 1] - positions[c, 1]
+            dz = points[k, 2] - positions[c, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                return True
+    return False
