@@ -13,7 +13,7 @@ from voar.config import job_from_text
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.fitness import coverage_metrics
 from voar.kernels.scene import scene_for
-from voar.optimize.greedy import Gains, candidate_lattice, candidate_views, greedy
+from voar.optimize.greedy import Gains, candidate_lattice, candidate_views, greedy, view_gain
 from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem, problem_for
 from voar.pipeline import camera_for, site_for
 from voar.site.samples import KIND_WALL
@@ -48,6 +48,40 @@ def test_every_gain_is_the_change_of_the_score(objective, seed):
         for c in range(cands.m):
             expected = ev.state(np.vstack([poses, cands.poses[c][None]])).score - state.score
             assert gains.of(c)[0] == pytest.approx(expected, abs=1e-9 * max(abs(state.score), 1.0)), (n, c)
+
+
+@pytest.mark.parametrize("objective", ["coverage", "thesis"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gains_next_to_chosen_photos_count_only_the_parallax_they_add(objective, seed):
+    """Under fitness.min_parallax_deg, candidates taken from (nearly) the spot of a chosen
+    photo: the gain is still the evaluator's score with it minus without."""
+    scene, terrain = random_scene(seed, objective=objective, sectors=5, min_parallax_deg=8.0)
+    problem = _problem(terrain)
+    rng = np.random.default_rng(seed)
+    poses = random_poses(rng, terrain, 8)
+    near = np.repeat(poses[:4], 3, axis=0)
+    near[:, :3] += rng.uniform(-0.6, 0.6, (near.shape[0], 3))
+    near[::3, :3] = poses[:4, :3]  # the same spot, another heading
+    near[:, 3] = rng.uniform(0, 360, near.shape[0])
+    near[:, 2] = np.maximum(near[:, 2], terrain.height_at(near[:, 0], near[:, 1]) + 6.5)
+    cands = candidate_views(scene, problem, problem.encode(near))
+    ev = Evaluator(scene)
+    gains = Gains(scene, cands)
+    state = ev.state(poses)
+    gains.on(state)
+    checked = lowered = 0
+    for c in range(cands.m):
+        expected = ev.state(np.vstack([poses, cands.poses[c][None]])).score - state.score
+        assert gains.of(c)[0] == pytest.approx(expected, abs=1e-9 * max(abs(state.score), 1.0)), c
+        checked += gains._near_chosen(c)
+        lo, hi = cands.indptr[c], cands.indptr[c + 1]
+        counting_all = view_gain(cands.index[lo:hi], cands.sector[lo:hi], state.views, state.sector_counts, state.occupied, scene.weight,
+                                 scene.min_views, scene.views_cap, scene.objective, scene.sectors)
+        lowered += counting_all > expected + 1e-6
+    assert checked >= 6 and lowered >= 3, (checked, lowered)
+    batch, batch_cover = gains.many(np.arange(cands.m), threads=2)
+    assert np.array_equal(batch, [gains.of(c)[0] for c in range(cands.m)])
+    assert np.array_equal(batch_cover, [gains.of(c)[1] for c in range(cands.m)])
 
 
 def test_greedy_result_is_scored_as_the_evaluator_scores_it():

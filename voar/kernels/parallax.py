@@ -149,3 +149,30 @@ def any_close(points, positions, skip, radius):
             if dx * dx + dy * dy + dz * dz < r2:
                 return True
     return False
+
+
+@jit
+def component_of(start, positions, radius):
+    """Indices of the cameras linked to ``positions[start]`` by steps shorter than ``radius``
+    (itself first): the only cameras whose views a change of camera ``start`` can join."""
+    n = positions.shape[0]
+    r2 = radius * radius
+    inside = np.zeros(n, np.bool_)
+    queue = np.empty(n, np.int64)
+    inside[start] = True
+    queue[0] = start
+    head, tail = 0, 1
+    while head < tail:
+        a = queue[head]
+        head += 1
+        for b in range(n):
+            if inside[b]:
+                continue
+            dx = positions[a, 0] - positions[b, 0]
+            dy = positions[a, 1] - positions[b, 1]
+            dz = positions[a, 2] - positions[b, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                inside[b] = True
+                queue[tail] = b
+                tail += 1
+    return queue[:tail].copy()

@@ -32,7 +32,7 @@ import numpy as np
 from voar.grid import longest_edge_angle_deg
 from voar.kernels._jit import jit
 from voar.kernels.evaluator import Evaluator
-from voar.kernels.parallax import any_close
+from voar.kernels.parallax import any_close, close_pairs, component_of, redundant_views
 from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics, fixed_term, sample_score
 from voar.kernels import reconstruction as rc
 from voar.kernels.reconstruction import camera_sky
@@ -230,6 +230,65 @@ def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, 
 
 
 @jit
+def view_gains(ks, indptr, index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors,
+               cand_pos, chosen_pos, radius, gain, cover, near):
+    """``view_gain`` of candidates ``ks`` under the objective and the coverage objective, into
+    gain[t] and cover[t]; near[t] = 1 (gains left unset) where a candidate lies closer than
+    ``radius`` to a chosen photo (``chosen_pos``), whose views it may repeat."""
+    r2 = radius * radius
+    for t in range(ks.shape[0]):
+        k = ks[t]
+        near[t] = 0
+        for q in range(chosen_pos.shape[0]):
+            dx = cand_pos[k, 0] - chosen_pos[q, 0]
+            dy = cand_pos[k, 1] - chosen_pos[q, 1]
+            dz = cand_pos[k, 2] - chosen_pos[q, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                near[t] = 1
+                break
+        if near[t]:
+            continue
+        g = np.int64(0)
+        c = np.int64(0)
+        for j in range(indptr[k], indptr[k + 1]):
+            i = index[j]
+            w = weight[i]
+            if w == 0.0:
+                continue
+            v = views[i]
+            occ = occupied[i]
+            grown = occ + 1 if sector_counts[i, sector[j]] == 0 else occ
+            step = fixed_term(sample_score(w, v + 1, grown, min_views, views_cap, OBJECTIVE_COVERAGE, n_sectors))
+            step -= fixed_term(sample_score(w, v, occ, min_views, views_cap, OBJECTIVE_COVERAGE, n_sectors))
+            c += step
+            if objective == OBJECTIVE_COVERAGE:
+                g += step
+            else:
+                g += fixed_term(sample_score(w, v + 1, grown, min_views, views_cap, objective, n_sectors))
+                g -= fixed_term(sample_score(w, v, occ, min_views, views_cap, objective, n_sectors))
+        gain[t] = g / SCORE_SCALE
+        cover[t] = c / SCORE_SCALE
+
+
+@jit
+def view_gain_adding(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+    """``view_gain`` of a camera some of whose views add no parallax: at sample i its view adds
+    1 - more_redundant[i] effective views (0, or less where it joins two groups of alike views)."""
+    gain = np.int64(0)
+    for k in range(index.shape[0]):
+        i = index[k]
+        w = weight[i]
+        if w == 0.0:
+            continue
+        v = views[i]
+        occ = occupied[i]
+        grown = occ + 1 if sector_counts[i, sector[k]] == 0 else occ
+        gain += fixed_term(sample_score(w, v + 1 - more_redundant[i], grown, min_views, views_cap, objective, n_sectors))
+        gain -= fixed_term(sample_score(w, v, occ, min_views, views_cap, objective, n_sectors))
+    return gain / SCORE_SCALE
+
+
+@jit
 def pair_gain(index, dist, sky_c, c_pos, c_axes, views, slots, pair_q, n_views, depth, active, partners, cam_pos, cam_axes,
               xyz, normal, weight, far, table, total_w, n_cam, partner_sum, sky_sum):
     """Exact change of the reconstruction objective (``reconstruction.network_score``) if a
@@ -321,6 +380,7 @@ class Gains:
         # photo already sees from (nearly) the same direction; its gain is then the
         # evaluator's own difference of scores, exact but slower.
         self.evaluator = Evaluator(scene) if scene.parallax_radius_m > 0.0 and not self.pairs else None
+        self.cand_xyz = np.ascontiguousarray(cands.poses[:, :3])
 
     def on(self, state) -> None:
         """Score gains against ``state`` from now on."""
@@ -339,8 +399,7 @@ class Gains:
         lo, hi = cands.indptr[c], cands.indptr[c + 1]
         index, sector = cands.index[lo:hi], cands.sector[lo:hi]
         if self.evaluator is not None and self._near_chosen(c):
-            gain = self.evaluator.derive(st, np.vstack([self.chosen_poses, cands.poses[c][None]])).score - st.score
-            return gain, gain if s.objective == OBJECTIVE_COVERAGE else self._cover(index, sector)
+            return self._near_gain(c, index, sector)
         cover = self._cover(index, sector)
         if self.pairs:
             p = st.pairs
@@ -353,6 +412,35 @@ class Gains:
             gain = view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors)
         return gain, cover
 
+    def many(self, ks: np.ndarray, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(objective gains, coverage-objective gains) of candidates ``ks``: under the
+        count-based objectives in compiled batches (on ``threads``), else one by one."""
+        if self.pairs:
+            both = np.array([self.of(int(k)) for k in ks]).reshape(len(ks), 2)
+            return both[:, 0], both[:, 1]
+        s, st, cands = self.scene, self.state, self.cands
+        self.evaluations += len(ks)
+        gain, cover, near = np.empty(len(ks)), np.empty(len(ks)), np.empty(len(ks), np.int8)
+        radius = s.parallax_radius_m if self.evaluator is not None else 0.0
+        chosen = np.ascontiguousarray(self.chosen_poses[:, :3]) if self.evaluator is not None else np.zeros((0, 3))
+        views, sector_counts, occupied = st.views, st.sector_counts, st.occupied
+
+        def run(part: slice) -> None:
+            view_gains(ks[part], cands.indptr, cands.index, cands.sector, views, sector_counts, occupied, s.weight, s.min_views, s.views_cap,
+                       s.objective, s.sectors, self.cand_xyz, chosen, radius, gain[part], cover[part], near[part])
+
+        if threads > 1 and len(ks) >= 4096:  # the first scoring of every candidate
+            bounds = np.linspace(0, len(ks), threads + 1).astype(int)
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                list(pool.map(run, [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]))
+        else:
+            run(slice(0, len(ks)))
+        for t in np.flatnonzero(near):
+            k = int(ks[t])
+            lo, hi = cands.indptr[k], cands.indptr[k + 1]
+            gain[t], cover[t] = self._near_gain(k, cands.index[lo:hi], cands.sector[lo:hi])
+        return gain, cover
+
     def _cover(self, index, sector) -> float:
         s, st = self.scene, self.state
         return view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors)
@@ -362,6 +450,33 @@ class Gains:
             return False
         return bool(any_close(self.cands.poses[c, :3][None], np.ascontiguousarray(self.chosen_poses[:, :3]), np.array([-1], np.int64),
                               self.scene.parallax_radius_m))
+
+    def _near_gain(self, c: int, index, sector) -> tuple[float, float]:
+        """Gains of a candidate close to a chosen photo, exact under the parallax rule.
+
+        Only samples the candidate sees change, and there only through the chosen photos
+        linked to it by close steps (its component): their redundancy is counted with and
+        without it, and the candidate's views counted at what they add."""
+        s, st = self.scene, self.state
+        positions = np.ascontiguousarray(np.vstack([self.cands.poses[c, :3][None], self.chosen_poses[:, :3]]))
+        members = component_of(0, positions, s.parallax_radius_m)
+        near = members[1:] - 1
+        cams = self.evaluator.cameras(np.ascontiguousarray(self.chosen_poses[near]))
+        ptr = np.zeros(len(cams) + 2, np.int64)
+        np.cumsum([len(index)] + [cam.n for cam in cams], out=ptr[1:])
+        all_index = np.concatenate([index.astype(np.int32)] + [cam.index for cam in cams])
+        local = np.ascontiguousarray(positions[members])
+        with_c = np.zeros(s.n, np.int32)
+        without = np.zeros(s.n, np.int32)
+        stamp = np.full(s.n, -1, np.int64)
+        redundant_views(local, close_pairs(local, s.parallax_radius_m), all_index, ptr, s.xyz, s.min_parallax_cos, stamp, with_c)
+        rest = close_pairs(local[1:], s.parallax_radius_m)
+        redundant_views(local[1:], rest, all_index[ptr[1]:], ptr[1:] - ptr[1], s.xyz, s.min_parallax_cos, stamp, without)
+        gain = view_gain_adding(index, sector, with_c - without, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap,
+                                s.objective, s.sectors)
+        cover = gain if s.objective == OBJECTIVE_COVERAGE else view_gain_adding(
+            index, sector, with_c - without, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors)
+        return gain, cover
 
 
 def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, threads: int = 1,
@@ -396,7 +511,12 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
         version[k] += 1
         return (-g, -cover, k, len(chosen), version[k])
 
-    heap = [entry(c) for c in range(cands.m)]
+    def entries(ks: np.ndarray) -> list:
+        g, cover = gains.many(ks, threads)
+        version[ks] += 1
+        return [(-a, -b, int(k), len(chosen), version[k]) for a, b, k in zip(g.tolist(), cover.tolist(), ks)]
+
+    heap = entries(np.arange(cands.m))
     heapq.heapify(heap)
     curve = []
     while heap and len(chosen) < n_photos:
@@ -423,9 +543,10 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
         # there (a partner, a sample's third view): those are scored again now.
         lo, hi = cands.indptr[c], cands.indptr[c + 1]
         touching(cands.index[lo:hi], inv_ptr, inv_cand, mark, len(chosen))
-        for k in np.flatnonzero(mark == len(chosen)):
-            if k not in chosen_set:
-                heapq.heappush(heap, entry(int(k)))
+        again = np.flatnonzero(mark == len(chosen))
+        again = again[[k not in chosen_set for k in again.tolist()]] if again.size else again
+        for item in entries(again):
+            heapq.heappush(heap, item)
     ev.close()
     if gains.evaluator is not None:
         gains.evaluator.close()
@@ -436,7 +557,18 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
 
 def _inverse(cands: Candidates, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
     """(inv_ptr, inv_cand): the candidates seeing sample i are inv_cand[inv_ptr[i]:inv_ptr[i + 1]]."""
-    owner = np.repeat(np.arange(cands.m, dtype=np.int32), np.diff(cands.indptr))
-    order = np.argsort(cands.index, kind="stable")
     inv_ptr = np.concatenate([[0], np.cumsum(np.bincount(cands.index, minlength=n_samples))]).astype(np.int64)
-    return inv_ptr, owner[order]
+    return inv_ptr, _fill_inverse(cands.indptr, cands.index, inv_ptr)
+
+
+@jit
+def _fill_inverse(indptr, index, inv_ptr):
+    """The candidates of each sample, in candidate order (a counting sort)."""
+    out = np.empty(index.shape[0], np.int32)
+    cursor = inv_ptr[:-1].copy()
+    for k in range(indptr.shape[0] - 1):
+        for j in range(indptr[k], indptr[k + 1]):
+            i = index[j]
+            out[cursor[i]] = k
+            cursor[i] += 1
+    return out
