@@ -58,10 +58,11 @@ def setup(overrides):
     return job, site, camera, scene, problem
 
 
-def islands(job, scene, problem, backend="threads", seeds=None):
-    """(result, wall_s, evaluations) of the job's archipelago, started from ``seeds`` if given."""
+def islands(job, scene, problem, backend="threads", seeds=None, lattice=None):
+    """(result, wall_s, evaluations) of the job's archipelago, started from ``seeds`` if given
+    (the local search drawing on the greedy's ``lattice``, if given)."""
     settings = GASettings.from_spec(job.spec.optimizer)
-    b = make_backend(backend, scene, problem, settings)  # Ray's start is not the islands' work
+    b = make_backend(backend, scene, problem, settings, lattice)  # Ray's start is not the islands' work
     t = time.perf_counter()
     try:
         result = run_archipelago(problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), b, seed_genomes=seeds,
@@ -95,7 +96,7 @@ def site_rows(args) -> list[dict]:
                       f"visibility {row['candidate_mb']:.0f} MB, peak memory of this process so far {peak:,.0f} MB", flush=True)
                 continue
             memetic_job = load_job(DEMO, overrides + ['optimizer.init="greedy"', f"optimizer.local_search={args.local_search}"])
-            result, wall, _ = islands(memetic_job, scene, problem, seeds=[g.genomes])
+            result, wall, _ = islands(memetic_job, scene, problem, seeds=[g.genomes], lattice=g.lattice)
             row["memetic_s"] = row["greedy_s"] + wall
             row["memetic"] = functional(site, camera, job, scene, problem.decode(result.champion))
             result, row["ga_s"], _ = islands(job, scene, problem)
@@ -136,7 +137,7 @@ def target_row(generations: int) -> dict:
     job, site, camera, scene, problem = setup([f"optimizer.generations={generations}", "network.target_fc=0.9"])
     settings, arch = GASettings.from_spec(job.spec.optimizer), ArchipelagoSettings.from_spec(job.spec.optimizer)
     t = time.perf_counter()
-    found = fewest_photos(scene, problem, site, camera, settings, arch, lambda p, s: make_backend("threads", scene, p, s), 0.9,
+    found = fewest_photos(scene, problem, site, camera, settings, arch, lambda p, s, lattice: make_backend("threads", scene, p, s, lattice), 0.9,
                           step_generations(generations, None), threads=2)
     wall = time.perf_counter() - t
     grid_photos, _ = grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, 0.9, problem.n_cam)

@@ -187,17 +187,17 @@ def memetic():
     from voar.grid import standard_grid
     from voar.pipeline import _seed_genomes, grid_spec_for
 
-    seeds = _seed_genomes(job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print)
-    return job, scene, problem, seeds
+    seeds, lattice = _seed_genomes(job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print)
+    return job, scene, problem, seeds, lattice
 
 
 def _islands(memetic, backend_cls):
     from voar.optimize.archipelago import ArchipelagoSettings, run_archipelago
     from voar.optimize.island import GASettings
 
-    job, scene, problem, seeds = memetic
+    job, scene, problem, seeds, lattice = memetic
     settings = GASettings.from_spec(job.spec.optimizer)
-    backend = backend_cls(scene, problem, settings)
+    backend = backend_cls(scene, problem, settings, lattice)
     try:
         return run_archipelago(problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), backend, seed_genomes=seeds, perturb_seeds=True)
     finally:
@@ -207,7 +207,7 @@ def _islands(memetic, backend_cls):
 def test_islands_started_from_greedy_end_no_worse_than_it_and_the_same_on_every_backend(memetic):
     from voar.optimize.backends import InProcessBackend, ThreadBackend
 
-    job, scene, problem, seeds = memetic
+    job, scene, problem, seeds, _ = memetic
     greedy_score = Evaluator(scene).state(problem.decode(seeds[0])).score
     a = _islands(memetic, InProcessBackend)
     b = _islands(memetic, ThreadBackend)
@@ -223,17 +223,28 @@ def test_islands_started_from_greedy_end_no_worse_than_it_and_the_same_on_every_
 def test_the_local_search_move_keeps_only_a_higher_score(memetic):
     from voar.optimize.island import GASettings, IslandRunner
 
-    job, scene, problem, seeds = memetic
-    runner = IslandRunner(scene, problem, GASettings.from_spec(job.spec.optimizer))
+    job, scene, problem, seeds, lattice = memetic
     poses = problem.decode(seeds[0])
-    state = runner.evaluator.state(poses)
-    rng = np.random.default_rng(0)
-    found = [runner._local_search(rng, seeds[0], state, poses, 0) for _ in range(20)]
-    better = [f for f in found if f is not None]
-    assert better, "twenty tries of eight nearby poses never raised the greedy network's score"
-    for genome, st, trial in better:
-        assert st.score > state.score and st.score == Evaluator(scene).state(trial).score
-        assert np.allclose(problem.decode(genome), trial) and (genome != seeds[0]).any(axis=1).sum() == 1
+    for with_lattice in (lattice, None):  # lattice proposals, or poses aimed at short samples
+        runner = IslandRunner(scene, problem, GASettings.from_spec(job.spec.optimizer), with_lattice)
+        state = runner.evaluator.state(poses)
+        rng = np.random.default_rng(0)
+        found = [runner._local_search(rng, seeds[0], state, poses, 0) for _ in range(20)]
+        better = [f for f in found if f is not None]
+        assert better, "twenty tries of eight proposals never raised the greedy network's score"
+        for genome, st, trial in better:
+            assert st.score > state.score and st.score == Evaluator(scene).state(trial).score
+            assert np.allclose(problem.decode(genome), trial) and (genome != seeds[0]).any(axis=1).sum() == 1
+    # The lattice's proposals are lattice candidates that see samples the network leaves short.
+    runner = IslandRunner(scene, problem, GASettings.from_spec(job.spec.optimizer), lattice)
+    without = runner.evaluator.state(poses[1:])
+    proposed = runner._lattice_proposals(np.random.default_rng(1), without, 4)
+    rows = {g.tobytes() for g in lattice.genomes}
+    short = set(runner._short_samples(without).tolist())
+    assert len(proposed) == 4 and all(g.tobytes() in rows for g in proposed)
+    for g in proposed:
+        k = next(i for i in range(lattice.m) if np.array_equal(lattice.genomes[i], g))
+        assert short & set(lattice.index[lattice.indptr[k]:lattice.indptr[k + 1]].tolist())
 
 
 def test_plan_method_greedy_writes_a_run_with_the_greedy_network(tmp_path, cli):

@@ -352,8 +352,8 @@ def test_grid_seeding_puts_the_grid_network_on_every_island(small):
     job = job_from_text(DEMO.read_text(), path=DEMO, overrides=SMALL + ['optimizer.init="grid"'])
     camera = camera_for(job)
     plan = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
-    seeds = _seed_genomes(job, problem, plan, scene, site, camera, print)
-    assert seeds[0].shape == (problem.n_cam, 5)
+    seeds, lattice = _seed_genomes(job, problem, plan, scene, site, camera, print)
+    assert seeds[0].shape == (problem.n_cam, 5) and lattice is None
     result = _run(small, InProcessBackend, seed_genomes=seeds)
     for island in result.first:
         assert any(np.array_equal(g, seeds[0]) for g in island.genomes)

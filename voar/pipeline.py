@@ -83,12 +83,22 @@ def package_versions(names=VERSIONED) -> dict:
     return out
 
 
-def _seed_genomes(job: Job, problem, grid_plan, scene, site, camera, say):
-    """Starting individuals: the grid network (optimizer.init = "grid") or the lazy greedy
-    network over the candidate lattice ("greedy"), padded with random cameras or trimmed."""
+def _seed_genomes(job: Job, problem, grid_plan, scene, site, camera, say, lattice_only: bool = False):
+    """(seeds, lattice): starting individuals — the grid network (optimizer.init = "grid") or
+    the lazy greedy network over the candidate lattice ("greedy"), padded with random cameras
+    or trimmed — and the lattice, which the islands' local search draws from (None unless
+    "greedy").  ``lattice_only``: the lattice without a greedy run (a resumed run's islands
+    hold their start; a target search seeds each of its steps itself)."""
     init = "greedy" if job.spec.optimizer.method == "greedy" else job.spec.optimizer.init
+    if lattice_only:
+        if init != "greedy":
+            return None, None
+        from voar.optimize.greedy import candidate_lattice, candidate_views
+
+        return None, candidate_views(scene, problem, candidate_lattice(site, camera, problem), _threads(job))
     if init == "random":
-        return None
+        return None, None
+    lattice = None
     if init == "grid":
         genome = problem.encode(grid_plan.poses)
     else:
@@ -97,14 +107,14 @@ def _seed_genomes(job: Job, problem, grid_plan, scene, site, camera, say):
         target = job.spec.network.target_fc if job.spec.optimizer.method == "greedy" else None
         found = greedy(scene, problem, site, camera, threads=_threads(job), target_fc=target, say=say)
         say(f"greedy: {len(found.chosen)} photos from {found.candidates:,} candidates in {sum(found.timings.values()):.1f} s")
-        genome = found.genomes
+        genome, lattice = found.genomes, found.lattice
         if target is not None:
-            return [genome]  # the fewest photos the greedy found for the target
+            return [genome], lattice  # the fewest photos the greedy found for the target
     n = problem.n_cam
     if genome.shape[0] >= n:
-        return [genome[:n]]
+        return [genome[:n]], lattice
     rng = np.random.default_rng(job.spec.optimizer.seed)
-    return [np.concatenate([genome, problem.random(rng, n - genome.shape[0])])]
+    return [np.concatenate([genome, problem.random(rng, n - genome.shape[0])])], lattice
 
 
 def distinct_poses(poses: np.ndarray) -> tuple[np.ndarray, int]:
@@ -210,7 +220,11 @@ def run_job(
         target = spec.network.target_fc
         fewest = None
         # A resumed run's islands already hold their start; a target search seeds each step.
-        seeds = None if (resuming and not greedy_only) or (target is not None and not greedy_only) else _seed_genomes(job, problem, grid_plan, scene, site, camera, say)
+        if target is not None and not greedy_only:
+            seeds = None
+        else:
+            seeds, lattice = _seed_genomes(job, problem, grid_plan, scene, site, camera, say, lattice_only=resuming and not greedy_only)
+            backend.set_lattice(lattice)
         timings["seed"] = time.perf_counter() - t
         t = time.perf_counter()
         if greedy_only:
@@ -221,7 +235,7 @@ def run_job(
 
             say(f"fewest photos for {100 * target:.1f} % functional coverage (at most {problem.n_cam}): {arch.islands} islands x {settings.population}, backend {spec.optimizer.backend}")
             fewest = fewest_photos(
-                scene, problem, site, camera, settings, arch, lambda p, s: make_backend(spec.optimizer.backend, scene, p, s), target,
+                scene, problem, site, camera, settings, arch, lambda p, s, lattice: make_backend(spec.optimizer.backend, scene, p, s, lattice), target,
                 step_generations(settings.generations, spec.network.target_step_generations), threads=_threads(job), say=say, progress=progress,
             )
             result, problem = fewest.result, fewest.problem

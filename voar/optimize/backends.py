@@ -23,18 +23,22 @@ class InProcessBackend:
 
     name = "inprocess"
 
-    def __init__(self, scene, problem, settings):
-        self.scene, self.problem, self.settings = scene, problem, settings
+    def __init__(self, scene, problem, settings, lattice=None):
+        self.scene, self.problem, self.settings, self.lattice = scene, problem, settings, lattice
         self._runners: dict[int, IslandRunner] = {}
 
     def _runner(self, index: int) -> IslandRunner:
         if index not in self._runners:
-            self._runners[index] = IslandRunner(self.scene, self.problem, self.settings.for_island(index))
+            self._runners[index] = IslandRunner(self.scene, self.problem, self.settings.for_island(index), self.lattice)
         return self._runners[index]
 
     def _call(self, island: IslandState, method: str, *args) -> IslandState:
         # An island's own error propagates unchanged, with its traceback: it is a bug, not input.
         return getattr(self._runner(island.index), method)(island, *args)
+
+    def set_lattice(self, lattice) -> None:
+        """Give islands built from now on the greedy's candidate lattice (``IslandRunner``)."""
+        self.lattice = lattice
 
     def score(self, islands):
         return [self._call(i, "score") for i in islands]
@@ -54,8 +58,8 @@ class ThreadBackend(InProcessBackend):
 
     name = "threads"
 
-    def __init__(self, scene, problem, settings, threads: int | None = None):
-        super().__init__(scene, problem, settings)
+    def __init__(self, scene, problem, settings, lattice=None, threads: int | None = None):
+        super().__init__(scene, problem, settings, lattice)
         self.threads = threads or os.cpu_count() or 1
         self._pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="voar-island")
 
@@ -77,8 +81,8 @@ class ThreadBackend(InProcessBackend):
 class _IslandActor:
     """Ray actor body: one island runner per actor, built once, its camera cache kept warm."""
 
-    def __init__(self, scene, problem, settings):
-        self.runner = IslandRunner(scene, problem, settings)
+    def __init__(self, scene, problem, settings, lattice=None):
+        self.runner = IslandRunner(scene, problem, settings, lattice)
 
     def score(self, island):
         return self.runner.score(island)
@@ -108,7 +112,7 @@ class RayBackend:
 
     name = "ray"
 
-    def __init__(self, scene, problem, settings, address: str | None = None, num_cpus: int | None = None, max_restarts: int = 3):
+    def __init__(self, scene, problem, settings, lattice=None, address: str | None = None, num_cpus: int | None = None, max_restarts: int = 3):
         if not (address or os.environ.get("RAY_ADDRESS")):
             # A Ray started here is this machine's alone: keep it on loopback (Ray 2.61 resolves
             # 127.0.0.1 to the outward interface otherwise).  Read when Ray is first imported.
@@ -131,6 +135,7 @@ class RayBackend:
             self._started = True
         self._scene_ref = ray.put(scene)
         self._problem_ref = ray.put(problem)
+        self._lattice_ref = ray.put(lattice)
         self._settings = settings
         self.max_restarts = max_restarts
         self.restarts = 0
@@ -143,7 +148,7 @@ class RayBackend:
             if self._cpus is None:
                 total = float(self._ray.cluster_resources().get("CPU", 1.0))
                 self._cpus = 1.0 if n_islands <= total else total / n_islands
-            self._actors[index] = self._actor_cls.options(num_cpus=self._cpus).remote(self._scene_ref, self._problem_ref, self._settings.for_island(index))
+            self._actors[index] = self._actor_cls.options(num_cpus=self._cpus).remote(self._scene_ref, self._problem_ref, self._settings.for_island(index), self._lattice_ref)
         return self._actors[index]
 
     def _submit(self, island, n_islands: int, method: str, args):
@@ -179,6 +184,10 @@ class RayBackend:
                 raise IslandFailed(f"A Ray island failed: {exc}") from exc
         raise AssertionError("unreachable")
 
+    def set_lattice(self, lattice) -> None:
+        """Give actors built from now on the greedy's candidate lattice (``IslandRunner``)."""
+        self._lattice_ref = self._ray.put(lattice)
+
     def score(self, islands):
         return self._gather(islands, "score")
 
@@ -200,6 +209,7 @@ class RayBackend:
 BACKENDS = {"inprocess": InProcessBackend, "threads": ThreadBackend, "ray": RayBackend}
 
 
-def make_backend(name: str, scene, problem, settings, **options):
-    """The backend named by ``optimizer.backend``."""
-    return BACKENDS[name](scene, problem, settings, **options)
+def make_backend(name: str, scene, problem, settings, lattice=None, **options):
+    """The backend named by ``optimizer.backend``; ``lattice``, the greedy's candidates, feeds
+    the local-search move (``IslandRunner``)."""
+    return BACKENDS[name](scene, problem, settings, lattice, **options)

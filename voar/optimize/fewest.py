@@ -82,8 +82,9 @@ def cheapest_removal(ev: Evaluator, poses: np.ndarray) -> int:
 
 def fewest_photos(scene, problem: Problem, site, camera, settings, arch, new_backend, target_fc: float, generations_per_step: int,
                   threads: int = 1, say=lambda msg: None, progress=None) -> FewestPhotos:
-    """Search the fewest photos (module docstring); ``new_backend(problem, settings)`` makes the
-    islands' backend for each optimisation (its photo count and generations differ)."""
+    """Search the fewest photos (module docstring); ``new_backend(problem, settings, lattice)``
+    makes the islands' backend for each optimisation (its photo count and generations differ;
+    the greedy's candidate lattice feeds the local search)."""
     ev = Evaluator(scene)
     found = greedy(scene, problem, site, camera, threads=threads, target_fc=target_fc, say=say)
     curve = [{**row, "source": "greedy"} for row in found.curve]
@@ -99,7 +100,7 @@ def fewest_photos(scene, problem: Problem, site, camera, settings, arch, new_bac
     def optimise(start: np.ndarray, generations: int):
         p = dataclasses.replace(problem, n_cam=len(start))
         s = dataclasses.replace(settings, generations=generations)
-        backend = new_backend(p, s)
+        backend = new_backend(p, s, found.lattice)
         try:
             r = run_archipelago(p, s, arch, backend, seed_genomes=[start], perturb_seeds=True, progress=progress)
         finally:

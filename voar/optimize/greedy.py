@@ -362,6 +362,8 @@ class GreedyResult:
     gain_evaluations: int
     curve: list
     timings: dict
+    #: The candidates it chose from, for the islands' local-search move.
+    lattice: Candidates | None = None
 
 
 class Gains:
@@ -500,7 +502,7 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
     gains.on(state)
     chosen: list[int] = []
     chosen_set: set[int] = set()
-    inv_ptr, inv_cand = _inverse(cands, scene.n)
+    inv_ptr, inv_cand = candidate_inverse(cands, scene.n)
     mark = np.full(cands.m, -1, np.int64)
     # Entries are (-gain, -coverage gain, candidate, round scored, version); scoring a candidate
     # again pushes a new entry and retires the old one (its version no longer the candidate's).
@@ -552,10 +554,10 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
         gains.evaluator.close()
     return GreedyResult(genomes=cands.genomes[chosen], poses=cands.poses[chosen], score=float(state.score), chosen=np.array(chosen, np.int64),
                         candidates=cands.m, candidate_bytes=cands.nbytes, gain_evaluations=gains.evaluations, curve=curve,
-                        timings={"views_s": t_views, "greedy_s": time.perf_counter() - t0 - t_views})
+                        timings={"views_s": t_views, "greedy_s": time.perf_counter() - t0 - t_views}, lattice=cands)
 
 
-def _inverse(cands: Candidates, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+def candidate_inverse(cands: Candidates, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
     """(inv_ptr, inv_cand): the candidates seeing sample i are inv_cand[inv_ptr[i]:inv_ptr[i + 1]]."""
     inv_ptr = np.concatenate([[0], np.cumsum(np.bincount(cands.index, minlength=n_samples))]).astype(np.int64)
     return inv_ptr, _fill_inverse(cands.indptr, cands.index, inv_ptr)

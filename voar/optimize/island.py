@@ -15,8 +15,9 @@ import numpy as np
 
 from voar.config import section_values
 from voar.kernels.evaluator import Evaluator
-from voar.kernels.fitness import coverage_metrics
+from voar.kernels.fitness import OBJECTIVE_COVERAGE, coverage_metrics
 from voar.optimize.breed import breed_children
+from voar.optimize.greedy import candidate_inverse, view_gains
 from voar.optimize.operators import CROSSOVERS, nonuniform_mutation, survivors, tournament
 from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
 
@@ -93,6 +94,8 @@ class IslandState:
 
 #: Cameras drawn at random for a local-search move, of which the weakest is moved.
 LOCAL_SEARCH_CANDIDATES = 3
+#: Short samples drawn for a local-search move; lattice candidates seeing them are proposed.
+LATTICE_SAMPLES = 4
 
 #: Share of a seed network's cameras drawn again at random in each of its perturbations.
 PERTURB_SHARE = 0.1
@@ -128,10 +131,14 @@ def new_island(index: int, seed_sequence: np.random.SeedSequence, problem: Probl
 class IslandRunner:
     """Evolves island states on one scene; reused across epochs so its camera cache stays warm."""
 
-    def __init__(self, scene, problem: Problem, settings: GASettings):
+    def __init__(self, scene, problem: Problem, settings: GASettings, lattice=None):
         self.scene = scene
         self.problem = problem
         self.settings = settings
+        #: The greedy's candidate lattice (``voar.optimize.greedy.Candidates``), for the
+        #: local-search move's proposals; None: poses aimed at short samples instead.
+        self.lattice = lattice
+        self._inverse = None
         self.evaluator = Evaluator(scene)
         self._states: dict[bytes, object] = {}
 
@@ -254,25 +261,32 @@ class IslandRunner:
         ``local_search_proposals`` proposals, or None if none scores higher.
 
         The camera is the weakest (its removal costs least) of ``LOCAL_SEARCH_CANDIDATES``
-        drawn at random.  Proposals alternate between perturbations of it (steps as the
-        mutation's at this generation, at least a tenth of each gene's range) and poses aimed
-        at a sample short of ``min_views`` (``_aimed``): the perturbations polish, the aimed
-        poses move a redundant photo to where one is missing, which no small step can do.
+        drawn at random.  Half the proposals go where photos are missing: the lattice's
+        candidates (the greedy's, when the islands have them) that add most coverage to the
+        network without that camera, among those seeing a few samples short of ``min_views``;
+        without a lattice, poses aimed at such samples (``_aimed``).  The rest are
+        perturbations of the camera (steps as the mutation's at this generation, at least a
+        tenth of each gene's range): the first kind moves a redundant photo to where one is
+        missing, which no small step can do; the second polishes.
         """
         s, problem = self.settings, self.problem
-        c = self._weakest(rng, state, poses)
-        short = self._short_samples(state)
+        c, without = self._weakest(rng, state, poses)
+        targeted = s.local_search_proposals // 2
+        if self.lattice is not None:
+            proposals = self._lattice_proposals(rng, without, targeted)
+        else:
+            short = self._short_samples(state)
+            proposals = [self._aimed(rng, short[rng.integers(short.size)]) for _ in range(targeted)] if short.size else []
         span = problem.upper - problem.lower
         shrink = max((1.0 - generation / max(s.generations, 1)) ** s.mutation_b, 0.1)
+        while len(proposals) < s.local_search_proposals:
+            step = rng.normal(0.0, 0.25, 5) * span * shrink
+            proposals.append(problem.clip((genome[c] + np.where(problem.free, step, 0.0))[None])[0])
         best = None
         best_score = state.score
-        for k in range(s.local_search_proposals):
+        for gene in proposals:
             child = genome.copy()
-            if k % 2 == 1 and short.size:
-                child[c] = self._aimed(rng, short[rng.integers(short.size)])
-            else:
-                step = rng.normal(0.0, 0.25, 5) * span * shrink
-                child[c] = problem.clip((child[c] + np.where(problem.free, step, 0.0))[None])[0]
+            child[c] = gene
             trial = poses.copy()
             trial[c] = problem.decode(child[c][None])[0]
             st = self.evaluator.derive(state, trial, np.array([c]))
@@ -280,14 +294,36 @@ class IslandRunner:
                 best, best_score = (child, st, trial), st.score
         return best
 
-    def _weakest(self, rng, state, poses) -> int:
-        """The camera, of a few drawn at random, whose removal lowers the score least."""
+    def _weakest(self, rng, state, poses):
+        """(camera, state without it): of a few cameras drawn at random, the one whose
+        removal lowers the score least."""
         n = poses.shape[0]
         drawn = rng.choice(n, size=min(LOCAL_SEARCH_CANDIDATES, n), replace=False)
-        if n == 1:
-            return int(drawn[0])
-        kept = [self.evaluator.derive(state, np.delete(poses, j, axis=0)).score for j in drawn]
-        return int(drawn[int(np.argmax(kept))])
+        without = [self.evaluator.derive(state, np.delete(poses, j, axis=0)) if n > 1 else self.evaluator.state(poses[:0]) for j in drawn]
+        best = int(np.argmax([w.score for w in without]))
+        return int(drawn[best]), without[best]
+
+    def _lattice_proposals(self, rng, without, k: int) -> list:
+        """Genes of the ``k`` lattice candidates adding most coverage to ``without``, among
+        those that see one of ``LATTICE_SAMPLES`` samples it leaves short, drawn at random."""
+        short = self._short_samples(without)
+        if not short.size or k == 0:
+            return []
+        lattice, (inv_ptr, inv_cand) = self.lattice, self._lattice_inverse()
+        picks = short[rng.integers(short.size, size=LATTICE_SAMPLES)]
+        ks = np.unique(np.concatenate([inv_cand[inv_ptr[i]:inv_ptr[i + 1]] for i in picks])).astype(np.int64)
+        if not ks.size:
+            return []
+        gain, cover, near = np.empty(ks.size), np.empty(ks.size), np.empty(ks.size, np.int8)
+        scene = self.scene
+        view_gains(ks, lattice.indptr, lattice.index, lattice.sector, without.views, without.sector_counts, without.occupied, scene.weight,
+                   scene.min_views, scene.views_cap, OBJECTIVE_COVERAGE, scene.sectors, lattice.poses, np.zeros((0, 3)), 0.0, gain, cover, near)
+        return [lattice.genomes[t].copy() for t in ks[np.argsort(-cover, kind="stable")[:k]]]
+
+    def _lattice_inverse(self):
+        if self._inverse is None:
+            self._inverse = candidate_inverse(self.lattice, self.scene.n)
+        return self._inverse
 
     def _short_samples(self, state) -> np.ndarray:
         """Scene indices of the rewarded samples seen fewer than ``min_views`` times."""
