@@ -318,3 +318,20 @@ def test_kernels_without_jit():
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     assert " passed" in result.stdout
+
+
+@pytest.mark.parametrize("seed", SEEDS[:3])
+def test_poses_sharing_a_centre_see_what_each_sees_alone(seed):
+    from voar.kernels.visibility import shared_centre_views
+
+    scene, terrain = random_scene(seed, sectors=5)
+    rng = np.random.default_rng(300 + seed)
+    for centre in random_poses(rng, terrain, 3 if JIT_DISABLED else 6):
+        group = np.repeat(centre[None], 7, axis=0)
+        group[:, 3] = rng.uniform(0, 360, 7)
+        group[:, 4] = rng.uniform(-90, -5, 7)
+        for pose, shared in zip(group, shared_centre_views(scene, group)):
+            alone = camera_views(scene, pose)
+            assert np.array_equal(shared.index, alone.index)
+            assert np.array_equal(shared.sector, alone.sector)
+            assert np.array_equal(shared.dist_m, alone.dist_m)

@@ -394,6 +394,117 @@ def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, fparam
     return count
 
 
+@jit
+def _shared_centre_views(poses, xyz, normal, bin_start, heights, surf, block_max, fparams, iparams, out_index, out_sector, out_dist, counts):
+    """``_camera_views`` of several poses with one camera centre (headings and pitches of one
+    spot), each line of sight walked once for all of them: counts[p] samples of pose p go to
+    out_index[p], out_sector[p], out_dist[p].  The same sets as one pose at a time, since
+    the incidence, the line of sight and the sector depend on the centre alone."""
+    bin_x0, bin_y0, bin_size, gx0, gy0, cell, zmax = fparams[0], fparams[1], fparams[2], fparams[3], fparams[4], fparams[5], fparams[6]
+    tan_h, tan_v, near, far, cos_inc, eps, step = fparams[7], fparams[8], fparams[9], fparams[10], fparams[11], fparams[12], fparams[13]
+    nbx, nby, block, n_sectors, occlusion = iparams[0], iparams[1], iparams[2], iparams[3], iparams[4] != 0
+    g = poses.shape[0]
+    cx, cy, cz = poses[0, 0], poses[0, 1], poses[0, 2]
+    for p in range(g):
+        for v in range(5):
+            if not math.isfinite(poses[p, v]):
+                return STATUS_BAD_POSE
+    axes = np.empty((g, 9))
+    for p in range(g):
+        fx, fy, fz, rx, ry, rz, ux, uy, uz = camera_axes(poses[p, 3], poses[p, 4])
+        axes[p, 0], axes[p, 1], axes[p, 2] = fx, fy, fz
+        axes[p, 3], axes[p, 4], axes[p, 5] = rx, ry, rz
+        axes[p, 6], axes[p, 7], axes[p, 8] = ux, uy, uz
+    far2 = far * far
+    near2 = near * near
+    sector_width = 2.0 * math.pi / n_sectors
+    cone = math.atan(math.sqrt(tan_h * tan_h + tan_v * tan_v))
+    bx0, bx1, by0, by1 = nbx, -1, nby, -1
+    for p in range(g):
+        east = far * _cone_reach(axes[p, 0], cone)
+        west = far * _cone_reach(-axes[p, 0], cone)
+        north = far * _cone_reach(axes[p, 1], cone)
+        south = far * _cone_reach(-axes[p, 1], cone)
+        bx0 = min(bx0, max(int(math.floor((cx - west - bin_x0) / bin_size)) - 1, 0))
+        bx1 = max(bx1, min(int(math.floor((cx + east - bin_x0) / bin_size)) + 1, nbx - 1))
+        by0 = min(by0, max(int(math.floor((cy - south - bin_y0) / bin_size)) - 1, 0))
+        by1 = max(by1, min(int(math.floor((cy + north - bin_y0) / bin_size)) + 1, nby - 1))
+    inside = np.zeros(g, np.bool_)
+    for p in range(g):
+        counts[p] = 0
+    for by in range(by0, by1 + 1):
+        for bx in range(bx0, bx1 + 1):
+            b = by * nbx + bx
+            for i in range(bin_start[b], bin_start[b + 1]):
+                dx = xyz[i, 0] - cx
+                dy = xyz[i, 1] - cy
+                dz = xyz[i, 2] - cz
+                dist2 = dx * dx + dy * dy + dz * dz
+                if dist2 > far2 or dist2 < near2:
+                    continue
+                seen_by_any = False
+                for p in range(g):
+                    inside[p] = False
+                    depth = dx * axes[p, 0] + dy * axes[p, 1] + dz * axes[p, 2]
+                    if depth <= 0.0:
+                        continue
+                    across = dx * axes[p, 3] + dy * axes[p, 4] + dz * axes[p, 5]
+                    if abs(across) > depth * tan_h:
+                        continue
+                    upward = dx * axes[p, 6] + dy * axes[p, 7] + dz * axes[p, 8]
+                    if abs(upward) > depth * tan_v:
+                        continue
+                    inside[p] = True
+                    seen_by_any = True
+                if not seen_by_any:
+                    continue
+                dist = math.sqrt(dist2)
+                facing = -(normal[i, 0] * dx + normal[i, 1] * dy + normal[i, 2] * dz)
+                if facing < cos_inc * dist:
+                    continue
+                if occlusion:
+                    px = xyz[i, 0] + eps * normal[i, 0]
+                    py = xyz[i, 1] + eps * normal[i, 1]
+                    pz = xyz[i, 2] + eps * normal[i, 2]
+                    if not _line_of_sight(px, py, pz, cx, cy, cz, heights, surf, gx0, gy0, cell, block_max, block, zmax, step):
+                        continue
+                azimuth = math.atan2(-dx, -dy)
+                if azimuth < 0.0:
+                    azimuth += 2.0 * math.pi
+                sector = int(azimuth / sector_width)
+                if sector >= n_sectors:
+                    sector = n_sectors - 1
+                for p in range(g):
+                    if inside[p]:
+                        k = counts[p]
+                        out_index[p, k] = i
+                        out_sector[p, k] = sector
+                        out_dist[p, k] = dist
+                        counts[p] = k + 1
+    return STATUS_OK
+
+
+def shared_centre_views(scene, poses) -> list[CameraViews]:
+    """``camera_views`` of poses (g, 5) that share one camera centre, in one pass.
+
+    Raises
+    ------
+    VoarError
+        If a pose is not finite.
+    """
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    g, n = poses.shape[0], scene.n
+    index = np.empty((g, n), np.int32)
+    sector = np.empty((g, n), np.int8)
+    dist = np.empty((g, n), np.float64)
+    counts = np.zeros(g, np.int64)
+    status = _shared_centre_views(poses, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max,
+                                  scene.fparams, scene.iparams, index, sector, dist, counts)
+    if status < 0:
+        raise VoarError(f"Camera poses {poses.tolist()} are not all finite: every pose needs numeric x, y, z, yaw and pitch.")
+    return [CameraViews(index=index[p, :c].copy(), sector=sector[p, :c].copy(), dist_m=dist[p, :c].copy()) for p, c in enumerate(counts)]
+
+
 def camera_views(scene, pose) -> CameraViews:
     """The samples ``scene`` shows to a camera at ``pose`` (x, y, z, yaw_deg, pitch_deg).
 

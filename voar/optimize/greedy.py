@@ -36,7 +36,7 @@ from voar.kernels.parallax import any_close, close_pairs, component_of, redundan
 from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics, fixed_term, sample_score
 from voar.kernels import reconstruction as rc
 from voar.kernels.reconstruction import camera_sky
-from voar.kernels.visibility import camera_axes, camera_views
+from voar.kernels.visibility import camera_axes, camera_views, shared_centre_views
 from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
 from voar.site.samples import KIND_WALL
 
@@ -193,16 +193,25 @@ def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int =
     keep = np.sort(first)
     genomes, poses = np.ascontiguousarray(genomes[keep]), np.ascontiguousarray(poses[keep])
     pairs = scene.objective == OBJECTIVE_RECONSTRUCTION
+    # Candidates at one spot (a lattice position's headings and pitches) share their lines of
+    # sight: each spot's are walked once.
+    _, spot, per_spot = np.unique(poses[:, :3], axis=0, return_inverse=True, return_counts=True)
+    spot = spot.ravel()
+    members = np.split(np.argsort(spot, kind="stable"), np.cumsum(per_spot)[:-1]) if len(poses) else []
 
-    def one(c: int):
-        cam = camera_views(scene, poses[c])
-        return cam, (camera_sky(scene, poses[c]) if pairs else 0)
+    def one_spot(ks: np.ndarray):
+        cams = shared_centre_views(scene, poses[ks]) if len(ks) > 1 else [camera_views(scene, poses[ks[0]])]
+        return [(cam, camera_sky(scene, poses[k]) if pairs else 0) for k, cam in zip(ks, cams)]
 
-    if threads > 1 and len(poses) > 1:
+    if threads > 1 and len(members) > 1:
         with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="voar-greedy") as pool:
-            found = list(pool.map(one, range(len(poses))))
+            by_spot = list(pool.map(one_spot, members))
     else:
-        found = [one(c) for c in range(len(poses))]
+        by_spot = [one_spot(ks) for ks in members]
+    found = [None] * len(poses)
+    for ks, views in zip(members, by_spot):
+        for k, item in zip(ks, views):
+            found[k] = item
     counts = np.array([cam.n for cam, _ in found], np.int64)
     indptr = np.concatenate([[0], np.cumsum(counts)])
     cat = lambda name, dtype: np.concatenate([getattr(cam, name) for cam, _ in found]).astype(dtype) if found else np.zeros(0, dtype)  # noqa: E731
