@@ -9,12 +9,15 @@ island scaling on 2 cores, and the fewest photos for a target, in one run.
 - Island scaling: evaluations per second of two islands against one, on threads and on Ray,
   beside two independent one-island processes at once (what the machine itself gives two
   workers that share nothing).
+- The demo job as ``voar plan`` runs it (its own pitch and generations): greedy, then islands.
+- Islands at equal evaluations on the demo: two islands of 20, two of different mutation rates,
+  one of 40 (seeds 1-3).
 - ``network.target_fc = 0.9`` on the demo against the standard grid's photo count.
 
 Prints the ratios measured in the same run first, then functional coverage and wall times.
 
-    .venv/bin/python benchmarks/optimize.py [--generations 2000] [--local-search 0.2] [--sites ...] [--pitches ...]
-        [--skip scaling target]
+    .venv/bin/python benchmarks/optimize.py [--generations 600] [--local-search 0.2] [--sites ...] [--pitches ...]
+        [--skip demo islands sites scaling target]
     .venv/bin/python benchmarks/optimize.py --greedy-only --sites jacksboro-srtm --pitches free
 
 Targets (the optimiser issue): the demo <= 20 s and >= 98 %; memetic >= greedy + 3 pp (or
@@ -131,10 +134,48 @@ def scaling(generations: int) -> dict:
     return out
 
 
-def target_row(generations: int) -> dict:
+def demo_row() -> dict:
+    """The demo job as ``voar plan`` optimises it: the greedy, then the islands from it."""
+    job, site, camera, scene, problem = setup([])
+    t = time.perf_counter()
+    g = greedy(scene, problem, site, camera, threads=2)
+    greedy_s = time.perf_counter() - t
+    result, wall, _ = islands(job, scene, problem, seeds=[g.genomes], lattice=g.lattice)
+    return {"pitch": job.spec.network.pitch, "generations": job.spec.optimizer.generations, "greedy_s": greedy_s, "islands_s": wall,
+            "greedy": functional(site, camera, job, scene, g.poses), "fc": functional(site, camera, job, scene, problem.decode(result.champion))}
+
+
+ISLAND_CONFIGS = {
+    "2 x 20": ["optimizer.islands=2", "optimizer.population=20", 'optimizer.island_variety="none"'],
+    "2 x 20, rates": ["optimizer.islands=2", "optimizer.population=20", 'optimizer.island_variety="rates"'],
+    "1 x 40": ["optimizer.islands=1", "optimizer.population=40"],
+}
+
+
+def island_rows(seeds=(1, 2, 3)) -> list[dict]:
+    """The demo job at equal evaluations (the same generations and total population): two
+    islands, two islands of different rates, one island of both populations; per seed."""
+    out = []
+    base, site, camera, scene, problem = setup([])
+    g = greedy(scene, problem, site, camera, threads=2)
+    for name, config in ISLAND_CONFIGS.items():
+        fcs, walls, evals = [], [], []
+        for seed in seeds:
+            job, *_ = setup(config + [f"optimizer.seed={seed}"])
+            result, wall, n = islands(job, scene, problem, seeds=[g.genomes], lattice=g.lattice)
+            fcs.append(functional(site, camera, job, scene, problem.decode(result.champion)))
+            walls.append(wall)
+            evals.append(n)
+        out.append({"config": name, "fc": fcs, "wall_s": walls, "evaluations": evals})
+    return out
+
+
+def target_row() -> dict:
+    """``network.target_fc = 0.9`` on the demo job, its own settings otherwise."""
     from voar.optimize.fewest import fewest_photos, grid_curve, step_generations
 
-    job, site, camera, scene, problem = setup([f"optimizer.generations={generations}", "network.target_fc=0.9"])
+    job, site, camera, scene, problem = setup(["network.target_fc=0.9"])
+    generations = job.spec.optimizer.generations
     settings, arch = GASettings.from_spec(job.spec.optimizer), ArchipelagoSettings.from_spec(job.spec.optimizer)
     t = time.perf_counter()
     found = fewest_photos(scene, problem, site, camera, settings, arch, lambda p, s, lattice: make_backend("threads", scene, p, s, lattice), 0.9,
@@ -147,12 +188,12 @@ def target_row(generations: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--generations", type=int, default=2000)
+    ap.add_argument("--generations", type=int, default=600)
     ap.add_argument("--local-search", type=float, default=0.2)
     ap.add_argument("--sites", nargs="+", default=DEFAULT_SITES, choices=list(SITES))
     ap.add_argument("--pitches", nargs="+", default=["free", "nadir"], choices=["free", "nadir"])
     ap.add_argument("--greedy-only", action="store_true", help="only the greedy, with its lattice's size and the peak memory (e.g. for jacksboro-srtm, the largest site)")
-    ap.add_argument("--skip", nargs="*", default=[], choices=["sites", "scaling", "target"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["demo", "islands", "sites", "scaling", "target"])
     ap.add_argument("--one-island", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one_island:
@@ -164,12 +205,24 @@ def main() -> None:
     rows = site_rows(args) if "sites" not in args.skip else []
     if args.greedy_only:
         return
-    scale = scaling(max(args.generations // 4, 200)) if "scaling" not in args.skip else None
-    target = target_row(args.generations) if "target" not in args.skip else None
+    demo = demo_row() if "demo" not in args.skip else None
+    archipelagos = island_rows() if "islands" not in args.skip else None
+    scale = scaling(max(args.generations // 2, 200)) if "scaling" not in args.skip else None
+    target = target_row() if "target" not in args.skip else None
 
     print(f"\ncoverage objective, {args.generations} generations, 2 islands x 20 on threads, local search {args.local_search}, "
           f"{os.cpu_count()} cores\n")
     print("ratios (same run)")
+    if demo:
+        print(f"  demo ({demo['pitch']} pitch, {demo['generations']} generations): {100 * demo['fc']:.1f} % functional coverage "
+              f"(greedy {100 * demo['greedy']:.1f} %) in {demo['greedy_s'] + demo['islands_s']:.1f} s "
+              f"(greedy {demo['greedy_s']:.1f} s + islands {demo['islands_s']:.1f} s)")
+    if archipelagos:
+        print("  islands at equal evaluations on the demo (seeds 1-3): functional coverage, mean wall time")
+        for r in archipelagos:
+            print(f"    {r['config']:<14} " + " ".join(f"{100 * f:.2f} %" for f in r["fc"])
+                  + f"  mean {100 * sum(r['fc']) / len(r['fc']):.2f} %, {sum(r['wall_s']) / len(r['wall_s']):.1f} s, "
+                  f"{sum(r['evaluations']) // len(r['evaluations']):,} evaluations")
     if scale:
         print(f"  island scaling, 2 islands / 1 (evaluations/s): threads {scale['threads']:.2f}x, Ray {scale['ray']:.2f}x; "
               f"two one-island processes at once {scale['processes']:.2f}x (the machine's own)")

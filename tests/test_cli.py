@@ -144,7 +144,7 @@ def test_relative_paths_in_a_job_are_relative_to_it(tmp_path, cli, monkeypatch):
 
 def test_demo_writes_a_run_directory(tmp_path, cli, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, out, err = cli("demo", "--quiet", "--json", "--set", "optimizer.generations=10", "--set", "site.cell_m=3")
+    code, out, err = cli("demo", "--quiet", "--json", "--set", "optimizer.generations=10", "--set", "site.cell_m=3", "--set", "network.photos=30")
     assert code == 0, err
     summary = json.loads(out)
     run_dir = Path(summary["run_dir"])
@@ -156,8 +156,9 @@ def test_demo_writes_a_run_directory(tmp_path, cli, monkeypatch):
     }
     assert {p.name for p in run_dir.iterdir()} == expected
     missions = {p.suffix for p in (run_dir / "missions").iterdir()}
-    assert missions == {".json", ".waypoints", ".plan", ".csv", ".awm", ".kml", ".geojson", ".txt"}
+    assert missions == {".json", ".waypoints", ".plan", ".csv", ".kml", ".geojson", ".txt"}
     assert "wpml" in summary["missions_skipped"]  # the thesis' GoPro on a Phantom 2 is no DJI WPML aircraft
+    assert "gimbal" in summary["missions_skipped"]["awm"]  # the demo's pitch is free; DJI Ground Station holds one
     assert summary["site"]["crs"] == "EPSG:32612"
     assert summary["optimizer"]["generations"] == 10
     assert 0 < summary["metrics"]["functional_coverage"] <= 1

@@ -224,17 +224,20 @@ def test_the_local_search_move_keeps_only_a_higher_score(memetic):
     from voar.optimize.island import GASettings, IslandRunner
 
     job, scene, problem, seeds, lattice = memetic
-    poses = problem.decode(seeds[0])
+    # The greedy network with a few cameras drawn at random: room for the move to improve.
+    start = seeds[0].copy()
+    start[:4] = problem.random(np.random.default_rng(5), 4)
+    poses = problem.decode(start)
     for with_lattice in (lattice, None):  # lattice proposals, or poses aimed at short samples
         runner = IslandRunner(scene, problem, GASettings.from_spec(job.spec.optimizer), with_lattice)
         state = runner.evaluator.state(poses)
         rng = np.random.default_rng(0)
-        found = [runner._local_search(rng, seeds[0], state, poses, 0) for _ in range(20)]
+        found = [runner._local_search(rng, start, state, poses, 0) for _ in range(20)]
         better = [f for f in found if f is not None]
-        assert better, "twenty tries of eight proposals never raised the greedy network's score"
+        assert better, "twenty tries of eight proposals never raised the network's score"
         for genome, st, trial in better:
             assert st.score > state.score and st.score == Evaluator(scene).state(trial).score
-            assert np.allclose(problem.decode(genome), trial) and (genome != seeds[0]).any(axis=1).sum() == 1
+            assert np.allclose(problem.decode(genome), trial) and (genome != start).any(axis=1).sum() == 1
     # The lattice's proposals are lattice candidates that see samples the network leaves short.
     runner = IslandRunner(scene, problem, GASettings.from_spec(job.spec.optimizer), lattice)
     without = runner.evaluator.state(poses[1:])

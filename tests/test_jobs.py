@@ -72,27 +72,14 @@ def poll(predicate, timeout_s: float, every_s: float = 0.2, what: str = "the con
     raise AssertionError(f"{what} did not happen within {timeout_s:.0f} s")
 
 
-def reference_poses(overrides) -> np.ndarray:
-    """The champion's poses of an uninterrupted run, on the in-process backend (same seed, same result)."""
+def reference_poses(overrides, store: Path) -> np.ndarray:
+    """The champion's poses of an uninterrupted run of the same job, planned here on the
+    in-process backend into ``store`` (same seed, same result)."""
     from voar.config import load_job
-    from voar.kernels.scene import scene_for
-    from voar.optimize.archipelago import ArchipelagoSettings, run_archipelago
-    from voar.optimize.backends import InProcessBackend
-    from voar.optimize.island import GASettings
-    from voar.optimize.problem import problem_for
-    from voar.pipeline import camera_for, site_for
+    from voar.pipeline import run_job
 
-    job = load_job(DEMO, overrides)
-    site, camera = site_for(job), camera_for(job)
-    scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
-    problem = problem_for(site, camera, job.spec.network)
-    settings = GASettings.from_spec(job.spec.optimizer)
-    backend = InProcessBackend(scene, problem, settings)
-    try:
-        result = run_archipelago(problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), backend)
-    finally:
-        backend.close()
-    return problem.decode(result.champion)
+    result = run_job(load_job(DEMO, [*overrides, 'optimizer.backend="inprocess"']), store_root=store)
+    return stored_poses(store, result.summary["run_id"])
 
 
 def stored_poses(store: Path, run_id: str) -> np.ndarray:
@@ -156,7 +143,7 @@ def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_cha
     assert not marker.exists()
 
     # The killed island redid its epoch from the checkpoint: the champion is an uninterrupted run's.
-    expected = reference_poses(KILL)
+    expected = reference_poses(KILL, tmp_path / "reference")
     assert np.array_equal(stored_poses(store, run_id), expected)
 
     from voar.store import RunStore

@@ -15,7 +15,9 @@ from voar.store import RunStore
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
 VEHICLE = Path(__file__).parent / "mavlink_vehicle.py"
-FAST = ["--set", "site.cell_m=3", "--set", "optimizer.generations=10", "--set", "network.photos=30", "--set", "route.battery_min=4"]
+# Nadir: a DJI Ground Station .awm mission holds no gimbal setting, so the free-pitch demo skips it.
+FAST = ["--set", "site.cell_m=3", "--set", "optimizer.generations=10", "--set", "network.photos=30", "--set", "route.battery_min=4",
+        "--set", 'network.pitch="nadir"']
 
 
 @pytest.fixture(scope="module")

@@ -30,6 +30,7 @@ SMALL = [
     "optimizer.generations=30",
     "optimizer.islands=2",
     "optimizer.migration_interval=10",
+    'network.pitch="nadir"',
 ]
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
 
