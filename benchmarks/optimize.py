@@ -210,8 +210,9 @@ def main() -> None:
     scale = scaling(max(args.generations // 2, 200)) if "scaling" not in args.skip else None
     target = target_row() if "target" not in args.skip else None
 
-    print(f"\ncoverage objective, {args.generations} generations, 2 islands x 20 on threads, local search {args.local_search}, "
-          f"{os.cpu_count()} cores\n")
+    o = load_job(DEMO).spec.optimizer
+    print(f"\ncoverage objective, {args.generations} generations, {o.islands} island(s) x {o.population} on threads, "
+          f"local search {args.local_search}, {os.cpu_count()} cores\n")
     print("ratios (same run)")
     if demo:
         print(f"  demo ({demo['pitch']} pitch, {demo['generations']} generations): {100 * demo['fc']:.1f} % functional coverage "

@@ -150,7 +150,10 @@ class OptimizerSpec(_Section):
     """The island-model genetic algorithm (thesis table 3.1 defaults)."""
 
     seed: int = Field(default=1, ge=0)
-    population: int = Field(default=20, ge=2)
+    #: One island of 40 by default: on the demo, at equal evaluations, it beat two islands of
+    #: 20, with or without different rates (benchmarks/optimize.py); more islands are for Ray
+    #: clusters, one per worker.  The thesis' table 3.1 has 20.
+    population: int = Field(default=40, ge=2)
     generations: int = Field(default=4000, ge=1)
     tournament: int = Field(default=4, ge=1)
     p_crossover: float = Field(default=0.9, ge=0, le=1)
@@ -170,7 +173,7 @@ class OptimizerSpec(_Section):
     #: "rates": islands evolve with different mutation rates and steps (``GASettings.for_island``);
     #: "none": every island with the settings above.
     island_variety: Literal["none", "rates"] = "none"
-    islands: int = Field(default=2, ge=1, le=1024)
+    islands: int = Field(default=1, ge=1, le=1024)
     topology: Literal["ring", "full"] = "ring"
     migration_interval: int = Field(default=50, ge=1)
     migrants: int = Field(default=1, ge=0)
