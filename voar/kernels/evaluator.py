@@ -22,7 +22,7 @@ import numpy as np
 from voar.kernels.fitness import (
     OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, add_views, apply_changes, copy_state, coverage_metrics, delta_score, score_fixed,
 )
-from voar.kernels.parallax import any_close, close_pairs, redundant_views
+from voar.kernels.parallax import any_close, close_pairs, redundant_views, slot_changes_close
 from voar.kernels.reconstruction import PairState, camera_sky, network_score
 from voar.kernels.visibility import CameraViews, camera_views
 
@@ -119,6 +119,11 @@ def _multiset_diff(old: list, new: list) -> tuple[dict, dict]:
 
 def _concatenated(cams: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(index, sector, ptr): the cameras' samples end to end, camera k's at ptr[k]:ptr[k + 1]."""
+    if len(cams) == 1:  # a child's usual change: one camera removed and one added is two
+        return cams[0].index, cams[0].sector, np.array([0, cams[0].n], np.int64)
+    if len(cams) == 2:
+        a, b = cams
+        return np.concatenate((a.index, b.index)), np.concatenate((a.sector, b.sector)), np.array([0, a.n, a.n + b.n], np.int64)
     ptr = np.zeros(len(cams) + 1, np.int64)
     np.cumsum([c.n for c in cams], out=ptr[1:])
     index = np.concatenate([c.index for c in cams]) if cams else np.zeros(0, np.int32)
@@ -227,21 +232,20 @@ class Evaluator:
         """Whether a changed camera, in the parent or the child, has a camera close enough
         to share views without parallax (then the child's redundancy is counted afresh)."""
         radius = self.scene.parallax_radius_m
-        slots = list(changed) if changed is not None else range(len(poses))
-        new = [i for i in slots if pose_key(poses[i]) in added]
+        if changed is not None and len(poses) == len(parent.keys):
+            # Every changed slot counts as a camera removed and one added: a superset of the
+            # multiset's changes, so at worst a child is counted afresh that need not be.
+            slots = np.asarray(changed, np.int64)
+            old = np.frombuffer(b"".join([parent.keys[i] for i in changed]), np.float64).reshape(len(slots), 5)
+            return bool(slot_changes_close(poses, slots, old, radius))
         positions = np.ascontiguousarray(poses[:, :3])
+        new = [i for i in range(len(poses)) if pose_key(poses[i]) in added]
         if new and any_close(positions[new], positions, np.array(new, np.int64), radius):
             return True
         if not removed:
             return False
-        if changed is not None and len(poses) == len(parent.keys):
-            before = positions.copy()
-            for i in slots:
-                before[i] = np.frombuffer(parent.keys[i], np.float64)[:3]
-        else:
-            before = np.array([np.frombuffer(k, np.float64)[:3] for k in parent.keys]).reshape(len(parent.keys), 3)
-        gone = [i for i in (slots if changed is not None and len(poses) == len(parent.keys) else range(len(parent.keys)))
-                if parent.keys[i] in removed]
+        before = np.array([np.frombuffer(k, np.float64)[:3] for k in parent.keys]).reshape(len(parent.keys), 3)
+        gone = [i for i in range(len(parent.keys)) if parent.keys[i] in removed]
         return bool(any_close(before[gone], before, np.array(gone, np.int64), radius))
 
     def derive(self, parent: NetworkState, poses: np.ndarray, changed=None) -> NetworkState:

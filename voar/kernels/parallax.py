@@ -176,3 +176,37 @@ def component_of(start, positions, radius):
                 queue[tail] = b
                 tail += 1
     return queue[:tail].copy()
+
+
+@jit
+def slot_changes_close(poses, slots, old, radius):
+    """Whether a camera changed in one of ``slots`` (its pose before: ``old``) lies closer than
+    ``radius`` to another camera, after the change (its new pose among ``poses``) or before it
+    (its old pose among the parent's cameras: ``poses`` with ``old`` in ``slots``)."""
+    r2 = radius * radius
+    n, k = poses.shape[0], slots.shape[0]
+    for t in range(k):
+        s = slots[t]
+        if poses[s, 0] == old[t, 0] and poses[s, 1] == old[t, 1] and poses[s, 2] == old[t, 2] \
+                and poses[s, 3] == old[t, 3] and poses[s, 4] == old[t, 4]:
+            continue
+        for j in range(n):
+            if j == s:
+                continue
+            # After: the new pose against the child's cameras.
+            dx = poses[s, 0] - poses[j, 0]
+            dy = poses[s, 1] - poses[j, 1]
+            dz = poses[s, 2] - poses[j, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                return True
+            # Before: the old pose against the parent's cameras.
+            px, py, pz = poses[j, 0], poses[j, 1], poses[j, 2]
+            for u in range(k):
+                if slots[u] == j:
+                    px, py, pz = old[u, 0], old[u, 1], old[u, 2]
+            dx = old[t, 0] - px
+            dy = old[t, 1] - py
+            dz = old[t, 2] - pz
+            if dx * dx + dy * dy + dz * dz < r2:
+                return True
+    return False
