@@ -65,6 +65,8 @@ def _bad_inputs(tmp_path):
         "bad toml": (lambda: ["plan", text_file("bad.toml", "[site\ndemo = 1")], "is not valid TOML"),
         "unknown key": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"\ncel_m = 2')], "unknown key 'cel_m' in section [site]"),
         "negative cell size": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"'), "--set", "site.cell_m=-1"], "site.cell_m is invalid"),
+        "negative parallax": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"'), "--set", "fitness.min_parallax_deg=-5"],
+                              "fitness.min_parallax_deg is invalid"),
         "unknown camera": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"', '[camera]\nmodel = "gopro-hero9"')], "Unknown camera 'gopro-hero9'"),
         "zero focal length": (
             lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"', "[camera.custom]\nsensor_w_mm = 6.2\nsensor_h_mm = 4.65\nfocal_mm = 0\nimage_w_px = 4000\nimage_h_px = 3000")],

@@ -13,7 +13,10 @@ MINIMAL = '[site]\ndemo = "tintic-mill"\n'
 def test_defaults_follow_the_thesis():
     spec = job_from_text(MINIMAL).spec
     assert spec.network.photos == 80
-    assert spec.optimizer.population == 20 and spec.optimizer.generations == 4000
+    assert spec.optimizer.generations == 4000
+    # Not the thesis' 20 per island: one island of 40 beat two of 20 at equal evaluations.
+    assert spec.optimizer.islands == 1 and spec.optimizer.population == 40
+    assert spec.optimizer.init == "greedy" and spec.fitness.min_parallax_deg == 5.0
     assert spec.fitness.sectors == 5 and spec.fitness.min_views == 3
     assert spec.network.ceiling_agl_m == 120.0
     assert spec.camera.near_m == 2.0 and spec.camera.far_m == 45.0

@@ -73,7 +73,13 @@ max_agl_m = 24.0
 pitch = "nadir"
 [fitness]
 objective = "coverage"
+min_parallax_deg = 0
 [optimizer]
+# The thesis' GA (random start, no local search): this file tests the judge, on a network
+# whose reconstruction and whose broken variants are known to take seconds.
+init = "random"
+local_search = 0
+population = 20
 seed = 3
 generations = 30
 islands = 1
