@@ -95,7 +95,8 @@ def site_rows(args) -> list[dict]:
             row["candidates"], row["candidate_mb"] = g.candidates, g.candidate_bytes / 1e6
             if args.greedy_only:
                 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-                print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s, {g.candidates:,} candidates, "
+                print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s (candidates' visibility "
+                      f"{g.timings['views_s']:.1f} s), {g.candidates:,} candidates, "
                       f"visibility {row['candidate_mb']:.0f} MB, peak memory of this process so far {peak:,.0f} MB", flush=True)
                 continue
             memetic_job = load_job(DEMO, overrides + ['optimizer.init="greedy"', f"optimizer.local_search={args.local_search}"])

@@ -31,6 +31,14 @@ def pair_radius_m(far_m: float, min_parallax_deg: float) -> float:
 
 
 @jit
+def _closer(positions, a, b, r2):
+    dx = positions[a, 0] - positions[b, 0]
+    dy = positions[a, 1] - positions[b, 1]
+    dz = positions[a, 2] - positions[b, 2]
+    return dx * dx + dy * dy + dz * dz < r2
+
+
+@jit
 def close_pairs(positions, radius):
     """(k, 2) camera index pairs a < b whose centres are less than ``radius`` apart."""
     n = positions.shape[0]
@@ -38,21 +46,13 @@ def close_pairs(positions, radius):
     count = 0
     for a in range(n):
         for b in range(a + 1, n):
-            dx = positions[a, 0] - positions[b, 0]
-            dy = positions[a, 1] - positions[b, 1]
-            dz = positions[a, 2] - positions[b, 2]
-            if dx * dx + dy * dy + dz * dz < r2:
-                count += 1
+            count += _closer(positions, a, b, r2)
     out = np.empty((count, 2), np.int64)
     k = 0
     for a in range(n):
         for b in range(a + 1, n):
-            dx = positions[a, 0] - positions[b, 0]
-            dy = positions[a, 1] - positions[b, 1]
-            dz = positions[a, 2] - positions[b, 2]
-            if dx * dx + dy * dy + dz * dz < r2:
-                out[k, 0] = a
-                out[k, 1] = b
+            if _closer(positions, a, b, r2):
+                out[k, 0], out[k, 1] = a, b
                 k += 1
     return out
 
@@ -70,6 +70,24 @@ def _alike(xyz, i, pa, pb, cos_min):
 
 
 @jit
+def _pair_edges(p, pairs, positions, index, ptr, xyz, cos_min, stamp, e, edges):
+    """Samples where close pair p's views are alike: written as (sample, a, b) rows of
+    ``edges`` from row e on (None: only counted); returns e plus their number."""
+    a, b = pairs[p, 0], pairs[p, 1]
+    for j in range(ptr[a], ptr[a + 1]):
+        stamp[index[j]] = p
+    for j in range(ptr[b], ptr[b + 1]):
+        i = index[j]
+        if stamp[i] == p and _alike(xyz, i, positions[a], positions[b], cos_min):
+            if edges is not None:
+                edges[e, 0], edges[e, 1], edges[e, 2] = i, a, b
+            e += 1
+    for j in range(ptr[a], ptr[a + 1]):
+        stamp[index[j]] = -1
+    return e
+
+
+@jit
 def redundant_views(positions, pairs, index, ptr, xyz, cos_min, stamp, redundant):
     """Add to ``redundant`` (n_samples,) each sample's views minus its classes of alike views.
 
@@ -80,32 +98,14 @@ def redundant_views(positions, pairs, index, ptr, xyz, cos_min, stamp, redundant
     # Alike (sample, a, b) edges, counted and then filled.
     n_edges = 0
     for p in range(n_pairs):
-        a, b = pairs[p, 0], pairs[p, 1]
-        for j in range(ptr[a], ptr[a + 1]):
-            stamp[index[j]] = p
-        for j in range(ptr[b], ptr[b + 1]):
-            i = index[j]
-            if stamp[i] == p and _alike(xyz, i, positions[a], positions[b], cos_min):
-                n_edges += 1
-        for j in range(ptr[a], ptr[a + 1]):
-            stamp[index[j]] = -1
+        n_edges = _pair_edges(p, pairs, positions, index, ptr, xyz, cos_min, stamp, n_edges, None)
     if n_edges == 0:
         return 0
-    edge_sample = np.empty(n_edges, np.int64)
-    edge_a = np.empty(n_edges, np.int64)
-    edge_b = np.empty(n_edges, np.int64)
+    edges = np.empty((n_edges, 3), np.int64)
     e = 0
     for p in range(n_pairs):
-        a, b = pairs[p, 0], pairs[p, 1]
-        for j in range(ptr[a], ptr[a + 1]):
-            stamp[index[j]] = p
-        for j in range(ptr[b], ptr[b + 1]):
-            i = index[j]
-            if stamp[i] == p and _alike(xyz, i, positions[a], positions[b], cos_min):
-                edge_sample[e], edge_a[e], edge_b[e] = i, a, b
-                e += 1
-        for j in range(ptr[a], ptr[a + 1]):
-            stamp[index[j]] = -1
+        e = _pair_edges(p, pairs, positions, index, ptr, xyz, cos_min, stamp, e, edges)
+    edge_sample, edge_a, edge_b = edges[:, 0], edges[:, 1], edges[:, 2]
     # Per sample, a union-find over its cameras: each union that joins two classes is one
     # view that adds nothing.
     order = np.argsort(edge_sample, kind="mergesort")

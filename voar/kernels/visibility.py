@@ -399,7 +399,9 @@ def _shared_centre_views(poses, xyz, normal, bin_start, heights, surf, block_max
     """``_camera_views`` of several poses with one camera centre (headings and pitches of one
     spot), each line of sight walked once for all of them: counts[p] samples of pose p go to
     out_index[p], out_sector[p], out_dist[p].  The same sets as one pose at a time, since
-    the incidence, the line of sight and the sector depend on the centre alone."""
+    the incidence, the line of sight and the sector depend on the centre alone.  Those tests
+    are written out as in ``_camera_views``: taken into a shared function, they cost the
+    single camera a third of its time (numba calls it rather than inlining it)."""
     bin_x0, bin_y0, bin_size, gx0, gy0, cell, zmax = fparams[0], fparams[1], fparams[2], fparams[3], fparams[4], fparams[5], fparams[6]
     tan_h, tan_v, near, far, cos_inc, eps, step = fparams[7], fparams[8], fparams[9], fparams[10], fparams[11], fparams[12], fparams[13]
     nbx, nby, block, n_sectors, occlusion = iparams[0], iparams[1], iparams[2], iparams[3], iparams[4] != 0

@@ -222,9 +222,12 @@ def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int =
 
 
 @jit
-def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
-    """Exact change of a count-based objective (``fitness.score``, its rounded terms) if one camera were added."""
+def _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+    """Change of ``score_fixed`` if one camera seeing ``index`` were added; where
+    ``more_redundant`` is non-empty its view of sample i adds 1 - more_redundant[i] effective
+    views (0, or less where it joins two groups of alike views), else 1."""
     gain = np.int64(0)
+    counted = more_redundant.shape[0] > 0
     for k in range(index.shape[0]):
         i = index[k]
         w = weight[i]
@@ -233,9 +236,25 @@ def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, 
         v = views[i]
         occ = occupied[i]
         grown = occ + 1 if sector_counts[i, sector[k]] == 0 else occ
-        gain += fixed_term(sample_score(w, v + 1, grown, min_views, views_cap, objective, n_sectors))
+        added = 1 - more_redundant[i] if counted else 1
+        gain += fixed_term(sample_score(w, v + added, grown, min_views, views_cap, objective, n_sectors))
         gain -= fixed_term(sample_score(w, v, occ, min_views, views_cap, objective, n_sectors))
-    return gain / SCORE_SCALE
+    return gain
+
+
+@jit
+def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+    """Exact change of a count-based objective (``fitness.score``, its rounded terms) if one camera were added."""
+    every_view_counts = np.zeros(0, np.int32)
+    return _gain_fixed(index, sector, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap, objective,
+                       n_sectors) / SCORE_SCALE
+
+
+@jit
+def view_gain_adding(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+    """``view_gain`` of a camera some of whose views add no parallax (``_gain_fixed``)."""
+    return _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective,
+                       n_sectors) / SCORE_SCALE
 
 
 @jit
@@ -245,6 +264,7 @@ def view_gains(ks, indptr, index, sector, views, sector_counts, occupied, weight
     gain[t] and cover[t]; near[t] = 1 (gains left unset) where a candidate lies closer than
     ``radius`` to a chosen photo (``chosen_pos``), whose views it may repeat."""
     r2 = radius * radius
+    every_view_counts = np.zeros(0, np.int32)
     for t in range(ks.shape[0]):
         k = ks[t]
         near[t] = 0
@@ -257,44 +277,14 @@ def view_gains(ks, indptr, index, sector, views, sector_counts, occupied, weight
                 break
         if near[t]:
             continue
-        g = np.int64(0)
-        c = np.int64(0)
-        for j in range(indptr[k], indptr[k + 1]):
-            i = index[j]
-            w = weight[i]
-            if w == 0.0:
-                continue
-            v = views[i]
-            occ = occupied[i]
-            grown = occ + 1 if sector_counts[i, sector[j]] == 0 else occ
-            step = fixed_term(sample_score(w, v + 1, grown, min_views, views_cap, OBJECTIVE_COVERAGE, n_sectors))
-            step -= fixed_term(sample_score(w, v, occ, min_views, views_cap, OBJECTIVE_COVERAGE, n_sectors))
-            c += step
-            if objective == OBJECTIVE_COVERAGE:
-                g += step
-            else:
-                g += fixed_term(sample_score(w, v + 1, grown, min_views, views_cap, objective, n_sectors))
-                g -= fixed_term(sample_score(w, v, occ, min_views, views_cap, objective, n_sectors))
-        gain[t] = g / SCORE_SCALE
-        cover[t] = c / SCORE_SCALE
-
-
-@jit
-def view_gain_adding(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
-    """``view_gain`` of a camera some of whose views add no parallax: at sample i its view adds
-    1 - more_redundant[i] effective views (0, or less where it joins two groups of alike views)."""
-    gain = np.int64(0)
-    for k in range(index.shape[0]):
-        i = index[k]
-        w = weight[i]
-        if w == 0.0:
-            continue
-        v = views[i]
-        occ = occupied[i]
-        grown = occ + 1 if sector_counts[i, sector[k]] == 0 else occ
-        gain += fixed_term(sample_score(w, v + 1 - more_redundant[i], grown, min_views, views_cap, objective, n_sectors))
-        gain -= fixed_term(sample_score(w, v, occ, min_views, views_cap, objective, n_sectors))
-    return gain / SCORE_SCALE
+        seen, sectors = index[indptr[k]:indptr[k + 1]], sector[indptr[k]:indptr[k + 1]]
+        cover[t] = _gain_fixed(seen, sectors, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap,
+                               OBJECTIVE_COVERAGE, n_sectors) / SCORE_SCALE
+        if objective == OBJECTIVE_COVERAGE:
+            gain[t] = cover[t]
+        else:
+            gain[t] = _gain_fixed(seen, sectors, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap,
+                                  objective, n_sectors) / SCORE_SCALE
 
 
 @jit
