@@ -45,7 +45,7 @@ def test_children_follow_the_operators_and_decode_as_the_problem_does(terrain, h
     settings = GASettings(population=12, generations=100, mutation_cameras=2, p_mutation=0.5)
     mutated_rows = 0
     for generation in range(1, 30):
-        children, child_poses, changed, mothers = breed_children(rng, genomes, poses, scores, problem, settings, generation)
+        children, child_poses, changed, mothers, _ = breed_children(rng, genomes, poses, scores, problem, settings, generation)
         assert children.shape == genomes.shape and child_poses.shape == genomes.shape
         # Every pose is Problem.decode's, to the bit (so a camera's cached visibility is found again).
         for c in range(len(children)):
@@ -72,7 +72,7 @@ def test_the_tournament_mother_is_the_best_of_its_draws_and_rates_match_the_sett
     crossed = mutated = 0
     mother_counts = np.zeros(20)
     for generation in range(1, draws // 20 + 1):
-        children, _, changed, mothers = breed_children(rng, genomes, poses, scores, problem, settings, generation)
+        children, _, changed, mothers, _ = breed_children(rng, genomes, poses, scores, problem, settings, generation)
         np.add.at(mother_counts, mothers, 1)
         rows = {row.tobytes() for g in genomes for row in g}
         for c in range(20):
@@ -86,7 +86,7 @@ def test_the_tournament_mother_is_the_best_of_its_draws_and_rates_match_the_sett
     assert crossed / draws < 0.7 + 4 * np.sqrt(0.21 / draws) and crossed / draws > 0.4
     # A tournament of the whole population picks the best nearly always.
     strong = dataclasses.replace(settings, tournament=60)
-    _, _, _, mothers = breed_children(rng, genomes, poses, scores, problem, strong, 1)
+    _, _, _, mothers, _ = breed_children(rng, genomes, poses, scores, problem, strong, 1)
     assert np.mean(mothers == np.argmax(scores)) > 0.9
 
 

@@ -66,12 +66,14 @@ def _height_at(z, x0, y0, cell, x, y):
 
 
 @jit
-def breed(genomes, poses, scores, u, lower, upper, free, k, p_crossover, p_mutation, a, cameras, z, x0, y0, cell, heading,
-          children, child_poses, changed, mothers):
+def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_mutation, a, cameras, z, x0, y0, cell, heading,
+          children, child_poses, changed, mothers, child_ids):
     """Fill ``children`` (P, n_cam, 5), their decoded ``child_poses``, ``changed`` (P, n_cam)
     (slots whose camera differs from the mother's) and ``mothers`` (P,) from the parents'
     ``genomes``, ``poses`` and ``scores``; ``u`` (P, uniforms_per_child) the random numbers,
-    ``a`` the mutation's exponent (1 - g / G)^b, ``heading`` the nadir yaw (nan: the genome's)."""
+    ``a`` the mutation's exponent (1 - g / G)^b, ``heading`` the nadir yaw (nan: the genome's).
+    ``child_ids`` (P, n_cam) gets the parents' camera ``ids`` of the cameras a child inherits,
+    and -1 for those its mutation moved."""
     n_children, n_cam = children.shape[0], children.shape[1]
     everyone = np.arange(n_cam)
     for c in range(n_children):
@@ -84,6 +86,7 @@ def breed(genomes, poses, scores, u, lower, upper, free, k, p_crossover, p_mutat
         mothers[c] = mother
         children[c] = genomes[mother]
         child_poses[c] = poses[mother]
+        child_ids[c] = ids[mother]
         do_cross = uc[at] < p_crossover
         at += 1
         if do_cross:
@@ -107,6 +110,7 @@ def breed(genomes, poses, scores, u, lower, upper, free, k, p_crossover, p_mutat
                 for j in range(n):
                     children[c, slots[j]] = genomes[father, donors[j]]
                     child_poses[c, slots[j]] = poses[father, donors[j]]
+                    child_ids[c, slots[j]] = ids[father, donors[j]]
         at += 3 + 2 * n_cam
         do_mutate = uc[at] < p_mutation
         at += 1
@@ -114,6 +118,7 @@ def breed(genomes, poses, scores, u, lower, upper, free, k, p_crossover, p_mutat
             chosen = _smallest_keys(uc[at: at + n_cam], everyone, min(cameras, n_cam))
             g_at = at + n_cam
             for i in chosen:
+                child_ids[c, i] = -1
                 for gene in range(GENES):
                     if not free[gene]:
                         continue
@@ -143,11 +148,14 @@ def breed(genomes, poses, scores, u, lower, upper, free, k, p_crossover, p_mutat
                 if children[c, i, gene] != genomes[mother, i, gene]:
                     same = False
             changed[c, i] = not same
+            if same:
+                child_ids[c, i] = ids[mother, i]
 
 
 def breed_children(rng: np.random.Generator, genomes: np.ndarray, poses: np.ndarray, scores: np.ndarray, problem: Problem, settings,
-                   generation: int):
-    """(children, child_poses, changed, mothers) of one generation (module docstring)."""
+                   generation: int, ids=None):
+    """(children, child_poses, changed, mothers, child_ids) of one generation (module
+    docstring; ``ids`` the parents' camera ids, or none)."""
     n_children, n_cam = settings.population, genomes.shape[1]
     cameras = min(settings.mutation_cameras, n_cam)
     u = rng.random((n_children, uniforms_per_child(n_cam, settings.tournament, cameras)))
@@ -156,8 +164,11 @@ def breed_children(rng: np.random.Generator, genomes: np.ndarray, poses: np.ndar
     child_poses = np.empty((n_children, n_cam, GENES))
     changed = np.empty((n_children, n_cam), np.bool_)
     mothers = np.empty(n_children, np.int64)
+    ids = np.zeros(genomes.shape[:2], np.int64) if ids is None else ids
+    child_ids = np.empty((n_children, n_cam), np.int64)
     t = problem.terrain
     heading = np.nan if problem.heading_deg is None else float(problem.heading_deg)
-    breed(genomes, poses, scores, u, problem.lower, problem.upper, problem.free, settings.tournament, settings.p_crossover, settings.p_mutation,
-          a, cameras, t.heights_m, float(t.x0_m), float(t.y0_m), float(t.cell_m), heading, children, child_poses, changed, mothers)
-    return children, child_poses, changed, mothers
+    breed(genomes, poses, ids, scores, u, problem.lower, problem.upper, problem.free, settings.tournament, settings.p_crossover, settings.p_mutation,
+          a, cameras, t.heights_m, float(t.x0_m), float(t.y0_m), float(t.cell_m), heading, children, child_poses, changed, mothers,
+          child_ids)
+    return children, child_poses, changed, mothers, child_ids

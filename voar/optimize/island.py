@@ -15,8 +15,9 @@ import numpy as np
 
 from voar.config import section_values
 from voar.kernels.evaluator import Evaluator
-from voar.kernels.fitness import OBJECTIVE_COVERAGE, coverage_metrics
+from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics
 from voar.optimize.breed import breed_children
+from voar.optimize.generation import PopulationCounts
 from voar.optimize.greedy import candidate_inverse, view_gains
 from voar.optimize.operators import CROSSOVERS, nonuniform_mutation, survivors, tournament
 from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
@@ -101,6 +102,12 @@ LATTICE_SAMPLES = 4
 PERTURB_SHARE = 0.1
 
 
+def _history_row(index, generation, scores, best_views, scene, evaluations, wall_s) -> dict:
+    return {"island": index, "generation": generation, "best": float(scores[0]), "mean": float(scores.mean()),
+            "best_functional_coverage": coverage_metrics(best_views, scene)["functional_coverage"], "evaluations": evaluations,
+            "wall_s": wall_s}
+
+
 def new_island(index: int, seed_sequence: np.random.SeedSequence, problem: Problem, settings: GASettings, seed_genomes=None,
                perturb: bool = False) -> IslandState:
     """A fresh island, unscored: random population, optionally starting with given genomes;
@@ -140,6 +147,7 @@ class IslandRunner:
         self.lattice = lattice
         self._inverse = None
         self.evaluator = Evaluator(scene)
+        self._counts = None
         self._states: dict[bytes, object] = {}
 
     def _network(self, genome: np.ndarray):
@@ -161,6 +169,8 @@ class IslandRunner:
         coverage, evaluations, wall time.  The children are bred first, in one random stream,
         and then scored, on ``threads`` threads: the result does not depend on the count.
         """
+        if self.counts_in_rows():
+            return self._evolve_rows(island, generations, threads)
         s, problem = self.settings, self.problem
         rng = np.random.Generator(np.random.PCG64())
         rng.bit_generator.state = island.rng_state
@@ -179,7 +189,7 @@ class IslandRunner:
         for _ in range(generations):
             generation += 1
             if compiled:
-                children, stacked, changed, mothers = breed_children(rng, genomes, np.stack([p[2] for p in parents]), scores, problem, s, generation)
+                children, stacked, changed, mothers, _ = breed_children(rng, genomes, np.stack([p[2] for p in parents]), scores, problem, s, generation)
                 child_poses = list(stacked)
                 bred = [(parents[m][1], child_poses[c], np.flatnonzero(changed[c])) for c, m in enumerate(mothers)]
             else:
@@ -201,18 +211,8 @@ class IslandRunner:
                     genomes[0], state, poses = better
                     scores[0] = state.score
                     parents[0] = (genomes[0].tobytes(), state, poses)
-            best_cov = coverage_metrics(parents[0][1].views, self.scene)["functional_coverage"]
-            history.append(
-                {
-                    "island": island.index,
-                    "generation": generation,
-                    "best": float(scores[0]),
-                    "mean": float(scores.mean()),
-                    "best_functional_coverage": best_cov,
-                    "evaluations": evaluations,
-                    "wall_s": wall_before + time.perf_counter() - t0,
-                }
-            )
+            history.append(_history_row(island.index, generation, scores, parents[0][1].views, self.scene, evaluations,
+                                        wall_before + time.perf_counter() - t0))
         self._states = {key: (state, poses) for key, state, poses in parents}
         return replace(
             island,
@@ -223,6 +223,62 @@ class IslandRunner:
             history=tuple(history),
             evaluations=evaluations,
         )
+
+    def counts_in_rows(self) -> bool:
+        """Whether generations run on ``PopulationCounts``: the compiled breeding under a
+        count-based objective (the reconstruction objective's pair sums stay in ``Evaluator``)."""
+        return self.settings.crossover == "exchange" and self.scene.objective != OBJECTIVE_RECONSTRUCTION
+
+    def _evolve_rows(self, island: IslandState, generations: int, threads: int) -> IslandState:
+        """``evolve`` with the population's counts in rows and each generation's children
+        scored in compiled calls (``voar.optimize.generation``): the same children, scores
+        and survivors, with the GIL held only between the calls."""
+        s, problem = self.settings, self.problem
+        rng = np.random.Generator(np.random.PCG64())
+        rng.bit_generator.state = island.rng_state
+        if self._counts is None:
+            self._counts = PopulationCounts(self.scene, problem.n_cam, s.population)
+        counts = self._counts
+        genomes = island.genomes
+        evaluations = island.evaluations + counts.set_parents(genomes, self._network_views)
+        self._states = {}
+        scores = counts.scores()
+        history = list(island.history)
+        wall_before = history[-1]["wall_s"] if history else 0.0
+        pool_threads = self.evaluator._threads(threads) if threads > 1 else None
+        t0 = time.perf_counter()
+        generation = island.generation
+        for _ in range(generations):
+            generation += 1
+            children, child_poses, changed, mothers, child_ids = breed_children(rng, genomes, counts.parent_poses(), scores, problem, s,
+                                                                                generation, counts.parent_ids())
+            child_fixed, child_full = counts.score(child_poses, changed, mothers, child_ids, pool_threads, threads)
+            evaluations += s.population
+            pool_scores = np.concatenate([scores, child_fixed / SCORE_SCALE])
+            keep = survivors(pool_scores, s.population)
+            counts.advance(keep, child_poses, changed, mothers, child_ids, child_fixed, child_full)
+            genomes = np.concatenate([genomes, children])[keep]
+            scores = pool_scores[keep]
+            if s.local_search > 0.0 and rng.random() < s.local_search:
+                state, poses = counts.network(0)
+                better = self._local_search(rng, genomes[0], state, poses, generation)
+                evaluations += s.local_search_proposals
+                if better is not None:
+                    genomes[0], state, poses = better
+                    scores[0] = state.score
+                    counts.replace(0, state, poses, self.evaluator.cameras(poses))
+            history.append(_history_row(island.index, generation, scores, counts.effective_views(0), self.scene, evaluations,
+                                        wall_before + time.perf_counter() - t0))
+        counts.remember(genomes)
+        return replace(island, generation=generation, genomes=genomes, scores=scores, rng_state=rng.bit_generator.state,
+                       history=tuple(history), evaluations=evaluations)
+
+    def _network_views(self, genome: np.ndarray):
+        """(state, poses, cameras' visibility, whether it was evaluated) of a genome: from the
+        last generation if known."""
+        fresh = genome.tobytes() not in self._states
+        _, state, poses = self._network(genome)
+        return state, poses, self.evaluator.cameras(np.asarray(poses, dtype=np.float64)), fresh
 
     def _breed_python(self, rng, genomes, scores, parents, generation, crossover):
         """(children, their poses, [(mother's state, poses, changed slots)]) of one generation,

@@ -1,0 +1,419 @@
+"""A generation scored in compiled calls: the population's counts in rows, its cameras in one pool.
+
+Under the count-based objectives a child differs from its mother in a few cameras, and its
+score is the mother's changed by the samples those cameras see (``delta_score``).  Done one
+child at a time from Python, the bookkeeping around that change (pose keys, the multiset of
+cameras, look-ups, the parallax test, the state object) holds the GIL for most of a child's
+time, so islands on threads wait for each other.  Here every camera's visibility lives in one
+CSR pool (``CameraPool``), addressed by an id that stands for its exact pose bytes; every
+parent's per-sample counts live in one row of ``Rows``; and a whole generation's children are
+scored in one call without the GIL (``score_children``), the survivors' rows built in one more
+(``build_rows``).  Python only finds the ids of the mutated cameras.
+
+The scores are the ones ``Evaluator.derive`` gives, integer for integer: the same cameras
+removed and added (a multiset difference over the changed slots), the same redundancy rule (a
+child whose changed camera is close to another is counted afresh, with the parallax rule of
+``voar.kernels.parallax``), the same fixed-point sum.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from voar.kernels._jit import jit
+from voar.kernels.evaluator import NetworkState, pose_key
+from voar.kernels.fitness import SCORE_SCALE, add_views, delta_score, score_fixed
+from voar.kernels.parallax import close_pairs, redundant_views, slot_changes_close
+from voar.kernels.visibility import camera_views
+
+
+class CameraPool:
+    """Visibility of cameras by id: camera k's samples are ``index[start[k]:start[k] + count[k]]``."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.ids: dict[bytes, int] = {}
+        self.start = np.zeros(1024, np.int64)
+        self.count = np.zeros(1024, np.int64)
+        self.index = np.zeros(1 << 20, np.int32)
+        self.sector = np.zeros(1 << 20, np.int8)
+        self.n_cams = 0
+        self.n_views = 0
+
+    def id_of(self, pose: np.ndarray, views=None) -> int:
+        """The id of the camera at ``pose`` (its visibility computed the first time, unless given)."""
+        key = pose.tobytes()
+        found = self.ids.get(key)
+        if found is not None:
+            return found
+        cam = views if views is not None else camera_views(self.scene, pose)
+        return self._add(key, cam.index, cam.sector)
+
+    def _add(self, key: bytes, index: np.ndarray, sector: np.ndarray) -> int:
+        k, n = self.n_cams, index.shape[0]
+        if k == self.start.shape[0]:
+            self.start = np.concatenate([self.start, np.zeros_like(self.start)])
+            self.count = np.concatenate([self.count, np.zeros_like(self.count)])
+        if self.n_views + n > self.index.shape[0]:
+            size = max(2 * self.index.shape[0], self.n_views + n)
+            self.index = np.concatenate([self.index[: self.n_views], np.zeros(size - self.n_views, np.int32)])
+            self.sector = np.concatenate([self.sector[: self.n_views], np.zeros(size - self.n_views, np.int8)])
+        self.index[self.n_views: self.n_views + n] = index
+        self.sector[self.n_views: self.n_views + n] = sector
+        self.start[k], self.count[k] = self.n_views, n
+        self.ids[key] = k
+        self.n_cams += 1
+        self.n_views += n
+        return k
+
+    def compact(self, live: np.ndarray) -> np.ndarray:
+        """Keep only the cameras ``live`` (ids, any shape) names; returns them renumbered."""
+        keep = np.unique(live)
+        keys = {k: key for key, k in self.ids.items()}
+        old_start, old_count, old_index, old_sector = self.start, self.count, self.index, self.sector
+        self.ids, self.n_cams, self.n_views = {}, 0, 0
+        self.start, self.count = np.zeros_like(old_start), np.zeros_like(old_count)
+        self.index, self.sector = np.zeros_like(old_index), np.zeros_like(old_sector)
+        renumber = np.full(old_start.shape[0], -1, np.int64)
+        for k in keep:
+            s, n = old_start[k], old_count[k]
+            renumber[k] = self._add(keys[k], old_index[s: s + n], old_sector[s: s + n])
+        return renumber[live]
+
+
+class Rows:
+    """Per-sample counts of networks, one per row: raw views, sector counts, occupied sectors,
+    redundant views (``NetworkState``'s arrays), the fixed-point score, camera ids and poses."""
+
+    def __init__(self, scene, n_cam: int, rows: int):
+        n, sectors = scene.n, scene.sectors
+        self.raw = np.zeros((rows, n), np.int32)
+        self.sectors = np.zeros((rows, n, sectors), np.int16)
+        self.occupied = np.zeros((rows, n), np.int8)
+        self.redundant = np.zeros((rows, n), np.int32)
+        self.fixed = np.zeros(rows, np.int64)
+        self.ids = np.zeros((rows, n_cam), np.int64)
+        self.poses = np.zeros((rows, n_cam, 5))
+
+    @property
+    def n(self) -> int:
+        return self.fixed.shape[0]
+
+    def grow(self, rows: int) -> None:
+        """At least ``rows`` rows, the existing kept."""
+        extra = rows - self.n
+        if extra <= 0:
+            return
+        for name in ("raw", "sectors", "occupied", "redundant", "fixed", "ids", "poses"):
+            a = getattr(self, name)
+            setattr(self, name, np.concatenate([a, np.zeros((extra, *a.shape[1:]), a.dtype)]))
+
+    def store(self, row: int, state, ids: np.ndarray, poses: np.ndarray) -> None:
+        """Write a ``NetworkState`` (count-based) into ``row``."""
+        self.raw[row] = state.raw_views
+        self.sectors[row] = state.sector_counts
+        self.occupied[row] = state.occupied
+        self.redundant[row] = 0 if state.redundant is None else state.redundant
+        self.fixed[row] = state.fixed
+        self.ids[row] = ids
+        self.poses[row] = poses
+
+
+@jit
+def _changes(mother_ids, child_ids, changed_row, ops, signs):
+    """The cameras a child removes (sign -1) and adds (+1) against its mother: the multiset
+    difference of the changed slots' ids.  Writes ``ops`` and ``signs``; returns their number
+    and the changed slots."""
+    slots = np.flatnonzero(changed_row)
+    k = slots.shape[0]
+    gone = np.empty(k, np.int64)
+    new = np.empty(k, np.int64)
+    for t in range(k):
+        gone[t] = mother_ids[slots[t]]
+        new[t] = child_ids[slots[t]]
+    matched = np.zeros(k, np.bool_)
+    m = 0
+    for t in range(k):
+        hit = -1
+        for u in range(k):
+            if not matched[u] and new[u] == gone[t]:
+                hit = u
+                break
+        if hit >= 0:
+            matched[hit] = True
+        else:
+            ops[m], signs[m] = gone[t], -1
+            m += 1
+    for u in range(k):
+        if not matched[u]:
+            ops[m], signs[m] = new[u], 1
+            m += 1
+    return m, slots
+
+
+@jit
+def _gather(ids, signs_in, m, start, count, pool_index, pool_sector):
+    """(index, sector, ptr, signs) of ``m`` pool cameras, end to end."""
+    ptr = np.zeros(m + 1, np.int64)
+    for t in range(m):
+        ptr[t + 1] = ptr[t] + count[ids[t]]
+    index = np.empty(ptr[m], np.int32)
+    sector = np.empty(ptr[m], np.int8)
+    for t in range(m):
+        s = start[ids[t]]
+        for j in range(count[ids[t]]):
+            index[ptr[t] + j] = pool_index[s + j]
+            sector[ptr[t] + j] = pool_sector[s + j]
+    signs = np.empty(m, np.int64)
+    for t in range(m):
+        signs[t] = signs_in[t]
+    return index, sector, ptr, signs
+
+
+@jit
+def _redundancy(child_ids, positions, start, count, pool_index, xyz, cos_min, radius, pair_stamp, out_redundant):
+    """A network's redundant views from zero (``redundant_views``), over the samples of its
+    cameras that have a close neighbour only: the others take no part."""
+    out_redundant[:] = 0
+    if radius <= 0.0:
+        return
+    pairs = close_pairs(positions, radius)
+    if pairs.shape[0] == 0:
+        return
+    n_cam = positions.shape[0]
+    paired = np.zeros(n_cam, np.bool_)
+    for p in range(pairs.shape[0]):
+        paired[pairs[p, 0]] = True
+        paired[pairs[p, 1]] = True
+    ptr = np.zeros(n_cam + 1, np.int64)
+    for k in range(n_cam):
+        ptr[k + 1] = ptr[k] + (count[child_ids[k]] if paired[k] else 0)
+    index = np.empty(ptr[n_cam], np.int32)
+    for k in range(n_cam):
+        s = start[child_ids[k]]
+        for j in range(ptr[k + 1] - ptr[k]):
+            index[ptr[k] + j] = pool_index[s + j]
+    redundant_views(positions, pairs, index, ptr, xyz, cos_min, pair_stamp, out_redundant)
+
+
+@jit
+def _changed_counts(r, ops, signs, m, child_ids, positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz, cos_min,
+                    radius, pair_stamp, out_raw, out_sectors, out_occupied, out_redundant):
+    """Counts of a child counted afresh: row ``r`` (its mother's) with the ``m`` cameras of
+    ``ops`` removed or added, and its redundant views from its own close pairs."""
+    out_raw[:] = raw[r]
+    out_sectors[:] = sectors[r]
+    out_occupied[:] = occupied[r]
+    for k in range(m):
+        s, n = start[ops[k]], count[ops[k]]
+        add_views(pool_index[s: s + n], pool_sector[s: s + n], signs[k], out_raw, out_sectors, out_occupied)
+    _redundancy(child_ids, positions, start, count, pool_index, xyz, cos_min, radius, pair_stamp, out_redundant)
+
+
+@jit
+def score_children(first, last, mothers, parent_rows, changed, child_ids, child_poses, raw, sectors, occupied, redundant, fixed, row_ids,
+                   row_poses, start, count, pool_index, pool_sector, weight, min_views, views_cap, objective, n_sectors, xyz, cos_min,
+                   radius, stamp, mark, pair_stamp, slot, touched, new_views, new_sectors, new_occupied, full_raw, full_sectors,
+                   full_occupied, full_redundant, out_fixed, out_full):
+    """Fixed-point scores of children ``first:last``: each from its mother's row changed by the
+    cameras it removes and adds; when as many cameras change as it has or a changed camera is
+    close to another (``out_full``), the counts changed in scratch and the score and redundant
+    views counted afresh.  ``stamp`` holds values below ``mark``
+    (returned advanced), ``pair_stamp`` values below 0; the ``full_`` arrays are scratch."""
+    n_cam = changed.shape[1]
+    ops = np.empty(2 * n_cam, np.int64)
+    signs = np.empty(2 * n_cam, np.int64)
+    for c in range(first, last):
+        r = parent_rows[mothers[c]]
+        m, slots = _changes(row_ids[r], child_ids[c], changed[c], ops, signs)
+        full = m >= n_cam
+        if not full and radius > 0.0 and slots.shape[0] > 0:
+            old = np.empty((slots.shape[0], 5))
+            for t in range(slots.shape[0]):
+                old[t] = row_poses[r, slots[t]]
+            full = slot_changes_close(child_poses[c], slots, old, radius)
+        out_full[c] = full
+        if full:
+            positions = np.ascontiguousarray(child_poses[c, :, :3])
+            _changed_counts(r, ops, signs, m, child_ids[c], positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz,
+                            cos_min, radius, pair_stamp, full_raw, full_sectors, full_occupied, full_redundant)
+            out_fixed[c] = score_fixed(full_raw - full_redundant, full_occupied, weight, min_views, views_cap, objective, n_sectors)
+        else:
+            index, sector, ptr, sg = _gather(ops, signs, m, start, count, pool_index, pool_sector)
+            mark += 1
+            out_fixed[c] = fixed[r] + delta_score(raw[r], sectors[r], occupied[r], redundant[r], index, sector, ptr, sg, weight, min_views,
+                                                  views_cap, objective, n_sectors, stamp, mark, slot, touched, new_views, new_sectors,
+                                                  new_occupied)
+    return mark
+
+
+@jit
+def build_rows(kept, targets, mothers, parent_rows, changed, child_ids, child_poses, child_fixed, child_full, raw, sectors, occupied,
+               redundant, fixed, row_ids, row_poses, start, count, pool_index, pool_sector, xyz, cos_min, radius, pair_stamp):
+    """Rows ``targets`` of the kept children ``kept`` (free rows: no parent's), from their
+    mothers' rows changed as ``score_children`` scored them (their redundancy counted afresh
+    where it did)."""
+    n_cam = changed.shape[1]
+    ops = np.empty(2 * n_cam, np.int64)
+    signs = np.empty(2 * n_cam, np.int64)
+    for q in range(kept.shape[0]):
+        c, t = kept[q], targets[q]
+        r = parent_rows[mothers[c]]
+        m, _ = _changes(row_ids[r], child_ids[c], changed[c], ops, signs)
+        if child_full[c]:
+            positions = np.ascontiguousarray(child_poses[c, :, :3])
+            _changed_counts(r, ops, signs, m, child_ids[c], positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz,
+                            cos_min, radius, pair_stamp, raw[t], sectors[t], occupied[t], redundant[t])
+        else:
+            raw[t] = raw[r]
+            sectors[t] = sectors[r]
+            occupied[t] = occupied[r]
+            redundant[t] = redundant[r]
+            for k in range(m):
+                s, n = start[ops[k]], count[ops[k]]
+                add_views(pool_index[s: s + n], pool_sector[s: s + n], signs[k], raw[t], sectors[t], occupied[t])
+        fixed[t] = child_fixed[c]
+        row_ids[t] = child_ids[c]
+        row_poses[t] = child_poses[c]
+
+
+class PopulationCounts:
+    """An island's parents as rows of ``Rows``, their children scored and kept in compiled calls.
+
+    Parent i's counts are row ``parent_rows[i]``; rows no parent holds are free, and a kept
+    child or a replaced parent is always written into a free row, so a row is never changed
+    while a parent reads it.  ``remember`` keys the rows by genome between ``evolve`` calls.
+    """
+
+    #: Compact the camera pool when it holds more than this many times its live views.
+    POOL_SLACK = 4
+    POOL_MIN_VIEWS = 1 << 22
+
+    def __init__(self, scene, n_cam: int, population: int):
+        self.scene = scene
+        self.pool = CameraPool(scene)
+        self.rows = Rows(scene, n_cam, population + max(population // 2, 2))
+        self.parent_rows = np.zeros(0, np.int64)
+        self.by_genome: dict[bytes, int] = {}
+        self.radius = float(scene.parallax_radius_m)
+        self._scratch: list = []
+
+    # -- parents ---------------------------------------------------------------------------
+    def set_parents(self, genomes: np.ndarray, network_of) -> int:
+        """Rows for ``genomes``: the remembered ones kept (equal genomes share a row: rows are
+        only read once held), the others written from ``network_of(genome) -> (NetworkState,
+        poses, the cameras' CameraViews, whether it was evaluated)``; returns how many were."""
+        self.parent_rows = np.array([self.by_genome.get(g.tobytes(), -1) for g in genomes], np.int64)
+        evaluated = 0
+        written: dict[bytes, int] = {}
+        for i in np.flatnonzero(self.parent_rows < 0):
+            key = genomes[i].tobytes()
+            if key in written:
+                self.parent_rows[i] = written[key]
+                continue
+            state, poses, cams, fresh = network_of(genomes[i])
+            evaluated += fresh
+            row = self._free_rows(1)[0]
+            ids = [self.pool.id_of(np.ascontiguousarray(p, dtype=np.float64), cam) for p, cam in zip(poses, cams)]
+            self.rows.store(row, state, np.array(ids, np.int64), poses)
+            self.parent_rows[i] = written[key] = row
+        self.by_genome = {}
+        return evaluated
+
+    def remember(self, genomes: np.ndarray) -> None:
+        self.by_genome = {g.tobytes(): int(r) for g, r in zip(genomes, self.parent_rows)}
+        live = self.rows.ids[self.parent_rows]
+        live_views = int(self.pool.count[np.unique(live)].sum())
+        if self.pool.n_views > max(self.POOL_SLACK * live_views, self.POOL_MIN_VIEWS):
+            self.rows.ids[self.parent_rows] = self.pool.compact(live)
+
+    def _free_rows(self, k: int) -> np.ndarray:
+        taken = np.zeros(self.rows.n, np.bool_)
+        taken[self.parent_rows[self.parent_rows >= 0]] = True
+        free = np.flatnonzero(~taken)
+        if free.size < k:
+            self.rows.grow(self.rows.n + k - free.size)
+            return self._free_rows(k)
+        return free[:k]
+
+    def scores(self) -> np.ndarray:
+        return self.rows.fixed[self.parent_rows] / SCORE_SCALE
+
+    def parent_ids(self) -> np.ndarray:
+        return self.rows.ids[self.parent_rows]
+
+    def parent_poses(self) -> np.ndarray:
+        return self.rows.poses[self.parent_rows]
+
+    def effective_views(self, i: int) -> np.ndarray:
+        r = self.parent_rows[i]
+        return self.rows.raw[r] - self.rows.redundant[r]
+
+    def network(self, i: int):
+        """(NetworkState, poses) of parent i, as ``Evaluator`` would hold it (copies)."""
+        r, rows = self.parent_rows[i], self.rows
+        redundant = rows.redundant[r].copy() if rows.redundant[r].any() else None
+        poses = rows.poses[r].copy()
+        state = NetworkState(tuple(pose_key(p) for p in poses), rows.raw[r].copy(), rows.sectors[r].copy(), rows.occupied[r].copy(),
+                             float(rows.fixed[r] / SCORE_SCALE), fixed=int(rows.fixed[r]), redundant=redundant)
+        return state, poses
+
+    def replace(self, i: int, state, poses: np.ndarray, cams: list) -> None:
+        """Parent i becomes the network ``state`` (its cameras' visibility ``cams``)."""
+        row = self._free_rows(1)[0]
+        ids = [self.pool.id_of(np.ascontiguousarray(p, dtype=np.float64), cam) for p, cam in zip(poses, cams)]
+        self.rows.store(row, state, np.array(ids, np.int64), poses)
+        self.parent_rows[i] = row
+
+    # -- children --------------------------------------------------------------------------
+    def score(self, child_poses, changed, mothers, child_ids, pool_threads=None, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(fixed-point scores, counted-afresh flags) of a generation's children; ``child_ids``
+        (-1 for a camera the breeding made) are completed in place."""
+        for c, i in zip(*np.nonzero(child_ids < 0)):
+            child_ids[c, i] = self.pool.id_of(child_poses[c, i])
+        n_children = child_ids.shape[0]
+        out_fixed = np.empty(n_children, np.int64)
+        out_full = np.empty(n_children, np.bool_)
+        chunks = max(1, min(threads, n_children))
+        bounds = np.linspace(0, n_children, chunks + 1).astype(np.int64)
+        while len(self._scratch) < chunks:
+            self._scratch.append(self._new_scratch())
+
+        def run(k: int) -> None:
+            scratch = self._scratch[k]
+            scratch[1] = self._score_range(int(bounds[k]), int(bounds[k + 1]), child_poses, changed, mothers, child_ids, scratch, out_fixed,
+                                           out_full)
+
+        if chunks == 1 or pool_threads is None:
+            for k in range(chunks):
+                run(k)
+        else:
+            list(pool_threads.map(run, range(chunks)))
+        return out_fixed, out_full
+
+    def _score_range(self, first, last, child_poses, changed, mothers, child_ids, scratch, out_fixed, out_full) -> int:
+        s, rows, pool = self.scene, self.rows, self.pool
+        stamp, mark, pair_stamp, slot, touched, new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant = scratch
+        return score_children(first, last, mothers, self.parent_rows, changed, child_ids, child_poses, rows.raw, rows.sectors, rows.occupied,
+                              rows.redundant, rows.fixed, rows.ids, rows.poses, pool.start, pool.count, pool.index, pool.sector, s.weight,
+                              s.min_views, s.views_cap, s.objective, s.sectors, s.xyz, s.min_parallax_cos, self.radius, stamp, mark,
+                              pair_stamp, slot, touched, new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant,
+                              out_fixed, out_full)
+
+    def _new_scratch(self) -> list:
+        n, sectors = self.scene.n, self.scene.sectors
+        return [np.full(n, -1, np.int64), 0, np.full(n, -1, np.int64), np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32),
+                np.zeros((n, sectors), np.int16), np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, sectors), np.int16),
+                np.zeros(n, np.int8), np.zeros(n, np.int32)]
+
+    def advance(self, keep: np.ndarray, child_poses, changed, mothers, child_ids, child_fixed, child_full) -> None:
+        """The survivors ``keep`` (indices into parents then children) become the parents."""
+        n_parents = self.parent_rows.shape[0]
+        kept = keep[keep >= n_parents] - n_parents
+        targets = self._free_rows(kept.size)
+        s, rows, pool = self.scene, self.rows, self.pool
+        build_rows(kept.astype(np.int64), targets.astype(np.int64), mothers, self.parent_rows, changed, child_ids, child_poses, child_fixed,
+                   child_full, rows.raw, rows.sectors, rows.occupied, rows.redundant, rows.fixed, rows.ids, rows.poses, pool.start, pool.count,
+                   pool.index, pool.sector, s.xyz, s.min_parallax_cos, self.radius, self._scratch[0][2])
+        row_of_child = dict(zip(kept.tolist(), targets.tolist()))
+        self.parent_rows = np.array([self.parent_rows[j] if j < n_parents else row_of_child[j - n_parents] for j in keep], np.int64)
