@@ -17,7 +17,7 @@ from voar.config import job_from_text
 from voar.kernels.scene import scene_for
 from voar.optimize.archipelago import ArchipelagoSettings, migrate, run_archipelago
 from voar.optimize.backends import InProcessBackend, ThreadBackend
-from voar.optimize.island import GASettings, IslandState
+from voar.optimize.island import GASettings, IslandRunner, IslandState
 from voar.optimize.operators import blend_crossover, exchange_crossover, match_cameras, nonuniform_mutation, survivors, tournament
 from voar.grid import longest_edge_angle_deg
 from voar.optimize.problem import AGL, PITCH, YAW, problem_for
@@ -198,6 +198,28 @@ def test_same_seed_same_champion_inprocess_and_threads(small):
     assert np.array_equal(a.champion, b.champion)
     assert a.score == b.score
     assert [r["best"] for r in a.history] == [r["best"] for r in b.history]
+
+
+def test_generations_in_rows_give_the_islands_network_states_give(small, monkeypatch):
+    """The compiled generation (``PopulationCounts``) against ``Evaluator.derive`` child by
+    child: the same champion, history and evaluations, with migrants and the local search."""
+    job, _, scene, problem = small
+    settings = GASettings.from_spec(job.spec.optimizer.model_copy(update={"local_search": 0.5}))
+    arch = ArchipelagoSettings.from_spec(job.spec.optimizer)
+
+    def run():
+        backend = InProcessBackend(scene, problem, settings)
+        try:
+            return run_archipelago(problem, settings, arch, backend)
+        finally:
+            backend.close()
+
+    a = run()
+    monkeypatch.setattr(IslandRunner, "counts_in_rows", lambda self: False)
+    b = run()
+    assert np.array_equal(a.champion, b.champion) and a.score == b.score
+    drop_wall = [{k: v for k, v in r.items() if k != "wall_s"} for r in a.history]
+    assert drop_wall == [{k: v for k, v in r.items() if k != "wall_s"} for r in b.history]
 
 
 def test_another_seed_gives_another_network(small):
