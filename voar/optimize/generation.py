@@ -369,8 +369,7 @@ class PopulationCounts:
     def score(self, child_poses, changed, mothers, child_ids, pool_threads=None, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """(fixed-point scores, counted-afresh flags) of a generation's children; ``child_ids``
         (-1 for a camera the breeding made) are completed in place."""
-        for c, i in zip(*np.nonzero(child_ids < 0)):
-            child_ids[c, i] = self.pool.id_of(child_poses[c, i])
+        self._new_cameras(child_poses, child_ids, pool_threads)
         n_children = child_ids.shape[0]
         out_fixed = np.empty(n_children, np.int64)
         out_full = np.empty(n_children, np.bool_)
@@ -390,6 +389,25 @@ class PopulationCounts:
         else:
             list(pool_threads.map(run, range(chunks)))
         return out_fixed, out_full
+
+    def _new_cameras(self, child_poses, child_ids, pool_threads) -> None:
+        """Fill the -1 ids: poses already pooled by look-up, the others' visibility computed
+        (on ``pool_threads``, if given) and pooled."""
+        where = list(zip(*np.nonzero(child_ids < 0)))
+        missing: dict[bytes, np.ndarray] = {}
+        for c, i in where:
+            key = child_poses[c, i].tobytes()
+            if key not in self.pool.ids:
+                missing.setdefault(key, child_poses[c, i])
+        poses = list(missing.values())
+        if pool_threads is not None and len(poses) > 1:
+            views = list(pool_threads.map(lambda p: camera_views(self.scene, p), poses))
+        else:
+            views = [camera_views(self.scene, p) for p in poses]
+        for p, v in zip(poses, views):
+            self.pool.id_of(p, v)
+        for c, i in where:
+            child_ids[c, i] = self.pool.ids[child_poses[c, i].tobytes()]
 
     def _score_range(self, first, last, child_poses, changed, mothers, child_ids, scratch, out_fixed, out_full) -> int:
         s, rows, pool = self.scene, self.rows, self.pool
