@@ -6,9 +6,9 @@ island scaling on 2 cores, and the fewest photos for a target, in one run.
   (``voar plan --method greedy``), the islands started from it with the local-search move
   (``optimizer.init = "greedy"``), and the GA from random networks (``init = "random"``), each
   for the same generations.
-- Island scaling: evaluations per second of two islands against one, on threads and on Ray,
-  beside two independent one-island processes at once (what the machine itself gives two
-  workers that share nothing).
+- Island scaling: steady evaluations per second of two islands on threads and on Ray against
+  one island alone on one core, beside two independent one-island processes at once (what the
+  machine itself gives two workers that share nothing); the thesis GA from random networks.
 - The demo job as ``voar plan`` runs it (its own pitch and generations): greedy, then islands.
 - Islands at equal evaluations on the demo: two islands of 20, two of different mutation rates,
   one of 40 (seeds 1-3).
@@ -111,27 +111,44 @@ def site_rows(args) -> list[dict]:
     return rows
 
 
+def steady_rate(result) -> float:
+    """Evaluations per second of the islands at work, summed over islands that ran at once:
+    from the end of the first epoch (start-up, numba's cache loaded in a fresh worker) to the
+    end, on each island's own clock (``wall_s`` counts its time inside ``evolve`` only)."""
+    total = 0.0
+    for island in {r["island"] for r in result.history}:
+        rows = [r for r in result.history if r["island"] == island]
+        first = rows[len(rows) // 4]
+        total += (rows[-1]["evaluations"] - first["evaluations"]) / (rows[-1]["wall_s"] - first["wall_s"])
+    return total
+
+
+SCALING_JOB = ['fitness.objective="coverage"', "optimizer.local_search=0"]
+
+
 def _one_island_process(generations: int) -> float:
-    """Evaluations per second of one island in a fresh process (``--one-island``)."""
+    """Steady evaluations per second of one island in a fresh process (``--one-island``)."""
     out = subprocess.run([sys.executable, __file__, "--one-island", str(generations)], check=True, capture_output=True, text=True).stdout
     return json.loads(out.splitlines()[-1])["evals_per_s"]
 
 
 def scaling(generations: int) -> dict:
-    """Evaluations per second, two islands against one (threads, Ray), and two processes at once."""
-    base = ['fitness.objective="coverage"', f"optimizer.generations={generations}", "optimizer.local_search=0"]
-    out = {}
-    for backend in ("threads", "ray"):
-        rates = []
-        for n in (1, 2):
-            job, _, _, scene, problem = setup(base + [f"optimizer.islands={n}"])
-            _, wall, evals = islands(job, scene, problem, backend)
-            rates.append(evals / wall)
-        out[backend] = rates[1] / rates[0]
-    alone = _one_island_process(generations)
+    """Island scaling: the steady evaluations per second of two islands on threads and on Ray
+    against one island alone on one core (best of two runs each), and of two one-island
+    processes at once against one alone (what the machine itself gives two workers that share
+    nothing)."""
+    base = SCALING_JOB + [f"optimizer.generations={generations}"]
+
+    def rate(n: int, backend: str) -> float:
+        job, _, _, scene, problem = setup(base + [f"optimizer.islands={n}"])
+        return max(steady_rate(islands(job, scene, problem, backend)[0]) for _ in range(2))
+
+    alone = rate(1, "inprocess")
+    out = {"alone": alone, "threads": rate(2, "threads") / alone, "ray": rate(2, "ray") / alone}
+    single = _one_island_process(generations)
     procs = [subprocess.Popen([sys.executable, __file__, "--one-island", str(generations)], stdout=subprocess.PIPE, text=True) for _ in range(2)]
     together = sum(json.loads(p.communicate()[0].splitlines()[-1])["evals_per_s"] for p in procs)
-    out["processes"] = together / alone
+    out["processes"] = together / single
     return out
 
 
@@ -198,10 +215,8 @@ def main() -> None:
     ap.add_argument("--one-island", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one_island:
-        job, _, _, scene, problem = setup(['fitness.objective="coverage"', f"optimizer.generations={args.one_island}", "optimizer.islands=1",
-                                           'optimizer.backend="inprocess"', "optimizer.local_search=0"])
-        _, wall, evals = islands(job, scene, problem, "inprocess")
-        print(json.dumps({"evals_per_s": evals / wall}))
+        job, _, _, scene, problem = setup(SCALING_JOB + [f"optimizer.generations={args.one_island}", "optimizer.islands=1"])
+        print(json.dumps({"evals_per_s": steady_rate(islands(job, scene, problem, "inprocess")[0])}))
         return
     rows = site_rows(args) if "sites" not in args.skip else []
     if args.greedy_only:
@@ -226,8 +241,9 @@ def main() -> None:
                   + f"  mean {100 * sum(r['fc']) / len(r['fc']):.2f} %, {sum(r['wall_s']) / len(r['wall_s']):.1f} s, "
                   f"{sum(r['evaluations']) // len(r['evaluations']):,} evaluations")
     if scale:
-        print(f"  island scaling, 2 islands / 1 (evaluations/s): threads {scale['threads']:.2f}x, Ray {scale['ray']:.2f}x; "
-              f"two one-island processes at once {scale['processes']:.2f}x (the machine's own)")
+        print(f"  island scaling, two islands / one alone on one core (steady evaluations/s): threads {scale['threads']:.2f}x, "
+              f"Ray {scale['ray']:.2f}x; two one-island processes at once {scale['processes']:.2f}x (the machine's own); "
+              f"one island {scale['alone']:,.0f}/s")
     if target:
         print(f"  target 90 % on the demo: {target['photos']} photos / the grid's {target['grid_photos']} = "
               f"{target['photos'] / target['grid_photos']:.2f}x (greedy {target['greedy_photos']}; {target['wall_s']:.0f} s)")
