@@ -80,19 +80,38 @@ def test_children_score_and_survive_as_full_evaluations(objective, threads):
     assert counts.pool.n_cams == len(np.unique(counts.parent_ids())), "the pool keeps only the parents' cameras"
 
 
-def test_a_replaced_parent_takes_a_free_row():
-    scene, terrain = random_scene(2, objective="coverage", min_parallax_deg=5.0)
+def test_the_local_search_move_on_rows_scores_as_full_evaluations():
+    scene, terrain = random_scene(2, objective="coverage", min_parallax_deg=8.0)
     rng = np.random.default_rng(2)
-    parents = np.stack([random_poses(rng, terrain, 8) for _ in range(3)])
+    n_cam = 9
+    parents = np.stack([with_near_copies(rng, random_poses(rng, terrain, n_cam - 2), 2) for _ in range(3)])
     parents[1] = parents[0]  # equal networks share a row
     ev = Evaluator(scene)
-    counts = PopulationCounts(scene, 8, 3)
-    counts.set_parents(parents.reshape(3, -1), lambda g: (ev.state(g.reshape(8, 5)), g.reshape(8, 5), ev.cameras(g.reshape(8, 5)), True))
+    counts = PopulationCounts(scene, n_cam, 3)
+    counts.set_parents(parents.reshape(3, -1), lambda g: (ev.state(g.reshape(n_cam, 5)), g.reshape(n_cam, 5), ev.cameras(g.reshape(n_cam, 5)),
+                                                          True))
     assert counts.parent_rows[0] == counts.parent_rows[1]
-    better = parents[0].copy()
-    better[3] = random_poses(rng, terrain, 1)[0]
-    counts.replace(0, ev.state(better), better, ev.cameras(better))
-    assert counts.parent_rows[0] not in counts.parent_rows[1:]
-    assert_rows_hold(counts, scene, [better, parents[1], parents[2]])
-    state, poses = counts.network(1)
-    assert state.fixed == ev.state(parents[1]).fixed and np.array_equal(poses, parents[1])
+    # Removals: the near copies (the last two slots) are counted afresh, the others by delta.
+    slots = np.arange(n_cam)
+    j, without = counts.weakest(slots)
+    lost = [Evaluator(scene).state(np.delete(parents[0], k, axis=0)).fixed for k in slots]
+    assert j == int(np.argmax(lost))
+    alone = Evaluator(scene).state(np.delete(parents[0], j, axis=0))
+    assert np.array_equal(without.views, alone.views) and np.array_equal(without.sector_counts, alone.sector_counts)
+    assert np.array_equal(without.occupied, alone.occupied)
+    # Replacements: a worse one is refused; the best of several is taken into a free row.
+    proposals = np.vstack([parents[0, 0] + np.r_[0.3, 0.0, 0.0, 0.0, 0.0], random_poses(rng, terrain, 6)])
+    trials = []
+    for p in proposals:
+        trial = parents[0].copy()
+        trial[j] = p
+        trials.append(Evaluator(scene).state(trial).fixed)
+    before = counts.rows.fixed[counts.parent_rows[0]]
+    assert counts.best_replacement(j, parents[0, j][None].copy()) is None  # no change is no gain
+    assert max(trials) > before, "the test needs a better proposal"
+    best = counts.best_replacement(j, proposals)
+    assert best == int(np.argmax(trials))
+    assert counts.parent_rows[0] != counts.parent_rows[1]
+    replaced = parents[0].copy()
+    replaced[j] = proposals[best]
+    assert_rows_hold(counts, scene, [replaced, parents[1], parents[2]])

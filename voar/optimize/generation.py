@@ -18,10 +18,11 @@ child whose changed camera is close to another is counted afresh, with the paral
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from voar.kernels._jit import jit
-from voar.kernels.evaluator import NetworkState, pose_key
 from voar.kernels.fitness import SCORE_SCALE, add_views, delta_score, score_fixed
 from voar.kernels.parallax import close_pairs, redundant_views, slot_changes_close
 from voar.kernels.visibility import camera_views
@@ -277,6 +278,61 @@ def build_rows(kept, targets, mothers, parent_rows, changed, child_ids, child_po
         row_poses[t] = child_poses[c]
 
 
+@jit
+def removal_scores(r, slots, raw, sectors, occupied, redundant, fixed, row_ids, row_poses, start, count, pool_index, pool_sector, weight,
+                   min_views, views_cap, objective, n_sectors, xyz, cos_min, radius, stamp, mark, pair_stamp, slot, touched, new_views,
+                   new_sectors, new_occupied, full_raw, full_sectors, full_occupied, full_redundant, out_fixed):
+    """Fixed-point scores of row ``r``'s network without the camera in each of ``slots``:
+    from the row less that camera's views, or counted afresh (``removed_counts``) when it has
+    a close neighbour, whose redundancy its removal changes.  Returns ``mark`` advanced."""
+    ops = np.empty(1, np.int64)
+    minus = np.full(1, -1, np.int64)
+    for t in range(slots.shape[0]):
+        j = slots[t]
+        if _has_close(row_poses[r], j, radius):
+            removed_counts(r, j, raw, sectors, occupied, row_ids, row_poses, start, count, pool_index, pool_sector, xyz, cos_min, radius,
+                           pair_stamp, full_raw, full_sectors, full_occupied, full_redundant)
+            out_fixed[t] = score_fixed(full_raw - full_redundant, full_occupied, weight, min_views, views_cap, objective, n_sectors)
+        else:
+            ops[0] = row_ids[r, j]
+            index, sector, ptr, sg = _gather(ops, minus, 1, start, count, pool_index, pool_sector)
+            mark += 1
+            out_fixed[t] = fixed[r] + delta_score(raw[r], sectors[r], occupied[r], redundant[r], index, sector, ptr, sg, weight, min_views,
+                                                  views_cap, objective, n_sectors, stamp, mark, slot, touched, new_views, new_sectors,
+                                                  new_occupied)
+    return mark
+
+
+@jit
+def _has_close(poses, j, radius):
+    r2 = radius * radius
+    for k in range(poses.shape[0]):
+        if k != j:
+            dx, dy, dz = poses[j, 0] - poses[k, 0], poses[j, 1] - poses[k, 1], poses[j, 2] - poses[k, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                return True
+    return False
+
+
+@jit
+def removed_counts(r, j, raw, sectors, occupied, row_ids, row_poses, start, count, pool_index, pool_sector, xyz, cos_min, radius,
+                   pair_stamp, out_raw, out_sectors, out_occupied, out_redundant):
+    """Counts of row ``r``'s network without the camera in slot ``j``, into the ``out_`` arrays."""
+    n_cam = row_ids.shape[1]
+    ids = np.empty(n_cam - 1, np.int64)
+    positions = np.empty((n_cam - 1, 3))
+    q = 0
+    for k in range(n_cam):
+        if k != j:
+            ids[q] = row_ids[r, k]
+            positions[q] = row_poses[r, k, :3]
+            q += 1
+    ops = np.full(1, row_ids[r, j], np.int64)
+    minus = np.full(1, -1, np.int64)
+    _changed_counts(r, ops, minus, 1, ids, positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz, cos_min, radius,
+                    pair_stamp, out_raw, out_sectors, out_occupied, out_redundant)
+
+
 class PopulationCounts:
     """An island's parents as rows of ``Rows``, their children scored and kept in compiled calls.
 
@@ -349,21 +405,46 @@ class PopulationCounts:
         r = self.parent_rows[i]
         return self.rows.raw[r] - self.rows.redundant[r]
 
-    def network(self, i: int):
-        """(NetworkState, poses) of parent i, as ``Evaluator`` would hold it (copies)."""
-        r, rows = self.parent_rows[i], self.rows
-        redundant = rows.redundant[r].copy() if rows.redundant[r].any() else None
-        poses = rows.poses[r].copy()
-        state = NetworkState(tuple(pose_key(p) for p in poses), rows.raw[r].copy(), rows.sectors[r].copy(), rows.occupied[r].copy(),
-                             float(rows.fixed[r] / SCORE_SCALE), fixed=int(rows.fixed[r]), redundant=redundant)
-        return state, poses
+    # -- the local-search move -------------------------------------------------------------
+    def weakest(self, slots: np.ndarray):
+        """(slot, its network's counts without it) of the one of ``slots`` whose camera parent 0
+        loses least by; the counts as ``NetworkState`` names them (views, sector_counts,
+        occupied)."""
+        s, rows, pool = self.scene, self.rows, self.pool
+        if not self._scratch:
+            self._scratch.append(self._new_scratch())
+        scratch = self._scratch[0]
+        stamp, mark, pair_stamp, slot, touched, new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant = scratch
+        r = int(self.parent_rows[0])
+        out = np.empty(slots.shape[0], np.int64)
+        scratch[1] = removal_scores(r, slots.astype(np.int64), rows.raw, rows.sectors, rows.occupied, rows.redundant, rows.fixed, rows.ids,
+                                    rows.poses, pool.start, pool.count, pool.index, pool.sector, s.weight, s.min_views, s.views_cap,
+                                    s.objective, s.sectors, s.xyz, s.min_parallax_cos, self.radius, stamp, mark, pair_stamp, slot, touched,
+                                    new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant, out)
+        j = int(slots[int(np.argmax(out))])
+        raw, sectors, occupied, redundant = (np.empty_like(a) for a in (f_raw, f_sectors, f_occupied, f_redundant))
+        removed_counts(r, j, rows.raw, rows.sectors, rows.occupied, rows.ids, rows.poses, pool.start, pool.count, pool.index, pool.sector,
+                       s.xyz, s.min_parallax_cos, self.radius, pair_stamp, raw, sectors, occupied, redundant)
+        return j, SimpleNamespace(views=raw - redundant, sector_counts=sectors, occupied=occupied)
 
-    def replace(self, i: int, state, poses: np.ndarray, cams: list) -> None:
-        """Parent i becomes the network ``state`` (its cameras' visibility ``cams``)."""
-        row = self._free_rows(1)[0]
-        ids = [self.pool.id_of(np.ascontiguousarray(p, dtype=np.float64), cam) for p, cam in zip(poses, cams)]
-        self.rows.store(row, state, np.array(ids, np.int64), poses)
-        self.parent_rows[i] = row
+    def best_replacement(self, slot: int, poses: np.ndarray, pool_threads=None, threads: int = 1):
+        """Parent 0 with the camera in ``slot`` replaced by the one of ``poses`` (k, 5) that
+        scores highest, if that beats parent 0 (the first such on ties): which one, or None."""
+        k, r = poses.shape[0], self.parent_rows[0]
+        child_poses = np.repeat(self.rows.poses[r][None], k, axis=0)
+        child_poses[:, slot] = poses
+        changed = np.zeros((k, child_poses.shape[1]), np.bool_)
+        changed[:, slot] = True
+        child_ids = np.repeat(self.rows.ids[r][None], k, axis=0)
+        child_ids[:, slot] = -1
+        mothers = np.zeros(k, np.int64)
+        fixed, full = self.score(child_poses, changed, mothers, child_ids, pool_threads, threads)
+        best = int(np.argmax(fixed))
+        if fixed[best] <= self.rows.fixed[r]:
+            return None
+        self.advance(np.r_[self.parent_rows.shape[0] + best, np.arange(1, self.parent_rows.shape[0])], child_poses, changed, mothers, child_ids,
+                     fixed, full)
+        return best
 
     # -- children --------------------------------------------------------------------------
     def score(self, child_poses, changed, mothers, child_ids, pool_threads=None, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:

@@ -260,13 +260,11 @@ class IslandRunner:
             genomes = np.concatenate([genomes, children])[keep]
             scores = pool_scores[keep]
             if s.local_search > 0.0 and rng.random() < s.local_search:
-                state, poses = counts.network(0)
-                better = self._local_search(rng, genomes[0], state, poses, generation)
+                better = self._local_search_rows(rng, counts, genomes[0], generation, pool_threads, threads)
                 evaluations += s.local_search_proposals
                 if better is not None:
-                    genomes[0], state, poses = better
-                    scores[0] = state.score
-                    counts.replace(0, state, poses, self.evaluator.cameras(poses))
+                    genomes[0] = better
+                    scores[0] = counts.scores()[0]
             history.append(_history_row(island.index, generation, scores, counts.effective_views(0), self.scene, evaluations,
                                         wall_before + time.perf_counter() - t0))
         counts.remember(genomes)
@@ -325,30 +323,50 @@ class IslandRunner:
         tenth of each gene's range): the first kind moves a redundant photo to where one is
         missing, which no small step can do; the second polishes.
         """
-        s, problem = self.settings, self.problem
         c, without = self._weakest(rng, state, poses)
+        best = None
+        best_score = state.score
+        for gene in self._proposals(rng, genome, c, without, state.views, generation):
+            child = genome.copy()
+            child[c] = gene
+            trial = poses.copy()
+            trial[c] = self.problem.decode(child[c][None])[0]
+            st = self.evaluator.derive(state, trial, np.array([c]))
+            if st.score > best_score:
+                best, best_score = (child, st, trial), st.score
+        return best
+
+    def _local_search_rows(self, rng, counts, genome, generation, pool_threads, threads):
+        """``_local_search`` on parent 0 of ``counts``, its proposals scored in one compiled
+        call: the new genome (parent 0 replaced in ``counts``), or None."""
+        n = genome.shape[0]
+        drawn = rng.choice(n, size=min(LOCAL_SEARCH_CANDIDATES, n), replace=False)
+        c, without = counts.weakest(drawn)
+        proposals = self._proposals(rng, genome, c, without, counts.effective_views(0), generation)
+        trials = np.stack([self.problem.decode(gene[None])[0] for gene in proposals])
+        best = counts.best_replacement(c, trials, pool_threads, threads)
+        if best is None:
+            return None
+        child = genome.copy()
+        child[c] = proposals[best]
+        return child
+
+    def _proposals(self, rng, genome, c, without, best_views, generation) -> list:
+        """Genes to put in slot ``c`` (``_local_search``): lattice candidates for the network
+        ``without`` it, or poses aimed at samples ``best_views`` leaves short; perturbations."""
+        s, problem = self.settings, self.problem
         targeted = s.local_search_proposals // 2
         if self.lattice is not None:
             proposals = self._lattice_proposals(rng, without, targeted)
         else:
-            short = self._short_samples(state)
+            short = self._short_samples(best_views)
             proposals = [self._aimed(rng, short[rng.integers(short.size)]) for _ in range(targeted)] if short.size else []
         span = problem.upper - problem.lower
         shrink = max((1.0 - generation / max(s.generations, 1)) ** s.mutation_b, 0.1)
         while len(proposals) < s.local_search_proposals:
             step = rng.normal(0.0, 0.25, 5) * span * shrink
             proposals.append(problem.clip((genome[c] + np.where(problem.free, step, 0.0))[None])[0])
-        best = None
-        best_score = state.score
-        for gene in proposals:
-            child = genome.copy()
-            child[c] = gene
-            trial = poses.copy()
-            trial[c] = problem.decode(child[c][None])[0]
-            st = self.evaluator.derive(state, trial, np.array([c]))
-            if st.score > best_score:
-                best, best_score = (child, st, trial), st.score
-        return best
+        return proposals
 
     def _weakest(self, rng, state, poses):
         """(camera, state without it): of a few cameras drawn at random, the one whose
@@ -362,7 +380,7 @@ class IslandRunner:
     def _lattice_proposals(self, rng, without, k: int) -> list:
         """Genes of the ``k`` lattice candidates adding most coverage to ``without``, among
         those that see one of ``LATTICE_SAMPLES`` samples it leaves short, drawn at random."""
-        short = self._short_samples(without)
+        short = self._short_samples(without.views)
         if not short.size or k == 0:
             return []
         lattice, (inv_ptr, inv_cand) = self.lattice, self._lattice_inverse()
@@ -381,10 +399,10 @@ class IslandRunner:
             self._inverse = candidate_inverse(self.lattice, self.scene.n)
         return self._inverse
 
-    def _short_samples(self, state) -> np.ndarray:
-        """Scene indices of the rewarded samples seen fewer than ``min_views`` times."""
+    def _short_samples(self, views) -> np.ndarray:
+        """Scene indices of the rewarded samples with fewer than ``min_views`` (effective) views."""
         scene = self.scene
-        return np.flatnonzero((state.views < scene.min_views) & (scene.weight > 0))
+        return np.flatnonzero((views < scene.min_views) & (scene.weight > 0))
 
     def _aimed(self, rng, sample: int) -> np.ndarray:
         """A camera gene looking at scene sample ``sample``: from along its normal (tilted at
