@@ -8,7 +8,8 @@ island scaling on 2 cores, and the fewest photos for a target, in one run.
   for the same generations.
 - Island scaling: steady evaluations per second of two islands on threads and on Ray against
   one island alone on one core, beside two independent one-island processes at once (what the
-  machine itself gives two workers that share nothing); the thesis GA from random networks.
+  machine itself gives two workers that share nothing); for the thesis GA from random
+  networks and for the memetic islands as ``voar plan`` runs them.
 - The demo job as ``voar plan`` runs it (its own pitch and generations): greedy, then islands.
 - Islands at equal evaluations on the demo: two islands of 20, two of different mutation rates,
   one of 40 (seeds 1-3).
@@ -123,32 +124,51 @@ def steady_rate(result) -> float:
     return total
 
 
-SCALING_JOB = ['fitness.objective="coverage"', "optimizer.local_search=0"]
+SCALING_JOBS = {
+    "thesis GA": ['fitness.objective="coverage"', 'optimizer.init="random"', "optimizer.local_search=0"],
+    "memetic": ['fitness.objective="coverage"'],
+}
 
 
-def _one_island_process(generations: int) -> float:
-    """Steady evaluations per second of one island in a fresh process (``--one-island``)."""
-    out = subprocess.run([sys.executable, __file__, "--one-island", str(generations)], check=True, capture_output=True, text=True).stdout
+def _scaling_islands(config: str, generations: int, n: int, backend: str) -> float:
+    """Steady evaluations per second of ``n`` islands of a scaling job (the memetic one from
+    the greedy's network and lattice, as ``voar plan`` runs it)."""
+    job, site, camera, scene, problem = setup(SCALING_JOBS[config] + [f"optimizer.generations={generations}", f"optimizer.islands={n}"])
+    seeds = lattice = None
+    if job.spec.optimizer.init == "greedy":
+        g = greedy(scene, problem, site, camera, threads=2)
+        seeds, lattice = [g.genomes], g.lattice
+    return steady_rate(islands(job, scene, problem, backend, seeds=seeds, lattice=lattice)[0])
+
+
+def _one_island_process(config: str, generations: int) -> subprocess.Popen:
+    """One island in a fresh process (``--one-island``); its steady rate is its last line."""
+    return subprocess.Popen([sys.executable, __file__, "--one-island", str(generations), "--scaling-job", config], stdout=subprocess.PIPE,
+                            text=True)
+
+
+def _process_rate(proc: subprocess.Popen) -> float:
+    out, _ = proc.communicate()
+    if proc.returncode:
+        raise RuntimeError(f"the one-island process failed ({proc.returncode})")
     return json.loads(out.splitlines()[-1])["evals_per_s"]
 
 
 def scaling(generations: int) -> dict:
-    """Island scaling: the steady evaluations per second of two islands on threads and on Ray
-    against one island alone on one core (best of two runs each), and of two one-island
-    processes at once against one alone (what the machine itself gives two workers that share
-    nothing)."""
-    base = SCALING_JOB + [f"optimizer.generations={generations}"]
-
-    def rate(n: int, backend: str) -> float:
-        job, _, _, scene, problem = setup(base + [f"optimizer.islands={n}"])
-        return max(steady_rate(islands(job, scene, problem, backend)[0]) for _ in range(2))
-
-    alone = rate(1, "inprocess")
-    out = {"alone": alone, "threads": rate(2, "threads") / alone, "ray": rate(2, "ray") / alone}
-    single = _one_island_process(generations)
-    procs = [subprocess.Popen([sys.executable, __file__, "--one-island", str(generations)], stdout=subprocess.PIPE, text=True) for _ in range(2)]
-    together = sum(json.loads(p.communicate()[0].splitlines()[-1])["evals_per_s"] for p in procs)
-    out["processes"] = together / single
+    """Island scaling, per scaling job: the steady evaluations per second of two islands on
+    threads and on Ray against one island alone on one core (best of two runs each), and of
+    two one-island processes at once against one alone (what the machine itself gives two
+    workers that share nothing)."""
+    out = {}
+    for config in SCALING_JOBS:
+        alone = max(_scaling_islands(config, generations, 1, "inprocess") for _ in range(2))
+        row = {"alone": alone}
+        for backend in ("threads", "ray"):
+            row[backend] = max(_scaling_islands(config, generations, 2, backend) for _ in range(2)) / alone
+        single = _process_rate(_one_island_process(config, generations))
+        together = sum(_process_rate(p) for p in [_one_island_process(config, generations) for _ in range(2)])
+        row["processes"] = together / single
+        out[config] = row
     return out
 
 
@@ -213,10 +233,10 @@ def main() -> None:
     ap.add_argument("--greedy-only", action="store_true", help="only the greedy, with its lattice's size and the peak memory (e.g. for jacksboro-srtm, the largest site)")
     ap.add_argument("--skip", nargs="*", default=[], choices=["demo", "islands", "sites", "scaling", "target"])
     ap.add_argument("--one-island", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--scaling-job", default="memetic", choices=list(SCALING_JOBS), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one_island:
-        job, _, _, scene, problem = setup(SCALING_JOB + [f"optimizer.generations={args.one_island}", "optimizer.islands=1"])
-        print(json.dumps({"evals_per_s": steady_rate(islands(job, scene, problem, "inprocess")[0])}))
+        print(json.dumps({"evals_per_s": _scaling_islands(args.scaling_job, args.one_island, 1, "inprocess")}))
         return
     rows = site_rows(args) if "sites" not in args.skip else []
     if args.greedy_only:
@@ -241,9 +261,10 @@ def main() -> None:
                   + f"  mean {100 * sum(r['fc']) / len(r['fc']):.2f} %, {sum(r['wall_s']) / len(r['wall_s']):.1f} s, "
                   f"{sum(r['evaluations']) // len(r['evaluations']):,} evaluations")
     if scale:
-        print(f"  island scaling, two islands / one alone on one core (steady evaluations/s): threads {scale['threads']:.2f}x, "
-              f"Ray {scale['ray']:.2f}x; two one-island processes at once {scale['processes']:.2f}x (the machine's own); "
-              f"one island {scale['alone']:,.0f}/s")
+        print("  island scaling, two islands / one alone on one core (steady evaluations/s):")
+        for config, r in scale.items():
+            print(f"    {config:<10} threads {r['threads']:.2f}x, Ray {r['ray']:.2f}x; two one-island processes at once {r['processes']:.2f}x "
+                  f"(the machine's own); one island {r['alone']:,.0f}/s")
     if target:
         print(f"  target 90 % on the demo: {target['photos']} photos / the grid's {target['grid_photos']} = "
               f"{target['photos'] / target['grid_photos']:.2f}x (greedy {target['greedy_photos']}; {target['wall_s']:.0f} s)")
