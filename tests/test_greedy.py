@@ -243,7 +243,7 @@ def test_the_local_search_move_keeps_only_a_higher_score(memetic):
     without = runner.evaluator.state(poses[1:])
     proposed = runner._lattice_proposals(np.random.default_rng(1), without, 4)
     rows = {g.tobytes() for g in lattice.genomes}
-    short = set(runner._short_samples(without).tolist())
+    short = set(runner._short_samples(without.views).tolist())
     assert len(proposed) == 4 and all(g.tobytes() in rows for g in proposed)
     for g in proposed:
         k = next(i for i in range(lattice.m) if np.array_equal(lattice.genomes[i], g))
