@@ -89,11 +89,16 @@ def test_a_target_run_takes_the_fewest_photos_holding_it(target_run):
     greedy = [r for r in ph["curve"] if r["source"] == "greedy"]
     optimised = [r for r in ph["curve"] if r["source"] == "optimised"]
     assert ph["reached"] and greedy[-1]["functional_coverage"] >= 0.45 > greedy[-2]["functional_coverage"]
-    # The search went down from the greedy's count one photo at a time and stopped at the first miss.
-    assert [r["photos"] for r in optimised] == list(range(len(greedy), len(greedy) - len(optimised), -1))
-    assert all(r["functional_coverage"] >= 0.45 for r in optimised[:-1]) and optimised[-1]["functional_coverage"] < 0.45
-    assert ph["photos"] == optimised[-2]["photos"] == summary["metrics"]["photos"] <= len(greedy)
-    assert summary["metrics"]["functional_coverage"] == pytest.approx(optimised[-2]["functional_coverage"], abs=1e-12)
+    # The search went down from the greedy's count one photo at a time; a network that missed
+    # was optimised again at the same count (a rescue), and a rescue that missed ended it.
+    assert optimised[0]["photos"] == len(greedy)
+    for before, after in zip(optimised, optimised[1:]):
+        held = before["functional_coverage"] >= 0.45
+        assert after["photos"] == before["photos"] - 1 if held else after["photos"] == before["photos"]
+    assert optimised[-1]["functional_coverage"] < 0.45 and optimised[-2]["photos"] == optimised[-1]["photos"]
+    last_held = [r for r in optimised if r["functional_coverage"] >= 0.45][-1]
+    assert ph["photos"] == last_held["photos"] == optimised[-1]["photos"] + 1 == summary["metrics"]["photos"] <= len(greedy)
+    assert summary["metrics"]["functional_coverage"] == pytest.approx(last_held["functional_coverage"], abs=1e-12)
     assert ph["grid_photos"] == min(g["photos"] for g in ph["grid_curve"] if g["functional_coverage"] >= 0.45)
     assert f"target      {ph['photos']} photos holds 45.0% functional coverage" in output
     assert (run_dir / "photos.png").stat().st_size > 10_000

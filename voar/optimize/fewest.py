@@ -5,8 +5,9 @@
    perturbations, as ``optimizer.init = "greedy"``).
 3. Then, while the target holds: the camera whose removal costs the objective least is taken
    out, and the islands re-optimise the smaller network for ``network.target_step_generations``,
-   started from it.  The first network that misses the target ends the search, and the last
-   one that held it is the result.
+   started from it; a network that misses the target then gets one long optimisation
+   (``RESCUE_FACTOR`` x ``optimizer.generations``) from where that stopped.  The first network that misses the
+   target after both ends the search, and the last one that held it is the result.
 
 Every network the search scores is a point of the functional-coverage-against-photos curve,
 beside the greedy's own curve and the standard grid's (``grid_curve``): the photos a surveyor
@@ -32,6 +33,9 @@ from voar.optimize.problem import Problem
 #: says, and at least MIN_STEP_GENERATIONS.
 STEP_SHARE = 0.1
 MIN_STEP_GENERATIONS = 50
+#: A network that misses the target after its short re-optimisation gets this many times
+#: ``optimizer.generations`` more before the search stops.
+RESCUE_FACTOR = 2
 #: The grid's photo counts scanned for its curve: this many, geometric from GRID_MIN_PHOTOS to
 #: GRID_SPAN times the cap, then bisected where the grid first reaches the target.
 GRID_SCAN = 24
@@ -116,6 +120,10 @@ def fewest_photos(scene, problem: Problem, site, camera, settings, arch, new_bac
         j = cheapest_removal(ev, p.decode(r.champion))
         p2, r2, fc2 = optimise(np.delete(r.champion, j, axis=0), generations_per_step)
         steps += 1
+        if fc2 < target_fc and generations_per_step < settings.generations:
+            # A short re-optimisation fell short: a full one, from where it stopped, decides.
+            p2, r2, fc2 = optimise(r2.champion, RESCUE_FACTOR * settings.generations)
+            steps += 1
         if fc2 < target_fc:
             break
         p, r, fc = p2, r2, fc2
