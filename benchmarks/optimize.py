@@ -17,7 +17,7 @@ island scaling on 2 cores, and the fewest photos for a target, in one run.
 
 Prints the ratios measured in the same run first, then functional coverage and wall times.
 
-    .venv/bin/python benchmarks/optimize.py [--generations 600] [--local-search 0.2] [--sites ...] [--pitches ...]
+    .venv/bin/python benchmarks/optimize.py [--generations N] [--local-search 0.2] [--sites ...] [--pitches ...]
         [--skip demo islands sites scaling target]
     .venv/bin/python benchmarks/optimize.py --greedy-only --sites jacksboro-srtm --pitches free
 
@@ -50,7 +50,11 @@ from voar.pipeline import camera_for, grid_spec_for, site_for
 
 ROOT = Path(__file__).parents[1]
 DEMO = ROOT / "jobs" / "demo-mill.toml"
-SITES = {"tintic-mill": 80, "minnesota-lidar": 80, "amsterdam-ahn3": 40, "jacksboro-srtm": 80}
+#: Photos and generations per site: the generations that fit the issue's 60 s per run on 2
+#: cores.  Amsterdam's 0.5 m buildings cost 18 times the demo's visibility per camera (6.4 ms
+#: against 0.35 ms: lines of sight marched over a finer, taller surface), and a generation's
+#: dozen new cameras dominate its time there.
+SITES = {"tintic-mill": (80, 1200), "minnesota-lidar": (80, 1200), "amsterdam-ahn3": (40, 600), "jacksboro-srtm": (80, 600)}
 DEFAULT_SITES = ["tintic-mill", "minnesota-lidar", "amsterdam-ahn3"]
 
 
@@ -84,11 +88,12 @@ def site_rows(args) -> list[dict]:
     rows = []
     for name in args.sites:
         for pitch in args.pitches:
-            overrides = [f'site.demo="{name}"', f"network.photos={SITES[name]}", f'network.pitch="{pitch}"', 'fitness.objective="coverage"',
-                         f"optimizer.generations={args.generations}", 'optimizer.init="random"', "optimizer.local_search=0"]
+            photos, generations = SITES[name]
+            overrides = [f'site.demo="{name}"', f"network.photos={photos}", f'network.pitch="{pitch}"', 'fitness.objective="coverage"',
+                         f"optimizer.generations={args.generations or generations}", 'optimizer.init="random"', "optimizer.local_search=0"]
             job, site, camera, scene, problem = setup(overrides)
             grid = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
-            row = {"site": name, "pitch": pitch, "photos": problem.n_cam, "grid_photos": grid.n, "grid": functional(site, camera, job, scene, grid.poses)}
+            row = {"site": name, "pitch": pitch, "photos": problem.n_cam, "generations": job.spec.optimizer.generations, "grid_photos": grid.n, "grid": functional(site, camera, job, scene, grid.poses)}
             t = time.perf_counter()
             g = greedy(scene, problem, site, camera, threads=2)
             row["greedy_s"] = time.perf_counter() - t
@@ -226,7 +231,7 @@ def target_row() -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--generations", type=int, default=600)
+    ap.add_argument("--generations", type=int, help="generations of every site's runs (default: each site's own, SITES)")
     ap.add_argument("--local-search", type=float, default=0.2)
     ap.add_argument("--sites", nargs="+", default=DEFAULT_SITES, choices=list(SITES))
     ap.add_argument("--pitches", nargs="+", default=["free", "nadir"], choices=["free", "nadir"])
@@ -243,11 +248,11 @@ def main() -> None:
         return
     demo = demo_row() if "demo" not in args.skip else None
     archipelagos = island_rows() if "islands" not in args.skip else None
-    scale = scaling(max(args.generations // 2, 200)) if "scaling" not in args.skip else None
+    scale = scaling(300) if "scaling" not in args.skip else None
     target = target_row() if "target" not in args.skip else None
 
     o = load_job(DEMO).spec.optimizer
-    print(f"\ncoverage objective, {args.generations} generations, {o.islands} island(s) x {o.population} on threads, "
+    print(f"\ncoverage objective, {o.islands} island(s) x {o.population} on threads, "
           f"local search {args.local_search}, {os.cpu_count()} cores\n")
     print("ratios (same run)")
     if demo:
@@ -275,9 +280,9 @@ def main() -> None:
             free_gap = f"{100 * (r['memetic'] - other['memetic']):>+11.1f}pp" if other and r["pitch"] == "free" else f"{'':>13}"
             print(f"  {r['site']:<16} {r['pitch']:<6} {100 * (r['memetic'] - r['greedy']):>+15.1f}pp {100 * (r['memetic'] - r['ga']):>+11.1f}pp {free_gap}")
         print("\nabsolute: functional coverage and wall time")
-        print(f"{'site':<16} {'pitch':<6} {'photos':>6} {'grid':>13} {'candidates':>16} {'greedy':>14} {'memetic':>14} {'GA (random)':>14}")
+        print(f"{'site':<16} {'pitch':<6} {'photos':>6} {'gens':>5} {'grid':>13} {'candidates':>16} {'greedy':>14} {'memetic':>14} {'GA (random)':>14}")
         for r in rows:
-            print(f"{r['site']:<16} {r['pitch']:<6} {r['photos']:>6} {100 * r['grid']:>5.1f}% ({r['grid_photos']:>3}) "
+            print(f"{r['site']:<16} {r['pitch']:<6} {r['photos']:>6} {r['generations']:>5} {100 * r['grid']:>5.1f}% ({r['grid_photos']:>3}) "
                   f"{r['candidates']:>7,} {r['candidate_mb']:>5.0f} MB {100 * r['greedy']:>5.1f}% {r['greedy_s']:>5.1f}s "
                   f"{100 * r['memetic']:>5.1f}% {r['memetic_s']:>5.1f}s {100 * r['ga']:>5.1f}% {r['ga_s']:>5.1f}s")
 
