@@ -53,7 +53,7 @@ def test_children_score_and_survive_as_full_evaluations(objective, threads):
     n_parents, n_cam = 6, 10
     parents = np.stack([with_near_copies(rng, random_poses(rng, terrain, n_cam - 2), 2) for _ in range(n_parents)])
     ev = Evaluator(scene)
-    counts = PopulationCounts(scene, n_cam, n_parents)
+    counts = PopulationCounts(ev, n_cam, n_parents)
     counts.POOL_SLACK, counts.POOL_MIN_VIEWS = 1, 0  # compact whenever there is anything to drop
     genomes = parents.reshape(n_parents, -1)  # any bytes unique per network serve as its genome
     assert counts.set_parents(genomes, lambda g: (ev.state(g.reshape(n_cam, 5)), g.reshape(n_cam, 5),
@@ -87,7 +87,7 @@ def test_the_local_search_move_on_rows_scores_as_full_evaluations():
     parents = np.stack([with_near_copies(rng, random_poses(rng, terrain, n_cam - 2), 2) for _ in range(3)])
     parents[1] = parents[0]  # equal networks share a row
     ev = Evaluator(scene)
-    counts = PopulationCounts(scene, n_cam, 3)
+    counts = PopulationCounts(ev, n_cam, 3)
     counts.set_parents(parents.reshape(3, -1), lambda g: (ev.state(g.reshape(n_cam, 5)), g.reshape(n_cam, 5), ev.cameras(g.reshape(n_cam, 5)),
                                                           True))
     assert counts.parent_rows[0] == counts.parent_rows[1]

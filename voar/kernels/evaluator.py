@@ -166,8 +166,9 @@ class Evaluator:
         """Visibility of one camera, from the cache when this exact pose was seen before."""
         return self.cameras(np.asarray(pose, dtype=np.float64)[None, :])[0]
 
-    def cameras(self, poses: np.ndarray, keys=None) -> list[CameraViews]:
-        """Visibility of several cameras: one cache look-up pass, misses computed unlocked."""
+    def cameras(self, poses: np.ndarray, keys=None, map_fn=map) -> list[CameraViews]:
+        """Visibility of several cameras: one cache look-up pass, misses computed unlocked
+        (by ``map_fn``: a thread pool's ``map`` computes them in parallel)."""
         keys = keys if keys is not None else [pose_key(p) for p in poses]
         with self._lock:
             found = [self._cache.get(k) for k in keys]
@@ -175,10 +176,8 @@ class Evaluator:
                 if hit is not None:
                     self._cache.move_to_end(k)
         missing = [i for i, hit in enumerate(found) if hit is None]
-        for i in missing:
-            found[i] = camera_views(self.scene, poses[i])
-            if self._pairs:
-                found[i] = dataclasses.replace(found[i], sky=camera_sky(self.scene, poses[i]))
+        for i, cam in zip(missing, map_fn(self._visibility, [poses[i] for i in missing])):
+            found[i] = cam
         if missing:
             with self._lock:
                 self.camera_evaluations += len(missing)
@@ -190,6 +189,10 @@ class Evaluator:
                     _, old = self._cache.popitem(last=False)
                     self._cached_views -= old.n
         return found
+
+    def _visibility(self, pose: np.ndarray) -> CameraViews:
+        cam = camera_views(self.scene, pose)
+        return dataclasses.replace(cam, sky=camera_sky(self.scene, pose)) if self._pairs else cam
 
     def clear_cache(self) -> None:
         with self._lock:

@@ -339,14 +339,17 @@ class PopulationCounts:
     Parent i's counts are row ``parent_rows[i]``; rows no parent holds are free, and a kept
     child or a replaced parent is always written into a free row, so a row is never changed
     while a parent reads it.  ``remember`` keys the rows by genome between ``evolve`` calls.
+    New cameras' visibility comes through ``evaluator`` (its cache holds cameras the pool has
+    dropped, such as the lattice candidates the local search proposes again and again).
     """
 
     #: Compact the camera pool when it holds more than this many times its live views.
     POOL_SLACK = 4
     POOL_MIN_VIEWS = 1 << 22
 
-    def __init__(self, scene, n_cam: int, population: int):
-        self.scene = scene
+    def __init__(self, evaluator, n_cam: int, population: int):
+        scene = evaluator.scene
+        self.scene, self.evaluator = scene, evaluator
         self.pool = CameraPool(scene)
         self.rows = Rows(scene, n_cam, population + max(population // 2, 2))
         self.parent_rows = np.zeros(0, np.int64)
@@ -472,21 +475,19 @@ class PopulationCounts:
         return out_fixed, out_full
 
     def _new_cameras(self, child_poses, child_ids, pool_threads) -> None:
-        """Fill the -1 ids: poses already pooled by look-up, the others' visibility computed
-        (on ``pool_threads``, if given) and pooled."""
+        """Fill the -1 ids: poses already pooled by look-up, the others' visibility from the
+        evaluator's cache or computed (on ``pool_threads``, if given) and pooled."""
         where = list(zip(*np.nonzero(child_ids < 0)))
         missing: dict[bytes, np.ndarray] = {}
         for c, i in where:
             key = child_poses[c, i].tobytes()
             if key not in self.pool.ids:
                 missing.setdefault(key, child_poses[c, i])
-        poses = list(missing.values())
-        if pool_threads is not None and len(poses) > 1:
-            views = list(pool_threads.map(lambda p: camera_views(self.scene, p), poses))
-        else:
-            views = [camera_views(self.scene, p) for p in poses]
-        for p, v in zip(poses, views):
-            self.pool.id_of(p, v)
+        if missing:
+            poses = np.stack(list(missing.values()))
+            map_fn = pool_threads.map if pool_threads is not None and len(missing) > 1 else map
+            for pose, cam in zip(poses, self.evaluator.cameras(poses, list(missing), map_fn)):
+                self.pool.id_of(pose, cam)
         for c, i in where:
             child_ids[c, i] = self.pool.ids[child_poses[c, i].tobytes()]
 

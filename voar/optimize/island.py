@@ -237,7 +237,7 @@ class IslandRunner:
         rng = np.random.Generator(np.random.PCG64())
         rng.bit_generator.state = island.rng_state
         if self._counts is None:
-            self._counts = PopulationCounts(self.scene, problem.n_cam, s.population)
+            self._counts = PopulationCounts(self.evaluator, problem.n_cam, s.population)
         counts = self._counts
         genomes = island.genomes
         evaluations = island.evaluations + counts.set_parents(genomes, self._network_views)
