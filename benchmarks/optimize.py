@@ -54,7 +54,7 @@ DEMO = ROOT / "jobs" / "demo-mill.toml"
 #: cores.  Amsterdam's 0.5 m buildings cost 18 times the demo's visibility per camera (6.4 ms
 #: against 0.35 ms: lines of sight marched over a finer, taller surface), and a generation's
 #: dozen new cameras dominate its time there.
-SITES = {"tintic-mill": (80, 1200), "minnesota-lidar": (80, 1200), "amsterdam-ahn3": (40, 600), "jacksboro-srtm": (80, 600)}
+SITES = {"tintic-mill": (80, 1200), "minnesota-lidar": (80, 1200), "amsterdam-ahn3": (40, 420), "jacksboro-srtm": (80, 600)}
 DEFAULT_SITES = ["tintic-mill", "minnesota-lidar", "amsterdam-ahn3"]
 
 
