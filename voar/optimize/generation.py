@@ -266,6 +266,8 @@ def build_rows(kept, targets, mothers, parent_rows, changed, child_ids, child_po
             _changed_counts(r, ops, signs, m, child_ids[c], positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz,
                             cos_min, radius, pair_stamp, raw[t], sectors[t], occupied[t], redundant[t])
         else:
+            # Written out rather than shared with _changed_counts and score_children: a shared
+            # helper for the copy and the delta cost a tenth of an island's evaluations/s.
             raw[t] = raw[r]
             sectors[t] = sectors[r]
             occupied[t] = occupied[r]
