@@ -256,7 +256,7 @@ def test_the_line_of_sight_meets_a_step_as_a_vertical_face():
         ((9.0, 10.0, 0.1), (16.0, 10.0, 27.2), False),
     ]
     for start, cam, clear in cases:
-        kernel = _line_of_sight(*start, *cam, scene.heights, scene.surface_arrays, scene.gx0, scene.gy0, scene.cell, scene.block_max, BLOCK_CELLS, scene.zmax, scene.step_m)
+        kernel = _line_of_sight(*start, *cam, scene.heights, scene.surface_arrays, scene.gx0, scene.gy0, scene.cell, scene.block_max, BLOCK_CELLS, scene.cell_max, scene.zmax, scene.step_m)
         twin = ref.line_of_sight(np.array([start]), np.array(cam), scene.heights, scene.gx0, scene.gy0, scene.cell, scene.step_m, scene.surface)[0]
         assert kernel == twin == clear, (start, cam)
     # The wall's samples stand on that face, facing west.

@@ -42,6 +42,9 @@ class Scene:
     block_max : (nby_blk, nbx_blk) float64
         Maximum height of each BLOCK_CELLS block's surface (nodes plus the next node on each
         side, pixel corners included).
+    cell_max : (ny, nx) float64
+        The same for each cell (its four nodes' pixels): a line of sight above it skips the
+        cell's exact test.
     surface : voar.site.surface.StepSurface
         The DSM's pixels and walls where cells hold a step; the line of sight uses them there.
     """
@@ -63,6 +66,7 @@ class Scene:
     cell: float
     surface: StepSurface
     block_max: np.ndarray
+    cell_max: np.ndarray
     zmax: float
     tan_half_h: float
     tan_half_v: float
@@ -204,6 +208,7 @@ def build_scene(
         cell=cell,
         surface=surface,
         block_max=block_maxima(surface.top, BLOCK_CELLS),
+        cell_max=block_maxima(surface.top, 1),
         zmax=float(surface.top.max()),
         tan_half_h=math.tan(math.radians(camera.hfov_deg) / 2),
         tan_half_v=math.tan(math.radians(camera.vfov_deg) / 2),

@@ -227,7 +227,7 @@ def _step_cell_clear(heights, grad_col, grad_row, corner_col, corner_row, r0, c0
 
 
 @jit
-def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_max, block, zmax, step):
+def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_max, block, cell_max, zmax, step):
     """True when the segment from p to the camera q never passes below the DSM's surface.
 
     Exact: the ray is split where it crosses grid lines and each piece is tested against its
@@ -295,6 +295,8 @@ def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_
                         kr = math.floor(row) + 1.0 if dr > 0.0 else math.ceil(row) - 1.0
                         tr = (kr - rp) * inv_dr
                     continue
+            elif min(z_a, z_b) > cell_max[r0, c0] + tol:
+                pass  # above the cell's highest point: clear without the exact test
             elif surf[4][r0, c0] != 0:
                 if not _step_cell_clear(heights, surf[0], surf[1], surf[2], surf[3], r0, c0, cp + t_a * dc, rp + t_a * dr, dc, dr, z_a, dz, t_b - t_a):
                     return False
@@ -324,7 +326,7 @@ def _cone_reach(cos_axis, half_angle):
 
 
 @jit
-def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, fparams, iparams, out_index, out_sector, out_dist):
+def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, cell_max, fparams, iparams, out_index, out_sector, out_dist):
     """Fill the outputs with the samples seen from ``pose``; return their count or a status < 0.
 
     Scalars come packed (see ``Scene.fparams`` / ``Scene.iparams``) to keep the call cheap.
@@ -379,7 +381,7 @@ def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, fparam
                     px = xyz[i, 0] + eps * normal[i, 0]
                     py = xyz[i, 1] + eps * normal[i, 1]
                     pz = xyz[i, 2] + eps * normal[i, 2]
-                    if not _line_of_sight(px, py, pz, cx, cy, cz, heights, surf, gx0, gy0, cell, block_max, block, zmax, step):
+                    if not _line_of_sight(px, py, pz, cx, cy, cz, heights, surf, gx0, gy0, cell, block_max, block, cell_max, zmax, step):
                         continue
                 azimuth = math.atan2(-dx, -dy)
                 if azimuth < 0.0:
@@ -395,7 +397,7 @@ def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, fparam
 
 
 @jit
-def _shared_centre_views(poses, xyz, normal, bin_start, heights, surf, block_max, fparams, iparams, out_index, out_sector, out_dist, counts):
+def _shared_centre_views(poses, xyz, normal, bin_start, heights, surf, block_max, cell_max, fparams, iparams, out_index, out_sector, out_dist, counts):
     """``_camera_views`` of several poses with one camera centre (headings and pitches of one
     spot), each line of sight walked once for all of them: counts[p] samples of pose p go to
     out_index[p], out_sector[p], out_dist[p].  The same sets as one pose at a time, since
@@ -468,7 +470,7 @@ def _shared_centre_views(poses, xyz, normal, bin_start, heights, surf, block_max
                     px = xyz[i, 0] + eps * normal[i, 0]
                     py = xyz[i, 1] + eps * normal[i, 1]
                     pz = xyz[i, 2] + eps * normal[i, 2]
-                    if not _line_of_sight(px, py, pz, cx, cy, cz, heights, surf, gx0, gy0, cell, block_max, block, zmax, step):
+                    if not _line_of_sight(px, py, pz, cx, cy, cz, heights, surf, gx0, gy0, cell, block_max, block, cell_max, zmax, step):
                         continue
                 azimuth = math.atan2(-dx, -dy)
                 if azimuth < 0.0:
@@ -500,7 +502,7 @@ def shared_centre_views(scene, poses) -> list[CameraViews]:
     sector = np.empty((g, n), np.int8)
     dist = np.empty((g, n), np.float64)
     counts = np.zeros(g, np.int64)
-    status = _shared_centre_views(poses, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max,
+    status = _shared_centre_views(poses, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max, scene.cell_max,
                                   scene.fparams, scene.iparams, index, sector, dist, counts)
     if status < 0:
         raise VoarError(f"Camera poses {poses.tolist()} are not all finite: every pose needs numeric x, y, z, yaw and pitch.")
@@ -521,7 +523,7 @@ def camera_views(scene, pose) -> CameraViews:
     sector = np.empty(n, np.int8)
     dist = np.empty(n, np.float64)
     count = _camera_views(
-        pose, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max,
+        pose, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max, scene.cell_max,
         scene.fparams, scene.iparams, index, sector, dist,
     )
     if count < 0:
