@@ -51,10 +51,10 @@ from voar.pipeline import camera_for, grid_spec_for, site_for
 ROOT = Path(__file__).parents[1]
 DEMO = ROOT / "jobs" / "demo-mill.toml"
 #: Photos and generations per site: the generations that fit the issue's 60 s per run on 2
-#: cores.  Amsterdam's 0.5 m buildings cost 18 times the demo's visibility per camera (6.4 ms
-#: against 0.35 ms: lines of sight marched over a finer, taller surface), and a generation's
-#: dozen new cameras dominate its time there.
-SITES = {"tintic-mill": (80, 1200), "minnesota-lidar": (80, 1200), "amsterdam-ahn3": (40, 420), "jacksboro-srtm": (80, 600)}
+#: cores.  Amsterdam's 0.5 m buildings cost ten times the demo's visibility per camera (3.8 ms
+#: against 0.31 ms: lines of sight walked under the roofs of a finer, taller surface), and a
+#: generation's dozen new cameras dominate its time there.
+SITES = {"tintic-mill": (80, 1200), "minnesota-lidar": (80, 1200), "amsterdam-ahn3": (40, 600), "jacksboro-srtm": (80, 600)}
 DEFAULT_SITES = ["tintic-mill", "minnesota-lidar", "amsterdam-ahn3"]
 
 
@@ -159,21 +159,33 @@ def _process_rate(proc: subprocess.Popen) -> float:
     return json.loads(out.splitlines()[-1])["evals_per_s"]
 
 
+def scaling_row(config: str, generations: int) -> dict:
+    """One scaling job's ratios: the steady evaluations per second of two islands on threads
+    and on Ray against one island alone on one core (best of three rounds of the three: this
+    machine's speed drifts by a tenth or more within minutes), and of two one-island processes
+    at once against one alone (what the machine itself gives two workers that share nothing)."""
+    # Rounds of all three, so that a drift in the machine's speed falls on each alike.
+    best = {"inprocess": 0.0, "threads": 0.0, "ray": 0.0}
+    for _ in range(3):
+        for backend in best:
+            best[backend] = max(best[backend], _scaling_islands(config, generations, 1 if backend == "inprocess" else 2, backend))
+    alone = best["inprocess"]
+    row = {"alone": alone, "threads": best["threads"] / alone, "ray": best["ray"] / alone}
+    single = _process_rate(_one_island_process(config, generations))
+    together = sum(_process_rate(p) for p in [_one_island_process(config, generations) for _ in range(2)])
+    row["processes"] = together / single
+    return row
+
+
 def scaling(generations: int) -> dict:
-    """Island scaling, per scaling job: the steady evaluations per second of two islands on
-    threads and on Ray against one island alone on one core (best of two runs each), and of
-    two one-island processes at once against one alone (what the machine itself gives two
-    workers that share nothing)."""
+    """``scaling_row`` of each scaling job, each in a fresh process (``--scaling-row``): measured
+    after other work in one long process, two islands on threads came out a tenth slower (the
+    memetic job 1.71x after the thesis GA's runs, 2.00x on its own)."""
     out = {}
     for config in SCALING_JOBS:
-        alone = max(_scaling_islands(config, generations, 1, "inprocess") for _ in range(2))
-        row = {"alone": alone}
-        for backend in ("threads", "ray"):
-            row[backend] = max(_scaling_islands(config, generations, 2, backend) for _ in range(2)) / alone
-        single = _process_rate(_one_island_process(config, generations))
-        together = sum(_process_rate(p) for p in [_one_island_process(config, generations) for _ in range(2)])
-        row["processes"] = together / single
-        out[config] = row
+        proc = subprocess.run([sys.executable, __file__, "--scaling-row", str(generations), "--scaling-job", config], stdout=subprocess.PIPE,
+                              text=True, check=True)
+        out[config] = json.loads(proc.stdout.splitlines()[-1])
     return out
 
 
@@ -238,17 +250,21 @@ def main() -> None:
     ap.add_argument("--greedy-only", action="store_true", help="only the greedy, with its lattice's size and the peak memory (e.g. for jacksboro-srtm, the largest site)")
     ap.add_argument("--skip", nargs="*", default=[], choices=["demo", "islands", "sites", "scaling", "target"])
     ap.add_argument("--one-island", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--scaling-row", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--scaling-job", default="memetic", choices=list(SCALING_JOBS), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one_island:
         print(json.dumps({"evals_per_s": _scaling_islands(args.scaling_job, args.one_island, 1, "inprocess")}))
+        return
+    if args.scaling_row:
+        print(json.dumps(scaling_row(args.scaling_job, args.scaling_row)))
         return
     rows = site_rows(args) if "sites" not in args.skip else []
     if args.greedy_only:
         return
     demo = demo_row() if "demo" not in args.skip else None
     archipelagos = island_rows() if "islands" not in args.skip else None
-    scale = scaling(300) if "scaling" not in args.skip else None
+    scale = scaling(600) if "scaling" not in args.skip else None
     target = target_row() if "target" not in args.skip else None
 
     o = load_job(DEMO).spec.optimizer

@@ -247,16 +247,15 @@ def ray_cluster():
 def test_ray_backend_gives_the_same_champion(small, ray_cluster):
     from voar.optimize.backends import RayBackend
 
+    # Islands of different rates, so each actor must be built with its own island's settings
+    # (island 0 keeps the job's): one Ray run checks both that and the same champion.
     a = _run(small, InProcessBackend)
-    b = _run(small, RayBackend)
-    assert np.array_equal(a.champion, b.champion)
-    assert a.score == b.score
-    assert ray_cluster.is_initialized()
-    # Islands of different rates: each actor is built with its own island's settings.
     c = _run(small, InProcessBackend, variety="rates")
     d = _run(small, RayBackend, variety="rates")
+    assert ray_cluster.is_initialized()
     e = _run(small, ThreadBackend, variety="rates")
     assert np.array_equal(c.champion, d.champion) and np.array_equal(c.champion, e.champion) and c.score == d.score == e.score
+    assert [r["best"] for r in c.history] == [r["best"] for r in d.history]
     assert not np.array_equal(a.champion, c.champion)
 
 
