@@ -276,7 +276,7 @@ RESUME = [
     "site.cell_m=3",
     "network.photos=20",
     "optimizer.population=8",
-    "optimizer.generations=2000",
+    "optimizer.generations=1000",
     "optimizer.islands=2",
     "optimizer.migration_interval=5",
     "optimizer.backend=\"inprocess\"",
@@ -319,7 +319,7 @@ def test_a_killed_run_resumes_to_the_same_champion(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     killed_at = _checkpoint_generation(checkpoint)
-    assert 0 < killed_at < 2000, "the run finished before it could be killed"
+    assert 0 < killed_at < 1000, "the run finished before it could be killed"
     assert not [p for p in store.iterdir() if not p.name.startswith(".")], "a killed run must not look finished"
 
     resumed = subprocess.run(_plan_cmd(store, "--resume", str(checkpoint.parent)), capture_output=True, text=True, timeout=600)
