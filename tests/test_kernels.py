@@ -238,6 +238,30 @@ def test_a_wall_hides_the_ground_behind_it():
     assert np.any((open_xyz[:, 0] > 31.5) & (open_xyz[:, 0] < 40.0))
 
 
+def test_skipping_cells_below_the_ray_changes_no_visibility_set():
+    """On Amsterdam's 0.5 m buildings (a third of the cells hold a step, whose tilted pixels
+    rise above their nodes) a line of sight that skips each cell it clears by
+    ``Scene.cell_max`` sees exactly what one testing every cell sees."""
+    import dataclasses
+
+    from voar.config import load_job
+    from voar.kernels.scene import scene_for
+    from voar.optimize.problem import problem_for
+    from voar.pipeline import camera_for, site_for
+
+    job = load_job(Path(__file__).parents[1] / "jobs" / "demo-mill.toml", ['site.demo="amsterdam-ahn3"', "network.photos=40"])
+    site, camera = site_for(job), camera_for(job)
+    scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
+    every_cell = dataclasses.replace(scene, cell_max=np.full_like(scene.cell_max, np.inf))
+    problem = problem_for(site, camera, job.spec.network)
+    seen = 0
+    for pose in problem.decode(problem.random(np.random.default_rng(3), 3 if JIT_DISABLED else 200)):
+        skipped, tested = camera_views(scene, pose), camera_views(every_cell, pose)
+        assert np.array_equal(skipped.index, tested.index) and np.array_equal(skipped.dist_m, tested.dist_m)
+        seen += skipped.n
+    assert seen > 0
+
+
 def test_the_line_of_sight_meets_a_step_as_a_vertical_face():
     """A 6 m step between columns 10 and 11 stands as a face at x = 10.5, not the bilinear ramp."""
     from voar.kernels.visibility import _line_of_sight

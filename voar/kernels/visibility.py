@@ -11,7 +11,7 @@ A sample is seen by a camera at pose (x, y, z, yaw, pitch), roll 0, when
    is a tilted pixel and walls stand between them along the walls' own bearings, as the
    truth of ``voar simulate`` has it.  The segment is cut where it crosses grid lines and
    each piece is tested exactly against its cell (the bilinear patch, or the pixels and walls
-   of a step cell); pieces over terrain blocks lower than the ray are not tested and the walk
+   of a step cell); pieces over terrain blocks or cells lower than the ray are not tested and the walk
    stops once the ray is above the highest terrain, which changes only the work, not the
    answer (``reference.py`` tests every piece).  Rays leaving the grid use a point march at
    the cell size against the clamped bilinear DSM.
@@ -232,9 +232,9 @@ def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_
 
     Exact: the ray is split where it crosses grid lines and each piece is tested against its
     cell: the bilinear patch (``_segment_clear``), or where the cell holds a step, the pixels
-    and walls of the step surface (``_step_cell_clear``; ``surf`` packs its arrays).  Pieces over a block whose maximum is below the
-    ray are not tested, and the walk stops once the ray is above the highest terrain; neither
-    changes the answer.  Rays that leave the grid fall back to the clamped point march.
+    and walls of the step surface (``_step_cell_clear``; ``surf`` packs its arrays).  Pieces over a block or a cell whose
+    maximum (``block_max``, ``cell_max``) is below the ray are not tested, and the walk stops
+    once the ray is above the highest terrain; none of these changes the answer.  Rays that leave the grid fall back to the clamped point march.
     """
     ny, nx = heights.shape
     cp = (px - gx0) / cell
