@@ -3,7 +3,11 @@
 Prints one table per cell size: ratios measured in the same run first, absolute times second,
 then the agreement of the cell-step line-of-sight march with a quarter-cell march.
 
-    .venv/bin/python benchmarks/kernels.py [--cells 1 3] [--repeat 5]
+    .venv/bin/python benchmarks/kernels.py [--cells 1 3] [--repeat 5] [--sites tintic-mill minnesota-lidar amsterdam-ahn3]
+
+Last, the visibility kernel per camera on each built-in site (its own cell size, the demo
+job's camera and free pitch, 300 random poses), with the line of sight skipping the cells it
+clears (``Scene.cell_max``) and testing every cell, in the same run.
 
 Targets: full evaluation >= 40x the NumPy twin at 1 m; incremental re-evaluation of a child
 with 1-3 changed cameras <= 1 ms at 1 m on one thread; 2 threads >= 1.8x on a population;
@@ -137,12 +141,40 @@ def bench_cell(cell_m: float, repeat: int, seed: int = 7) -> dict:
     }
 
 
+def per_camera_s(scene, poses, repeat: int) -> float:
+    """Median time of one camera's ``camera_views``, over ``repeat`` passes of ``poses``."""
+    camera_views(scene, poses[0])
+    return timed(lambda: [camera_views(scene, p) for p in poses], repeat) / len(poses)
+
+
+def site_visibility(name: str, repeat: int) -> dict:
+    """Per-camera visibility on a built-in site, with and without the cell skip."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from voar.config import load_job
+    from voar.kernels.scene import scene_for
+    from voar.optimize.problem import problem_for
+    from voar.pipeline import camera_for, site_for
+
+    job = load_job(Path(__file__).parents[1] / "jobs" / "demo-mill.toml", [f'site.demo="{name}"'])
+    site, camera = site_for(job), camera_for(job)
+    scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
+    problem = problem_for(site, camera, job.spec.network)
+    poses = problem.decode(problem.random(np.random.default_rng(0), 300))
+    every_cell = replace(scene, cell_max=np.full_like(scene.cell_max, np.inf))
+    return {"site": name, "cell_m": scene.cell, "samples": scene.n, "skip_s": per_camera_s(scene, poses, repeat),
+            "every_cell_s": per_camera_s(every_cell, poses, repeat)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cells", type=float, nargs="+", default=[1.0, 3.0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--sites", nargs="*", default=["tintic-mill", "minnesota-lidar", "amsterdam-ahn3"])
     args = ap.parse_args()
     rows = [bench_cell(c, args.repeat) for c in args.cells]
+    sites = [site_visibility(name, min(args.repeat, 3)) for name in args.sites]
     print(f"tintic-mill, {N_CAM} cameras (GoPro Hero3 12 MP, far 45 m), population {POPULATION}\n")
     print("ratios (same run)")
     print(f"{'cell':>6} {'numba/twin':>12} {'2 thr/1 thr':>12} {'bare kernel':>12}   vs 1/4-cell march: {'cell walk agree':>15} {'false vis.':>10} {'1-cell march agree':>18} {'false vis.':>10}")
@@ -161,6 +193,12 @@ def main() -> None:
             f"{r['cell_m']:>5g}m {r['samples']:>8} {r['views']:>8} {1e3 * r['full_s']:>8.1f}ms {r['twin_s']:>10.2f}s "
             f"{1e3 * inc[1]:>9.3f}ms {1e3 * inc[2]:>6.3f}ms {1e3 * inc[3]:>6.3f}ms {1e3 * pop[1]:>8.1f}ms {1e3 * pop[2]:>8.1f}ms"
         )
+    if sites:
+        print("\nvisibility per camera on the built-in sites (free pitch, 300 random poses)")
+        print(f"{'site':<17} {'cell':>5} {'samples':>8} {'cell skip':>10} {'every cell':>11} {'speed-up':>9}")
+        for r in sites:
+            print(f"{r['site']:<17} {r['cell_m']:>4g}m {r['samples']:>8} {1e3 * r['skip_s']:>8.2f}ms {1e3 * r['every_cell_s']:>9.2f}ms "
+                  f"{r['every_cell_s'] / r['skip_s']:>8.2f}x")
 
 
 if __name__ == "__main__":
