@@ -47,10 +47,14 @@ def test_evaluate_reproduces_the_grid_metrics_from_its_pose_file(grid_run, cli, 
     assert (tmp_path / "cov.png").exists()
 
 
-def test_evaluate_takes_lat_lon_alt_csv(grid_run, cli, tmp_path):
+def test_evaluate_takes_lat_lon_alt_csv(grid_run, cli, tmp_path, monkeypatch):
+    """... and writes its coverage map into the current folder, never beside the poses file."""
     folder, result = grid_run
     table = pq.read_table(folder / "grid.parquet").to_pydict()
-    csv_path = tmp_path / "geo.csv"
+    (tmp_path / "poses").mkdir()
+    (tmp_path / "work").mkdir()
+    monkeypatch.chdir(tmp_path / "work")
+    csv_path = tmp_path / "poses" / "geo.csv"
     rows = ["lat,lon,alt,yaw_deg,pitch_deg"]
     rows += [f"{a:.9f},{o:.9f},{z:.3f},{y},{p}" for a, o, z, y, p in zip(table["lat"], table["lon"], table["alt"], table["yaw_deg"], table["pitch_deg"])]
     csv_path.write_text("\n".join(rows) + "\n")
@@ -59,7 +63,9 @@ def test_evaluate_takes_lat_lon_alt_csv(grid_run, cli, tmp_path):
     m = json.loads(out)["metrics"]
     # Coordinates rounded to ~0.1 mm move a few borderline views at most.
     assert m["coverage"] == pytest.approx(result["metrics"]["coverage"], abs=0.005)
-    assert (tmp_path / "geo.coverage.png").exists()
+    assert (tmp_path / "work" / "geo.coverage.png").read_bytes()[:4] == b"\x89PNG"
+    assert json.loads(out)["plot"] == "geo.coverage.png"
+    assert [p.name for p in (tmp_path / "poses").iterdir()] == ["geo.csv"]
 
 
 @pytest.mark.parametrize(
@@ -75,7 +81,8 @@ def test_evaluate_takes_lat_lon_alt_csv(grid_run, cli, tmp_path):
         ("x,y,z,yaw_deg,pitch_deg\n1,2,3\n", "different number of fields"),
     ],
 )
-def test_bad_pose_files_exit_2(cli, tmp_path, content, fragment):
+def test_bad_pose_files_exit_2(cli, tmp_path, monkeypatch, content, fragment):
+    monkeypatch.chdir(tmp_path)
     path = tmp_path / "poses.csv"
     if content is not None:
         path.write_text(content)

@@ -251,7 +251,7 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
 @cli.command()
 @click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--poses", "poses_path", required=True, type=click.Path(dir_okay=False, path_type=Path), help="CSV or Parquet: x, y, z or lat, lon, alt; yaw_deg, pitch_deg.")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), help="Coverage map PNG (default: beside the poses file).")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), help="Coverage map PNG (default: POSES-NAME.coverage.png in the current folder).")
 @set_option
 @json_option
 def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides, as_json: bool) -> None:
@@ -265,7 +265,8 @@ def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides
     site = site_for(job)
     poses = read_poses(poses_path, site.frame)
     result = run_evaluate(site, camera, poses, job.spec.fitness, job.spec.camera)
-    plot_path = plot_path or poses_path.with_suffix(".coverage.png")
+    # The current folder, not the poses' own: that may be read-only, or shared with others.
+    plot_path = plot_path or Path(f"{poses_path.stem}.coverage.png")
     _coverage_plot(site, result, job, poses, plot_path, f"{site.name}: {poses_path.name}")
     _report_metrics(result.metrics, as_json, {"plot": str(plot_path)})
 
