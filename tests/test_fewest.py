@@ -48,7 +48,8 @@ def small_demo():
 
 
 def test_the_grid_count_for_a_target_is_the_fewest_photos_of_any_grid_reaching_it(small_demo):
-    """Against every grid the photo-count setting can give from 4 to 120 photos."""
+    """Against every grid the photo-count setting gives from 4 photos up to the first that
+    reaches the higher target (the fewest is the first reaching it, whatever comes after)."""
     job, site, camera, scene = small_demo
     ev = Evaluator(scene)
     every: dict[int, float] = {}
@@ -58,10 +59,12 @@ def test_the_grid_count_for_a_target_is_the_fewest_photos_of_any_grid_reaching_i
         except ConfigError:
             break
         every.setdefault(plan.n, functional_coverage(ev, plan.poses))
+        if every[plan.n] >= 0.8:
+            break
     for target in (0.5, 0.8):
         fewest, curve = grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, target, cap=25)
         assert fewest == min(n for n, fc in every.items() if fc >= target), target
-        # The scan goes past the 120 photos asked here; the grids both reach agree.
+        # The scan goes past the photos asked here; the grids both reach agree.
         shared = [row for row in curve if row["photos"] in every]
         assert len(shared) >= 5 and all(every[row["photos"]] == row["functional_coverage"] for row in shared)
     assert grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, 1.0, cap=25)[0] is None

@@ -248,24 +248,45 @@ def test_collinear_vertices_do_not_split_the_longest_edge():
 # --- photo count ----------------------------------------------------------------------------
 
 
-def test_photos_picks_the_altitude_whose_count_is_closest(mill, gopro):
+def test_photos_picks_the_altitude_whose_count_is_closest_and_hits_the_count(mill, gopro):
     # A small count the mill grid reaches within the network's altitude bounds.
     plan = grid(mill, gopro, photos=150)
-    assert abs(plan.n - 150) <= 5
-    assert any(f"grid has {plan.n} photos (asked 150)" in n for n in plan.notes)
-    # Same answer as building the grid at every altitude of the scan: closest, lowest on ties.
+    assert plan.n == 150
+    # The altitude is the scan's whose count is closest (lowest on ties), as building the grid
+    # at every altitude of the scan finds; only the front overlap moves to hit the count.
     h = NET.min_agl_m + ALTITUDE_STEP_M * np.arange(int((NET.max_agl_m - NET.min_agl_m) / ALTITUDE_STEP_M) + 1)
     counts = np.array([grid(mill, gopro, altitude_agl_m=float(a)).n for a in h])
     best = int(np.argmin(np.abs(counts - 150)))
     assert plan.altitude_agl_m == pytest.approx(h[best])
-    assert plan.n == counts[best]
+    assert any(f"grid has {counts[best]} photos (asked 150)" in n for n in plan.notes)
+    if counts[best] != 150:
+        assert any("so that the grid takes exactly the 150 photos asked" in n for n in plan.notes)
+        asked = grid(mill, gopro, altitude_agl_m=float(h[best]))
+        assert plan.spacing_m[1] == pytest.approx(asked.spacing_m[1])  # the lines stay where they were
+
+
+@pytest.mark.parametrize("photos", [40, 41, 79, 80, 81])
+def test_the_grid_takes_exactly_the_photos_asked(mill, gopro, photos):
+    """The side-by-side comparison is at equal photos (a new user found 36 for 40, 78 for 80)."""
+    assert grid(mill, gopro, photos=photos).n == photos
+
+
+def test_a_count_no_grid_can_take_is_said():
+    """A rectangle's lines are all alike, so they gain photos together: some counts no grid
+    takes, and the note says what it took instead."""
+    site = synthetic_site(rect(60, 60))
+    plans = {n: grid(site, photos=n) for n in (21, 22, 24)}
+    missed = {n: p for n, p in plans.items() if p.n != n}
+    assert missed and any(p.n == n for n, p in plans.items())
+    for n, p in missed.items():
+        assert any(f"no front overlap gives exactly {n} photos" in note and f"takes {p.n}" in note for note in p.notes)
 
 
 def test_photos_beyond_the_altitude_limit_thin_the_overlaps(mill, gopro):
     # 80 photos (the thesis' count) need more than network.max_agl_m over the mill.
     plan = grid(mill, gopro, photos=80)
     assert plan.altitude_agl_m == NET.max_agl_m
-    assert abs(plan.n - 80) <= 3
+    assert plan.n == 80
     assert any("overlaps were reduced" in n for n in plan.notes)
     full = grid(mill, gopro, altitude_agl_m=NET.max_agl_m)
     assert full.n > plan.n

@@ -335,6 +335,35 @@ def _scan_altitudes_m(network, top_m: float | None = None) -> np.ndarray:
     return h[h > 0.0]
 
 
+#: Front overlaps tried, in steps of 0.2 %, to bring the grid to exactly the photos asked.
+_FRONT_STEPS = np.round(np.arange(0.0, 0.951, 0.002), 3)
+#: Altitudes of the scan tried for an exact count, nearest in count first.
+_EXACT_ALTITUDES = 12
+
+
+def _exact_count(photos: int, altitude_m: float, front: float, side: float, scan: np.ndarray, counts) -> tuple[float, float, str]:
+    """(altitude, front overlap, note): the grid of exactly ``photos`` photos nearest the chosen
+    one.  The front overlap moves the photos along their lines, which changes the count a line
+    or two at a time (not always upward: clipped lines round differently), so every step of
+    ``_FRONT_STEPS`` is counted; where none gives the count at the chosen altitude, the scan's
+    other altitudes are tried, those whose count was nearest first.  Where none does (a
+    rectangle's equal lines all gain a photo at once), the chosen grid stays and the note says so."""
+    n_now = int(counts(np.array([altitude_m]), front, side)[0])
+    if n_now == photos:
+        return altitude_m, front, f"the grid takes exactly the {photos} photos asked"
+    n_scan = counts(scan, front, side)
+    order = [altitude_m] + [float(h) for h in scan[np.argsort(np.abs(n_scan - photos), kind="stable")][:_EXACT_ALTITUDES] if h != altitude_m]
+    for h in order:
+        n_front = counts(np.full(_FRONT_STEPS.size, h), _FRONT_STEPS, side)
+        hits = np.flatnonzero(n_front == photos)
+        if hits.size:
+            f = float(_FRONT_STEPS[hits[np.argmin(np.abs(_FRONT_STEPS[hits] - front))]])
+            return h, f, (f"front overlap set to {100 * f:.1f}% (asked {100 * front:.0f}%) at {h:g} m so that the grid takes "
+                          f"exactly the {photos} photos asked")
+    return altitude_m, front, (f"no altitude in range and no front overlap gives exactly {photos} photos (the AOI's lines gain "
+                               f"photos together); the grid takes {n_now}")
+
+
 def standard_grid(site, camera, spec, network) -> GridPlan:
     """Plan the standard lawn-mower photo survey of a site.
 
@@ -388,8 +417,10 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
 
     front, side = float(spec.front_overlap), float(spec.side_overlap)
 
-    def counts(altitudes_m: np.ndarray, front: float = front, side: float = side) -> np.ndarray:
-        spacing = np.array([grid_spacing_m(camera, h, front, side) for h in altitudes_m])
+    def counts(altitudes_m: np.ndarray, front=front, side: float = side) -> np.ndarray:
+        """Photo count at each altitude (and front overlap: a scalar, or one per altitude)."""
+        altitudes_m, fronts = np.broadcast_arrays(np.asarray(altitudes_m, dtype=float), np.asarray(front, dtype=float))
+        spacing = np.array([grid_spacing_m(camera, h, f, side) for h, f in zip(altitudes_m, fronts)])
         return sum(_pass_count(p, spacing[:, 1], spacing[:, 0]) for p in passes)
 
     if spec.altitude_agl_m is not None:
@@ -402,7 +433,8 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
         notes.append(
             f"altitude {altitude_m:.2f} m gives the asked nadir GSD of {100 * spec.gsd_m:.3g} cm/px on flat ground"
         )
-    elif spec.photos is not None:
+    by_count = spec.altitude_agl_m is None and spec.gsd_m is None and spec.photos is not None
+    if by_count:
         # The optimiser's own altitude bounds, so both networks fly under the same rules.
         scan = _scan_altitudes_m(network, top_m=network.max_agl_m)
         n_scan = counts(scan)
@@ -429,11 +461,14 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
                 notes.append(
                     f"no altitude in range comes closer: even at network.min_agl_m the grid takes only {int(n_scan.max())} photos"
                 )
-    else:
+    elif spec.altitude_agl_m is None and spec.gsd_m is None:
         altitude_m = float(network.max_agl_m)
         notes.append(
             f"altitude {altitude_m:g} m (network.max_agl_m; set grid.altitude_agl_m, grid.gsd_m or grid.photos to choose)"
         )
+    if by_count:
+        altitude_m, front, note = _exact_count(int(spec.photos), altitude_m, front, side, scan, counts)
+        notes.append(note)
 
     photo_spacing_m, line_spacing_m = grid_spacing_m(camera, altitude_m, front, side)
     across_m, along_m = camera.footprint_m(altitude_m)
