@@ -279,7 +279,7 @@ def test_a_count_no_grid_can_take_is_said():
     missed = {n: p for n, p in plans.items() if p.n != n}
     assert missed and any(p.n == n for n, p in plans.items())
     for n, p in missed.items():
-        assert any(f"no front overlap gives exactly {n} photos" in note and f"takes {p.n}" in note for note in p.notes)
+        assert any(f"no altitude in range gives exactly {n} photos" in note and f"takes {p.n}" in note for note in p.notes)
 
 
 def test_photos_beyond_the_altitude_limit_thin_the_overlaps(mill, gopro):

@@ -337,6 +337,9 @@ def _scan_altitudes_m(network, top_m: float | None = None) -> np.ndarray:
 
 #: Front overlaps tried, in steps of 0.2 %, to bring the grid to exactly the photos asked.
 _FRONT_STEPS = np.round(np.arange(0.0, 0.951, 0.002), 3)
+#: The front overlap moves at most this far from the one asked (a grid of the count asked
+#: should still be the survey asked for), and as little as any altitude tried allows.
+_MAX_FRONT_CHANGE = 0.10
 #: Altitudes of the scan tried for an exact count, nearest in count first.
 _EXACT_ALTITUDES = 12
 
@@ -345,23 +348,30 @@ def _exact_count(photos: int, altitude_m: float, front: float, side: float, scan
     """(altitude, front overlap, note): the grid of exactly ``photos`` photos nearest the chosen
     one.  The front overlap moves the photos along their lines, which changes the count a line
     or two at a time (not always upward: clipped lines round differently), so every step of
-    ``_FRONT_STEPS`` is counted; where none gives the count at the chosen altitude, the scan's
-    other altitudes are tried, those whose count was nearest first.  Where none does (a
-    rectangle's equal lines all gain a photo at once), the chosen grid stays and the note says so."""
+    ``_FRONT_STEPS`` within ``_MAX_FRONT_CHANGE`` of the asked overlap is counted, at the chosen
+    altitude and at the scan's altitudes whose count was nearest; the smallest change wins, the
+    chosen altitude on ties.  Where none gives the count (a rectangle's equal lines all gain a
+    photo at once), the chosen grid stays and the note says so."""
     n_now = int(counts(np.array([altitude_m]), front, side)[0])
     if n_now == photos:
         return altitude_m, front, f"the grid takes exactly the {photos} photos asked"
     n_scan = counts(scan, front, side)
     order = [altitude_m] + [float(h) for h in scan[np.argsort(np.abs(n_scan - photos), kind="stable")][:_EXACT_ALTITUDES] if h != altitude_m]
-    for h in order:
-        n_front = counts(np.full(_FRONT_STEPS.size, h), _FRONT_STEPS, side)
-        hits = np.flatnonzero(n_front == photos)
+    best = None  # (overlap change, order, altitude, overlap)
+    near = _FRONT_STEPS[np.abs(_FRONT_STEPS - front) <= _MAX_FRONT_CHANGE + 1e-9]
+    for rank, h in enumerate(order):
+        n_front = counts(np.full(near.size, h), near, side)
+        hits = near[n_front == photos]
         if hits.size:
-            f = float(_FRONT_STEPS[hits[np.argmin(np.abs(_FRONT_STEPS[hits] - front))]])
-            return h, f, (f"front overlap set to {100 * f:.1f}% (asked {100 * front:.0f}%) at {h:g} m so that the grid takes "
-                          f"exactly the {photos} photos asked")
-    return altitude_m, front, (f"no altitude in range and no front overlap gives exactly {photos} photos (the AOI's lines gain "
-                               f"photos together); the grid takes {n_now}")
+            f = float(hits[np.argmin(np.abs(hits - front))])
+            if best is None or abs(f - front) < best[0] - 1e-9:
+                best = (abs(f - front), rank, h, f)
+    if best is not None:
+        _, _, h, f = best
+        return h, f, (f"front overlap set to {100 * f:.1f}% (asked {100 * front:.0f}%) at {h:g} m so that the grid takes "
+                      f"exactly the {photos} photos asked")
+    return altitude_m, front, (f"no altitude in range gives exactly {photos} photos within {100 * _MAX_FRONT_CHANGE:.0f} points "
+                               f"of the front overlap asked (the AOI's lines gain photos together); the grid takes {n_now}")
 
 
 def standard_grid(site, camera, spec, network) -> GridPlan:
