@@ -357,17 +357,16 @@ def _exact_count(photos: int, altitude_m: float, front: float, side: float, scan
         return altitude_m, front, f"the grid takes exactly the {photos} photos asked"
     n_scan = counts(scan, front, side)
     order = [altitude_m] + [float(h) for h in scan[np.argsort(np.abs(n_scan - photos), kind="stable")][:_EXACT_ALTITUDES] if h != altitude_m]
-    best = None  # (overlap change, order, altitude, overlap)
+    best = None  # (altitude, overlap): the first altitude in ``order`` with the smallest change
     near = _FRONT_STEPS[np.abs(_FRONT_STEPS - front) <= _MAX_FRONT_CHANGE + 1e-9]
-    for rank, h in enumerate(order):
-        n_front = counts(np.full(near.size, h), near, side)
-        hits = near[n_front == photos]
+    for h in order:
+        hits = near[counts(np.full(near.size, h), near, side) == photos]
         if hits.size:
             f = float(hits[np.argmin(np.abs(hits - front))])
-            if best is None or abs(f - front) < best[0] - 1e-9:
-                best = (abs(f - front), rank, h, f)
+            if best is None or abs(f - front) < abs(best[1] - front) - 1e-9:
+                best = (h, f)
     if best is not None:
-        _, _, h, f = best
+        h, f = best
         return h, f, (f"front overlap set to {100 * f:.1f}% (asked {100 * front:.0f}%) at {h:g} m so that the grid takes "
                       f"exactly the {photos} photos asked")
     return altitude_m, front, (f"no altitude in range gives exactly {photos} photos within {100 * _MAX_FRONT_CHANGE:.0f} points "
@@ -443,8 +442,7 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
         notes.append(
             f"altitude {altitude_m:.2f} m gives the asked nadir GSD of {100 * spec.gsd_m:.3g} cm/px on flat ground"
         )
-    by_count = spec.altitude_agl_m is None and spec.gsd_m is None and spec.photos is not None
-    if by_count:
+    elif spec.photos is not None:
         # The optimiser's own altitude bounds, so both networks fly under the same rules.
         scan = _scan_altitudes_m(network, top_m=network.max_agl_m)
         n_scan = counts(scan)
@@ -471,14 +469,13 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
                 notes.append(
                     f"no altitude in range comes closer: even at network.min_agl_m the grid takes only {int(n_scan.max())} photos"
                 )
-    elif spec.altitude_agl_m is None and spec.gsd_m is None:
+        altitude_m, front, note = _exact_count(int(spec.photos), altitude_m, front, side, scan, counts)
+        notes.append(note)
+    else:
         altitude_m = float(network.max_agl_m)
         notes.append(
             f"altitude {altitude_m:g} m (network.max_agl_m; set grid.altitude_agl_m, grid.gsd_m or grid.photos to choose)"
         )
-    if by_count:
-        altitude_m, front, note = _exact_count(int(spec.photos), altitude_m, front, side, scan, counts)
-        notes.append(note)
 
     photo_spacing_m, line_spacing_m = grid_spacing_m(camera, altitude_m, front, side)
     across_m, along_m = camera.footprint_m(altitude_m)
