@@ -198,6 +198,58 @@ def test_waypoints_round_trip_through_pymavlink(mission, spec, tmp_path):
     assert photos == 30
 
 
+def _shot_waits(rows: list[Row], takeoff_heading: float, settle_s: float) -> list[tuple[float, float]]:
+    """(turn the aircraft needs, seconds it waits) before each shot of a loaded ArduPilot sortie.
+
+    Walks the items as ArduCopter with ``WP_YAW_BEHAVIOR = 0`` flies them: the heading is the
+    take-off heading (NaN: not known, so any) until a ``CONDITION_YAW`` turns it, and a shot fires
+    once the ``NAV_DELAY`` after its ``CONDITION_YAW`` has run.
+    """
+    heading, out = takeoff_heading, []
+    for k, row in enumerate(rows):
+        if row.command != M.MAV_CMD_CONDITION_YAW:
+            continue
+        target, rate = row.params[0], row.params[1]
+        turn = 180.0 if math.isnan(heading) else _angle_diff(target, heading)
+        heading = target
+        shot = next(r for r in rows[k + 1:] if r.command in (M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_NAV_WAYPOINT))
+        if shot.command != M.MAV_CMD_IMAGE_START_CAPTURE:
+            continue  # a transit turn (privacy): no shot waits on it
+        delay = rows[k + 1]
+        assert delay.command == M.MAV_CMD_NAV_DELAY
+        out.append((settle_s + turn / rate, delay.params[0]))
+    return out
+
+
+@pytest.mark.parametrize("takeoff_heading", [math.nan, 90.0], ids=["heading-unknown", "heading-90"])
+def test_every_shot_waits_for_the_turn_it_needs(takeoff_heading, tmp_path):
+    from test_mission_model import ridge_mission
+
+    from voar.config import RouteSpec
+    from voar.mission.model import with_photo_turns
+
+    route = RouteSpec(battery_min=3.0, reserve_pct=0.0, takeoff_heading_deg=None if math.isnan(takeoff_heading) else takeoff_heading)
+    built = ridge_mission(route)[3]
+    # The same mission with its camera turned away between photos, as privacy forbid mode does.
+    stowed = dataclasses.replace(built, sorties=tuple(
+        with_photo_turns(dataclasses.replace(s, start_yaw_deg=(s.photos[0].yaw_deg + 120.0) % 360.0, start_pitch_deg=0.0, items=tuple(
+            dataclasses.replace(i, transit_yaw_deg=(i.yaw_deg + 150.0) % 360.0, transit_pitch_deg=0.0) if i.is_photo else i
+            for i in s.items)), built.takeoff_heading_deg, built.settle_s, built.yaw_rate_dps)
+        for s in built.sorties))
+    for name, mission in (("built", built), ("stowed", stowed)):
+        out = tmp_path / name
+        out.mkdir()
+        shots = 0
+        for sortie, path in zip(mission.sorties, write_waypoints(mission, MissionSpec(), out)):
+            waits = _shot_waits(rows_from_pymavlink(path), takeoff_heading, route.settle_s)
+            assert len(waits) == len(sortie.photos)
+            for needed, waited in waits:
+                assert waited >= needed - 0.01
+                assert waited == pytest.approx(needed, abs=0.01)
+            shots += len(waits)
+        assert shots == sum(len(s.photos) for s in mission.sorties) > 0
+
+
 def test_waypoints_text_is_what_qgroundcontrol_reads(mission, tmp_path):
     number = re.compile(r"^-?\d+\.\d{6}$")
     degrees = re.compile(r"^-?\d+\.\d{8}$")

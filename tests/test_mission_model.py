@@ -72,11 +72,51 @@ def test_turn_time_is_settle_plus_the_shortest_yaw_turn():
     spec = RouteSpec()
     for sortie in mission.sorties:
         shots = sortie.photos
-        assert shots[0].turn_s == pytest.approx(spec.settle_s)
+        # The heading on the ground is not known: the first photo waits for the longest turn.
+        assert shots[0].turn_s == pytest.approx(spec.settle_s + 180.0 / spec.yaw_rate_dps)
         for a, b in zip(shots[:-1], shots[1:]):
             turn = abs((b.yaw_deg - a.yaw_deg + 180.0) % 360.0 - 180.0)
             assert b.turn_s == pytest.approx(spec.settle_s + turn / spec.yaw_rate_dps)
             assert b.hold_s == spec.hold_s
+
+
+def test_first_photo_turns_from_the_take_off_heading_and_the_route_counts_it():
+    spec = RouteSpec(battery_min=3.0, reserve_pct=0.0, takeoff_heading_deg=350.0)
+    _, _, route, mission = ridge_mission(spec)
+    unknown = ridge_mission()[3]
+    for sortie, planned in zip(mission.sorties, route.sorties):
+        first = sortie.photos[0]
+        turn = abs((first.yaw_deg - 350.0 + 180.0) % 360.0 - 180.0)
+        assert first.turn_s == pytest.approx(spec.settle_s + turn / spec.yaw_rate_dps)
+        # The flight-time model holds the same turn: the first photo is done when the route says.
+        assert planned.arrival_s[1] - planned.arrival_s[0] >= first.turn_s + first.hold_s - 1e-9
+    assert mission.takeoff_heading_deg == 350.0 and math.isnan(unknown.takeoff_heading_deg)
+    assert sum(s.time_s for s in unknown.sorties) >= sum(s.time_s for s in mission.sorties) - 1e-6
+
+
+def test_photo_turns_follow_the_stowed_transit_heading():
+    from voar.mission.model import with_photo_turns
+
+    _, _, _, mission = ridge_mission()
+    sortie = mission.sorties[0]
+    # Unchanged headings: re-timing changes nothing.
+    same = with_photo_turns(sortie, math.nan, mission.settle_s, mission.yaw_rate_dps)
+    assert same == sortie
+    photos = [i for i, item in enumerate(sortie.items) if item.is_photo]
+    stow = sortie.items[photos[0]].yaw_deg + 90.0
+    items = list(sortie.items)
+    items[photos[0]] = dataclasses.replace(items[photos[0]], transit_yaw_deg=stow % 360.0, transit_pitch_deg=0.0)
+    stowed = with_photo_turns(dataclasses.replace(sortie, items=tuple(items), start_yaw_deg=items[photos[0]].yaw_deg),
+                              math.nan, mission.settle_s, mission.yaw_rate_dps)
+    first, second = stowed.items[photos[0]], stowed.items[photos[1]]
+    assert first.turn_s == pytest.approx(mission.settle_s)  # the start pose is the first photo's heading
+    turn = abs((second.yaw_deg - stow + 180.0) % 360.0 - 180.0)
+    assert second.turn_s == pytest.approx(mission.settle_s + turn / mission.yaw_rate_dps)
+    # Later photos arrive later by what the delays grew, and the sortie lasts that much longer.
+    grown = sum(b.turn_s - a.turn_s for a, b in zip(sortie.items, stowed.items))
+    assert stowed.time_s == pytest.approx(sortie.time_s + grown)
+    assert stowed.items[-1].arrival_s - sortie.items[-1].arrival_s == pytest.approx(
+        sum(b.turn_s - a.turn_s for a, b in zip(sortie.items[:-1], stowed.items[:-1])))
 
 
 def test_fence_contains_the_aoi_and_footprints_every_photo():

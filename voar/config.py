@@ -34,6 +34,9 @@ class SiteSpec(_Section):
     z_unit: Literal["auto", "m", "ft", "us-ft"] = "auto"
     resampling: Literal["auto", "bilinear", "cubic", "average", "max", "nearest"] = "auto"
     max_fill_m: float = Field(default=25.0, ge=0)
+    #: Nodata holes wider than ``max_fill_m`` inside the AOI: refuse the raster ("fill"), or
+    #: survey only what the raster knows ("exclude": the holes' samples are left out).
+    nodata: Literal["fill", "exclude"] = "fill"
     wall_slope_deg: float = Field(default=50.0, gt=0, lt=90)
 
     @model_validator(mode="after")
@@ -203,6 +206,14 @@ class RouteSpec(_Section):
     reserve_pct: float = Field(default=20.0, ge=0, lt=100)
     max_waypoints: int = Field(default=0, ge=0)
     min_clearance_m: float = Field(default=5.0, ge=0)
+    #: A leg over terrain the DSM does not know (beyond the raster, a nodata hole left out):
+    #: fly it ``unknown_clearance_m`` above the highest known ground around it ("climb"), or
+    #: refuse the route ("refuse").
+    unknown_terrain: Literal["climb", "refuse"] = "climb"
+    unknown_clearance_m: float = Field(default=20.0, ge=0)
+    #: Heading the aircraft has on the ground at take-off (degrees from north); unset = not
+    #: known, so the first photo of each sortie waits for the longest turn (180 degrees).
+    takeoff_heading_deg: float | None = Field(default=None, ge=0, lt=360)
 
     @model_validator(mode="after")
     def _home_is_lat_lon(self) -> "RouteSpec":

@@ -26,6 +26,7 @@ the camera's index in the network) and transit corners of legs lifted over terra
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -37,6 +38,7 @@ import shapely
 
 from voar.errors import MissionError
 from voar.kernels.reference import camera_axes
+from voar.route.flight import turn_deg
 
 #: Version of ``mission.json``; raised when a field changes meaning.
 MISSION_VERSION = 1
@@ -59,7 +61,8 @@ class MissionItem:
     yaw_deg: float
     #: Gimbal pitch, degrees, 0 = horizon, -90 = nadir; NaN in transit.
     pitch_deg: float
-    #: Gimbal settle plus the yaw turn from the previous heading, seconds (0 in transit).
+    #: Gimbal settle plus the yaw turn from the heading the aircraft has there (``with_photo_turns``),
+    #: seconds (0 in transit).
     turn_s: float
     #: Hold for the exposure (``route.hold_s``), seconds (0 in transit).
     hold_s: float
@@ -119,6 +122,11 @@ class Mission:
     #: Private zones (privacy issue) as closed (lon, lat) rings: exclusion fences, KML folders.
     private_zones: tuple = ()
     sorties: tuple[SortieMission, ...] = ()
+    #: Gimbal settle before each photo (``route.settle_s``), part of every photo's ``turn_s``.
+    settle_s: float = 1.0
+    #: Heading of the aircraft on the ground at take-off (``route.takeoff_heading_deg``); NaN =
+    #: not known, so the first photo of a sortie waits for a 180-degree turn.
+    takeoff_heading_deg: float = math.nan
     vertical_datum: str = "DSM datum (taken as mean sea level)"
     version: int = MISSION_VERSION
 
@@ -171,6 +179,7 @@ def build_mission(site, camera, poses: np.ndarray, route, route_spec, mission_sp
     home_lon, home_lat = (float(v) for v in frame.to_lonlat(home[0], home[1]))
     home_ground = float(home[2])
     yaw_rate = route_spec.yaw_rate_dps
+    takeoff_heading = math.nan if route_spec.takeoff_heading_deg is None else float(route_spec.takeoff_heading_deg)
 
     sorties = []
     for k, sortie in enumerate(route.sorties):
@@ -181,24 +190,23 @@ def build_mission(site, camera, poses: np.ndarray, route, route_spec, mission_sp
         items = []
         photo_iter = iter(zip(sortie.photos.tolist(), sortie.arrival_s.tolist()))
         pending = next(photo_iter, None)
-        heading = math.nan
         t_last = 0.0
         for p, point in enumerate(points):
             is_photo = pending is not None and np.allclose(point, poses[pending[0], :3], atol=1e-6)
             if is_photo:
                 cam, arrival = pending
-                yaw = float(poses[cam, 3]) % 360.0
-                turn = 0.0 if math.isnan(heading) else abs((yaw - heading + 180.0) % 360.0 - 180.0)
-                heading = yaw
-                items.append(_item(lat[p], lon[p], point[2], home_ground, ground[p], cam, yaw, float(poses[cam, 4]),
-                                   route_spec.settle_s + turn / yaw_rate, route_spec.hold_s, arrival))
+                # turn_s is set by with_photo_turns below, from the heading the aircraft has.
+                items.append(_item(lat[p], lon[p], point[2], home_ground, ground[p], cam, float(poses[cam, 3]) % 360.0,
+                                   float(poses[cam, 4]), 0.0, route_spec.hold_s, arrival))
                 t_last = arrival
                 pending = next(photo_iter, None)
             else:
                 items.append(_item(lat[p], lon[p], point[2], home_ground, ground[p], -1, math.nan, math.nan, 0.0, 0.0, t_last))
         if pending is not None:  # a photo the path never reached: the route and poses disagree
             raise RuntimeError(f"Sortie {k} does not pass photo {pending[0]}: the route was built for other poses.")
-        sorties.append(SortieMission(index=k + 1, items=tuple(items), time_s=sortie.time_s, distance_m=sortie.distance_m))
+        planned = SortieMission(index=k + 1, items=tuple(items), time_s=sortie.time_s, distance_m=sortie.distance_m)
+        # The route's timings already hold these turns: only the items' delays are filled in.
+        sorties.append(with_photo_turns(planned, takeoff_heading, route_spec.settle_s, yaw_rate, retime=False))
 
     mission = Mission(
         name=name,
@@ -219,9 +227,34 @@ def build_mission(site, camera, poses: np.ndarray, route, route_spec, mission_sp
         aoi=_lonlat_ring(frame, site.aoi_local),
         footprints=_footprints(site, camera, poses),
         sorties=tuple(sorties),
+        settle_s=float(route_spec.settle_s),
+        takeoff_heading_deg=takeoff_heading,
     )
     check_photo_pitch(mission)
     return mission
+
+
+def with_photo_turns(sortie: SortieMission, takeoff_heading_deg: float, settle_s: float, yaw_rate_dps: float,
+                     retime: bool = True) -> SortieMission:
+    """The sortie with each photo's ``turn_s`` from the heading the aircraft really has there.
+
+    That heading is the previous photo's, or the transit heading the camera was turned to after
+    it (privacy forbid mode); before the first photo, the sortie's start heading or else the
+    take-off heading, and where that is not known (NaN) the photo waits for a 180-degree turn.
+    ``retime`` shifts the arrival times and the sortie's time by the delays that changed.
+    """
+    heading = sortie.start_yaw_deg if math.isfinite(sortie.start_yaw_deg) else takeoff_heading_deg
+    shift, items = 0.0, []
+    for item in sortie.items:
+        item = dataclasses.replace(item, arrival_s=item.arrival_s + shift) if retime else item
+        if item.is_photo:
+            turn_s = settle_s + float(turn_deg(heading, item.yaw_deg)) / yaw_rate_dps
+            shift += turn_s - item.turn_s
+            item = dataclasses.replace(item, turn_s=turn_s)
+            heading = item.transit_yaw_deg if math.isfinite(item.transit_yaw_deg) else item.yaw_deg
+        items.append(item)
+    time_s = sortie.time_s + shift if retime else sortie.time_s
+    return dataclasses.replace(sortie, items=tuple(items), time_s=time_s)
 
 
 def _item(lat, lon, z, home_ground, ground, photo, yaw, pitch, turn_s, hold_s, arrival_s) -> MissionItem:

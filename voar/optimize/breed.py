@@ -66,8 +66,20 @@ def _height_at(z, x0, y0, cell, x, y):
 
 
 @jit
+def _snap(snap_row, snap_col, x0, y0, cell, child):
+    """``Problem.clip``'s move of a camera over unknown terrain onto the nearest known node."""
+    ny, nx = snap_row.shape
+    col = int(min(max(np.rint((child[0] - x0) / cell), 0.0), nx - 1.0))
+    row = int(min(max(np.rint((y0 - child[1]) / cell), 0.0), ny - 1.0))
+    r, c = snap_row[row, col], snap_col[row, col]
+    if r != row or c != col:
+        child[0] = x0 + c * cell
+        child[1] = y0 - r * cell
+
+
+@jit
 def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_mutation, a, cameras, z, x0, y0, cell, heading,
-          children, child_poses, changed, mothers, child_ids):
+          snap_row, snap_col, children, child_poses, changed, mothers, child_ids):
     """Fill ``children`` (P, n_cam, 5), their decoded ``child_poses``, ``changed`` (P, n_cam)
     (slots whose camera differs from the mother's) and ``mothers`` (P,) from the parents'
     ``genomes``, ``poses`` and ``scores``; ``u`` (P, uniforms_per_child) the random numbers,
@@ -137,6 +149,8 @@ def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_
                         children[c, i, gene] = children[c, i, gene] % 360.0
                     else:
                         children[c, i, gene] = min(max(children[c, i, gene], lower[gene]), upper[gene])
+                if snap_row.shape[0] > 0:
+                    _snap(snap_row, snap_col, x0, y0, cell, children[c, i])
                 for gene in range(GENES):
                     child_poses[c, i, gene] = children[c, i, gene]
                 child_poses[c, i, 2] = _height_at(z, x0, y0, cell, children[c, i, 0], children[c, i, 1]) + children[c, i, 2]
@@ -169,6 +183,6 @@ def breed_children(rng: np.random.Generator, genomes: np.ndarray, poses: np.ndar
     t = problem.terrain
     heading = np.nan if problem.heading_deg is None else float(problem.heading_deg)
     breed(genomes, poses, ids, scores, u, problem.lower, problem.upper, problem.free, settings.tournament, settings.p_crossover, settings.p_mutation,
-          a, cameras, t.heights_m, float(t.x0_m), float(t.y0_m), float(t.cell_m), heading, children, child_poses, changed, mothers,
-          child_ids)
+          a, cameras, t.heights_m, float(t.x0_m), float(t.y0_m), float(t.cell_m), heading, problem.snap_row, problem.snap_col,
+          children, child_poses, changed, mothers, child_ids)
     return children, child_poses, changed, mothers, child_ids

@@ -143,7 +143,8 @@ def candidate_lattice(site, camera, problem: Problem, max_candidates: int = MAX_
         # Positions go as 1 / step^2.
         scale *= 1.02 * math.sqrt((total - walls.shape[0]) / max(max_candidates - walls.shape[0], 1))
     genomes = np.concatenate([g for g in out if g.size]) if total else np.zeros((0, 5))
-    inside = np.all((genomes >= problem.lower) & (genomes <= problem.upper), axis=1)
+    # Cameras stand only over terrain the raster knows.
+    inside = np.all((genomes >= problem.lower) & (genomes <= problem.upper), axis=1) & problem.over_known(genomes)
     return np.ascontiguousarray(genomes[inside])
 
 

@@ -8,9 +8,10 @@ near-nadir cameras the site heading where the job fixes one (``network.heading``
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from voar.errors import ConfigError
 from voar.grid import longest_edge_angle_deg
@@ -36,6 +37,9 @@ class Problem:
         For decoding heights above ground into absolute heights.
     heading_deg : float or None
         Yaw of every camera pitched at or below ``NEAR_NADIR_DEG`` (None: the genome's yaw).
+    snap_row, snap_col : (ny, nx) int64, or (0, 0) where every node may be stood over
+        Per terrain node, the nearest node a camera may stand nearest to
+        (``TerrainGrid.standable``): ``clip`` moves a camera over unknown terrain there.
     """
 
     n_cam: int
@@ -44,6 +48,8 @@ class Problem:
     free: np.ndarray
     terrain: object
     heading_deg: float | None = None
+    snap_row: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
+    snap_col: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
 
     def decode(self, genome: np.ndarray) -> np.ndarray:
         """(n_cam, 5) poses x, y, z (absolute), yaw_deg, pitch_deg."""
@@ -65,9 +71,25 @@ class Problem:
         return self.lower + rng.random((n, 5)) * (self.upper - self.lower)
 
     def clip(self, genome: np.ndarray) -> np.ndarray:
+        """Genes into their bounds, and cameras over unknown terrain onto the nearest known node."""
         out = np.clip(genome, self.lower, self.upper)
         out[:, YAW] = np.mod(genome[:, YAW], 360.0)
+        if self.snap_row.size:
+            t = self.terrain
+            row, col = t.nearest_node(out[:, X], out[:, Y])
+            moved = (self.snap_row[row, col] != row) | (self.snap_col[row, col] != col)
+            if moved.any():
+                r, c = self.snap_row[row[moved], col[moved]], self.snap_col[row[moved], col[moved]]
+                out[moved, X] = t.x0_m + c * t.cell_m
+                out[moved, Y] = t.y0_m - r * t.cell_m
         return out
+
+    def over_known(self, genomes: np.ndarray) -> np.ndarray:
+        """(n,) bool: cameras that ``clip`` leaves where they are (over known terrain)."""
+        if not self.snap_row.size:
+            return np.ones(len(genomes), bool)
+        row, col = self.terrain.nearest_node(genomes[:, X], genomes[:, Y])
+        return (self.snap_row[row, col] == row) & (self.snap_col[row, col] == col)
 
 
 def problem_for(site, camera, network, objective: str = "thesis") -> Problem:
@@ -98,7 +120,25 @@ def problem_for(site, camera, network, objective: str = "thesis") -> Problem:
     heading = longest_edge_angle_deg(site.aoi_local) if site_heading else None
     # A nadir camera's yaw is the heading's: no gene to search.
     free = np.array([True, True, True, heading is None or pitch_hi > NEAR_NADIR_DEG, pitch_hi > pitch_lo])
-    return Problem(n_cam=int(network.photos), lower=lower, upper=upper, free=free, terrain=t, heading_deg=heading)
+    snap_row, snap_col = _snap_to_standable(t, lower, upper)
+    return Problem(n_cam=int(network.photos), lower=lower, upper=upper, free=free, terrain=t, heading_deg=heading,
+                   snap_row=snap_row, snap_col=snap_col)
+
+
+def _snap_to_standable(terrain, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per node, the row and column of the nearest node a camera may stand at (empty: all may).
+
+    Only nodes within the position bounds count, so a snapped camera stays inside them.
+    """
+    standable = terrain.standable
+    if standable.all():
+        return np.zeros((0, 0), np.int64), np.zeros((0, 0), np.int64)
+    gx, gy = np.meshgrid(terrain.xs_m, terrain.ys_m)
+    standable = standable & (gx >= lower[X]) & (gx <= upper[X]) & (gy >= lower[Y]) & (gy <= upper[Y])
+    if not standable.any():
+        raise ConfigError("The terrain has no node a camera can stand over with known ground all round: use a raster that covers the AOI.")
+    rows, cols = ndimage.distance_transform_edt(~standable, return_distances=False, return_indices=True)
+    return np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(cols, np.int64)
 
 
 def _margin(site) -> float:

@@ -23,7 +23,19 @@ def hillshade_axes(ax, terrain, alpha: float = 1.0):
     rgb = ls.shade(z, cmap=plt.get_cmap("gist_earth"), vert_exag=1.0, dx=terrain.cell_m, dy=terrain.cell_m, blend_mode="soft")
     xmin, ymin, xmax, ymax = terrain.bounds_m
     h = terrain.cell_m / 2
-    return ax.imshow(rgb, extent=(xmin - h, xmax + h, ymin - h, ymax + h), origin="upper", alpha=alpha, interpolation="nearest")
+    image = ax.imshow(rgb, extent=(xmin - h, xmax + h, ymin - h, ymax + h), origin="upper", alpha=alpha, interpolation="nearest")
+    hatch_unknown(ax, terrain)
+    return image
+
+
+def hatch_unknown(ax, terrain, zorder: float = 3.0) -> None:
+    """Hatch the nodes whose height the raster does not give (beyond it, or a hole left out)."""
+    if terrain.state is None or terrain.known.all():
+        return
+    unknown = (~terrain.known).astype(np.float64)
+    ax.contourf(terrain.xs_m, terrain.ys_m, unknown, levels=[0.5, 1.5], colors="none", hatches=["////"], zorder=zorder)
+    # An empty patch carries the hatch into the legend.
+    ax.fill([], [], facecolor="none", edgecolor="black", hatch="////", label="terrain not known")
 
 
 def draw_aoi(ax, aoi_local, **style):

@@ -26,6 +26,7 @@ import numpy as np
 from voar.errors import PrivacyError
 from voar.kernels.scene import build_scene
 from voar.kernels.visibility import camera_views
+from voar.mission.model import with_photo_turns
 from voar.route.flight import FlightModel
 
 #: Headings tried for a stowed camera, relative to "away from the nearest private sector".
@@ -198,7 +199,9 @@ def stow_transit(site, camera, spec, mission, sectors):
                 index += 1
             items.append(item)
         start = chosen.get((sortie.index, 0), math.nan)
-        sorties.append(dataclasses.replace(sortie, items=tuple(items), start_yaw_deg=start, start_pitch_deg=pitch))
+        stowed = dataclasses.replace(sortie, items=tuple(items), start_yaw_deg=start, start_pitch_deg=pitch)
+        # Each photo now turns from the stowed heading before it.
+        sorties.append(with_photo_turns(stowed, mission.takeoff_heading_deg, mission.settle_s, mission.yaw_rate_dps))
     return dataclasses.replace(mission, sorties=tuple(sorties))
 
 

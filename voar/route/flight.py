@@ -6,7 +6,9 @@ drop / descent rate) — the way ArduPilot's and PX4's waypoint controllers scal
 A leg that would pass closer to the DSM than ``min_clearance_m`` is lifted: the aircraft climbs
 vertically first to the lowest safe altitude over the whole leg, traverses level, then descends
 to the waypoint; its time is the sum of the three parts.  At each photo it holds ``hold_s``,
-waits ``settle_s`` for the gimbal and turns its yaw at ``yaw_rate_dps``.
+waits ``settle_s`` for the gimbal and turns its yaw at ``yaw_rate_dps``; at the first photo of a
+sortie the turn is from the take-off heading (``route.takeoff_heading_deg``), and when that is not
+known, the longest turn there is.
 """
 
 from __future__ import annotations
@@ -44,9 +46,15 @@ class FlightModel:
         return (z_safe - a[..., 2]) / self.climb_mps + horizontal + (z_safe - b[..., 2]) / self.descent_mps
 
     def photo_s(self, yaw_from_deg, yaw_to_deg) -> np.ndarray:
-        """Hold, gimbal settle and the yaw turn at a photo waypoint."""
-        turn = np.abs((np.asarray(yaw_to_deg) - np.asarray(yaw_from_deg) + 180.0) % 360.0 - 180.0)
-        return self.hold_s + self.settle_s + turn / self.yaw_rate_dps
+        """Hold, gimbal settle and the yaw turn at a photo waypoint (``turn_deg``)."""
+        return self.hold_s + self.settle_s + turn_deg(yaw_from_deg, yaw_to_deg) / self.yaw_rate_dps
+
+
+def turn_deg(yaw_from_deg, yaw_to_deg) -> np.ndarray:
+    """The shorter turn between headings, degrees; from a heading not known (NaN), the longest
+    one an aircraft may need: 180 degrees."""
+    turn = np.abs((np.asarray(yaw_to_deg, float) - np.asarray(yaw_from_deg, float) + 180.0) % 360.0 - 180.0)
+    return np.where(np.isnan(turn), 180.0, turn)
 
 
 def leg_clearance(terrain, a: np.ndarray, b: np.ndarray, step_m: float):
@@ -55,21 +63,45 @@ def leg_clearance(terrain, a: np.ndarray, b: np.ndarray, step_m: float):
     Returns (min clearance (m), max ground height (m), max height above ground (m)) per leg.
     Endpoints are included.
     """
-    a = np.atleast_2d(a)
-    b = np.atleast_2d(b)
-    length = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
-    n = np.maximum(np.ceil(length / step_m).astype(np.int64), 1) + 1
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
     min_clear = np.empty(len(a))
     max_ground = np.empty(len(a))
     max_agl = np.empty(len(a))
-    # Group legs by sample count so each group is one vectorised evaluation.
-    for count in np.unique(n):
-        sel = np.nonzero(n == count)[0]
-        t = np.linspace(0.0, 1.0, int(count))
-        pts = a[sel, None, :] + t[None, :, None] * (b[sel, None, :] - a[sel, None, :])
+    for sel, pts in _leg_samples(a, b, step_m):
         ground = terrain.height_at(pts[..., 0], pts[..., 1])
         agl = pts[..., 2] - ground
         min_clear[sel] = agl.min(axis=1)
         max_ground[sel] = ground.max(axis=1)
         max_agl[sel] = agl.max(axis=1)
     return min_clear, max_ground, max_agl
+
+
+def unknown_clearance(terrain, a: np.ndarray, b: np.ndarray, step_m: float):
+    """Where legs a -> b cross terrain the DSM does not know (``TerrainGrid.unknown_at``).
+
+    Returns per leg (lowest clearance over the unknown stretch, highest stand-in ground under
+    it): (inf, -inf) for a leg over known terrain only.  The stand-in ground of an unknown patch
+    is the highest known height around it (``voar.site.terrain``).
+    """
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    min_clear = np.full(len(a), np.inf)
+    top = np.full(len(a), -np.inf)
+    if terrain.state is None:
+        return min_clear, top
+    for sel, pts in _leg_samples(a, b, step_m):
+        unknown = terrain.unknown_at(pts[..., 0], pts[..., 1])
+        ground = terrain.height_at(pts[..., 0], pts[..., 1])
+        min_clear[sel] = np.where(unknown, pts[..., 2] - ground, np.inf).min(axis=1)
+        top[sel] = np.where(unknown, ground, -np.inf).max(axis=1)
+    return min_clear, top
+
+
+def _leg_samples(a: np.ndarray, b: np.ndarray, step_m: float):
+    """(leg indices, (k, count, 3) points) per group of legs sampled with the same count."""
+    length = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
+    n = np.maximum(np.ceil(length / step_m).astype(np.int64), 1) + 1
+    # Grouped by sample count so each group is one vectorised evaluation.
+    for count in np.unique(n):
+        sel = np.nonzero(n == count)[0]
+        t = np.linspace(0.0, 1.0, int(count))
+        yield sel, a[sel, None, :] + t[None, :, None] * (b[sel, None, :] - a[sel, None, :])

@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 
 from voar.errors import InfeasibleMission
-from voar.route.flight import FlightModel, leg_clearance
+from voar.route.flight import FlightModel, leg_clearance, unknown_clearance
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,9 @@ def choose_home(site, poses: np.ndarray, route_spec) -> np.ndarray:
     xmin, ymin, xmax, ymax = site.terrain.bounds_m
     if not (xmin <= x <= xmax and ymin <= y <= ymax):
         raise InfeasibleMission(f"route.home {route_spec.home} lies outside the terrain model: choose a home point inside the site.")
+    if bool(site.terrain.unknown_at(x, y)):
+        where = f"route.home {route_spec.home}" if route_spec.home is not None else "The AOI edge point chosen as home"
+        raise InfeasibleMission(f"{where} lies over terrain the DSM does not know: set route.home to a point over known ground.")
     return np.array([x, y, float(site.terrain.height_at(x, y))])
 
 
@@ -74,7 +77,8 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
     home = choose_home(site, poses, route_spec)
     home_air = home + [0.0, 0.0, clearance]
     nodes = np.vstack([home_air, poses[:, :3]])
-    yaw = np.concatenate([[np.nan], poses[:, 3]])
+    takeoff_heading = np.nan if route_spec.takeoff_heading_deg is None else route_spec.takeoff_heading_deg
+    yaw = np.concatenate([[takeoff_heading], poses[:, 3]])
     n = len(nodes)
     a = np.repeat(nodes, n, axis=0)
     b = np.tile(nodes, (n, 1))
@@ -83,13 +87,21 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
     straight = model.straight_s(a, b)
     z_safe = np.maximum(max_ground + clearance, np.maximum(a[:, 2], b[:, 2]))
     lifted = min_clear < clearance - 1e-9
+    unknown_clear, unknown_top = unknown_clearance(site.terrain, a, b, step)
+    over_unknown = np.isfinite(unknown_top)
+    if route_spec.unknown_terrain == "climb":
+        # Over terrain the DSM does not know, the aircraft keeps unknown_clearance_m above the
+        # highest known ground around it (a building there would be invisible to the plan).
+        low = unknown_clear < route_spec.unknown_clearance_m - 1e-9
+        z_safe = np.where(low, np.maximum(z_safe, unknown_top + route_spec.unknown_clearance_m), z_safe)
+        lifted |= low
     travel = np.where(lifted, model.lifted_s(a, b, z_safe), straight).reshape(n, n)
     lift_z = np.where(lifted, z_safe, np.nan).reshape(n, n)
     np.fill_diagonal(travel, 0.0)
 
     photo = np.zeros((n, n))
-    # From home there is no heading to turn from.
-    photo[:, 1:] = model.photo_s(np.where(np.isnan(yaw[:, None]), yaw[None, 1:], yaw[:, None]), yaw[None, 1:])
+    # From home the aircraft turns from its take-off heading (the longest turn if not known).
+    photo[:, 1:] = model.photo_s(yaw[:, None], yaw[None, 1:])
     takeoff_s = clearance / model.climb_mps
     landing_s = clearance / model.descent_mps
     cost = travel + photo
@@ -107,6 +119,8 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
             f"more than the usable battery of {battery_s / 60:.1f} min: move home closer, raise route.battery_min or lower route.reserve_pct."
         )
     orders = solve_sorties(cost, battery_s, route_spec.max_waypoints, route_spec.solver, seed)
+    if route_spec.unknown_terrain == "refuse":
+        _refuse_unknown_legs(site, orders, over_unknown.reshape(n, n), nodes)
     sorties = [_sortie(order, nodes, home, cost, photo, lift_z) for order in orders]
     # Clearance and ceiling over what is really flown (vertical take-off and landing excluded).
     flown_min, flown_max = math.inf, -math.inf
@@ -123,6 +137,10 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
         f"home {'from route.home' if route_spec.home else 'on the AOI edge nearest the photos'}",
         f"{int(lifted.sum())} of {n * (n - 1)} candidate legs needed lifting over terrain",
     ]
+    flown_unknown = sum(int(over_unknown.reshape(n, n)[i, j]) for order in orders for i, j in zip([0, *order], [*order, 0]))
+    if flown_unknown:
+        notes.append(f"{flown_unknown} flown legs cross terrain the DSM does not know and climb to "
+                     f"route.unknown_clearance_m = {route_spec.unknown_clearance_m:g} m above the highest known ground around it")
     return Route(
         home=home,
         sorties=sorties,
@@ -133,6 +151,19 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
         battery_s=battery_s,
         notes=tuple(notes),
     )
+
+
+def _refuse_unknown_legs(site, orders, over_unknown: np.ndarray, nodes: np.ndarray) -> None:
+    """``route.unknown_terrain = "refuse"``: no flown leg may cross terrain the DSM does not know."""
+    for k, order in enumerate(orders):
+        for i, j in zip([0, *order], [*order, 0]):
+            if over_unknown[i, j]:
+                lon, lat = site.frame.to_lonlat(*(0.5 * (nodes[i, :2] + nodes[j, :2])))
+                raise InfeasibleMission(
+                    f"Sortie {k + 1} would fly over terrain the DSM does not know (beyond the raster or in a nodata hole) "
+                    f"near ({float(lat):.6f}, {float(lon):.6f}): set route.unknown_terrain = \"climb\" to cross it "
+                    "route.unknown_clearance_m above the highest known ground, or use a raster that covers the margin."
+                )
 
 
 def _sortie(order, nodes, home, cost, photo, lift_z) -> Sortie:

@@ -118,6 +118,7 @@ def build_site(spec, resolve: Callable[[str], str] = str) -> Site:
         z_unit=spec.z_unit,
         resampling=spec.resampling,
         max_fill_m=spec.max_fill_m,
+        nodata=spec.nodata,
     )
     t0 = time.perf_counter()
     with dem_context as dem:

@@ -112,7 +112,8 @@ def _node_samples(grid, aoi_local, surface, roof_min_m, roof_window_m):
     c = grid.cell_m
     gx_m, gy_m = np.meshgrid(grid.xs_m, grid.ys_m)
     share = _cell_share_inside(aoi_local, gx_m, gy_m, c)
-    inside = share > 0.0
+    # Ground the raster does not know is not surveyed (site.nodata = "exclude").
+    inside = (share > 0.0) & grid.known
     dzdx = surface.grad_col / c
     # Rows run south, so the change per row is minus the northward slope.
     dzdy = -surface.grad_row / c
@@ -177,7 +178,8 @@ def _wall_samples(grid, aoi_local, step, axis: int, surface: StepSurface):
     face_col, face_row, face_len = face_crossings(surface, rows, cols, axis)
     x = grid.x0_m + c * face_col
     y = grid.y0_m - c * face_row
-    inside = shapely.contains_xy(aoi_local, x, y)
+    known = grid.known
+    inside = shapely.contains_xy(aoi_local, x, y) & known[rows, cols] & known[r1, c1]
     if not inside.any():
         return empty
     if grid.max_coarsened:

@@ -30,6 +30,10 @@ from voar.site.crs import LocalFrame
 #: Vertical units a user may name, as metres per unit.
 Z_UNITS = {"m": 1.0, "ft": 0.3048, "us-ft": 1200.0 / 3937.0}
 
+#: What ``TerrainGrid.state`` says of a node: read from the raster, interpolated across a small
+#: nodata hole, or not known at all (beyond the raster's edge, or in a hole too wide to fill).
+MEASURED, FILLED, UNKNOWN = 0, 1, 2
+
 
 @dataclass(frozen=True)
 class TerrainGrid:
@@ -48,6 +52,9 @@ class TerrainGrid:
     max_coarsened : bool
         The source was coarsened onto this grid by the maximum in each cell, so a raised cell
         says a structure reaches into it (its walls stand inside it, see ``voar.site.surface``).
+    state : (ny, nx) uint8 or None
+        ``MEASURED``, ``FILLED`` or ``UNKNOWN`` per node (None: every node measured).  An
+        unknown node's height is only a stand-in that keeps it an occluder (``load_terrain``).
     """
 
     heights_m: np.ndarray
@@ -56,6 +63,7 @@ class TerrainGrid:
     cell_m: float
     epsg: int
     max_coarsened: bool = False
+    state: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -83,9 +91,43 @@ class TerrainGrid:
         ny, nx = self.shape
         return (self.x0_m, self.y0_m - (ny - 1) * self.cell_m, self.x0_m + (nx - 1) * self.cell_m, self.y0_m)
 
+    @property
+    def known(self) -> np.ndarray:
+        """(ny, nx) bool: nodes whose height was measured or filled."""
+        if self.state is None:
+            return np.ones(self.shape, bool)
+        return self.state != UNKNOWN
+
+    @property
+    def standable(self) -> np.ndarray:
+        """(ny, nx) bool: nodes a camera may stand nearest to.
+
+        A point's height comes from the four nodes around it, so a node qualifies only when it
+        and its eight neighbours are known: then every point nearest to it is over known ground.
+        """
+        known = self.known
+        if known.all():
+            return known
+        return ndimage.binary_erosion(known, structure=np.ones((3, 3), bool), border_value=1)
+
+    def nearest_node(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
+        """(row, col) of the node nearest each local point (clamped to the grid), any shape."""
+        ny, nx = self.shape
+        col = np.clip(np.rint((np.asarray(x_m, float) - self.x0_m) / self.cell_m), 0, nx - 1).astype(np.intp)
+        row = np.clip(np.rint((self.y0_m - np.asarray(y_m, float)) / self.cell_m), 0, ny - 1).astype(np.intp)
+        return row, col
+
     def height_at(self, x_m, y_m) -> np.ndarray:
         """Bilinear height at local points (clamped to the grid edge), any shape."""
-        z = self.heights_m
+        return self._bilinear(self.heights_m, x_m, y_m)
+
+    def unknown_at(self, x_m, y_m) -> np.ndarray:
+        """True where a point's height draws on an unknown node (``height_at``'s four), any shape."""
+        if self.state is None:
+            return np.zeros(np.broadcast(np.asarray(x_m), np.asarray(y_m)).shape, bool)
+        return self._bilinear((self.state == UNKNOWN).astype(np.float64), x_m, y_m) > 0.0
+
+    def _bilinear(self, z: np.ndarray, x_m, y_m) -> np.ndarray:
         ny, nx = z.shape
         col = np.clip((np.asarray(x_m, float) - self.x0_m) / self.cell_m, 0.0, nx - 1.0)
         row = np.clip((self.y0_m - np.asarray(y_m, float)) / self.cell_m, 0.0, ny - 1.0)
@@ -108,6 +150,8 @@ class TerrainRequest:
     z_unit: str = "auto"
     resampling: str = "auto"
     max_fill_m: float = 25.0
+    #: Holes too wide to fill: refuse them ("fill") or leave them out of the survey ("exclude").
+    nodata: str = "fill"
 
 
 @contextlib.contextmanager
@@ -132,7 +176,10 @@ def open_raster(source):
 def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str]]:
     """Read a DEM/DSM and resample it onto the local grid covering the AOI bbox plus margin.
 
-    Returns the grid and notes a user should read (unit conversions, filled holes).
+    The margin stops where the raster does (a note says how far it was shrunk); what remains
+    unknown (slivers of a raster not aligned with the local frame, holes left out with
+    ``nodata = "exclude"``) is marked ``UNKNOWN`` in the grid's state.  Returns the grid and notes
+    a user should read (unit conversions, filled holes, the margin).
     """
     with open_raster(source) as ds:
         label = _label(source, ds)
@@ -141,10 +188,11 @@ def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str
                 f"Terrain '{label}' has no coordinate reference system: assign one "
                 "(e.g. gdal_edit.py -a_srs EPSG:XXXX) and try again."
             )
-        _check_coverage(ds, request, label)
+        footprint = _footprint_local(ds, request.frame)
+        _check_coverage(footprint, request, label)
         notes: list[str] = []
         z_factor = _vertical_factor(ds, request.z_unit, label, notes)
-        dst_transform, shape = _grid_for(request)
+        dst_transform, shape, beyond = _grid_within(request, footprint, label, notes)
         src, src_transform = _read_window(ds, request, dst_transform, shape)
         src_cell_m = _source_cell_m(ds, request.frame)
         method = _resampling(request.resampling, src_cell_m, request.cell_m, notes)
@@ -162,7 +210,8 @@ def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str
             tolerance=0.0,
         )
     heights *= z_factor
-    heights = _fill_nodata(heights, request, label, notes)
+    heights[beyond] = np.nan
+    heights, state = _fill_nodata(heights, beyond, request, dst_transform, label, notes)
     grid = TerrainGrid(
         heights_m=heights,
         x0_m=dst_transform.c + request.cell_m / 2,
@@ -170,6 +219,7 @@ def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str
         cell_m=float(request.cell_m),
         epsg=request.frame.epsg,
         max_coarsened=method == Resampling.max and src_cell_m < request.cell_m / 1.5,
+        state=state if (state != MEASURED).any() else None,
     )
     return grid, notes
 
@@ -192,6 +242,61 @@ def _grid_for(request: TerrainRequest) -> tuple[Affine, tuple[int, int]]:
     return Affine(c, 0.0, x_left - c / 2, 0.0, -c, y_top + c / 2), (ny, nx)
 
 
+def _grid_within(request: TerrainRequest, footprint, label: str, notes: list[str]):
+    """The grid of ``_grid_for`` with its margin cut back, side by side, to where the raster is.
+
+    Sides are peeled one row or column at a time, the side with the most nodes beyond the raster
+    first, never into the AOI's bounding box; nodes beyond the raster that remain (the corners
+    of a raster turned against the local frame) come back as the ``beyond`` mask.
+    Returns (transform, shape, beyond).
+    """
+    transform, (ny, nx) = _grid_for(request)
+    c = request.cell_m
+    xs = transform.c + c * (np.arange(nx) + 0.5)
+    ys = transform.f - c * (np.arange(ny) + 0.5)
+    gx, gy = np.meshgrid(xs, ys)
+    beyond = ~shapely.contains_xy(footprint.buffer(c * 1e-6), gx, gy)
+    if not beyond.any():
+        return transform, (ny, nx), beyond
+    xmin, ymin, xmax, ymax = request.aoi_local.bounds
+    # The rows and columns of the AOI's own bounding box are never cut.
+    keep_c0 = int(np.searchsorted(xs, xmin, side="right")) - 1
+    keep_c1 = int(np.searchsorted(xs, xmax, side="left"))
+    keep_r0 = int(np.searchsorted(-ys, -ymax, side="right")) - 1
+    keep_r1 = int(np.searchsorted(-ys, -ymin, side="left"))
+    r0, r1, c0, c1 = 0, ny - 1, 0, nx - 1
+    while True:
+        sides = {
+            "north": beyond[r0, c0 : c1 + 1].sum() if r0 < keep_r0 else 0,
+            "south": beyond[r1, c0 : c1 + 1].sum() if r1 > keep_r1 else 0,
+            "west": beyond[r0 : r1 + 1, c0].sum() if c0 < keep_c0 else 0,
+            "east": beyond[r0 : r1 + 1, c1].sum() if c1 > keep_c1 else 0,
+        }
+        side = max(sides, key=sides.get)
+        if sides[side] == 0:
+            break
+        if side == "north":
+            r0 += 1
+        elif side == "south":
+            r1 -= 1
+        elif side == "west":
+            c0 += 1
+        else:
+            c1 -= 1
+    kept = {
+        "west": xmin - xs[c0], "south": ymin - ys[r1], "east": xs[c1] - xmax, "north": ys[r0] - ymax,
+    }
+    cut = {side: max(m, 0.0) for side, m in kept.items() if m < request.margin_m - c / 2}
+    if cut:
+        sides = ", ".join(f"{m:.0f} m on the {side}" for side, m in cut.items())
+        notes.append(
+            f"site.margin_m = {request.margin_m:g} m shrunk to {sides}: the terrain '{label}' ends there, "
+            "and VOAR plans nothing over terrain it does not know"
+        )
+    cropped = transform * Affine.translation(c0, r0)
+    return cropped, (r1 - r0 + 1, c1 - c0 + 1), beyond[r0 : r1 + 1, c0 : c1 + 1]
+
+
 def _footprint_local(ds, frame: LocalFrame) -> shapely.Geometry:
     """The raster's extent as a polygon in the local frame (edges densified before projecting)."""
     box = shapely.box(*ds.bounds)
@@ -201,8 +306,7 @@ def _footprint_local(ds, frame: LocalFrame) -> shapely.Geometry:
     return shapely.geometry.shape(geom)
 
 
-def _check_coverage(ds, request: TerrainRequest, label: str) -> None:
-    footprint = _footprint_local(ds, request.frame)
+def _check_coverage(footprint, request: TerrainRequest, label: str) -> None:
     aoi = request.aoi_local
     share = footprint.intersection(aoi).area / aoi.area
     if share <= 0.0:
@@ -290,13 +394,20 @@ def _read_window(ds, request: TerrainRequest, dst_transform: Affine, shape) -> t
     return values, ds.window_transform(window)
 
 
-def _fill_nodata(heights: np.ndarray, request: TerrainRequest, label: str, notes: list[str]) -> np.ndarray:
-    """Interpolate small holes; pad the margin past the raster's edge; refuse holes in the AOI."""
+def _fill_nodata(heights: np.ndarray, beyond: np.ndarray, request: TerrainRequest, transform: Affine, label: str,
+                 notes: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolate small holes; leave wide ones to ``request.nodata``; mark what stays unknown.
+
+    Returns the heights with no NaN left and the per-node state.  Unknown nodes (beyond the
+    raster, or in holes too wide to fill) take the highest known height around each unknown
+    patch: as an occluder or under a route, a made-up surface must not be lower than what
+    could stand there.
+    """
+    state = np.full(heights.shape, MEASURED, np.uint8)
     missing = ~np.isfinite(heights)
     if not missing.any():
-        return heights
-    ny, nx = heights.shape
-    inside = _aoi_mask(request, heights.shape)
+        return heights, state
+    inside = _aoi_mask(request.aoi_local, transform, request.cell_m, heights.shape)
     if missing[inside].all() or missing.all():
         raise SiteError(
             f"Terrain '{label}' has only nodata cells over the AOI: check the DEM's nodata value "
@@ -306,31 +417,61 @@ def _fill_nodata(heights: np.ndarray, request: TerrainRequest, label: str, notes
     filled = rasterio.fill.fillnodata(
         heights.copy(), mask=(~missing).astype(np.uint8), max_search_distance=search_cells
     )
-    filled[~np.isfinite(filled)] = np.nan
+    filled[~np.isfinite(filled) | beyond] = np.nan
+    # A hole is filled whole or not at all: the rim of a lake interpolated from its shore is
+    # no more known than its middle.
+    holes, _ = ndimage.label(missing & ~beyond, structure=np.ones((3, 3), bool))
+    too_wide = np.unique(holes[~np.isfinite(filled) & (holes > 0)])
+    filled[np.isin(holes, too_wide[too_wide > 0])] = np.nan
     still = ~np.isfinite(filled)
-    holes_in_aoi = missing & inside
-    if (still & inside).any():
-        share = 100.0 * (still & inside).sum() / inside.sum()
+    wide = still & inside
+    if wide.any() and request.nodata != "exclude":
+        share = 100.0 * wide.sum() / inside.sum()
         raise SiteError(
             f"Terrain '{label}' has nodata holes wider than site.max_fill_m = {request.max_fill_m:g} m "
-            f"over {share:.1f}% of the AOI: fill them (e.g. gdal_fillnodata.py) or raise site.max_fill_m."
+            f"over {share:.1f}% of the AOI: fill them (e.g. gdal_fillnodata.py), raise site.max_fill_m, "
+            'or set site.nodata = "exclude" to survey only what the raster knows.'
         )
+    state[missing & ~still] = FILLED
+    state[still] = UNKNOWN
+    holes_in_aoi = missing & ~still & inside
     if holes_in_aoi.any():
         share = 100.0 * holes_in_aoi.sum() / inside.sum()
         notes.append(f"filled {int(holes_in_aoi.sum())} nodata cells ({share:.2f}% of the AOI) by interpolation")
-    if still.any():
-        # Margin cells beyond the raster only serve occlusion: extend the nearest edge height.
-        idx = ndimage.distance_transform_edt(still, return_distances=False, return_indices=True)
-        filled = filled[tuple(idx)]
-        notes.append(f"{int(still.sum())} margin cells beyond the terrain's edge padded with the nearest height")
-    return filled
+    if wide.any():
+        share = 100.0 * wide.sum() / inside.sum()
+        notes.append(
+            f'site.nodata = "exclude": {share:.1f}% of the AOI lies in nodata holes wider than site.max_fill_m = '
+            f"{request.max_fill_m:g} m and is left out of the survey (coverage is of the known area); the holes "
+            "stay in as occluders at the highest height around each"
+        )
+    margin_unknown = int((still & ~inside).sum())
+    if margin_unknown:
+        notes.append(
+            f"{margin_unknown} margin cells beyond the terrain's edge or in wide holes are unknown: no camera stands "
+            "over them, and routes across them climb (route.unknown_terrain)"
+        )
+    return _stand_in_heights(filled, still), state
 
 
-def _aoi_mask(request: TerrainRequest, shape) -> np.ndarray:
+def _stand_in_heights(heights: np.ndarray, unknown: np.ndarray) -> np.ndarray:
+    """``heights`` with each connected unknown patch raised to the highest known node around it."""
+    out = heights.copy()
+    labels, count = ndimage.label(unknown, structure=np.ones((3, 3), bool))
+    rim = ndimage.binary_dilation(unknown, structure=np.ones((3, 3), bool)) & ~unknown
+    rim_labels = ndimage.grey_dilation(labels, size=(3, 3)) * rim
+    known = np.where(np.isfinite(heights), heights, -np.inf)
+    tops = ndimage.maximum(known, labels=rim_labels, index=np.arange(1, count + 1))
+    tops = np.asarray(tops, float)
+    tops[~np.isfinite(tops)] = np.nanmax(np.where(unknown, np.nan, heights))
+    out[unknown] = tops[labels[unknown] - 1]
+    return out
+
+
+def _aoi_mask(aoi_local, transform: Affine, cell_m: float, shape) -> np.ndarray:
     """(ny, nx) bool: grid nodes inside the AOI."""
     ny, nx = shape
-    transform, _ = _grid_for(request)
-    xs = transform.c + request.cell_m * (np.arange(nx) + 0.5)
-    ys = transform.f - request.cell_m * (np.arange(ny) + 0.5)
+    xs = transform.c + cell_m * (np.arange(nx) + 0.5)
+    ys = transform.f - cell_m * (np.arange(ny) + 0.5)
     gx, gy = np.meshgrid(xs, ys)
-    return shapely.contains_xy(request.aoi_local, gx, gy)
+    return shapely.contains_xy(aoi_local, gx, gy)
