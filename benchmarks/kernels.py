@@ -155,7 +155,7 @@ def site_visibility(name: str, repeat: int) -> dict:
     from voar.config import load_job
     from voar.kernels.scene import scene_for
     from voar.optimize.problem import problem_for
-    from voar.pipeline import camera_for, site_for
+    from voar.inputs import camera_for, site_for
 
     job = load_job(Path(__file__).parents[1] / "jobs" / "demo-mill.toml", [f'site.demo="{name}"'])
     site, camera = site_for(job), camera_for(job)

@@ -46,7 +46,7 @@ from voar.optimize.backends import make_backend
 from voar.optimize.greedy import greedy
 from voar.optimize.island import GASettings
 from voar.optimize.problem import problem_for
-from voar.pipeline import camera_for, grid_spec_for, site_for
+from voar.inputs import camera_for, grid_spec_for, site_for
 
 ROOT = Path(__file__).parents[1]
 DEMO = ROOT / "jobs" / "demo-mill.toml"

@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from voar.config import load_job
-from voar.pipeline import run_job, site_for
+from voar.pipeline import run_job
+from voar.inputs import site_for
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
 MODES = ("audit", "penalty", "forbid")

@@ -26,7 +26,7 @@ from voar.evaluate import evaluate
 from voar.grid import standard_grid
 from voar.kernels.scene import scene_for
 from voar.obliques import grid_with_obliques
-from voar.pipeline import grid_spec_for
+from voar.inputs import grid_spec_for
 from voar.simulate.profiles import get_profile
 from voar.simulate.render import RayCaster
 from voar.simulate.run import load_run, simulate_network

@@ -17,7 +17,7 @@ import numpy as np
 
 from voar.config import load_job
 from voar.grid import standard_grid
-from voar.pipeline import camera_for, grid_spec_for, site_for
+from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.route.plan import plan_route
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"

@@ -54,7 +54,7 @@ def state_sizes(generations: int) -> dict:
     from voar.optimize.backends import InProcessBackend
     from voar.optimize.island import GASettings
     from voar.optimize.problem import problem_for
-    from voar.pipeline import camera_for, site_for
+    from voar.inputs import camera_for, site_for
 
     job = load_job(DEMO, ["site.cell_m=3", f"optimizer.generations={generations}", f"optimizer.migration_interval={generations}"])
     site, camera = site_for(job), camera_for(job)

@@ -29,7 +29,7 @@ from voar.grid import standard_grid
 from voar.kernels.reference import camera_axes
 from voar.kernels.scene import scene_for
 from voar.kernels.visibility import camera_views
-from voar.pipeline import camera_for, grid_spec_for, site_for
+from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.simulate.render import RayCaster
 from voar.simulate.truth import raster_scene, true_scene
 from voar.simulate.visibility import CLASSES, reach_for, sample_classes, true_points

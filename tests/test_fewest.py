@@ -19,7 +19,7 @@ from voar.grid import standard_grid
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.scene import scene_for
 from voar.optimize.fewest import cheapest_removal, functional_coverage, grid_curve, step_generations
-from voar.pipeline import camera_for, grid_spec_for, site_for
+from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.store import RunStore
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"

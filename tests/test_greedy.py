@@ -15,7 +15,7 @@ from voar.kernels.fitness import coverage_metrics
 from voar.kernels.scene import scene_for
 from voar.optimize.greedy import Gains, candidate_lattice, candidate_views, greedy, view_gain
 from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem, problem_for
-from voar.pipeline import camera_for, site_for
+from voar.inputs import camera_for, site_for
 from voar.site.samples import KIND_WALL
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
@@ -185,7 +185,8 @@ def memetic():
     scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
     problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
     from voar.grid import standard_grid
-    from voar.pipeline import _seed_genomes, grid_spec_for
+    from voar.pipeline import _seed_genomes
+    from voar.inputs import grid_spec_for
 
     seeds, lattice = _seed_genomes(job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print)
     return job, scene, problem, seeds, lattice

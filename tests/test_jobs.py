@@ -50,7 +50,7 @@ def head(head_and_dir):
 
 def run_voar(capsys, *args):
     """``voar ARGS`` in this process, the job commands registered; (exit code, stdout, stderr)."""
-    from voar.jobs.cli import main
+    from voar.cli import main
 
     with pytest.raises(SystemExit) as info:
         main([str(a) for a in args])
@@ -107,7 +107,7 @@ def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_cha
     job.write_text(DEMO.read_text().replace('name = "demo-mill"', evil))
     overrides = [*KILL, f'store.path="{store}"']
     submitted = subprocess.run(
-        [sys.executable, "-m", "voar.jobs.cli", "submit", job, "--address", head, "--json", *sets(overrides)],
+        [sys.executable, "-m", "voar.cli", "submit", job, "--address", head, "--json", *sets(overrides)],
         capture_output=True, text=True, timeout=120,
     )
     assert submitted.returncode == 0, submitted.stderr

@@ -247,7 +247,7 @@ def test_skipping_cells_below_the_ray_changes_no_visibility_set():
     from voar.config import load_job
     from voar.kernels.scene import scene_for
     from voar.optimize.problem import problem_for
-    from voar.pipeline import camera_for, site_for
+    from voar.inputs import camera_for, site_for
 
     job = load_job(Path(__file__).parents[1] / "jobs" / "demo-mill.toml", ['site.demo="amsterdam-ahn3"', "network.photos=40"])
     site, camera = site_for(job), camera_for(job)

@@ -21,7 +21,7 @@ from voar.optimize.island import GASettings, IslandRunner, IslandState
 from voar.optimize.operators import blend_crossover, exchange_crossover, match_cameras, nonuniform_mutation, survivors, tournament
 from voar.grid import longest_edge_angle_deg
 from voar.optimize.problem import AGL, PITCH, YAW, problem_for
-from voar.pipeline import camera_for, site_for
+from voar.inputs import camera_for, site_for
 
 SMALL = [
     "site.cell_m=3",
@@ -368,7 +368,8 @@ def test_stall_and_time_budget_stop_at_an_epoch_boundary(small):
 
 def test_grid_seeding_puts_the_grid_network_on_every_island(small):
     from voar.grid import standard_grid
-    from voar.pipeline import _seed_genomes, grid_spec_for
+    from voar.pipeline import _seed_genomes
+    from voar.inputs import grid_spec_for
 
     job, site, scene, problem = small
     job = job_from_text(DEMO.read_text(), path=DEMO, overrides=SMALL + ['optimizer.init="grid"'])

@@ -230,7 +230,7 @@ FAST = ["--set", "site.cell_m=3", "--set", "optimizer.generations=15", "--set", 
 def demo_zone(tmp_path_factory):
     """A private strip beside the demo AOI's east edge, as a KML file."""
     from voar.config import load_job
-    from voar.pipeline import site_for
+    from voar.inputs import site_for
 
     site = site_for(load_job(DEMO, ["site.cell_m=3"]))
     xmin, ymin, xmax, ymax = site.aoi_local.bounds

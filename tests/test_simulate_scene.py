@@ -19,7 +19,7 @@ from voar.site.mill import mill_heights  # noqa: E402
 
 @pytest.fixture(scope="module")
 def mill_site():
-    from voar.pipeline import site_for
+    from voar.inputs import site_for
 
     return site_for(job_from_text('name = "m"\n[site]\ndemo = "tintic-mill"\n'))
 

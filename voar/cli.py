@@ -125,7 +125,7 @@ def cameras(as_json: bool) -> None:
 @json_option
 def site(job_path: Path, plot_path: Path | None, overrides, as_json: bool) -> None:
     """Summarise a job's site: CRS, grid, heights, samples by kind."""
-    from voar.pipeline import site_for
+    from voar.inputs import site_for
 
     job = _load(job_path, overrides)
     s = site_for(job)
@@ -257,7 +257,7 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
 def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides, as_json: bool) -> None:
     """Score a camera network: coverage, functional coverage, eq. 3.2 score, coverage map."""
     from voar.evaluate import evaluate as run_evaluate
-    from voar.pipeline import camera_for, site_for
+    from voar.inputs import camera_for, site_for
     from voar.poses import read_poses
 
     job = _load(job_path, overrides)
@@ -285,7 +285,7 @@ def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, oblique
     from voar.grid import standard_grid
     from voar.kernels.scene import far_limit_m
     from voar.obliques import grid_with_obliques
-    from voar.pipeline import camera_for, grid_spec_for, site_for
+    from voar.inputs import camera_for, grid_spec_for, site_for
     from voar.poses import write_poses
 
     job = _load(job_path, overrides)

@@ -22,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from voar.camera import Camera, custom_camera, get_camera
+from voar.camera import Camera
 from voar.config import Job
 from voar.errors import ConfigError, PrivacyError, StoreError, VoarError
-from voar.site import Site, build_site
+from voar.inputs import camera_for, grid_spec_for, site_for
+from voar.site import Site
 
 PARTIAL_PREFIX = ".partial-"
 VERSIONED = ("voar", "numpy", "numba", "scipy", "rasterio", "pyproj", "shapely", "pyarrow", "pydantic", "ray")
@@ -43,26 +44,6 @@ class RunResult:
     poses: np.ndarray | None = None
     evaluation: object = None
     timings_s: dict = field(default_factory=dict)
-
-
-def camera_for(job: Job) -> Camera:
-    """The job's camera: a custom one if ``[camera.custom]`` is given, else the catalog model."""
-    spec = job.spec.camera
-    if spec.custom is not None:
-        return custom_camera(**spec.custom.model_dump())
-    return get_camera(spec.model)
-
-
-def site_for(job: Job) -> Site:
-    return build_site(job.spec.site, resolve=job.resolve)
-
-
-def grid_spec_for(job: Job):
-    """The job's grid settings, with the photo count defaulting to the network's."""
-    spec = job.spec.grid
-    if spec.photos is None and spec.altitude_agl_m is None and spec.gsd_m is None:
-        return spec.model_copy(update={"photos": job.spec.network.photos})
-    return spec
 
 
 def new_run_id(name: str) -> str:

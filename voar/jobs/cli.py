@@ -4,8 +4,6 @@ They are registered on the ``voar`` group (``voar.cli``) from ``COMMANDS``; user
 ``VoarError`` subclasses, which the ``voar`` entry point prints as one line with exit code 2.
 Exit codes of ``wait`` and ``sweep``: 0 when the job (every run) succeeded, 1 when it ran and
 failed or was stopped.  Logs and progress go to stderr, results to stdout.
-
-``python -m voar.jobs.cli COMMAND ...`` runs them the same way where they are not registered yet.
 """
 
 from __future__ import annotations
@@ -222,17 +220,3 @@ def _print_report(report: dict, as_json: bool) -> None:
 
 
 COMMANDS = [submit, jobs_command, logs, wait, cancel, sweep]
-
-
-def main(argv=None) -> None:
-    """``python -m voar.jobs.cli``: the ``voar`` entry point with these commands registered."""
-    from voar import cli as voar_cli
-
-    for command in COMMANDS:
-        if command.name not in voar_cli.cli.commands:
-            voar_cli.cli.add_command(command)
-    voar_cli.main(argv)
-
-
-if __name__ == "__main__":
-    main()

@@ -142,7 +142,7 @@ def audit_run(store, run_id: str):
     from voar.errors import StoreError
     from voar.mission.export import MISSION_JSON
     from voar.mission.model import Mission, local_footprints
-    from voar.pipeline import camera_for, site_for
+    from voar.inputs import camera_for, site_for
     from voar.poses import read_poses
     from voar.privacy.report import write_audit
 

@@ -43,7 +43,7 @@ def _check_optional() -> None:
 def load_run(store, run_id: str):
     """(job, site, camera, {network: poses}) of a recorded, successful run."""
     from voar.config import job_from_text
-    from voar.pipeline import camera_for, site_for
+    from voar.inputs import camera_for, site_for
     from voar.poses import read_poses
 
     row = store.run(run_id)
