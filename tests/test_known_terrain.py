@@ -151,8 +151,9 @@ def test_no_camera_stands_over_unknown_terrain(lake_site, pitch):
     camera = get_camera("gopro-hero3-black-12mp")
     problem = problem_for(site, camera, NetworkSpec(photos=40, pitch=pitch))
     rng = np.random.default_rng(4)
-    raw = problem.random(rng, 4000)
+    raw = problem.lower + rng.random((4000, 5)) * (problem.upper - problem.lower)
     assert _over_unknown(site, raw[:, :2]).mean() > 0.08  # the bounds alone would put many there
+    assert not _over_unknown(site, problem.random(rng, 4000)[:, :2]).any()
     clipped = problem.clip(raw)
     assert not _over_unknown(site, clipped[:, :2]).any()
     assert problem.over_known(clipped).all()

@@ -66,9 +66,9 @@ class Problem:
         return self.clip(genome)
 
     def random(self, rng: np.random.Generator, n: int | None = None) -> np.ndarray:
-        """Uniform random cameras within the bounds (thesis initialisation)."""
+        """Uniform random cameras within the bounds (thesis initialisation), none over unknown terrain."""
         n = self.n_cam if n is None else n
-        return self.lower + rng.random((n, 5)) * (self.upper - self.lower)
+        return self.clip(self.lower + rng.random((n, 5)) * (self.upper - self.lower))
 
     def clip(self, genome: np.ndarray) -> np.ndarray:
         """Genes into their bounds, and cameras over unknown terrain onto the nearest known node."""
