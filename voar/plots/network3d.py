@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 from matplotlib.colors import LightSource, Normalize  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # noqa: E402
 
 from voar.errors import ConfigError  # noqa: E402
 from voar.fileio import atomic_path  # noqa: E402
@@ -123,10 +123,7 @@ def plot_network_3d(
             # computed_zorder off: terrain, then AOI, then view lines, then cameras, always on top.
             ax = fig.add_axes(rect, projection="3d", computed_zorder=False)
             ax.set_facecolor((1.0, 1.0, 1.0, 0.0))
-            ax.plot_surface(
-                xs - origin[0], ys - origin[1], zs, facecolors=rgb, rstride=1, cstride=1,
-                linewidth=0, antialiased=False, shade=False, zorder=1,
-            )
+            draw_terrain_surface(ax, xs - origin[0], ys - origin[1], zs, rgb)
             for ring in aoi_lines:
                 ax.plot(ring[:, 0] - origin[0], ring[:, 1] - origin[1], ring[:, 2], color="black", lw=2.0, zorder=2)
                 ax.plot(ring[:, 0] - origin[0], ring[:, 1] - origin[1], ring[:, 2], color="white", lw=0.7, zorder=2)
@@ -267,6 +264,23 @@ def _surface_grid(terrain):
     cols = np.unique(np.append(np.arange(0, nx, step), nx - 1))
     xs, ys = np.meshgrid(terrain.xs_m[cols], terrain.ys_m[rows])
     return xs, ys, terrain.heights_m[np.ix_(rows, cols)]
+
+
+def draw_terrain_surface(ax, xs, ys, zs, rgb, zorder: float = 1.0) -> None:
+    """The terrain as one quad per grid cell, coloured by its north-west node's ``rgb``.
+
+    What ``plot_surface(facecolors=rgb, rstride=1, cstride=1, shade=False)`` draws, built from
+    arrays: matplotlib converts plot_surface's colours one quad at a time, a second or more per
+    figure on a 100 x 100 surface.
+    """
+    corners = [(slice(None, -1), slice(None, -1)), (slice(None, -1), slice(1, None)),
+               (slice(1, None), slice(1, None)), (slice(1, None), slice(None, -1))]
+    verts = np.stack([np.stack([a[r, c] for a in (xs, ys, zs)], axis=-1) for r, c in corners], axis=2)
+    colours = np.asarray(rgb)[:-1, :-1].reshape(-1, np.asarray(rgb).shape[-1])
+    quads = Poly3DCollection(verts.reshape(-1, 4, 3), facecolors=colours, edgecolors="none", linewidths=0,
+                             antialiased=False, zorder=zorder)
+    ax.add_collection3d(quads)
+    ax.auto_scale_xyz(xs, ys, zs, ax.has_data())
 
 
 def _surface_colors(zs, xs, ys) -> np.ndarray:

@@ -35,6 +35,7 @@ from voar.plots.network3d import (  # noqa: E402
     _stride,
     _surface_colors,
     _surface_grid,
+    draw_terrain_surface,
     frame_axes,
     vertical_exaggeration,
 )
@@ -120,10 +121,7 @@ def plot_route_3d(site, sorties, photos, home, path: str | os.PathLike, title: s
     try:
         ax = fig.add_axes((-0.01, -0.1, 0.86, 1.08), projection="3d", computed_zorder=False)
         ax.set_facecolor((1.0, 1.0, 1.0, 0.0))
-        ax.plot_surface(
-            xs - origin[0], ys - origin[1], zs, facecolors=rgb, rstride=1, cstride=1,
-            linewidth=0, antialiased=False, shade=False, zorder=1,
-        )
+        draw_terrain_surface(ax, xs - origin[0], ys - origin[1], zs, rgb)
         for ring in aoi_lines:
             r = ring - origin
             ax.plot(r[:, 0], r[:, 1], r[:, 2], color="black", lw=2.0, zorder=2)
