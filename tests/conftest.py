@@ -57,9 +57,23 @@ def run_cli(args, capsys):
     return info.value.code, out, err
 
 
+def run_cli_module(args):
+    """``voar ARGS`` in-process for module fixtures, which cannot use capsys: (exit code, stdout, stderr)."""
+    import contextlib
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            main([str(a) for a in args])
+        except SystemExit as exc:
+            return exc.code, out.getvalue(), err.getvalue()
+    return 0, out.getvalue(), err.getvalue()
+
+
 @pytest.fixture
 def cli(capsys):
     return lambda *args: run_cli(args, capsys)
 
 
-__all__ = ["Affine", "DATA", "write_geotiff", "write_geojson_polygon", "write_job", "run_cli"]
+__all__ = ["Affine", "DATA", "write_geotiff", "write_geojson_polygon", "write_job", "run_cli", "run_cli_module"]

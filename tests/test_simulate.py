@@ -8,8 +8,6 @@ camera centres shuffled the model does not land on the truth.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 from pathlib import Path
@@ -18,8 +16,7 @@ import numpy as np
 import pytest
 from pyproj import Transformer
 
-from conftest import Affine, write_geojson_polygon, write_geotiff, write_job
-from voar.cli import main
+from conftest import Affine, run_cli_module, write_geojson_polygon, write_geotiff, write_job
 
 pytest.importorskip("pycolmap")
 pytest.importorskip("embreex")
@@ -94,14 +91,7 @@ path = "{store}"
 
 
 def _cli(*args):
-    """``voar ARGS`` in-process (module fixtures cannot use capsys): (exit code, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            main([str(a) for a in args])
-        except SystemExit as exc:
-            return exc.code, out.getvalue(), err.getvalue()
-    return 0, out.getvalue(), err.getvalue()
+    return run_cli_module(args)
 
 
 @pytest.fixture(scope="module")

@@ -191,6 +191,7 @@ def demo(quiet: bool, overrides, as_json: bool) -> None:
 def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = False) -> None:
     from voar.pipeline import run_job
     from voar.progress import OptimizerProgress
+    from voar.report.tables import comparison_rows
 
     with OptimizerProgress(enabled=not quiet) as bar:
         result = run_job(job, progress=bar.update, resume_dir=resume_dir, say=_err)
@@ -207,27 +208,8 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
         click.echo(f"optimiser   lazy greedy over the candidate lattice, {opt['wall_s']:.1f} s (no islands: --method greedy)")
     else:
         click.echo(f"optimiser   {opt['islands']} islands, {opt['generations']} generations ({opt['stopped']}), {opt['evaluations']:,} evaluations in {opt['wall_s']:.1f} s on {opt['backend']}")
-    m, g = summary["metrics"], summary["grid"]["metrics"]
     click.echo(f"{'':<28}{'optimised':>12}{'standard grid':>16}")
-    rows = [
-        ("photos", f"{m['photos']}", f"{g['photos']}"),
-        ("coverage", f"{100 * m['coverage']:.1f}%", f"{100 * g['coverage']:.1f}%"),
-        ("functional coverage", f"{100 * m['functional_coverage']:.1f}%", f"{100 * g['functional_coverage']:.1f}%"),
-    ]
-    if "wall_functional_coverage" in m:
-        rows.append(("walls functional", f"{100 * m['wall_functional_coverage']:.1f}%", f"{100 * g['wall_functional_coverage']:.1f}%"))
-    objective = {"thesis": "eq. 3.2", "coverage": "coverage objective", "reconstruction": "reconstruction objective"}[job.spec.fitness.objective]
-    rows.append((f"score ({objective})", f"{m['score']:.0f}", f"{g['score']:.0f}"))
-    rows.append(("reconstructability", f"{100 * m['reconstructability']:.1f}%", f"{100 * g['reconstructability']:.1f}%"))
-    if "wall_reconstructability" in m:
-        rows.append(("walls reconstructable", f"{100 * m['wall_reconstructability']:.1f}%", f"{100 * g['wall_reconstructability']:.1f}%"))
-    rows.append(("photos with a stereo partner", f"{100 * m['photos_with_partner']:.0f}%", f"{100 * g['photos_with_partner']:.0f}%"))
-    rows.append(("median best GSD", f"{100 * m['median_gsd_m']:.2f} cm", f"{100 * g['median_gsd_m']:.2f} cm"))
-    r, gr = summary["route"], summary["grid"]["route"]
-    rows.append(("sorties", f"{r['sorties']}", f"{gr['sorties']}"))
-    rows.append(("flight time", f"{r['flight_time_s'] / 60:.1f} min", f"{gr['flight_time_s'] / 60:.1f} min"))
-    rows.append(("distance", f"{r['distance_m']:.0f} m", f"{gr['distance_m']:.0f} m"))
-    rows.append(("min clearance", f"{r['min_clearance_m']:.1f} m", f"{gr['min_clearance_m']:.1f} m"))
+    rows = comparison_rows(summary, job.spec.fitness.objective)
     for label, a, b in rows:
         click.echo(f"  {label:<26}{a:>12}{b:>16}")
     if "photos" in summary:
@@ -425,6 +407,19 @@ def upload(run_id: str, sortie_index: int, connect: str, timeout_s: float, heart
         _print_json(asdict(report))
         return
     click.echo(f"uploaded    sortie {sortie_index} of {run_id}: {report}")
+
+
+@cli.command()
+@click.argument("run_id")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), help="Where to write the page (default: runs/<run_id>/report.html).")
+@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+def report(run_id: str, out_path: Path | None, store_path: Path) -> None:
+    """Write a run's report: one HTML page with the 3D plan, coverage check, sorties and files, to open offline and send."""
+    from voar.report import report_run
+    from voar.store import RunStore
+
+    path = report_run(RunStore(store_path), run_id, out_path)
+    click.echo(f"report      {path} ({path.stat().st_size / 1e6:.1f} MB)")
 
 
 @cli.command()

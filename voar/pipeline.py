@@ -166,6 +166,7 @@ def run_job(
     from voar.mission.model import build_mission, local_footprints
     from voar.privacy import audit_mission, privacy_setup, repair_photos, stow_transit
     from voar.privacy.report import sector_rows, write_audit
+    from voar.report import write_report
     from voar.route.plan import check_reachable, plan_route
     from voar.store import RunStore
 
@@ -352,6 +353,11 @@ def run_job(
     if audit is not None:
         write_audit(work / "privacy", site, audit, privacy.zones, [s.path for s in route.sorties], local_footprints(mission, site.frame), site.name)
     timings["outputs"] = time.perf_counter() - t
+    summary["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
+    (work / "summary.json").write_text(json.dumps(summary, indent=2, default=float), encoding="utf-8")
+    t = time.perf_counter()
+    write_report(work, None, site, camera, job, evaluation)
+    timings["report"] = time.perf_counter() - t
     summary["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
     (work / "summary.json").write_text(json.dumps(summary, indent=2, default=float), encoding="utf-8")
     run_dir = root / run_id

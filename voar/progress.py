@@ -1,19 +1,66 @@
-"""A progress bar on stderr for long optimisations (rich): generation, best functional
-coverage, evaluations per second and time left."""
+"""Progress of long optimisations on stderr: a bar on a terminal (rich), plain lines elsewhere.
+
+Both show the generation, the best functional coverage, evaluations per second, the time spent
+and the time left.  Where stderr is a file, a pipe or a Ray job's log, ``ProgressLines`` prints
+``voar-progress: ...`` lines at most every ``interval_s`` (and always the last), which
+``voar logs --follow``, ``tail -f`` and ``voar jobs`` read.
+"""
 
 from __future__ import annotations
 
 import sys
+import time
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 
-class OptimizerProgress:
-    """Context manager; pass ``update`` as the archipelago's ``progress`` callback."""
+def progress_line(done: int, total: int, islands, elapsed_s: float) -> str:
+    """``voar-progress: 120/500 generations, best functional coverage 93.1%, 1,234 eval/s, 12 s elapsed, 38 s left``."""
+    coverage = best_coverage(islands)
+    evaluations = sum(i.evaluations for i in islands)
+    parts = [f"voar-progress: {done}/{total} generations"]
+    if coverage is not None:
+        parts.append(f"best functional coverage {100 * coverage:.1f}%")
+    if elapsed_s > 0:
+        parts.append(f"{evaluations / elapsed_s:,.0f} eval/s")
+    parts.append(f"{elapsed_s:.0f} s elapsed")
+    if 0 < done < total:
+        parts.append(f"{elapsed_s * (total - done) / done:.0f} s left")
+    return ", ".join(parts)
 
-    def __init__(self, label: str = "optimising", enabled: bool = True):
+
+def best_coverage(islands) -> float | None:
+    return max((i.history[-1]["best_functional_coverage"] for i in islands if i.history), default=None)
+
+
+class ProgressLines:
+    """``progress`` callback printing ``progress_line`` at most every ``interval_s``, and the last."""
+
+    def __init__(self, say=None, interval_s: float = 5.0, clock=time.monotonic):
+        self._say = say or (lambda line: print(line, file=sys.stderr, flush=True))
+        self._interval_s = interval_s
+        self._clock = clock
+        self._last = None
+
+    def update(self, done: int, total: int, islands, elapsed_s: float) -> None:
+        now = self._clock()
+        if done < total and self._last is not None and now - self._last < self._interval_s:
+            return
+        self._last = now
+        self._say(progress_line(done, total, islands, elapsed_s))
+
+
+class OptimizerProgress:
+    """Context manager; pass ``update`` as the archipelago's ``progress`` callback.
+
+    A bar where stderr is a terminal, ``ProgressLines`` where it is not; nothing if not ``enabled``.
+    """
+
+    def __init__(self, label: str = "optimising", enabled: bool = True, stream=None):
         self.enabled = enabled
+        stream = sys.stderr if stream is None else stream
+        self._lines = ProgressLines(lambda line: print(line, file=stream, flush=True)) if enabled and not stream.isatty() else None
         self._progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -22,9 +69,9 @@ class OptimizerProgress:
             TextColumn("{task.fields[rate]} eval/s"),
             TimeElapsedColumn(),
             TimeRemainingColumn(),
-            console=Console(file=sys.stderr),
+            console=Console(file=stream),
             transient=False,
-            disable=not enabled,
+            disable=not enabled or self._lines is not None,
         )
         self._label = label
         self._task = None
@@ -38,7 +85,10 @@ class OptimizerProgress:
         self._progress.__exit__(*exc)
 
     def update(self, done: int, total: int, islands, elapsed_s: float) -> None:
-        coverage = max((i.history[-1]["best_functional_coverage"] for i in islands if i.history), default=None)
+        if self._lines is not None:
+            self._lines.update(done, total, islands, elapsed_s)
+            return
+        coverage = best_coverage(islands)
         evaluations = sum(i.evaluations for i in islands)
         self._progress.update(
             self._task,

@@ -55,17 +55,13 @@ def plan_job():
 
 def run_plan() -> dict:
     from voar.pipeline import run_job
+    from voar.progress import ProgressLines
 
     job = plan_job()
     run_id = _env("VOAR_RUN_ID")
     _say(f"voar: run {run_id} of job {job.spec.name}, store {job.spec.store.path}")
 
-    def progress(done, total, islands, elapsed_s):
-        coverage = max((i.history[-1]["best_functional_coverage"] for i in islands if i.history), default=None)
-        shown = "" if coverage is None else f", best functional coverage {100 * coverage:.1f}%"
-        _say(f"voar-progress: {done}/{total} generations{shown}, {elapsed_s:.1f} s")
-
-    result = run_job(job, progress=progress, say=_say, run_id=run_id)
+    result = run_job(job, progress=ProgressLines(_say).update, say=_say, run_id=run_id)
     summary = dict(result.summary)
     summary["run_dir"] = str(result.run_dir)
     return summary

@@ -17,10 +17,10 @@ from __future__ import annotations
 import importlib
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from voar.errors import MissionError
+from voar.fileio import temp_dir
 
 #: Format -> (module, function).  The keys are ``mission.formats``' values.
 SUFFIXES = {"waypoints": ".waypoints", "plan": ".plan", "wpml": ".kmz", "litchi": ".csv", "awm": ".awm", "kml": ".kml", "geojson": ".geojson"}
@@ -56,7 +56,7 @@ def write_formats(mission, spec, out_dir: Path, formats=None) -> tuple[list[Path
         module, function = WRITERS[name]
         writer = getattr(importlib.import_module(module), function)
         # Each format is written apart first, so a writer that fails halfway leaves nothing.
-        staging = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=out_dir))
+        staging = temp_dir(f".{name}.", out_dir)
         try:
             files = writer(mission, spec, staging)
             for f in files:
@@ -79,7 +79,7 @@ def export_mission(mission, spec, missions_dir: Path, formats=None) -> tuple[lis
     """
     missions_dir = Path(missions_dir)
     missions_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{missions_dir.name}.", dir=missions_dir.parent))
+    tmp = temp_dir(f".{missions_dir.name}.", missions_dir.parent)
     old = missions_dir.parent / f".{missions_dir.name}.old"
     try:
         if formats is not None and missions_dir.is_dir():

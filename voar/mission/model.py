@@ -312,6 +312,19 @@ def local_footprints(mission: Mission, frame) -> list[np.ndarray]:
     return out
 
 
+def sortie_paths(mission: Mission, frame) -> list[np.ndarray]:
+    """One local (k, 3) polyline per sortie as flown: up from home, every waypoint, back, down."""
+    hx, hy = (float(v) for v in frame.to_local(mission.home_lon, mission.home_lat))
+    ground, top = mission.home_ground_amsl_m, mission.home_ground_amsl_m + mission.takeoff_rel_m
+    paths = []
+    for sortie in mission.sorties:
+        x, y = frame.to_local(np.array([i.lon for i in sortie.items]), np.array([i.lat for i in sortie.items]))
+        z = np.array([i.alt_amsl_m for i in sortie.items])
+        home = np.array([[hx, hy, ground], [hx, hy, top]])
+        paths.append(np.vstack([home, np.column_stack([x, y, z]).reshape(-1, 3), home[::-1]]))
+    return paths
+
+
 def sortie_stem(mission: Mission, sortie: SortieMission) -> str:
     """File name stem of one sortie's mission file, e.g. ``demo-mill-sortie01``."""
     return f"{file_stem(mission)}-sortie{sortie.index:02d}"

@@ -135,13 +135,13 @@ def audit_run(store, run_id: str):
     """
     import json
     import shutil
-    import tempfile
+    from voar.fileio import temp_dir
     from pathlib import Path
 
     from voar.config import job_from_text
     from voar.errors import StoreError
     from voar.mission.export import MISSION_JSON
-    from voar.mission.model import Mission, local_footprints
+    from voar.mission.model import Mission, local_footprints, sortie_paths
     from voar.inputs import camera_for, site_for
     from voar.poses import read_poses
     from voar.privacy.report import write_audit
@@ -164,9 +164,9 @@ def audit_run(store, run_id: str):
     mission = Mission.load(mission_path)
     poses = read_poses(run_dir / "network.parquet", site.frame)
     audit = audit_mission(site, camera, job.spec, mission, poses, privacy.sectors)
-    paths = _flown_paths(site, mission)
+    paths = sortie_paths(mission, site.frame)
     target = run_dir / "privacy"
-    tmp = Path(tempfile.mkdtemp(prefix=".privacy.", dir=run_dir))
+    tmp = temp_dir(".privacy.", run_dir)
     try:
         write_audit(tmp, site, audit, privacy.zones, paths, local_footprints(mission, site.frame), site.name)
         old = run_dir / ".privacy.old"
@@ -179,11 +179,3 @@ def audit_run(store, run_id: str):
     return audit.summary(), target
 
 
-def _flown_paths(site, mission) -> list[np.ndarray]:
-    """One local polyline per sortie, joined from the mission's hops (for the map)."""
-    from voar.privacy.audit import mission_hops
-
-    by_sortie: dict[int, list] = {}
-    for hop in mission_hops(site, mission):
-        by_sortie.setdefault(hop.sortie, []).append(hop.points)
-    return [np.vstack(parts) for _, parts in sorted(by_sortie.items())]

@@ -1,0 +1,204 @@
+"""The report's interactive figures (plotly): the 3D plan, the QA map, convergence, photos curve.
+
+Every figure is a ``plotly.graph_objects.Figure`` drawn in local metres from the terrain grid's
+south-west node, so hover texts stay short; the page (``voar.report.page``) embeds them with
+one copy of plotly.js.  No WebGL trace is used where an SVG one does (a headless browser or an
+old laptop may have no GPU); the 3D scene is WebGL by nature.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from voar.kernels.reference import camera_axes
+from voar.site.samples import KIND_NAMES, KIND_WALL
+
+#: The 3D terrain is strided to at most this many nodes a side (a 300 x 300 DSM is 90 k quads).
+SURFACE_NODES = 120
+#: Frustum rays are drawn this far, as a share of the camera's height above the ground.
+FRUSTUM_REACH = 0.35
+#: The QA map is binned into at most this many cells a side.
+QA_CELLS = 220
+#: Worst spots: squares of this side (m) holding samples under ``min_views``.
+SPOT_M = 10.0
+
+
+def plan_3d(site, camera, poses: np.ndarray, paths: list[np.ndarray], home: np.ndarray, sortie_labels: list[str]) -> go.Figure:
+    """Terrain, camera frusta and markers, every sortie's route and home, to turn and zoom."""
+    t = site.terrain
+    origin = np.array([t.bounds_m[0], t.bounds_m[1], 0.0])
+    step = max(1, math.ceil(max(t.shape) / SURFACE_NODES))
+    rows = np.unique(np.append(np.arange(0, t.shape[0], step), t.shape[0] - 1))
+    cols = np.unique(np.append(np.arange(0, t.shape[1], step), t.shape[1] - 1))
+    z = t.heights_m[np.ix_(rows, cols)]
+    fig = go.Figure()
+    fig.add_trace(go.Surface(
+        x=t.xs_m[cols] - origin[0], y=t.ys_m[rows] - origin[1], z=z, colorscale="Earth", showscale=False,
+        name="terrain", hovertemplate="%{x:.0f} m E, %{y:.0f} m N, %{z:.1f} m<extra>terrain</extra>",
+        lighting={"ambient": 0.7, "diffuse": 0.6}, opacity=1.0,
+    ))
+    ground = t.height_at(poses[:, 0], poses[:, 1])
+    agl = poses[:, 2] - ground
+    fig.add_trace(_frusta(camera, poses, agl, origin))
+    fig.add_trace(go.Scatter3d(
+        x=poses[:, 0] - origin[0], y=poses[:, 1] - origin[1], z=poses[:, 2], mode="markers", name="cameras",
+        marker={"size": 4, "color": agl, "colorscale": "Viridis", "colorbar": {"title": "m above<br>ground", "len": 0.5}},
+        text=[f"photo {i}: {a:.1f} m above ground, heading {p[3]:.0f}°, pitch {p[4]:.0f}°" for i, (p, a) in enumerate(zip(poses, agl))],
+        hovertemplate="%{text}<extra></extra>",
+    ))
+    for path, label in zip(paths, sortie_labels):
+        fig.add_trace(go.Scatter3d(x=path[:, 0] - origin[0], y=path[:, 1] - origin[1], z=path[:, 2], mode="lines", name=label,
+                                   line={"width": 4}, hoverinfo="name"))
+    fig.add_trace(go.Scatter3d(x=[home[0] - origin[0]], y=[home[1] - origin[1]], z=[home[2]], mode="markers", name="home",
+                               marker={"size": 7, "symbol": "diamond", "color": "gold", "line": {"color": "black", "width": 1}},
+                               hovertemplate="home (take-off and landing)<extra></extra>"))
+    span = np.array([t.bounds_m[2] - t.bounds_m[0], t.bounds_m[3] - t.bounds_m[1]])
+    height = max(float(poses[:, 2].max()) - float(t.heights_m.min()), 1.0)
+    # Heights drawn at least a fifth of the site's width, so low relief stays readable.
+    ratio = np.array([span[0], span[1], max(height, 0.2 * span.max())]) / span.max()
+    fig.update_layout(
+        scene={"xaxis_title": f"east of {origin[0]:,.0f} (m)", "yaxis_title": f"north of {origin[1]:,.0f} (m)", "zaxis_title": "height (m)",
+               "zaxis": {"range": [float(t.heights_m.min()) - 1.0, float(max(poses[:, 2].max(), t.heights_m.max())) + 2.0]},
+               "aspectmode": "manual", "aspectratio": dict(zip("xyz", ratio.tolist())),
+               "camera": {"eye": {"x": 0.9, "y": -1.2, "z": 0.8}}},
+        margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=640, legend={"x": 0.01, "y": 0.98},
+        title={"text": f"{len(poses)} photos, {len(paths)} sorties: drag to turn, scroll to zoom, hover for details", "font": {"size": 13}},
+    )
+    return fig
+
+
+def _frusta(camera, poses: np.ndarray, agl: np.ndarray, origin: np.ndarray) -> go.Scatter3d:
+    """One line trace: four corner rays and the far rectangle of every photo's view."""
+    tan_h = math.tan(math.radians(camera.hfov_deg) / 2.0)
+    tan_v = math.tan(math.radians(camera.vfov_deg) / 2.0)
+    xs, ys, zs = [], [], []
+    for pose, height in zip(poses, agl):
+        forward, right, up = camera_axes(float(pose[3]), float(pose[4]))
+        reach = FRUSTUM_REACH * max(float(height), 2.0)
+        corners = [pose[:3] + reach * (forward + sx * tan_h * right + sy * tan_v * up) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+        for c in corners:
+            for p in (pose[:3], c):
+                xs.append(p[0] - origin[0]), ys.append(p[1] - origin[1]), zs.append(p[2])
+            xs.append(None), ys.append(None), zs.append(None)
+        for p in (*corners, corners[0]):
+            xs.append(p[0] - origin[0]), ys.append(p[1] - origin[1]), zs.append(p[2])
+        xs.append(None), ys.append(None), zs.append(None)
+    return go.Scatter3d(x=xs, y=ys, z=zs, mode="lines", name="views", line={"width": 1.5, "color": "rgba(40,40,40,0.55)"},
+                        hoverinfo="skip")
+
+
+def qa_map(site, views: np.ndarray, best_gsd_m: np.ndarray, min_views: int) -> go.Figure:
+    """Views per sample and best GSD, binned on the terrain grid (worst sample per bin), with
+    the wall samples under ``min_views`` marked."""
+    s, t = site.samples, site.terrain
+    origin = np.array([t.bounds_m[0], t.bounds_m[1]])
+    cell = max(t.cell_m, max(t.bounds_m[2] - t.bounds_m[0], t.bounds_m[3] - t.bounds_m[1]) / QA_CELLS)
+    col = np.floor((s.xyz[:, 0] - origin[0]) / cell).astype(np.int64)
+    row = np.floor((s.xyz[:, 1] - origin[1]) / cell).astype(np.int64)
+    shape = (int(row.max()) + 1, int(col.max()) + 1)
+    worst = np.full(shape, np.nan)
+    finest = np.full(shape, np.nan)
+    surface = s.kind != KIND_WALL
+    # Sorted descending, the last write per bin is its fewest views / coarsest GSD.
+    order = np.argsort(-views[surface], kind="stable")
+    worst[row[surface][order], col[surface][order]] = views[surface][order]
+    gsd = np.where(np.isfinite(best_gsd_m), best_gsd_m, np.inf)[surface]
+    order = np.argsort(gsd, kind="stable")
+    finest[row[surface][order], col[surface][order]] = 100.0 * np.where(np.isfinite(gsd[order]), gsd[order], np.nan)
+    cap = min_views + 3
+    fig = make_subplots(rows=1, cols=2, subplot_titles=(f"views per sample (worst in each {cell:.1f} m cell; need ≥ {min_views})",
+                                                        "best GSD (cm, coarsest in each cell)"), horizontal_spacing=0.09)
+    xs, ys = (np.arange(shape[1]) + 0.5) * cell, (np.arange(shape[0]) + 0.5) * cell
+    fig.add_trace(go.Heatmap(x=xs, y=ys, z=np.minimum(worst, cap), zmin=0, zmax=cap, colorscale=_views_scale(min_views, cap),
+                             colorbar={"x": 0.45, "title": "views", "tickvals": list(range(cap + 1)),
+                                       "ticktext": [*map(str, range(cap)), f"{cap}+"]},
+                             customdata=worst, hovertemplate="%{x:.0f} m E, %{y:.0f} m N: %{customdata:.0f} views<extra></extra>"), 1, 1)
+    fig.add_trace(go.Heatmap(x=xs, y=ys, z=finest, colorscale="Cividis", colorbar={"x": 1.0, "title": "cm"},
+                             hovertemplate="%{x:.0f} m E, %{y:.0f} m N: %{z:.2f} cm<extra></extra>"), 1, 2)
+    weak_walls = (s.kind == KIND_WALL) & (views < min_views)
+    if weak_walls.any():
+        fig.add_trace(go.Scatter(x=s.xyz[weak_walls, 0] - origin[0], y=s.xyz[weak_walls, 1] - origin[1], mode="markers",
+                                 name=f"wall samples under {min_views} views", marker={"symbol": "x", "size": 5, "color": "crimson"},
+                                 text=[f"wall, {v} views" for v in views[weak_walls]], hovertemplate="%{text}<extra></extra>"), 1, 1)
+    for k in (1, 2):
+        fig.update_xaxes(title_text=f"east of {origin[0]:,.0f} (m)", row=1, col=k, constrain="domain")
+        fig.update_yaxes(title_text=f"north of {origin[1]:,.0f} (m)", row=1, col=k, scaleanchor=f"x{'' if k == 1 else 2}")
+    fig.update_layout(height=520, margin={"l": 10, "r": 10, "t": 40, "b": 10}, legend={"orientation": "h", "y": -0.15})
+    return fig
+
+
+def _views_scale(min_views: int, cap: int) -> list:
+    """Red below ``min_views``, amber at one short, greens to blues from it up (discrete steps)."""
+    colours = []
+    for v in range(cap + 1):
+        if v == 0:
+            colours.append("#1a1a1a")
+        elif v < min_views - 1:
+            colours.append("#c0392b")
+        elif v < min_views:
+            colours.append("#f39c12")
+        else:
+            colours.append(["#7fcdbb", "#41b6c4", "#2c7fb8", "#253494"][min(v - min_views, 3)])
+    scale = []
+    for v, c in enumerate(colours):
+        scale += [[v / (cap + 1), c], [(v + 1) / (cap + 1), c]]
+    return scale
+
+
+def worst_spots(site, views: np.ndarray, min_views: int, count: int = 10) -> list[dict]:
+    """The ``count`` squares of ``SPOT_M`` holding the most under-viewed surface area, worst first."""
+    s = site.samples
+    weak = np.nonzero(views < min_views)[0]
+    if weak.size == 0:
+        return []
+    key = np.floor(s.xyz[weak, :2] / SPOT_M).astype(np.int64)
+    squares, which = np.unique(key, axis=0, return_inverse=True)
+    which = which.ravel()
+    area = np.bincount(which, weights=s.area_m2[weak], minlength=len(squares))
+    spots = []
+    for k in np.argsort(-area, kind="stable")[:count]:
+        members = weak[which == k]
+        x, y = np.average(s.xyz[members, :2], axis=0, weights=s.area_m2[members])
+        lon, lat = site.frame.to_lonlat(x, y)
+        kinds = np.bincount(s.kind[members], minlength=len(KIND_NAMES))
+        spots.append({
+            "lat": float(lat), "lon": float(lon), "area_m2": float(area[k]), "samples": int(members.size),
+            "fewest_views": int(views[members].min()),
+            "kinds": ", ".join(f"{KIND_NAMES[i]} {n}" for i, n in enumerate(kinds) if n),
+        })
+    return spots
+
+
+def convergence(history) -> go.Figure | None:
+    """Best functional coverage per generation of every island (``history.parquet``)."""
+    if history is None or history.num_rows == 0:
+        return None
+    data = history.to_pydict()
+    fig = go.Figure()
+    islands = sorted(set(data["island"]))
+    for island in islands:
+        at = [i for i, v in enumerate(data["island"]) if v == island]
+        fig.add_trace(go.Scatter(x=[data["generation"][i] for i in at], y=[100 * data["best_functional_coverage"][i] for i in at],
+                                 mode="lines", name=f"island {island}"))
+    fig.update_layout(height=340, margin={"l": 10, "r": 10, "t": 30, "b": 10}, xaxis_title="generation",
+                      yaxis_title="best functional coverage (%)", title={"text": "convergence", "font": {"size": 13}})
+    return fig
+
+
+def photos_curve(photos: dict | None) -> go.Figure | None:
+    """Functional coverage against photos: the optimised networks and the standard grids."""
+    if not photos:
+        return None
+    fig = go.Figure()
+    for key, label in (("curve", "optimised"), ("grid_curve", "standard grid")):
+        points = photos.get(key) or []
+        if points:
+            fig.add_trace(go.Scatter(x=[p[0] for p in points], y=[100 * p[1] for p in points], mode="lines+markers", name=label))
+    fig.add_hline(y=100 * photos["target_fc"], line_dash="dot", annotation_text="target")
+    fig.update_layout(height=340, margin={"l": 10, "r": 10, "t": 30, "b": 10}, xaxis_title="photos", yaxis_title="functional coverage (%)",
+                      title={"text": "functional coverage against photos", "font": {"size": 13}})
+    return fig
