@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import sys
-import types
 import zipfile
 from pathlib import Path
 
 import numpy as np
+import pyogrio.raw
 import pyproj
 import pytest
 import shapely
@@ -330,6 +329,14 @@ def test_geojson_open_ring_is_closed_and_noted():
     assert "closed 1 open ring" in aoi.note
 
 
+def test_every_open_ring_is_counted_and_a_tiny_gap_is_not():
+    nearly = [*SECOND[:-1], (SECOND[0][0] + 2e-7, SECOND[0][1])]
+    rings = [[[list(p) for p in OUTER[:-1]], [list(p) for p in INNER[:-1]]], [[list(p) for p in nearly]]]
+    aoi = aoi_from_geojson({"type": "MultiPolygon", "coordinates": rings})
+    assert "closed 2 open rings (last point joined to the first)" in aoi.note
+    assert aoi.polygon.area == pytest.approx(Polygon(OUTER, [INNER]).area + Polygon(SECOND).area, rel=1e-9)
+
+
 def test_geojson_legacy_crs_is_transformed_with_pyproj(tmp_path):
     reference = load_aoi(sample("aoi_amsterdam.geojson")).polygon
     to_rd = pyproj.Transformer.from_crs("OGC:CRS84", "EPSG:28992", always_xy=True)
@@ -489,59 +496,90 @@ def test_malformed_geojson_position():
     raises(SiteError, "malformed", aoi_from_geojson, obj)
 
 
-@pytest.fixture()
-def without_pyogrio(monkeypatch):
-    """Make `import pyogrio` fail even where it is installed."""
-    monkeypatch.setitem(sys.modules, "pyogrio", None)
-    monkeypatch.setitem(sys.modules, "pyogrio.raw", None)
+def test_unreadable_extension_names_the_formats_that_work(tmp_path):
+    path = write(tmp_path / "area.txt", "the north field, roughly\n")
+    with pytest.raises(SiteError) as info:
+        load_aoi(path)
+    assert not isinstance(info.value, SiteFileError)  # the file is there; GDAL knows no format for it
+    message = str(info.value)
+    assert_one_sentence(message)
+    assert "area.txt" in message and "cannot be read by GDAL" in message
+    assert "KML" in message and "GeoJSON" in message and "GeoPackage" in message and "Shapefile" in message
 
 
-def test_unknown_extension(tmp_path, without_pyogrio):
-    path = write(tmp_path / "area.txt", kml_doc(placemark("P", polygon_kml(OUTER))))
-    message = raises(SiteError, "unknown extension '.txt'", load_aoi, path)
-    assert "pip install pyogrio" in message and ".kml" in message
+# --------------------------------------------------------------------------------------------
+# Other vector formats, written with pyogrio itself in RD New (EPSG:28992)
 
 
-def test_shapefile_needs_pyogrio(tmp_path, without_pyogrio):
-    path = tmp_path / "area.shp"
-    path.write_bytes(b"\x00\x00\x27\x0a")
-    raises(SiteError, "pip install pyogrio", load_aoi, path)
-
-
-def test_ogr_formats_go_through_pyogrio_when_present(tmp_path, monkeypatch):
+def rd_parcels(path: Path, driver: str, **kwargs) -> Path:
+    """Write 'field' (OUTER) and 'yard' (SECOND) as polygons in Dutch RD New metres."""
     to_rd = pyproj.Transformer.from_crs("OGC:CRS84", "EPSG:28992", always_xy=True)
-    rd = Polygon([to_rd.transform(x, y) for x, y in OUTER])
-    rd_second = Polygon([to_rd.transform(x, y) for x, y in SECOND])
-    meta = {
-        "crs": "EPSG:28992",
-        "fields": np.array(["Name"], dtype=object),
-        "geometry_type": "Polygon",
-    }
-    geometry = np.array([shapely.to_wkb(rd), shapely.to_wkb(rd_second)], dtype=object)
-    names = (np.array(["field", "yard"], dtype=object),)
-    calls = []
+    rings = [[to_rd.transform(x, y) for x, y in ring] for ring in (OUTER, SECOND)]
+    geometry = np.array([shapely.to_wkb(Polygon(r)) for r in rings], dtype=object)
+    names = [np.array(["field", "yard"], dtype=object)]
+    pyogrio.raw.write(
+        path, geometry=geometry, field_data=names, fields=["name"], crs="EPSG:28992",
+        geometry_type="Polygon", driver=driver, **kwargs,
+    )
+    return path
 
-    def read(path, layer=None, force_2d=False):
-        calls.append((path, layer, force_2d))
-        return meta, None, geometry, names
 
-    fake = types.ModuleType("pyogrio")
-    layers = np.array([["parcels", "Polygon"], ["notes", None]], dtype=object)
-    fake.list_layers = lambda path: layers
-    fake_raw = types.ModuleType("pyogrio.raw")
-    fake_raw.read = read
-    fake.raw = fake_raw
-    monkeypatch.setitem(sys.modules, "pyogrio", fake)
-    monkeypatch.setitem(sys.modules, "pyogrio.raw", fake_raw)
-    path = tmp_path / "parcels.gpkg"
-    path.write_bytes(b"SQLite format 3\x00")
-
+@pytest.mark.parametrize(
+    ("filename", "driver", "options"),
+    [
+        ("parcels.gpkg", "GPKG", {}),
+        ("parcels.shp", "ESRI Shapefile", {}),
+        # FlatGeobuf's spatial index would sort the features along a Hilbert curve.
+        ("parcels.fgb", "FlatGeobuf", {"layer_options": {"SPATIAL_INDEX": "NO"}}),
+    ],
+    ids=["gpkg", "shp", "fgb"],
+)
+def test_projected_vector_file_is_chosen_from_and_transformed(tmp_path, filename, driver, options):
+    path = rd_parcels(tmp_path / filename, driver, **options)
     aoi = load_aoi(path, name="yard")
-    assert calls == [(str(path), "parcels", True)]
     assert aoi.name == "yard"
+    assert aoi.note.startswith("feature 'yard' of 2")
+    assert "transformed from EPSG:28992" in aoi.note
+    # pyproj's round trip through RD New moves vertices by a few 1e-9 degrees.
     assert shapely.hausdorff_distance(aoi.polygon, Polygon(SECOND)) < 1e-7
-    assert "transformed from EPSG:28992" in aoi.note and "1 of 2 layers" in aoi.note
-    assert load_aoi(path).note.startswith("union of 2 features: 'field', 'yard'")
+    assert aoi.polygon.exterior.is_ccw  # a Shapefile stores outer rings clockwise
+    union = load_aoi(path)
+    assert union.note.startswith("union of 2 features: 'field', 'yard'")
+    assert union.polygon.area == pytest.approx(Polygon(OUTER).area + Polygon(SECOND).area, rel=1e-6)
+    assert union.name == "parcels"
+
+
+def test_geopackage_reads_only_its_polygon_layers(tmp_path):
+    path = rd_parcels(tmp_path / "farm.gpkg", "GPKG", layer="parcels")
+    pin = np.array([shapely.to_wkb(Point(121000.0, 487000.0))], dtype=object)
+    pyogrio.raw.write(
+        path, geometry=pin, field_data=[np.array(["take-off"], dtype=object)], fields=["name"],
+        crs="EPSG:28992", geometry_type="Point", driver="GPKG", layer="pins",
+    )
+    aoi = load_aoi(path)
+    assert "read 1 of 2 layers (those with polygons)" in aoi.note
+    assert aoi.note.startswith("union of 2 features: 'field', 'yard'")
+    message = raises(SiteError, "no feature named 'take-off'", load_aoi, path, name="take-off")
+    assert "'field', 'yard'" in message
+
+
+@pytest.mark.parametrize(("missing", "fragment"), [(".prj", "has no coordinate system"), (".shx", ".shx")])
+def test_shapefile_without_its_side_files(tmp_path, missing, fragment):
+    path = rd_parcels(tmp_path / "parcels.shp", "ESRI Shapefile")
+    path.with_suffix(missing).unlink()
+    message = raises(SiteError, fragment, load_aoi, path)
+    assert "parcels" in message
+
+
+def test_vector_file_without_polygons(tmp_path):
+    path = tmp_path / "pins.gpkg"
+    pins = np.array([shapely.to_wkb(Point(4.9, 52.3)), shapely.to_wkb(Point(4.91, 52.3))], dtype=object)
+    pyogrio.raw.write(
+        path, geometry=pins, field_data=[np.array(["a", "b"], dtype=object)], fields=["name"],
+        crs="EPSG:4326", geometry_type="Point", driver="GPKG",
+    )
+    message = raises(SiteError, "has no polygon", load_aoi, path)
+    assert "2 Point" in message
 
 
 # --------------------------------------------------------------------------------------------
