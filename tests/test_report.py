@@ -31,10 +31,36 @@ def planned(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("report")
     store = root / "store"
-    code, out, err = run_cli_module(["demo", "--quiet", "--json", *SMALL, "--set", f'store.path="{store}"'])
+    # Not --quiet: stderr is no terminal here, so the plan prints progress lines (test below).
+    code, out, err = run_cli_module(["demo", "--json", *SMALL, "--set", f'store.path="{store}"'])
     assert code == 0, err
     summary = json.loads(out)
-    return store, summary["run_id"], Path(summary["run_dir"])
+    return store, summary["run_id"], Path(summary["run_dir"]), err
+
+
+def test_a_plan_without_a_terminal_prints_progress_lines(planned):
+    stderr = planned[3]
+    lines = [line for line in stderr.splitlines() if line.startswith("voar-progress: ")]
+    assert lines, stderr
+    assert lines[-1].startswith("voar-progress: 10/10 generations, best functional coverage ")
+    assert all(re.search(r"\d+/10 generations, .*eval/s, \d+ s elapsed", line) for line in lines)
+    assert "\x1b[" not in stderr  # no terminal codes in a log
+
+
+def test_progress_lines_come_at_most_every_interval_and_always_last():
+    from voar.progress import ProgressLines
+
+    class Island:
+        history = [{"best_functional_coverage": 0.5}]
+        evaluations = 100
+
+    said, now = [], [0.0]
+    lines = ProgressLines(said.append, interval_s=5.0, clock=lambda: now[0])
+    for t, done in ((0, 1), (1, 2), (4.9, 3), (5.0, 4), (7, 5), (8, 10)):
+        now[0] = t
+        lines.update(done, 10, [Island()], elapsed_s=t + 1.0)
+    assert [line.split()[1] for line in said] == ["1/10", "4/10", "10/10"]
+    assert said[1].endswith("6 s elapsed, 9 s left") and "left" not in said[2]
 
 
 def _sections(text: str) -> list[str]:
@@ -42,7 +68,7 @@ def _sections(text: str) -> list[str]:
 
 
 def test_every_plan_writes_a_report_that_needs_nothing_else(planned):
-    _, _, run_dir = planned
+    _, _, run_dir, _ = planned
     page = run_dir / "report.html"
     text = page.read_text(encoding="utf-8")
     assert _sections(text) == EXPECTED
@@ -61,7 +87,7 @@ def test_every_plan_writes_a_report_that_needs_nothing_else(planned):
 
 
 def test_voar_report_rewrites_the_page_and_refuses_bad_input(planned, tmp_path, cli):
-    store, run_id, run_dir = planned
+    store, run_id, run_dir, _ = planned
     before = sorted(p.name for p in store.iterdir())
     out = tmp_path / "sent" / "survey.html"
     code, stdout, err = cli("report", run_id, "--store", store, "--out", out)
@@ -94,7 +120,7 @@ def test_the_report_works_in_a_real_browser_with_the_network_blocked(planned, tm
     _browser_or_skip()
     from playwright.sync_api import sync_playwright
 
-    _, _, run_dir = planned
+    _, _, run_dir, _ = planned
     page_path = (run_dir / "report.html").resolve()
     photos = json.loads((run_dir / "summary.json").read_text())["metrics"]["photos"]
     errors, failed, refused = [], [], []
