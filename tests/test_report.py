@@ -79,7 +79,7 @@ def test_every_plan_writes_a_report_that_needs_nothing_else(planned):
     assert not re.search(r'(?:src|href)\s*=\s*["\'](?:https?:)?//', markup)
     assert "<script src" not in text and "cdn.plot.ly" not in markup
     # One copy of plotly.js, and the pictures inside the page.
-    assert text.count("<script>") >= 1 and text.count("data:image/png;base64,") >= 2
+    assert text.count("<script>") >= 1 and text.count("data:image/png;base64,") >= 4
     # The page is the user's to send: readable as any file they would make.
     assert page.stat().st_mode & stat.S_IRGRP
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -141,11 +141,12 @@ def test_the_report_works_in_a_real_browser_with_the_network_blocked(planned, tm
 
             page.route("**/*", only_the_file)
             page.goto(page_path.as_uri(), wait_until="load")
-            page.wait_for_function("[...document.querySelectorAll('.js-plotly-plot')].every(g => g._fullLayout)", timeout=60_000)
+            page.wait_for_function("document.body.dataset.figures === 'drawn'", timeout=60_000)
             ids = page.evaluate("[...document.querySelectorAll('section')].map(s => s.id)")
             cameras = page.evaluate("document.getElementById('plan3d-figure')._fullData.find(t => t.name === 'cameras')._length")
             traces = page.evaluate("document.getElementById('plan3d-figure')._fullData.map(t => t.type)")
             spots = page.locator("#qa table tbody tr").count()
+            pictures = page.evaluate("[...document.images].filter(i => i.complete && i.naturalWidth > 0).length")
             page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
             page.locator("#plan3d").screenshot(path=str(tmp_path / "plan3d.png"))
         finally:
@@ -154,7 +155,7 @@ def test_the_report_works_in_a_real_browser_with_the_network_blocked(planned, tm
     assert ids == EXPECTED
     assert cameras == photos
     assert {"surface", "scatter3d"} <= set(traces)
-    assert spots >= 1
+    assert spots >= 1 and pictures >= 4
     assert (tmp_path / "report.png").stat().st_size > 50_000 and (tmp_path / "plan3d.png").stat().st_size > 20_000
 
 

@@ -78,8 +78,9 @@ def build_report(run_dir: Path, site, camera, job, evaluation) -> str:
     page.add("site", _site(site, run_dir))
     home = np.array(summary["route"]["home"], dtype=float)
     labels = [f"sortie {s.index}: {len(s.photos)} photos, {s.time_s / 60:.1f} min" for s in mission.sorties] if mission else []
-    page.add("plan3d", figure(figures.plan_3d(site, camera, poses, paths, home, labels), "plan3d-figure"))
-    page.add("qa", _qa(site, evaluation, spec.fitness.min_views))
+    # Drawn last: a 3D scene takes longest to start (seconds where WebGL runs in software).
+    page.add("plan3d", figure(figures.plan_3d(site, camera, poses, paths, home, labels), "plan3d-figure", order=1))
+    page.add("qa", _qa(site, evaluation, spec.fitness.min_views, run_dir))
     page.add("comparison", _comparison(summary, spec, run_dir))
     page.add("sorties", _sorties(site, mission, paths, summary, spec, run_dir))
     if "privacy" in summary:
@@ -121,6 +122,7 @@ def _site(site, run_dir: Path) -> str:
         scale_bar(ax, t)
         north_arrow(ax, t)
         ax.set_aspect("equal")
+        ax.ticklabel_format(useOffset=False, style="plain")
         ax.legend(loc="lower right", fontsize=8)
         ax.set_title(f"{site.name}: terrain, AOI, and where the raster has data", fontsize=11)
         png = figure_png(fig)
@@ -137,7 +139,7 @@ def _site(site, run_dir: Path) -> str:
     return f'<div class="two"><div>{picture(png, "site map")}</div><div>{facts}</div></div>'
 
 
-def _qa(site, evaluation, min_views: int) -> str:
+def _qa(site, evaluation, min_views: int, run_dir: Path) -> str:
     views, gsd = evaluation.views, evaluation.best_gsd_m
     under = views < min_views
     area = site.samples.area_m2
@@ -147,7 +149,35 @@ def _qa(site, evaluation, min_views: int) -> str:
         paragraph(f"Every sample has at least {min_views} views.")
     text = paragraph(f"{100 * area[under].sum() / area.sum():.1f}% of the surface ({int(under.sum()):,} of {views.size:,} samples) has fewer than "
                      f"{min_views} views; the squares of {figures.SPOT_M:g} m holding most of it are listed below, worst first.")
-    return figure(figures.qa_map(site, views, gsd, min_views), "qa-figure") + text + listing
+    return picture(_read(run_dir / "coverage.png"), "views per sample") + picture(_gsd_png(site, gsd), "best GSD per sample") + text + listing
+
+
+def _gsd_png(site, best_gsd_m: np.ndarray) -> bytes:
+    """The finest GSD of each ground and roof sample over the hillshade, unseen samples grey."""
+    import matplotlib.pyplot as plt
+
+    from voar.plots.site import draw_aoi, hillshade_axes, north_arrow, scale_bar
+    from voar.site.samples import KIND_WALL
+
+    s = site.samples
+    surface = s.kind != KIND_WALL
+    seen = surface & np.isfinite(best_gsd_m)
+    fig, ax = plt.subplots(figsize=(9.5, 7.0), dpi=100)
+    try:
+        hillshade_axes(ax, site.terrain, alpha=0.5)
+        size = max(0.5, 3.0 * 150.0 / max(site.terrain.shape))
+        ax.scatter(s.xyz[surface & ~seen, 0], s.xyz[surface & ~seen, 1], s=size, c="0.55", lw=0, label="not seen")
+        dots = ax.scatter(s.xyz[seen, 0], s.xyz[seen, 1], s=size, c=100 * best_gsd_m[seen], cmap="cividis_r", lw=0)
+        fig.colorbar(dots, ax=ax, label="best GSD (cm per pixel)", shrink=0.8)
+        draw_aoi(ax, site.aoi_local)
+        scale_bar(ax, site.terrain)
+        north_arrow(ax, site.terrain)
+        ax.set_aspect("equal")
+        ax.set_title("finest ground sample distance of any photo of each sample", fontsize=11)
+        ax.ticklabel_format(useOffset=False, style="plain")
+        return figure_png(fig)
+    finally:
+        plt.close(fig)
 
 
 def _comparison(summary: dict, spec, run_dir: Path) -> str:

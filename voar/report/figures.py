@@ -1,9 +1,9 @@
-"""The report's interactive figures (plotly): the 3D plan, the QA map, convergence, photos curve.
+"""The report's interactive figures (plotly) and the worst spots of the coverage check.
 
-Every figure is a ``plotly.graph_objects.Figure`` drawn in local metres from the terrain grid's
-south-west node, so hover texts stay short; the page (``voar.report.page``) embeds them with
-one copy of plotly.js.  No WebGL trace is used where an SVG one does (a headless browser or an
-old laptop may have no GPU); the 3D scene is WebGL by nature.
+Figures: the 3D plan, convergence, photos curve, in local metres from the terrain grid's
+south-west node, so hover texts stay short.  Only traces of plotly's gl3d bundle are used
+(``voar.report.page``); no WebGL trace where an SVG one does, as a headless browser or an old
+laptop may have no GPU; the 3D scene is WebGL by nature.
 """
 
 from __future__ import annotations
@@ -12,17 +12,13 @@ import math
 
 import numpy as np
 import plotly.graph_objects as go
-from plotly.subplots import make_subplots
-
 from voar.kernels.reference import camera_axes
-from voar.site.samples import KIND_NAMES, KIND_WALL
+from voar.site.samples import KIND_NAMES
 
 #: The 3D terrain is strided to at most this many nodes a side (a 300 x 300 DSM is 90 k quads).
 SURFACE_NODES = 120
 #: Frustum rays are drawn this far, as a share of the camera's height above the ground.
 FRUSTUM_REACH = 0.35
-#: The QA map is binned into at most this many cells a side.
-QA_CELLS = 220
 #: Worst spots: squares of this side (m) holding samples under ``min_views``.
 SPOT_M = 10.0
 
@@ -71,82 +67,26 @@ def plan_3d(site, camera, poses: np.ndarray, paths: list[np.ndarray], home: np.n
     return fig
 
 
-def _frusta(camera, poses: np.ndarray, agl: np.ndarray, origin: np.ndarray) -> go.Scatter3d:
-    """One line trace: four corner rays and the far rectangle of every photo's view."""
+def _frusta(camera, poses: np.ndarray, agl: np.ndarray, origin: np.ndarray) -> go.Mesh3d:
+    """Every photo's view as a see-through pyramid (apex at the camera), one mesh for all.
+
+    A mesh starts faster than the same edges drawn as a line trace (0.6 s against 1.0 s for the
+    demo's 80 photos where WebGL runs in software).
+    """
     tan_h = math.tan(math.radians(camera.hfov_deg) / 2.0)
     tan_v = math.tan(math.radians(camera.vfov_deg) / 2.0)
-    xs, ys, zs = [], [], []
+    corners = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    vertices, faces = [], []
     for pose, height in zip(poses, agl):
         forward, right, up = camera_axes(float(pose[3]), float(pose[4]))
         reach = FRUSTUM_REACH * max(float(height), 2.0)
-        corners = [pose[:3] + reach * (forward + sx * tan_h * right + sy * tan_v * up) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-        for c in corners:
-            for p in (pose[:3], c):
-                xs.append(p[0] - origin[0]), ys.append(p[1] - origin[1]), zs.append(p[2])
-            xs.append(None), ys.append(None), zs.append(None)
-        for p in (*corners, corners[0]):
-            xs.append(p[0] - origin[0]), ys.append(p[1] - origin[1]), zs.append(p[2])
-        xs.append(None), ys.append(None), zs.append(None)
-    return go.Scatter3d(x=xs, y=ys, z=zs, mode="lines", name="views", line={"width": 1.5, "color": "rgba(40,40,40,0.55)"},
-                        hoverinfo="skip")
-
-
-def qa_map(site, views: np.ndarray, best_gsd_m: np.ndarray, min_views: int) -> go.Figure:
-    """Views per sample and best GSD, binned on the terrain grid (worst sample per bin), with
-    the wall samples under ``min_views`` marked."""
-    s, t = site.samples, site.terrain
-    origin = np.array([t.bounds_m[0], t.bounds_m[1]])
-    cell = max(t.cell_m, max(t.bounds_m[2] - t.bounds_m[0], t.bounds_m[3] - t.bounds_m[1]) / QA_CELLS)
-    col = np.floor((s.xyz[:, 0] - origin[0]) / cell).astype(np.int64)
-    row = np.floor((s.xyz[:, 1] - origin[1]) / cell).astype(np.int64)
-    shape = (int(row.max()) + 1, int(col.max()) + 1)
-    worst = np.full(shape, np.nan)
-    finest = np.full(shape, np.nan)
-    surface = s.kind != KIND_WALL
-    # Sorted descending, the last write per bin is its fewest views / coarsest GSD.
-    order = np.argsort(-views[surface], kind="stable")
-    worst[row[surface][order], col[surface][order]] = views[surface][order]
-    gsd = np.where(np.isfinite(best_gsd_m), best_gsd_m, np.inf)[surface]
-    order = np.argsort(gsd, kind="stable")
-    finest[row[surface][order], col[surface][order]] = 100.0 * np.where(np.isfinite(gsd[order]), gsd[order], np.nan)
-    cap = min_views + 3
-    fig = make_subplots(rows=1, cols=2, subplot_titles=(f"views per sample (worst in each {cell:.1f} m cell; need ≥ {min_views})",
-                                                        "best GSD (cm, coarsest in each cell)"), horizontal_spacing=0.09)
-    xs, ys = (np.arange(shape[1]) + 0.5) * cell, (np.arange(shape[0]) + 0.5) * cell
-    fig.add_trace(go.Heatmap(x=xs, y=ys, z=np.minimum(worst, cap), zmin=0, zmax=cap, colorscale=_views_scale(min_views, cap),
-                             colorbar={"x": 0.45, "title": "views", "tickvals": list(range(cap + 1)),
-                                       "ticktext": [*map(str, range(cap)), f"{cap}+"]},
-                             customdata=worst, hovertemplate="%{x:.0f} m E, %{y:.0f} m N: %{customdata:.0f} views<extra></extra>"), 1, 1)
-    fig.add_trace(go.Heatmap(x=xs, y=ys, z=finest, colorscale="Cividis", colorbar={"x": 1.0, "title": "cm"},
-                             hovertemplate="%{x:.0f} m E, %{y:.0f} m N: %{z:.2f} cm<extra></extra>"), 1, 2)
-    weak_walls = (s.kind == KIND_WALL) & (views < min_views)
-    if weak_walls.any():
-        fig.add_trace(go.Scatter(x=s.xyz[weak_walls, 0] - origin[0], y=s.xyz[weak_walls, 1] - origin[1], mode="markers",
-                                 name=f"wall samples under {min_views} views", marker={"symbol": "x", "size": 5, "color": "crimson"},
-                                 text=[f"wall, {v} views" for v in views[weak_walls]], hovertemplate="%{text}<extra></extra>"), 1, 1)
-    for k in (1, 2):
-        fig.update_xaxes(title_text=f"east of {origin[0]:,.0f} (m)", row=1, col=k, constrain="domain")
-        fig.update_yaxes(title_text=f"north of {origin[1]:,.0f} (m)", row=1, col=k, scaleanchor=f"x{'' if k == 1 else 2}")
-    fig.update_layout(height=520, margin={"l": 10, "r": 10, "t": 40, "b": 10}, legend={"orientation": "h", "y": -0.15})
-    return fig
-
-
-def _views_scale(min_views: int, cap: int) -> list:
-    """Red below ``min_views``, amber at one short, greens to blues from it up (discrete steps)."""
-    colours = []
-    for v in range(cap + 1):
-        if v == 0:
-            colours.append("#1a1a1a")
-        elif v < min_views - 1:
-            colours.append("#c0392b")
-        elif v < min_views:
-            colours.append("#f39c12")
-        else:
-            colours.append(["#7fcdbb", "#41b6c4", "#2c7fb8", "#253494"][min(v - min_views, 3)])
-    scale = []
-    for v, c in enumerate(colours):
-        scale += [[v / (cap + 1), c], [(v + 1) / (cap + 1), c]]
-    return scale
+        apex = len(vertices)
+        vertices.append(pose[:3])
+        vertices += [pose[:3] + reach * (forward + sx * tan_h * right + sy * tan_v * up) for sx, sy in corners]
+        faces += [(apex, apex + 1 + k, apex + 1 + (k + 1) % 4) for k in range(4)]
+    v, f = np.array(vertices) - origin, np.array(faces)
+    return go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=f[:, 0], j=f[:, 1], k=f[:, 2], name="views", color="rgb(40,40,40)",
+                     opacity=0.22, flatshading=True, hoverinfo="skip", showlegend=True)
 
 
 def worst_spots(site, views: np.ndarray, min_views: int, count: int = 10) -> list[dict]:

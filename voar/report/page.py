@@ -1,8 +1,13 @@
 """The report page: one HTML file with everything inside (plotly.js, figures, pictures, tables).
 
 It makes no network request: plotly.js is embedded once, pictures are ``data:`` URIs, and no
-font, map tile or MathJax is fetched.  Sections carry ``id``s (``SECTIONS``) so a reader can
-link to them and the browser test can find them.
+font, map tile or MathJax is fetched.  The plotly.js is plotly's own gl3d bundle (scatter,
+scatter3d, surface; MIT, ``plotly-gl3d.LICENSE``), the version the ``plotly`` package writes
+figures for, at a third of the full bundle's 4.8 MB: the browser reads it in a third of the time.
+
+Figures are drawn after the page has loaded, the 3D view last, so the text, tables and
+pictures show at once; ``<body data-figures="drawn">`` says when every figure is drawn.
+Sections carry ``id``s (``SECTIONS``) so a reader can link to them and the test can find them.
 """
 
 from __future__ import annotations
@@ -11,8 +16,7 @@ import base64
 import html
 import io
 from dataclasses import dataclass, field
-
-import plotly.offline
+from importlib import resources
 
 #: (id, title) of every section, in page order; a run without privacy zones omits "privacy".
 SECTIONS = (
@@ -55,8 +59,24 @@ th,td{border-bottom:1px solid #e4e8ec;padding:4px 12px 4px 0;text-align:left;ver
 th{color:#52606d;font-weight:600}img{max-width:100%;height:auto}pre{background:#f4f6f8;padding:10px;overflow:auto;font-size:12px}
 .cards{display:flex;flex-wrap:wrap;gap:12px}.card{border:1px solid #e4e8ec;border-radius:6px;padding:8px 14px;min-width:150px}
 .card b{display:block;font-size:20px;color:#1d3557}.note{color:#52606d;font-size:13px}.two{display:flex;flex-wrap:wrap;gap:16px}
-.two>div{flex:1 1 480px}
+.two>div{flex:1 1 480px}.figure{width:100%}
 """
+
+#: Draws every ``.figure`` from its JSON once the page has loaded, the 3D ones last.
+DRAW_FIGURES = """
+window.addEventListener("load", () => setTimeout(async () => {
+  const divs = [...document.querySelectorAll("div.figure")].sort((a, b) => a.dataset.order - b.dataset.order);
+  for (const div of divs) {
+    const spec = JSON.parse(document.getElementById(div.id + "-json").textContent);
+    await Plotly.newPlot(div, spec.data, spec.layout, {displaylogo: false, responsive: true});
+  }
+  document.body.dataset.figures = "drawn";
+}, 0));
+"""
+
+
+def plotly_js() -> str:
+    return (resources.files("voar.report") / "plotly-gl3d.min.js").read_text(encoding="utf-8")
 
 
 @dataclass
@@ -80,17 +100,21 @@ class Page:
         return (
             "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{html.escape(self.title)}</title>"
-            f"<style>{CSS}</style><script>{plotly.offline.get_plotlyjs()}</script></head><body>"
-            f"<header><h1>{html.escape(self.title)}</h1>{subtitle}</header><nav>{nav}</nav><main>{body}</main></body></html>"
+            f"<style>{CSS}</style><script>{plotly_js()}</script></head><body>"
+            f"<header><h1>{html.escape(self.title)}</h1>{subtitle}</header><nav>{nav}</nav><main>{body}</main>"
+            f"<script>{DRAW_FIGURES}</script></body></html>"
         )
 
 
-def figure(fig, div_id: str) -> str:
-    """A plotly figure as a fragment that uses the page's one copy of plotly.js."""
+def figure(fig, div_id: str, order: int = 0) -> str:
+    """A plotly figure as an empty ``div`` and its JSON, drawn by ``DRAW_FIGURES`` in ``order``."""
     if fig is None:
         return ""
-    return fig.to_html(full_html=False, include_plotlyjs=False, div_id=div_id,
-                       config={"displaylogo": False, "responsive": True, "modeBarButtonsToRemove": ["sendDataToCloud"]})
+    # "</" would end the script element early.
+    spec = fig.to_json().replace("</", "<\\/")
+    height = fig.layout.height or 450
+    return (f'<div id="{div_id}" class="figure" data-order="{order}" style="height:{height}px"></div>'
+            f'<script type="application/json" id="{div_id}-json">{spec}</script>')
 
 
 def picture(png: bytes | None, alt: str) -> str:
