@@ -154,7 +154,7 @@ def test_demo_writes_a_run_directory(tmp_path, cli, monkeypatch):
     expected = {
         "job.toml", "overrides.json", "summary.json", "checkpoint.pkl", "history.parquet", "network.parquet",
         "network.csv", "grid.csv", "site.png", "coverage.png", "grid-coverage.png", "convergence.png", "network3d.png",
-        "route3d.png", "route-plan.png", "profile.png", "missions",
+        "route3d.png", "route-plan.png", "profile.png", "missions", "report.html",
     }
     assert {p.name for p in run_dir.iterdir()} == expected
     missions = {p.suffix for p in (run_dir / "missions").iterdir()}

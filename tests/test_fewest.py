@@ -92,6 +92,7 @@ def test_a_target_run_takes_the_fewest_photos_holding_it(target_run):
     greedy = [r for r in ph["curve"] if r["source"] == "greedy"]
     optimised = [r for r in ph["curve"] if r["source"] == "optimised"]
     assert ph["reached"] and greedy[-1]["functional_coverage"] >= 0.45 > greedy[-2]["functional_coverage"]
+    assert 'id="photos-figure"' in (run_dir / "report.html").read_text(encoding="utf-8")  # the curve is in the report
     # The search went down from the greedy's count one photo at a time; a network that missed
     # was optimised again at the same count (a rescue), and a rescue that missed ended it.
     assert optimised[0]["photos"] == len(greedy)

@@ -269,6 +269,10 @@ def test_plan_audits_and_forbid_sees_nothing(demo_zone, tmp_path, cli, mode):
     exclusions = [p for p in plan["geoFence"]["polygons"] if not p["inclusion"]]
     assert len(exclusions) == 1 and len(exclusions[0]["polygon"]) >= 4  # the neighbour's strip
     assert "Private zones" in (run_dir / "missions" / "demo-mill.kml").read_text()
+    # The report carries the audit: its counts and its map.
+    report = (run_dir / "report.html").read_text(encoding="utf-8")
+    section = report[report.index('<section id="privacy">'):report.index('<section id="missions">')]
+    assert f"<td>violated</td><td>{privacy['violated']}</td>" in section and "data:image/png;base64," in section
     from voar.store import RunStore
 
     table = RunStore(store).table("privacy", summary["run_id"])

@@ -2,12 +2,14 @@
 
 Both show the generation, the best functional coverage, evaluations per second, the time spent
 and the time left.  Where stderr is a file, a pipe or a Ray job's log, ``ProgressLines`` prints
-``voar-progress: ...`` lines at most every ``interval_s`` (and always the last), which
-``voar logs --follow``, ``tail -f`` and ``voar jobs`` read.
+``voar-progress: ...`` lines at most every ``VOAR_PROGRESS_S`` seconds (environment, default 5;
+0 = at every epoch) and always the last, which ``voar logs --follow``, ``tail -f`` and ``voar
+jobs`` read.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -34,12 +36,21 @@ def best_coverage(islands) -> float | None:
     return max((i.history[-1]["best_functional_coverage"] for i in islands if i.history), default=None)
 
 
+def progress_interval_s() -> float:
+    """``VOAR_PROGRESS_S`` (seconds between progress lines), 5 when unset."""
+    text = os.environ.get("VOAR_PROGRESS_S", "").strip()
+    try:
+        return max(float(text), 0.0) if text else 5.0
+    except ValueError:
+        return 5.0
+
+
 class ProgressLines:
     """``progress`` callback printing ``progress_line`` at most every ``interval_s``, and the last."""
 
-    def __init__(self, say=None, interval_s: float = 5.0, clock=time.monotonic):
+    def __init__(self, say=None, interval_s: float | None = None, clock=time.monotonic):
         self._say = say or (lambda line: print(line, file=sys.stderr, flush=True))
-        self._interval_s = interval_s
+        self._interval_s = progress_interval_s() if interval_s is None else interval_s
         self._clock = clock
         self._last = None
 

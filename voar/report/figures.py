@@ -130,14 +130,16 @@ def convergence(history) -> go.Figure | None:
 
 
 def photos_curve(photos: dict | None) -> go.Figure | None:
-    """Functional coverage against photos: the optimised networks and the standard grids."""
+    """Functional coverage against photos: every network the search scored (greedy, optimised)
+    and the standard grids, with the target."""
     if not photos:
         return None
     fig = go.Figure()
-    for key, label in (("curve", "optimised"), ("grid_curve", "standard grid")):
-        points = photos.get(key) or []
-        if points:
-            fig.add_trace(go.Scatter(x=[p[0] for p in points], y=[100 * p[1] for p in points], mode="lines+markers", name=label))
+    points = [*photos.get("curve", []), *({**g, "source": "standard grid"} for g in photos.get("grid_curve", []))]
+    for source in dict.fromkeys(p["source"] for p in points):
+        mine = sorted((p for p in points if p["source"] == source), key=lambda p: p["photos"])
+        fig.add_trace(go.Scatter(x=[p["photos"] for p in mine], y=[100 * p["functional_coverage"] for p in mine],
+                                 mode="lines+markers", name=source))
     fig.add_hline(y=100 * photos["target_fc"], line_dash="dot", annotation_text="target")
     fig.update_layout(height=340, margin={"l": 10, "r": 10, "t": 30, "b": 10}, xaxis_title="photos", yaxis_title="functional coverage (%)",
                       title={"text": "functional coverage against photos", "font": {"size": 13}})
