@@ -11,10 +11,13 @@ DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
 FAST = ["--set", "site.cell_m=3", "--set", "optimizer.generations=10", "--set", "network.photos=30"]
 
 
-@pytest.fixture
-def planned(tmp_path, cli):
-    store = tmp_path / "store"
-    code, out, err = cli("plan", DEMO, "--quiet", "--json", *FAST, "--set", f'store.path="{store}"', "--set", "route.battery_min=4")
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """One plan for the module's tests, which only read its store (or leave it as it was)."""
+    from conftest import run_cli_module
+
+    store = tmp_path_factory.mktemp("planned") / "store"
+    code, out, err = run_cli_module(["plan", DEMO, "--quiet", "--json", *FAST, "--set", f'store.path="{store}"', "--set", "route.battery_min=4"])
     assert code == 0, err
     return store, json.loads(out)
 
