@@ -47,6 +47,14 @@ def test_a_plan_without_a_terminal_prints_progress_lines(planned):
     assert "\x1b[" not in stderr  # no terminal codes in a log
 
 
+@pytest.mark.parametrize("value", ["soon", "-1", "nan"])
+def test_a_bad_progress_interval_is_one_sentence(value, monkeypatch, cli):
+    monkeypatch.setenv("VOAR_PROGRESS_S", value)
+    code, _, err = cli("demo", "--set", "optimizer.generations=1", "--set", "site.cell_m=5", "--set", 'store.path="/nonexistent/never"')
+    assert code == 2 and "VOAR_PROGRESS_S" in err and err.count("\n") == 1
+    assert not Path("/nonexistent/never").exists()
+
+
 def test_progress_lines_come_at_most_every_interval_and_always_last():
     from voar.progress import ProgressLines
 

@@ -354,9 +354,8 @@ def run_job(
         write_audit(work / "privacy", site, audit, privacy.zones, [s.path for s in route.sorties], local_footprints(mission, site.frame), site.name)
     timings["outputs"] = time.perf_counter() - t
     summary["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
-    (work / "summary.json").write_text(json.dumps(summary, indent=2, default=float), encoding="utf-8")
     t = time.perf_counter()
-    write_report(work, None, site, camera, job, evaluation)
+    write_report(work, None, summary, site, camera, job, evaluation)
     timings["report"] = time.perf_counter() - t
     summary["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
     (work / "summary.json").write_text(json.dumps(summary, indent=2, default=float), encoding="utf-8")

@@ -9,12 +9,15 @@ jobs`` read.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from voar.errors import ConfigError
 
 
 def progress_line(done: int, total: int, islands, elapsed_s: float) -> str:
@@ -39,10 +42,15 @@ def best_coverage(islands) -> float | None:
 def progress_interval_s() -> float:
     """``VOAR_PROGRESS_S`` (seconds between progress lines), 5 when unset."""
     text = os.environ.get("VOAR_PROGRESS_S", "").strip()
-    try:
-        return max(float(text), 0.0) if text else 5.0
-    except ValueError:
+    if not text:
         return 5.0
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = math.nan
+    if not seconds >= 0.0:
+        raise ConfigError(f"VOAR_PROGRESS_S is {text!r}: set it to the seconds between progress lines (0 = every epoch), or unset it.")
+    return seconds
 
 
 class ProgressLines:

@@ -135,14 +135,14 @@ def audit_run(store, run_id: str):
     """
     import json
     import shutil
-    from voar.fileio import temp_dir
     from pathlib import Path
 
     from voar.config import job_from_text
     from voar.errors import StoreError
+    from voar.fileio import temp_dir
+    from voar.inputs import camera_for, site_for
     from voar.mission.export import MISSION_JSON
     from voar.mission.model import Mission, local_footprints, sortie_paths
-    from voar.inputs import camera_for, site_for
     from voar.poses import read_poses
     from voar.privacy.report import write_audit
 

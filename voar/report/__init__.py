@@ -1,6 +1,6 @@
 """The run report: ``report.html``, one self-contained page a surveyor can open and send.
 
-``write_report`` builds it from a run folder (``summary.json``, ``network.parquet``,
+``write_report`` builds it from a run's summary and folder (``network.parquet``,
 ``missions/mission.json``, ``history.parquet``, the job text and the PNGs ``voar plan`` wrote)
 and the run's site and evaluation, which ``voar plan`` passes in and ``voar report`` rebuilds
 from the stored job.  ``voar.report.page`` says what the page holds and how it stays offline.
@@ -25,11 +25,12 @@ REPORT_HTML = "report.html"
 __all__ = ["REPORT_HTML", "report_run", "write_report"]
 
 
-def write_report(run_dir: Path, out: Path | None, site, camera, job, evaluation) -> Path:
-    """Write the report of the run in ``run_dir`` to ``out`` (default ``run_dir/report.html``) atomically."""
+def write_report(run_dir: Path, out: Path | None, summary: dict, site, camera, job, evaluation) -> Path:
+    """Write the report of the run in ``run_dir`` (its ``summary``) to ``out`` (default
+    ``run_dir/report.html``) atomically."""
     run_dir = Path(run_dir)
     out = run_dir / REPORT_HTML if out is None else Path(out)
-    text = build_report(run_dir, site, camera, job, evaluation)
+    text = build_report(run_dir, summary, site, camera, job, evaluation)
     with atomic_path(out) as tmp:
         Path(tmp).write_text(text, encoding="utf-8")
     return out
@@ -54,16 +55,15 @@ def report_run(store, run_id: str, out: Path | None = None) -> Path:
     site, camera = site_for(job), camera_for(job)
     poses = read_poses(run_dir / "network.parquet", site.frame)
     evaluation = evaluate(site, camera, poses, job.spec.fitness, job.spec.camera)
-    return write_report(run_dir, out, site, camera, job, evaluation)
+    return write_report(run_dir, out, summary, site, camera, job, evaluation)
 
 
-def build_report(run_dir: Path, site, camera, job, evaluation) -> str:
-    """The report's HTML text."""
+def build_report(run_dir: Path, summary: dict, site, camera, job, evaluation) -> str:
+    """The report's HTML text (``summary`` is the run's ``summary.json``)."""
     from voar.mission.export import MISSION_JSON
     from voar.mission.model import Mission, sortie_paths
     from voar.poses import read_poses
 
-    summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
     poses = read_poses(run_dir / "network.parquet", site.frame)
     mission_path = run_dir / "missions" / MISSION_JSON
     mission = Mission.load(mission_path) if mission_path.is_file() else None
