@@ -1,4 +1,4 @@
-"""Privacy: zones and sectors, the audit (photos and transit), penalty and forbid modes, the CLI."""
+"""Privacy: zones and their samples, the audit (photos, transit, overflight), penalty and forbid modes, routes around zones, the CLI."""
 
 from __future__ import annotations
 
@@ -15,14 +15,16 @@ from voar.errors import PrivacyError, VoarError
 from voar.evaluate import evaluate
 from voar.kernels.scene import scene_for
 from voar.mission.model import build_mission
+from voar.kernels import reference
+from voar.kernels.visibility import camera_views
 from voar.privacy import audit_mission, privacy_setup, repair_photos, stow_transit
-from voar.privacy.audit import mission_hops, transit_positions
+from voar.privacy.audit import mission_hops, privacy_scene, seen_samples, transit_positions
 from voar.route.flight import FlightModel
 from voar.route.plan import plan_route
 from voar.site import Site
 from voar.site.aoi import Aoi
 from voar.site.crs import LocalFrame
-from voar.site.samples import make_samples
+from voar.site.samples import KIND_GROUND, KIND_ROOF, KIND_WALL, make_samples
 from voar.site.terrain import TerrainGrid
 
 X0, Y0 = 426_000.0, 4_423_000.0
@@ -72,29 +74,33 @@ def fly(site, job, poses, camera=GOPRO):
     return build_mission(site, camera, poses, route, job.spec.route, MissionSpec(), "r", "t")
 
 
-# --- zones and sectors -------------------------------------------------------------------------
+# --- zones and their samples ------------------------------------------------------------------
 
 
-def test_sectors_tile_the_zone_on_the_dsm():
+def test_every_cell_of_the_zone_is_a_privacy_sample():
     site = site_with(wall=12.0)
-    privacy = privacy_setup(job_for(site, east_zone(site)), site)
-    s = privacy.sectors
-    assert s.n == (30 // 5) * (80 // 5)  # a 30 m x 80 m zone aligned to the 5 m grid
+    privacy = privacy_setup(job_for(site, east_zone(site)), site, GOPRO)
+    s = privacy.samples
+    assert s.n == 31 * 81  # every node whose 1 m cell meets the 30 m x 80 m zone
+    assert s.area_m2.sum() == pytest.approx(privacy.zones[0].local.area, rel=1e-9)
     np.testing.assert_allclose(s.xyz[:, 2], site.terrain.height_at(s.xyz[:, 0], s.xyz[:, 1]))
     assert np.allclose(np.linalg.norm(s.normal, axis=1), 1.0)
-    zone = privacy.zones[0].local
-    assert all(zone.contains(shapely.Point(x, y)) for x, y in s.xyz[:, :2])
-    union = shapely.union_all(s.squares())
-    assert union.area == pytest.approx(zone.area, rel=1e-6)
+    assert s.n_sectors == (30 // 5 + 1) * (80 // 5 + 1)  # boundary nodes sit on the next square's edge
+    assert shapely.union_all(s.squares()).buffer(1e-6).covers(privacy.zones[0].local)
+    # A zone over the wall holds its roof and both faces.
+    walled = privacy_setup(job_for(site, [("private", "w", lonlat_ring(site, 95, 40, 110, 60))]), site, GOPRO).samples
+    assert {KIND_GROUND, KIND_ROOF, KIND_WALL} <= set(walled.kind.tolist())
+    walls = int((walled.kind == KIND_WALL).sum())
+    assert walls >= 2 * 19 * 12 and walls % (2 * 12) == 0  # both faces along the zone, a sample per metre up 12 m
 
 
-def test_zone_files_give_the_same_sectors_as_inline_polygons(tmp_path):
+def test_zone_files_give_the_same_samples_as_inline_polygons(tmp_path):
     site = site_with()
     ring = east_zone(site)[0][2]
     (tmp_path / "zone.geojson").write_text(json.dumps({"type": "Polygon", "coordinates": [ring + [ring[0]]]}))
     job = job_from_text('[site]\ndemo = "tintic-mill"\n[[privacy.zones]]\nfile = "zone.geojson"\n', path=tmp_path / "job.toml")
-    from_file = privacy_setup(job, site).sectors
-    inline = privacy_setup(job_for(site, east_zone(site)), site).sectors
+    from_file = privacy_setup(job, site, GOPRO).samples
+    inline = privacy_setup(job_for(site, east_zone(site)), site, GOPRO).samples
     np.testing.assert_allclose(from_file.xyz, inline.xyz, atol=1e-6)
 
 
@@ -102,7 +108,7 @@ def test_roi_reward_map_and_private_samples_weights():
     site = site_with()
     roi = ("roi", "tank", lonlat_ring(site, 40, 60, 50, 70))
     private = ("private", "p", lonlat_ring(site, 20, 20, 40, 40))
-    weights = privacy_setup(job_for(site, [roi, private], extra="roi_sigma_m = 10.0"), site).weights
+    weights = privacy_setup(job_for(site, [roi, private], extra="roi_sigma_m = 10.0"), site, GOPRO).weights
     xy = site.samples.xyz[:, :2] - [X0, Y0]
     inside_roi = (xy[:, 0] > 41) & (xy[:, 0] < 49) & (xy[:, 1] > 61) & (xy[:, 1] < 69)
     assert np.allclose(weights[inside_roi], 2.0)  # 1 + weight * exp(0)
@@ -115,43 +121,72 @@ def test_roi_reward_map_and_private_samples_weights():
 def test_a_zone_over_the_whole_aoi_is_refused():
     site = site_with()
     with pytest.raises(PrivacyError, match="cover 100% of the AOI") as info:
-        privacy_setup(job_for(site, [("private", "all", lonlat_ring(site, 10, 10, 100, 150))]), site)
+        privacy_setup(job_for(site, [("private", "all", lonlat_ring(site, 10, 10, 100, 150))]), site, GOPRO)
     assert isinstance(info.value, VoarError) and str(info.value).count(". ") == 0
 
 
 def test_a_zone_beyond_the_terrain_is_refused():
     site = site_with()
     with pytest.raises(PrivacyError, match="raise site.margin_m"):
-        privacy_setup(job_for(site, [("private", "far", lonlat_ring(site, 150, 40, 200, 80))]), site)
+        privacy_setup(job_for(site, [("private", "far", lonlat_ring(site, 150, 40, 200, 80))]), site, GOPRO)
 
 
 # --- audit -------------------------------------------------------------------------------------
 
 
-def test_a_zone_behind_a_wall_is_not_violated():
+def test_a_zone_behind_a_wall_is_not_seen():
     open_site, walled = site_with(), site_with(wall=15.0)
     for site, expect_seen in ((open_site, True), (walled, False)):
         job = job_for(site, east_zone(site))
-        privacy = privacy_setup(job, site)
+        privacy = privacy_setup(job, site, GOPRO)
         poses = looking_east(site)
-        audit = audit_mission(site, GOPRO, job.spec, fly(site, job, poses), poses, privacy.sectors)
-        assert (audit.n_violated > 0) == expect_seen
+        audit = audit_mission(site, GOPRO, job.spec, fly(site, job, poses), poses, privacy.samples, privacy.zones)
+        assert (audit.n_seen > 0) == expect_seen
         assert (len(audit.summary()["per_photo"]) > 0) == expect_seen
 
 
-def test_audit_matches_the_coverage_kernels_view_counts():
-    """The same poses through the optimiser's scene (privacy samples appended) see the same sectors."""
+def test_audit_matches_the_optimisers_scene():
+    """The same poses through the optimiser's scene (privacy samples appended, privacy's rules)
+    see the same private points, and penalty mode subtracts exactly their share of sectors."""
     site = site_with()
     job = job_for(site, east_zone(site), mode="penalty")
-    privacy = privacy_setup(job, site)
+    privacy = privacy_setup(job, site, GOPRO)
     poses = looking_east(site)
-    scene = scene_for(site, GOPRO, job.spec.camera, job.spec.fitness, weights=privacy.weights, private=privacy.scene_private)
+    scene = scene_for(site, GOPRO, job.spec.camera, job.spec.fitness, weights=privacy.weights, **privacy.scene_args)
     ev = evaluate(site, GOPRO, poses, job.spec.fitness, job.spec.camera, scene=scene)
-    audit = audit_mission(site, GOPRO, job.spec, fly(site, job, poses), poses, privacy.sectors)
+    audit = audit_mission(site, GOPRO, job.spec, fly(site, job, poses), poses, privacy.samples, privacy.zones)
     seen = np.unique(np.concatenate(list(audit.by_photo.values())))
-    assert ev.metrics["private_sectors_seen"] == seen.size > 0
+    assert ev.metrics["private_points_seen"] == seen.size > 0
     plain = evaluate(site, GOPRO, poses, job.spec.fitness, job.spec.camera)
-    assert plain.metrics["score"] - ev.metrics["score"] == pytest.approx(job.spec.privacy.penalty * seen.size, rel=1e-9)
+    expected = job.spec.privacy.penalty * privacy.samples.area_m2[seen].sum() / job.spec.privacy.sector_m**2
+    assert plain.metrics["score"] - ev.metrics["score"] == pytest.approx(expected, rel=1e-6)
+    # The compiled kernel and the NumPy reference agree on the appended samples.
+    for pose in poses:
+        fast = np.sort(camera_views(scene, pose).index)
+        slow = np.sort(reference.camera_views(scene, pose)[0])
+        np.testing.assert_array_equal(fast, slow)
+
+
+def test_grazing_views_and_views_beyond_the_survey_range_count():
+    """The survey ignores a view past camera.far_m or steeper than 70 degrees; privacy does not,
+    out to where the GSD reaches privacy.max_gsd_m."""
+    site = site_with()
+    job = job_for(site, east_zone(site))
+    privacy = privacy_setup(job, site, GOPRO)
+    s = privacy.samples
+    far = GOPRO.distance_for_gsd_m(job.spec.privacy.max_gsd_m)
+    assert far > 1.9 * job.spec.camera.far_m
+    scene = privacy_scene(site, GOPRO, job.spec, s)
+    survey = scene_for(site, GOPRO, job.spec.camera, job.spec.fitness)  # the survey's rules, on the same ground
+    # A camera 10 m up, 10 m west of the zone, looking east: its far ground is seen at over 70 degrees of incidence.
+    pose = np.array([X0 + 100.0, Y0 + 80.0, 1410.0, 90.0, -10.0])
+    seen = seen_samples(scene, pose)
+    d = np.linalg.norm(s.xyz[seen] - pose[:3], axis=1)
+    incidence = np.degrees(np.arccos((pose[2] - s.xyz[seen, 2]) / d))  # flat ground: the normal is up
+    assert (incidence > 70).any() and (d > job.spec.camera.far_m).any() and d.max() <= far + 1e-9
+    assert survey.far_m < d.max()
+    # The same view, checked point by point by the NumPy reference.
+    np.testing.assert_array_equal(seen, np.sort(scene.order[reference.camera_views(scene, pose)[0]]))
 
 
 def test_transit_is_checked_at_least_once_per_second():
@@ -168,16 +203,17 @@ def test_transit_views_are_violations_too():
     """Photos that look away from the zone, but the camera holds their pose while flying past it."""
     site = site_with()
     job = job_for(site, [("private", "strip", lonlat_ring(site, 50, 75, 90, 85))])
-    privacy = privacy_setup(job, site)
+    privacy = privacy_setup(job, site, GOPRO)
     n = 6
     poses = np.column_stack([np.full(n, X0 + 70), Y0 + np.r_[np.linspace(30, 55, 3), np.linspace(105, 130, 3)], np.full(n, 1420.0), np.zeros(n), np.full(n, -90.0)])
     mission = fly(site, job, poses)
-    audit = audit_mission(site, GOPRO, job.spec, mission, poses, privacy.sectors)
+    audit = audit_mission(site, GOPRO, job.spec, mission, poses, privacy.samples, privacy.zones)
     assert not audit.summary()["per_photo"]  # no photo sees the strip ...
-    assert audit.summary()["violated_in_transit"] > 0  # ... but crossing it with a nadir camera does
-    stowed = stow_transit(site, GOPRO, job.spec, mission, privacy.sectors)
-    after = audit_mission(site, GOPRO, job.spec, stowed, poses, privacy.sectors)
-    assert after.n_violated == 0
+    assert audit.summary()["seen_in_transit"] > 0  # ... but crossing it with a nadir camera does
+    assert audit.summary()["legs_over_zones"] >= 1 and audit.summary()["photos_over_zones"] == 0
+    stowed = stow_transit(site, GOPRO, job.spec, mission, privacy.samples)
+    after = audit_mission(site, GOPRO, job.spec, stowed, poses, privacy.samples, privacy.zones)
+    assert after.n_seen == 0
     photos = [i for s in stowed.sorties for i in s.photos]
     assert all(i.transit_pitch_deg == GOPRO.gimbal_pitch_max_deg for i in photos)
     assert sum(len(h.points) > 0 for h in mission_hops(site, stowed)) == len(photos) + len(stowed.sorties)
@@ -190,10 +226,10 @@ def test_stowed_transit_is_in_the_mavlink_file(tmp_path):
 
     site = site_with()
     job = job_for(site, [("private", "strip", lonlat_ring(site, 50, 75, 90, 85))], mode="forbid")
-    privacy = privacy_setup(job, site)
+    privacy = privacy_setup(job, site, GOPRO)
     poses = looking_east(site)
     poses[:, 3:] = [0.0, -90.0]
-    stowed = stow_transit(site, GOPRO, job.spec, fly(site, job, poses), privacy.sectors)
+    stowed = stow_transit(site, GOPRO, job.spec, fly(site, job, poses), privacy.samples)
     path = write_waypoints(stowed, MissionSpec(), tmp_path)[0]
     loader = mavwp.MAVWPLoader()
     loader.load(str(path))
@@ -212,13 +248,45 @@ def test_stowed_transit_is_in_the_mavlink_file(tmp_path):
 def test_repair_moves_photos_off_the_zone():
     site = site_with()
     job = job_for(site, east_zone(site), mode="forbid")
-    privacy = privacy_setup(job, site)
+    privacy = privacy_setup(job, site, GOPRO)
     poses = looking_east(site)
-    repaired, notes = repair_photos(site, GOPRO, job.spec, poses, privacy.sectors)
+    repaired, notes = repair_photos(site, GOPRO, job.spec, poses, privacy)
     assert notes and len(notes) <= len(poses)
-    audit = audit_mission(site, GOPRO, job.spec, fly(site, job, repaired), repaired, privacy.sectors)
+    audit = audit_mission(site, GOPRO, job.spec, fly(site, job, repaired), repaired, privacy.samples, privacy.zones)
     assert not audit.summary()["per_photo"]
     assert shapely.contains_xy(site.aoi_local.buffer(1.0), repaired[:, 0], repaired[:, 1]).all()
+
+
+def test_repair_moves_a_photo_standing_over_a_zone_inside_the_aoi():
+    site = site_with()
+    job = job_for(site, [("private", "yard", lonlat_ring(site, 45, 70, 65, 90))], mode="forbid")
+    privacy = privacy_setup(job, site, GOPRO)
+    # Looking up the AOI, away from the yard, but standing over it.
+    poses = np.array([[X0 + 55.0, Y0 + 80.0, 1415.0, 0.0, 0.0]])
+    repaired, notes = repair_photos(site, GOPRO, job.spec, poses, privacy)
+    assert notes == ["photo 0 moved off a private zone (over a private zone)"]
+    assert not privacy.private_local().intersects(shapely.Point(repaired[0, :2]))
+
+
+def test_forbid_routes_fly_around_the_zone_or_over_it_as_high_as_asked():
+    site = site_with()
+    job = job_for(site, [("private", "yard", lonlat_ring(site, 30, 60, 80, 100))], mode="forbid")
+    privacy = privacy_setup(job, site, GOPRO)
+    zone = privacy.private_local()
+    poses = np.array([[X0 + 55.0, Y0 + 40.0, 1420.0, 0.0, -90.0], [X0 + 55.0, Y0 + 120.0, 1420.0, 180.0, -90.0]])
+    straight = plan_route(site, poses, job.spec.route, job.spec.network)
+    around = plan_route(site, poses, job.spec.route, job.spec.network, avoid=zone)
+    over_line = lambda path: shapely.intersection(shapely.LineString(path[:, :2]), zone).length  # noqa: E731
+    assert over_line(straight.sorties[0].path) > 30.0
+    inside = shapely.intersection(shapely.LineString(around.sorties[0].path[:, :2]), zone)
+    assert inside.length - shapely.intersection(inside, zone.boundary).length < 1e-6
+    assert around.time_s > straight.time_s and any("go around private zones" in n for n in around.notes)
+    # Allowed over it, the legs cross 60 m above the ground.
+    high = plan_route(site, poses, job.spec.route, job.spec.network, over=zone, over_agl_m=60.0)
+    path = high.sorties[0].path
+    for a, b in zip(path[:-1], path[1:]):
+        if over_line(np.array([a, b])) > 0:
+            assert min(a[2], b[2]) >= 1400.0 + 60.0 - 1e-9
 
 
 # --- end to end --------------------------------------------------------------------------------
@@ -256,15 +324,15 @@ def test_plan_audits_and_forbid_sees_nothing(demo_zone, tmp_path, cli, mode):
     assert code == 0, err
     summary = json.loads(out)
     privacy = summary["privacy"]
-    assert privacy["mode"] == mode and privacy["sectors"] > 50
+    assert privacy["mode"] == mode and privacy["sectors"] > 50 and privacy["samples"] > 2 * privacy["sectors"]  # 3 m cells in 5 m sectors
     run_dir = store / summary["run_id"]
     assert {p.name for p in (run_dir / "privacy").iterdir()} == {"audit.json", "violations.kml", "map.png"}
     code, out, err = cli("audit", summary["run_id"], "--store", str(store), "--json")
     again = json.loads(out)
-    assert again["violated"] == privacy["violated"] and again["transit_checks"] == privacy["transit_checks"]
-    assert code == (1 if privacy["violated"] else 0)
+    assert again["samples_seen"] == privacy["samples_seen"] and again["transit_checks"] == privacy["transit_checks"]
+    assert code == (1 if privacy["samples_seen"] or privacy["photos_over_zones"] or privacy["legs_over_zones"] else 0)
     if mode == "forbid":
-        assert privacy["violated"] == 0
+        assert privacy["samples_seen"] == privacy["photos_over_zones"] == privacy["legs_over_zones"] == 0
     plan = json.loads((run_dir / "missions" / "demo-mill-sortie01.plan").read_text())
     exclusions = [p for p in plan["geoFence"]["polygons"] if not p["inclusion"]]
     assert len(exclusions) == 1 and len(exclusions[0]["polygon"]) >= 4  # the neighbour's strip
@@ -272,11 +340,11 @@ def test_plan_audits_and_forbid_sees_nothing(demo_zone, tmp_path, cli, mode):
     # The report carries the audit: its counts and its map.
     report = (run_dir / "report.html").read_text(encoding="utf-8")
     section = report[report.index('<section id="privacy">'):report.index('<section id="missions">')]
-    assert f"<td>violated</td><td>{privacy['violated']}</td>" in section and "data:image/png;base64," in section
+    assert f"<td>samples_seen</td><td>{privacy['samples_seen']}</td>" in section and "data:image/png;base64," in section
     from voar.store import RunStore
 
     table = RunStore(store).table("privacy", summary["run_id"])
-    assert table.num_rows == privacy["sectors"] and sum(table.column("violated").to_pylist()) == privacy["violated"]
+    assert table.num_rows == privacy["samples"] and sum(table.column("seen").to_pylist()) == privacy["samples_seen"]
 
 
 def test_a_zone_over_the_whole_aoi_exits_2_and_leaves_the_store_alone(tmp_path, cli):
@@ -299,7 +367,7 @@ def test_formats_without_transit_poses_refuse_a_stowed_mission(tmp_path):
     job = job_for(site, [("private", "strip", lonlat_ring(site, 50, 75, 90, 85))], mode="forbid")
     poses = looking_east(site)
     poses[:, 3:] = [0.0, -90.0]
-    stowed = stow_transit(site, GOPRO, job.spec, fly(site, job, poses), privacy_setup(job, site).sectors)
+    stowed = stow_transit(site, GOPRO, job.spec, fly(site, job, poses), privacy_setup(job, site, GOPRO).samples)
     for fmt in ("litchi", "awm"):
         with pytest.raises(MissionError, match="cannot turn the camera away between photos"):
             write_formats(stowed, MissionSpec(), tmp_path / fmt, formats=[fmt])

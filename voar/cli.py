@@ -223,10 +223,7 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
     click.echo(f"missions    {len(missions)} files in missions/ ({', '.join(sorted({Path(m).suffix for m in missions}))})" + (f"; not written: {skipped} (see missions/SKIPPED.txt)" if skipped else ""))
     if "privacy" in summary:
         p = summary["privacy"]
-        click.echo(
-            f"privacy     mode {p['mode']}: {p['violated']} of {p['sectors']} private sectors seen "
-            f"({p['violated_by_photos']} by photos, {p['violated_in_transit']} in transit); see privacy/map.png"
-        )
+        click.echo(f"privacy     mode {p['mode']}: {privacy_line(p)}; see privacy/map.png")
     click.echo(f"run         {result.run_id} -> {result.run_dir}")
 
 
@@ -427,7 +424,7 @@ def report(run_id: str, out_path: Path | None, store_path: Path) -> None:
 @click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
 @json_option
 def audit(run_id: str, store_path: Path, as_json: bool) -> None:
-    """Audit a run's photos and flight against its private zones; exit 1 if any sector is seen."""
+    """Audit a run's photos and flight against its private zones; exit 1 if any private point is seen or flown over."""
     from voar.privacy import audit_run
     from voar.store import RunStore
 
@@ -437,7 +434,7 @@ def audit(run_id: str, store_path: Path, as_json: bool) -> None:
     else:
         _print_audit(summary)
         click.echo(f"files       {folder}/audit.json, violations.kml, map.png")
-    if summary["violated"]:
+    if summary["samples_seen"] or summary["photos_over_zones"] or summary["legs_over_zones"]:
         sys.exit(1)
 
 
@@ -503,17 +500,24 @@ def _print_simulation(report: dict) -> None:
         row(f"{name} ({100 * truth:.0f} cm)", err)
 
 
+def privacy_line(p: dict) -> str:
+    """The audit in one line: what was seen, from where, how close, and overflight."""
+    line = (f"{p['samples_seen']} of {p['samples']} private points seen ({p['sectors_touched']} of {p['sectors']} sectors touched): "
+            f"{p['seen_by_photos']} from {p['photos_seeing']} photos, {p['seen_in_transit']} in transit on {p['legs_seeing']} legs")
+    if p["nearest_view_m"] is not None:
+        line += f", nearest at {p['nearest_view_m']:.1f} m ({100 * p['finest_gsd_m']:.1f} cm/px)"
+    if p["photos_over_zones"] or p["legs_over_zones"]:
+        line += f"; over the zones: {p['photos_over_zones']} photos, {p['legs_over_zones']} legs ({p['metres_over_zones']:.0f} m)"
+    return line
+
+
 def _print_audit(summary: dict) -> None:
-    click.echo(
-        f"privacy     {summary['violated']} of {summary['sectors']} private sectors seen: {summary['violated_by_photos']} from "
-        f"{summary['photos_violating']} photos, {summary['violated_in_transit']} in transit on {summary['legs_violating']} legs "
-        f"({summary['transit_checks']} transit checks)"
-    )
+    click.echo(f"privacy     {privacy_line(summary)} ({summary['transit_checks']} transit checks)")
     for photo, seen in summary.get("per_photo", {}).items():
-        click.echo(f"  photo {photo:<5} sees sectors {', '.join(map(str, seen))}")
+        click.echo(f"  photo {photo:<5} sees {len(seen)} private points")
     for leg, seen in summary.get("per_leg", {}).items():
         sortie, hop = leg.split(":")
-        click.echo(f"  sortie {sortie} leg {hop:<4} sees sectors {', '.join(map(str, seen))}")
+        click.echo(f"  sortie {sortie} leg {hop:<4} sees {len(seen)} private points")
 
 
 def _cell(value) -> str:

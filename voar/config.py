@@ -274,11 +274,25 @@ class PrivacySpec(_Section):
     #: "audit": only report violations; "penalty": subtract weight x seen sectors from the
     #: fitness; "forbid": no photo and no transit may see a private sector.
     mode: Literal["audit", "penalty", "forbid"] = "audit"
-    #: Side of the square sectors private zones are split into, metres (thesis: 5 m).
+    #: Side of the squares private zones are reported in, metres (thesis: 5 m).  Every surface
+    #: point of a zone at the DSM's resolution is checked; sectors only group them.
     sector_m: float = Field(default=5.0, gt=0, le=100)
-    #: Fitness subtracted per seen private sector in penalty mode, in units of an average
-    #: surface sample's score.
+    #: Penalty mode: fitness subtracted for a seen sector's worth of private surface
+    #: (sector_m squared), in units of an average surface sample's score.
     penalty: float = Field(default=10.0, gt=0)
+    #: A view of a private point is an intrusion when its ground sample distance there is
+    #: this fine or finer, m/px (0.05 m resolves a person); the privacy far limit is where the
+    #: camera's GSD reaches it, whatever camera.far_m says.
+    max_gsd_m: float = Field(default=0.05, gt=0, le=10)
+    #: A private point is seen when its surface faces the camera within this angle: 90 (the
+    #: default) counts every grazing view, however poor for photogrammetry.
+    max_incidence_deg: float = Field(default=90.0, gt=0, le=90)
+    #: Forbid mode: whether photos may be taken and legs flown over a private zone.  When not
+    #: (the default) photos stand off the zones and the route flies around them.
+    allow_overflight: bool = False
+    #: With allow_overflight: the least height above the ground over a private zone, metres
+    #: (None: the route's own heights).
+    overflight_agl_m: float | None = Field(default=None, gt=0, le=500)
     #: Standard deviation of the ROI reward map's Gaussian (thesis ch. 6), metres.
     roi_sigma_m: float = Field(default=20.0, gt=0)
     #: Longest flight time between two transit checks of the audit, seconds.

@@ -97,9 +97,10 @@ def evaluate(site, camera, poses, fitness: FitnessSpec | None = None, optics: Ca
     best = np.full(n, np.inf)
     np.minimum.at(best, original[scene_sample], gsd)
     best[~np.isfinite(best)] = np.nan
-    # Privacy sectors appended to the scene are not surface samples: count them apart.
+    # Privacy samples appended to the scene are not surface samples: count them apart.
     n_site = site.samples.n
-    private_seen = int((views[n_site:] >= 1).sum())
+    # (The overflight sample after them, if any, stands for a pose over a zone, not a point.)
+    private_seen = int((views[n_site:n_site + (scene.privacy.n if scene.privacy is not None else 0)] >= 1).sum())
     surface_view = original[scene_sample] < n_site
     views, occupied, best = views[:n_site], occupied[:n_site], best[:n_site]
 
@@ -114,7 +115,7 @@ def evaluate(site, camera, poses, fitness: FitnessSpec | None = None, optics: Ca
     metrics["median_gsd_m"] = float(np.nanmedian(best)) if np.isfinite(best).any() else float("nan")
     metrics["far_m"] = scene.far_m
     if n > n_site:
-        metrics["private_sectors_seen"] = private_seen
+        metrics["private_points_seen"] = private_seen
     metrics.update(reconstruction_metrics(scene, poses, site, state.pairs if state.pairs is not None else per_camera))
     return Evaluation(
         metrics=metrics,

@@ -124,6 +124,28 @@ def _threads(job: Job) -> int:
     return 1 if job.spec.optimizer.backend == "inprocess" else max(os.cpu_count() or 1, 1)
 
 
+def _route_privacy(privacy) -> dict:
+    """``plan_route``'s privacy arguments: zones to fly around (forbid mode without
+    overflight), or zones to cross only ``privacy.overflight_agl_m`` high."""
+    zones = privacy.private_local()
+    if zones is None or privacy.mode != "forbid":
+        return {}
+    if privacy.keep_off:
+        return {"avoid": zones}
+    return {"over": zones, "over_agl_m": privacy.spec.overflight_agl_m}
+
+
+def _check_forbid(privacy, audit) -> None:
+    """Forbid mode's promise, checked on the audit of what will be flown."""
+    if privacy.mode != "forbid":
+        return
+    if audit.n_seen:
+        raise PrivacyError(f"Forbid mode still sees {audit.n_seen} private points after repair: use privacy.mode = \"penalty\" or move the zone.")
+    if privacy.keep_off and (audit.photos_over or audit.legs_over):
+        raise PrivacyError(f"Forbid mode would still fly over a private zone ({len(audit.photos_over)} photos, {len(audit.legs_over)} legs): "
+                           "set privacy.allow_overflight = true or move the zone.")
+
+
 def _run_dir(job: Job, root: Path, resume_dir: Path | None, run_id: str | None = None) -> tuple[str, Path, bool]:
     """(run id, working directory, whether it resumes from a checkpoint there)."""
     if resume_dir is None and run_id is not None:
@@ -165,7 +187,7 @@ def run_job(
     from voar.mission.export import export_mission
     from voar.mission.model import build_mission, local_footprints
     from voar.privacy import audit_mission, privacy_setup, repair_photos, stow_transit
-    from voar.privacy.report import sector_rows, write_audit
+    from voar.privacy.report import privacy_rows, write_audit
     from voar.report import write_report
     from voar.route.plan import check_reachable, plan_route
     from voar.store import RunStore
@@ -178,8 +200,8 @@ def run_job(
     camera = camera_for(job)
     say(f"loading site ({spec.site.demo or spec.site.aoi}) ...")
     site = site_for(job)
-    privacy = privacy_setup(job, site)
-    scene = scene_for(site, camera, spec.camera, spec.fitness, weights=privacy.weights, private=privacy.scene_private)
+    privacy = privacy_setup(job, site, camera)
+    scene = scene_for(site, camera, spec.camera, spec.fitness, weights=privacy.weights, **privacy.scene_args)
     problem = problem_for(site, camera, spec.network, spec.fitness.objective)
     timings["site"] = time.perf_counter() - t
 
@@ -263,9 +285,9 @@ def run_job(
     if repeated:
         say(f"{repeated} photos repeated another photo's pose exactly and were left out")
     repairs: list[str] = []
-    if privacy.mode == "forbid" and privacy.sectors.n:
+    if privacy.mode == "forbid" and privacy.samples.n:
         try:
-            poses, repairs = repair_photos(site, camera, spec, poses, privacy.sectors)
+            poses, repairs = repair_photos(site, camera, spec, poses, privacy)
         except VoarError as exc:
             failed(exc)
             raise
@@ -277,19 +299,18 @@ def run_job(
 
     t = time.perf_counter()
     try:
-        route = plan_route(site, poses, spec.route, spec.network, seed=spec.optimizer.seed)
+        route = plan_route(site, poses, spec.route, spec.network, seed=spec.optimizer.seed, **_route_privacy(privacy))
         grid_route = plan_route(site, grid_plan.poses, spec.route, spec.network, seed=spec.optimizer.seed)
         timings["route"] = time.perf_counter() - t
         t = time.perf_counter()
         mission = build_mission(site, camera, poses, route, spec.route, spec.mission, run_id, spec.name)
         mission = dataclasses.replace(mission, private_zones=privacy.private_rings())
         audit = None
-        if privacy.sectors.n:
+        if privacy.samples.n:
             if privacy.mode == "forbid":
-                mission = stow_transit(site, camera, spec, mission, privacy.sectors)
-            audit = audit_mission(site, camera, spec, mission, poses, privacy.sectors)
-            if privacy.mode == "forbid" and audit.n_violated:
-                raise PrivacyError(f"Forbid mode still sees {audit.n_violated} private sectors after repair: use privacy.mode = \"penalty\" or move the zone.")
+                mission = stow_transit(site, camera, spec, mission, privacy.samples)
+            audit = audit_mission(site, camera, spec, mission, poses, privacy.samples, privacy.zones)
+            _check_forbid(privacy, audit)
         timings["privacy"] = time.perf_counter() - t
         t = time.perf_counter()
         mission_files, skipped_formats = export_mission(mission, spec.mission, work / "missions")
@@ -342,7 +363,7 @@ def run_job(
         tables["photos"] = curve_rows(photos_summary["curve"], photos_summary["grid_curve"])
     if audit is not None:
         summary["privacy"] = {"mode": privacy.mode, "repairs": repairs, **{k: v for k, v in audit.summary().items() if not k.startswith("per_")}}
-        tables["privacy"] = sector_rows(site, audit)
+        tables["privacy"] = privacy_rows(site, audit)
 
     t = time.perf_counter()
     _write_outputs(work, site, job, poses, first_poses, evaluation, grid_plan, grid_eval, result, route)
@@ -371,7 +392,7 @@ def run_job(
         if photos_summary["grid_photos"] is not None:
             metrics["grid_target_photos"] = photos_summary["grid_photos"]
     if audit is not None:
-        metrics.update({"privacy_sectors": audit.sectors.n, "privacy_violated": audit.n_violated})
+        metrics.update({"privacy_samples": audit.samples.n, "privacy_seen": audit.n_seen, "privacy_sectors_touched": int(audit.sectors_touched.sum())})
     files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*") if p.is_file())
     store.record(
         _run_row(job, run_id, started, metrics, summary["timings_s"], files, sweep_id=sweep_id),

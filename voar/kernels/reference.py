@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import shapely
 
 
 def camera_axes(yaw_deg: float, pitch_deg: float) -> np.ndarray:
@@ -222,15 +223,17 @@ def camera_views(scene, pose, step_m: float | None = None):
     """
     cx, cy, cz, yaw, pitch = (float(v) for v in pose)
     f, r, u = camera_axes(yaw, pitch)
-    dx = scene.xyz[:, 0] - cx
-    dy = scene.xyz[:, 1] - cy
-    dz = scene.xyz[:, 2] - cz
+    # Privacy samples appended after the binned ones follow their own scene's rules (below).
+    m = int(scene.bin_start[-1])
+    dx = scene.xyz[:m, 0] - cx
+    dy = scene.xyz[:m, 1] - cy
+    dz = scene.xyz[:m, 2] - cz
     dist2 = dx * dx + dy * dy + dz * dz
     depth = dx * f[0] + dy * f[1] + dz * f[2]
     across = dx * r[0] + dy * r[1] + dz * r[2]
     upward = dx * u[0] + dy * u[1] + dz * u[2]
     dist = np.sqrt(dist2)
-    n = scene.normal
+    n = scene.normal[:m]
     facing = -(n[:, 0] * dx + n[:, 1] * dy + n[:, 2] * dz)
     ok = (
         (dist2 <= scene.far_m * scene.far_m)
@@ -256,7 +259,16 @@ def camera_views(scene, pose, step_m: float | None = None):
         if azimuth < 0.0:
             azimuth += 2.0 * math.pi
         sector[k] = min(int(azimuth / width), scene.sectors - 1)
-    return index.astype(np.int32), sector, dist[index]
+    index, dist = index.astype(np.int32), dist[index]
+    if getattr(scene, "privacy", None) is not None:
+        p_index, _, p_dist = camera_views(scene.privacy, pose, step_m)
+        p_index = scene.n_surface + scene.privacy.order[p_index]
+        if scene.overflight is not None and scene.overflight.intersects(shapely.Point(cx, cy)):
+            p_index, p_dist = np.append(p_index, scene.overflight_index), np.append(p_dist, 0.0)
+        index = np.concatenate([index, p_index.astype(np.int32)])
+        sector = np.concatenate([sector, np.zeros(p_index.size, np.int8)])
+        dist = np.concatenate([dist, p_dist])
+    return index, sector, dist
 
 
 def network_counts(scene, poses):

@@ -81,12 +81,20 @@ class Scene:
     objective: int
     occlusion: bool
     pixel_pitch_over_focal: float
-    #: Original indices >= this are privacy sectors, appended after the surface samples.
+    #: Original indices >= this are privacy samples, appended after the surface samples.
     n_surface: int = -1
     #: Views of a sample closer than ``fitness.min_parallax_deg`` count once (``voar.kernels.parallax``):
     #: the threshold's cosine, and the camera spacing below which views are compared (0: off).
     min_parallax_cos: float = 1.0
     parallax_radius_m: float = 0.0
+    #: The privacy samples' own scene (its far limit and incidence are privacy's, not the
+    #: survey's): the samples appended here after ``n_surface`` lie outside the bins, and a
+    #: camera sees them when it sees the privacy scene's samples (``camera_views``).
+    privacy: "Scene | None" = None
+    #: Private zones no photo may stand over (forbid mode), or None: a pose over them sees
+    #: the sample ``overflight_index``, whose weight rules it out.
+    overflight: object = None
+    overflight_index: int = -1
 
     @property
     def n(self) -> int:
@@ -148,14 +156,20 @@ def build_scene(
     weights: np.ndarray | None = None,
     private=None,
     surface: StepSurface | None = None,
+    privacy: Scene | None = None,
+    overflight=None,
 ) -> Scene:
     """Pack samples, terrain and camera constants into a ``Scene``.
 
     ``weights`` (n,) multiplies the default area weights (reward maps; 0 takes a sample out of
     the survey).  ``private``, an object with ``xyz``, ``normal`` and ``weight`` (negative, in
     units of an average sample's weight), appends privacy samples, which subtract when seen at
-    all; they have no area, so coverage ignores them.  ``surface`` is the terrain's step
-    surface (``Site.surface``); without one it is built with the default wall slope.
+    all; they have no area, so coverage ignores them.  Which cameras see them is decided by
+    ``privacy``, a scene of the same samples in the same order under privacy's own rules
+    (``voar.privacy.audit.privacy_scene``); with ``overflight`` (a geometry), ``private``
+    holds one more, last row, seen by every pose over that geometry.  ``surface`` is the
+    terrain's step surface (``Site.surface``); without one it is built with the default wall
+    slope.
     """
     far = far_limit_m(camera, far_m, target_gsd_m)
     if far <= near_m:
@@ -170,11 +184,6 @@ def build_scene(
     xyz = np.asarray(samples.xyz, dtype=np.float64)
     normal = np.asarray(samples.normal, np.float64)
     n_surface = xyz.shape[0]
-    if private is not None and private.xyz.shape[0]:
-        xyz = np.vstack([xyz, private.xyz])
-        normal = np.vstack([normal, private.normal])
-        weight = np.concatenate([weight, np.asarray(private.weight, np.float64)])
-        area = np.concatenate([area, np.zeros(private.xyz.shape[0])])
     cell = float(terrain.cell_m)
     bin_size = max(2.0 * cell, far / 4.0)
     x0 = float(xyz[:, 0].min()) if xyz.size else 0.0
@@ -187,14 +196,26 @@ def build_scene(
     order = np.argsort(key, kind="stable")
     bin_start = np.zeros(nbx * nby + 1, np.int64)
     np.cumsum(np.bincount(key, minlength=nbx * nby), out=bin_start[1:])
+    xyz, normal, weight, area = xyz[order], normal[order], weight[order], area[order]
+    if private is not None and private.xyz.shape[0]:
+        # Outside the bins: this scene's own rules never test them.
+        n_private = private.xyz.shape[0]
+        expected = (privacy.n if privacy is not None else 0) + (overflight is not None)
+        if n_private != expected:
+            raise ValueError(f"{n_private} privacy samples, but the privacy scene and overflight give {expected}")
+        xyz = np.vstack([xyz, private.xyz])
+        normal = np.vstack([normal, private.normal])
+        weight = np.concatenate([weight, np.asarray(private.weight, np.float64)])
+        area = np.concatenate([area, np.zeros(n_private)])
+        order = np.concatenate([order, n_surface + np.arange(n_private)])
     heights = np.ascontiguousarray(terrain.heights_m, dtype=np.float64)
     if surface is None:
         surface = step_surface(heights, cell, max_coarsened=terrain.max_coarsened)
     return Scene(
-        xyz=np.ascontiguousarray(xyz[order]),
-        normal=np.ascontiguousarray(normal[order]),
-        weight=np.ascontiguousarray(weight[order]),
-        area_m2=np.ascontiguousarray(area[order]),
+        xyz=np.ascontiguousarray(xyz),
+        normal=np.ascontiguousarray(normal),
+        weight=np.ascontiguousarray(weight),
+        area_m2=np.ascontiguousarray(area),
         order=order.astype(np.int64),
         bin_start=bin_start,
         bin_x0=x0,
@@ -226,6 +247,9 @@ def build_scene(
         n_surface=int(n_surface),
         min_parallax_cos=math.cos(math.radians(min_parallax_deg)),
         parallax_radius_m=pair_radius_m(far, min_parallax_deg),
+        privacy=privacy if private is not None and private.xyz.shape[0] else None,
+        overflight=overflight if private is not None and private.xyz.shape[0] else None,
+        overflight_index=int(xyz.shape[0] - 1) if overflight is not None and private is not None and private.xyz.shape[0] else -1,
     )
 
 
@@ -245,7 +269,7 @@ def block_maxima(heights: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-def scene_for(site, camera, camera_spec, fitness_spec, weights=None, private=None) -> Scene:
+def scene_for(site, camera, camera_spec, fitness_spec, weights=None, private=None, privacy=None, overflight=None) -> Scene:
     """The scene of a job: its site's samples and terrain with the job's camera and fitness."""
     return build_scene(
         site.samples,
@@ -265,4 +289,6 @@ def scene_for(site, camera, camera_spec, fitness_spec, weights=None, private=Non
         weights=weights,
         private=private,
         surface=site.surface,
+        privacy=privacy,
+        overflight=overflight,
     )

@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from voar.errors import VoarError
 from voar.kernels._jit import jit
@@ -506,7 +507,10 @@ def shared_centre_views(scene, poses) -> list[CameraViews]:
                                   scene.fparams, scene.iparams, index, sector, dist, counts)
     if status < 0:
         raise VoarError(f"Camera poses {poses.tolist()} are not all finite: every pose needs numeric x, y, z, yaw and pitch.")
-    return [CameraViews(index=index[p, :c].copy(), sector=sector[p, :c].copy(), dist_m=dist[p, :c].copy()) for p, c in enumerate(counts)]
+    views = [CameraViews(index=index[p, :c].copy(), sector=sector[p, :c].copy(), dist_m=dist[p, :c].copy()) for p, c in enumerate(counts)]
+    if scene.privacy is not None:
+        views = [with_privacy(scene, pose, cam) for pose, cam in zip(poses, views)]
+    return views
 
 
 def camera_views(scene, pose) -> CameraViews:
@@ -528,4 +532,25 @@ def camera_views(scene, pose) -> CameraViews:
     )
     if count < 0:
         raise VoarError(f"Camera pose {pose.tolist()} is not finite: every pose needs numeric x, y, z, yaw and pitch.")
-    return CameraViews(index=index[:count].copy(), sector=sector[:count].copy(), dist_m=dist[:count].copy())
+    views = CameraViews(index=index[:count].copy(), sector=sector[:count].copy(), dist_m=dist[:count].copy())
+    return views if scene.privacy is None else with_privacy(scene, pose, views)
+
+
+def with_privacy(scene, pose: np.ndarray, views: CameraViews) -> CameraViews:
+    """``views`` with the privacy samples the camera sees under privacy's own rules (the
+    privacy scene's far limit and incidence), and the overflight sample if the pose stands
+    over a zone photos must keep off."""
+    private = camera_views(scene.privacy, pose)
+    index = scene.n_surface + scene.privacy.order[private.index]
+    dist = private.dist_m
+    if scene.overflight is not None and shapely.intersects_xy(scene.overflight, float(pose[0]), float(pose[1])):
+        index = np.append(index, scene.overflight_index)
+        dist = np.append(dist, 0.0)
+    if index.size == 0:
+        return views
+    return CameraViews(
+        index=np.concatenate([views.index, index.astype(np.int32)]),
+        sector=np.concatenate([views.sector, np.zeros(index.size, np.int8)]),
+        dist_m=np.concatenate([views.dist_m, dist]),
+        sky=views.sky,
+    )

@@ -1,4 +1,4 @@
-"""The privacy map: private sectors green (unseen) or red (seen), the route and the footprints."""
+"""The privacy map: private sectors green (nothing seen) or orange (part seen), the private points seen in red, the route and the footprints."""
 
 from __future__ import annotations
 
@@ -24,23 +24,29 @@ def plot_privacy(site, audit, paths, footprints, path: str | os.PathLike, title:
     ``paths`` are the sorties' flown polylines (local (k, 3)); ``footprints`` the photos'
     ground footprints as local (4, 2) corner arrays.
     """
-    squares = audit.sectors.squares()
+    samples = audit.samples
+    squares = samples.squares()
+    touched = audit.sectors_touched
     fig, ax = plt.subplots(figsize=(10, 9), dpi=110)
     try:
         hillshade_axes(ax, site.terrain, alpha=0.85)
         if footprints:
             ax.add_collection(PolyCollection(footprints, facecolors="0.2", edgecolors="0.2", alpha=0.08, linewidths=0.5, zorder=2))
-        faces = ["#d7301f" if v else "#1a9850" for v in audit.violated]
+        faces = ["#fdae61" if v else "#1a9850" for v in touched]
         ax.add_collection(
-            PolyCollection([list(sq.exterior.coords) for sq in squares], facecolors=faces, edgecolors="white", linewidths=0.4, alpha=0.75, zorder=3)
+            PolyCollection([list(sq.exterior.coords) for sq in squares], facecolors=faces, edgecolors="white", linewidths=0.4, alpha=0.6, zorder=3)
         )
+        seen = audit.seen
+        if seen.any():
+            ax.scatter(samples.xyz[seen, 0], samples.xyz[seen, 1], s=4, c="#d7301f", marker="s", linewidths=0, zorder=4)
         draw_aoi(ax, site.aoi_local, lw=2.4, zorder=4)
         for k, (line, color) in enumerate(zip(paths, sortie_colors(len(paths)))):
             ax.plot(line[:, 0], line[:, 1], color=color, lw=1.4, zorder=5)
-        n, bad = audit.sectors.n, audit.n_violated
+        n, bad = samples.n_sectors, int(touched.sum())
         handles = [
-            Patch(color="#1a9850", label=f"private sector not seen ({n - bad})"),
-            Patch(color="#d7301f", label=f"private sector seen ({bad})"),
+            Patch(color="#1a9850", label=f"private sector, nothing seen ({n - bad})"),
+            Patch(color="#fdae61", label=f"private sector, part seen ({bad})"),
+            Line2D([], [], color="#d7301f", marker="s", lw=0, markersize=4, label=f"private point seen ({audit.n_seen} of {samples.n})"),
             Line2D([], [], color=sortie_colors(1)[0], lw=1.4, label="route"),
         ]
         ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
@@ -52,8 +58,8 @@ def plot_privacy(site, audit, paths, footprints, path: str | os.PathLike, title:
         north_arrow(ax, site.terrain)
         summary = audit.summary()
         ax.set_title(
-            f"{title}: privacy audit, {bad} of {n} sectors seen "
-            f"({summary['violated_by_photos']} by photos, {summary['violated_in_transit']} in transit, "
+            f"{title}: privacy audit, {audit.n_seen} of {samples.n} private points seen "
+            f"({summary['seen_by_photos']} by photos, {summary['seen_in_transit']} in transit, "
             f"{summary['transit_checks']} transit checks)",
             fontsize=10,
         )

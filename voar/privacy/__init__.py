@@ -1,30 +1,32 @@
 """Privacy (thesis ch. 6): private zones and regions of interest, the audit, forbid mode.
 
 ``privacy_setup`` turns a job's ``[privacy]`` into what the optimiser needs: the surface
-samples' weight multipliers (reward maps; 0 inside private zones) and the privacy sectors with
-their fitness weights for the scene.  In ``"audit"`` mode the optimiser ignores the sectors; in
-``"penalty"`` each seen sector subtracts ``privacy.penalty * zone weight`` (in units of an
-average surface sample's weight); in ``"forbid"`` a seen sector costs more than the whole
-survey is worth, so any network that sees one ranks below every network that sees none, and
-the champion is then repaired (``repair_photos``) if it still sees any.
+samples' weight multipliers (reward maps; 0 inside private zones), the privacy samples (every
+surface point of the private zones, ``zones.private_samples``) and, in penalty and forbid
+mode, the weights and the privacy scene that make the optimiser's scene subtract for each one
+seen under privacy's own rules (``audit``).  In ``"audit"`` mode the optimiser ignores them;
+in ``"penalty"`` a seen sample subtracts ``privacy.penalty * zone weight`` times its share of
+a sector's area (in units of an average surface sample's weight); in ``"forbid"`` a seen sample
+costs more than the whole survey is worth, so any network that sees one ranks below every
+network that sees none, and unless ``privacy.allow_overflight`` a photo standing over a zone
+costs the same.  The champion is then repaired (``repair_photos``) if it still sees any.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
 from voar.errors import PrivacyError
-from voar.privacy.audit import Audit, audit_mission, privacy_scene, seen_sectors, stow_transit
-from voar.privacy.zones import PrivateSectors, Zone, load_zones, private_sectors, sample_weights
+from voar.privacy.audit import Audit, audit_mission, privacy_scene, seen_samples, stow_transit
+from voar.privacy.zones import PrivateSamples, Zone, load_zones, private_samples, sample_weights
 
 __all__ = [
     "Audit",
     "Privacy",
-    "PrivateSectors",
+    "PrivateSamples",
     "Zone",
     "audit_mission",
     "privacy_setup",
@@ -32,23 +34,38 @@ __all__ = [
     "stow_transit",
 ]
 
-#: Forbid mode: a seen sector costs this many times the whole survey's positive weight.
+#: Forbid mode: a seen privacy sample costs this many times the whole survey's positive weight.
 FORBID_FACTOR = 10.0
+
+
+@dataclass(frozen=True)
+class ScenePrivacy:
+    """Privacy samples appended to the optimiser's scene: positions, normals, (negative) weights."""
+
+    xyz: np.ndarray
+    normal: np.ndarray
+    weight: np.ndarray
 
 
 @dataclass(frozen=True)
 class Privacy:
     mode: str
     zones: list
-    sectors: PrivateSectors
+    samples: PrivateSamples
     #: Multipliers of the surface samples' weights, or None (no zones).
     weights: np.ndarray | None
-    #: The sectors with their fitness weights for the optimiser's scene, or None (audit mode).
-    scene_private: PrivateSectors | None
+    #: ``scene_for``'s privacy arguments (private, privacy, overflight); empty in audit mode.
+    scene_args: dict
+    spec: object  # PrivacySpec
 
     @property
     def active(self) -> bool:
         return bool(self.zones)
+
+    @property
+    def keep_off(self) -> bool:
+        """Whether photos and legs must keep off the private zones (forbid, no overflight)."""
+        return self.mode == "forbid" and self.samples.n > 0 and not self.spec.allow_overflight
 
     def private_rings(self) -> tuple:
         """Private zones as closed (lon, lat) rings, for geofences and KML."""
@@ -60,41 +77,81 @@ class Privacy:
             rings += [tuple((float(x), float(y)) for x, y in part.exterior.coords) for part in parts]
         return tuple(rings)
 
+    def private_local(self):
+        """The union of the private zones in the site's frame (None without any)."""
+        private = [z.local for z in self.zones if z.kind == "private"]
+        return shapely.union_all(private) if private else None
 
-def privacy_setup(job, site) -> Privacy:
+
+def privacy_setup(job, site, camera) -> Privacy:
     spec = job.spec.privacy
     zones = load_zones(job, site)
-    sectors = private_sectors(site, zones, spec.sector_m)
+    samples = private_samples(site, zones, spec.sector_m, job.spec.site.wall_slope_deg)
     weights = sample_weights(site, zones, spec.roi_sigma_m)
-    scene_private = None
-    if sectors.n and spec.mode != "audit":
+    scene_args = {}
+    if samples.n and spec.mode != "audit":
         area = site.samples.area_m2
         base = area / area.mean() * (weights if weights is not None else 1.0)
-        per_sector = spec.penalty if spec.mode == "penalty" else FORBID_FACTOR * float(base.sum()) + 1.0
-        scene_private = dataclasses.replace(sectors, weight=-per_sector * sectors.weight)
-    return Privacy(mode=spec.mode, zones=zones, sectors=sectors, weights=weights, scene_private=scene_private)
+        forbid = FORBID_FACTOR * float(base.sum()) + 1.0
+        if spec.mode == "penalty":
+            # A sector's worth of private surface costs privacy.penalty, however finely sampled.
+            weight = -spec.penalty * samples.weight * samples.area_m2 / spec.sector_m**2
+        else:
+            weight = -forbid * samples.weight
+        xyz, normal = samples.xyz, samples.normal
+        overflight = None
+        if spec.mode == "forbid" and not spec.allow_overflight:
+            overflight = shapely.union_all([z.local for z in zones if z.kind == "private"])
+            shapely.prepare(overflight)
+            # The overflight sample: seen by every pose over a zone, it rules the pose out.
+            xyz = np.vstack([xyz, xyz.mean(axis=0)])
+            normal = np.vstack([normal, [0.0, 0.0, 1.0]])
+            weight = np.append(weight, -forbid)
+        scene_args = {
+            "private": ScenePrivacy(xyz=xyz, normal=normal, weight=weight),
+            "privacy": privacy_scene(site, camera, job.spec, samples),
+            "overflight": overflight,
+        }
+    return Privacy(mode=spec.mode, zones=zones, samples=samples, weights=weights, scene_args=scene_args, spec=spec)
 
 
-def repair_photos(site, camera, spec, poses: np.ndarray, sectors) -> tuple[np.ndarray, list[str]]:
-    """Forbid mode: move every photo that sees a private sector to a nearby pose that sees none.
+def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tuple[np.ndarray, list[str]]:
+    """Forbid mode: move every photo that sees a private point (or stands over a zone) to a
+    nearby pose that does neither.
 
     Candidates, in order: lower (down to ``network.min_agl_m``, 5 m steps), turned (4 headings),
-    pitched to nadir; then shifted away from the nearest seen sector in steps of
-    ``privacy.sector_m`` up to the far limit.  Returns the poses and one note per repaired
-    photo; ``PrivacyError`` naming a photo no candidate can clear.
+    pitched to nadir; then shifted away from the nearest seen point in steps of
+    ``privacy.sector_m`` up to the privacy far limit.  Returns the poses and one note per
+    repaired photo; ``PrivacyError`` naming a photo no candidate can clear.
     """
-    scene = privacy_scene(site, camera, spec, sectors)
+    samples = privacy.samples
+    scene = privacy_scene(site, camera, spec, samples)
+    keep_off = privacy.private_local() if privacy.keep_off else None
+
+    def clear(pose) -> bool:
+        if keep_off is not None and shapely.intersects_xy(keep_off, float(pose[0]), float(pose[1])):
+            return False
+        return seen_samples(scene, pose).size == 0
+
     poses = np.array(poses, dtype=float)
     notes = []
     lo = max(spec.network.pitch_min_deg, camera.gimbal_pitch_min_deg)
     for i, pose in enumerate(poses):
-        seen = seen_sectors(scene, pose)
-        if seen.size == 0:
+        if clear(pose):
             continue
-        for candidate in _candidates(site, spec, pose, sectors.xyz[seen[0]], lo, scene.far_m):
-            if seen_sectors(scene, candidate).size == 0:
+        seen = seen_samples(scene, pose)
+        if seen.size:
+            nearest = samples.xyz[seen[np.argmin(np.linalg.norm(samples.xyz[seen, :2] - pose[:2], axis=1))]]
+            why = f"{seen.size} private points in view"
+        else:
+            # Standing over a zone: move towards its nearest edge (away from the mirror image).
+            edge = shapely.shortest_line(shapely.Point(pose[:2]), keep_off.boundary).coords[1]
+            nearest = 2.0 * pose[:3] - np.array([edge[0], edge[1], pose[2]])
+            why = "over a private zone"
+        for candidate in _candidates(site, spec, pose, nearest, lo, scene.far_m):
+            if clear(candidate):
                 poses[i] = candidate
-                notes.append(f"photo {i} moved off a private zone's view ({seen.size} sectors)")
+                notes.append(f"photo {i} moved off a private zone ({why})")
                 break
         else:
             raise PrivacyError(
@@ -104,7 +161,7 @@ def repair_photos(site, camera, spec, poses: np.ndarray, sectors) -> tuple[np.nd
     return poses, notes
 
 
-def _candidates(site, spec, pose, sector_xyz, pitch_lo: float, far_m: float):
+def _candidates(site, spec, pose, private_xyz, pitch_lo: float, far_m: float):
     x, y, z, yaw, pitch = pose
     ground = float(site.terrain.height_at(x, y))
     agl = z - ground
@@ -114,7 +171,7 @@ def _candidates(site, spec, pose, sector_xyz, pitch_lo: float, far_m: float):
         for p in pitches:
             for turn in (0.0, 90.0, 180.0, 270.0):
                 yield np.array([x, y, ground + h, (yaw + turn) % 360.0, p])
-    away = np.array([x - sector_xyz[0], y - sector_xyz[1]])
+    away = np.array([x - private_xyz[0], y - private_xyz[1]])
     away /= max(np.linalg.norm(away), 1e-9)
     allowed = site.aoi_local.buffer(site.terrain.cell_m)
     for step in np.arange(spec.privacy.sector_m, far_m + spec.privacy.sector_m, spec.privacy.sector_m):
@@ -160,10 +217,10 @@ def audit_run(store, run_id: str):
         raise PrivacyError(f"Run {run_id} was planned without privacy zones: add [[privacy.zones]] to the job and plan it again.")
     site = site_for(job)
     camera = camera_for(job)
-    privacy = privacy_setup(job, site)
+    privacy = privacy_setup(job, site, camera)
     mission = Mission.load(mission_path)
     poses = read_poses(run_dir / "network.parquet", site.frame)
-    audit = audit_mission(site, camera, job.spec, mission, poses, privacy.sectors)
+    audit = audit_mission(site, camera, job.spec, mission, poses, privacy.samples, privacy.zones)
     paths = sortie_paths(mission, site.frame)
     target = run_dir / "privacy"
     tmp = temp_dir(".privacy.", run_dir)

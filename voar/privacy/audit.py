@@ -1,43 +1,47 @@
-"""The privacy audit: which private sectors the camera sees, at each photo and in transit.
+"""The privacy audit: which private surface points the camera sees, at each photo and in transit.
 
-A sector is violated when its centre is visible under the coverage kernels' own rules (range,
-frustum, incidence, exact line of sight over the DSM) from any photo pose or from any point of
-the flight between photos.  The flight is read from the mission (what the aircraft is told to
-fly): take-off, every waypoint, return and landing.  Each straight piece is checked at its ends
-and at least once per ``privacy.transit_step_s`` of flight, with the pose the camera holds there:
-the previous photo's pose, or the transit pose the mission sets after a photo (forbid mode), or
-before the first photo the sortie's start pose (default: the first photo's).
+Every privacy sample (``voar.privacy.zones.PrivateSamples``: each surface point of a private
+zone at the DSM's resolution) is tested under privacy's own rules, with the coverage kernels:
+
+- range: from the camera out to where its ground sample distance reaches ``privacy.max_gsd_m``
+  (0.05 m/px by default), whatever the survey's far limit, and from 1 cm;
+- the image: inside the full frame at the pose's heading and pitch (roll 0);
+- facing: the point's surface faces the camera within ``privacy.max_incidence_deg`` (90 by
+  default: grazing views count);
+- the exact line of sight over the DSM, walls included.
+
+The flight is read from the mission (what the aircraft is told to fly): take-off, every
+waypoint, return and landing.  Each straight piece is checked at its ends and at least once per
+``privacy.transit_step_s`` of flight, with the pose the camera holds there: the previous
+photo's pose, or the transit pose the mission sets after a photo (forbid mode), or before the
+first photo the sortie's start pose (default: the first photo's).  Photos standing over a
+private zone and flown distance over one are reported as overflight.
 
 ``stow_transit`` is forbid mode's answer for transit: after each photo the gimbal is pitched
 to its upper limit (the horizon or above, where a camera sees least of the ground) and the
-aircraft turns away from the nearest private sector; the heading is then chosen among eight so
-the whole hop to the next photo sees nothing.  Routing around zones or changing altitude would
-change the flight time the route was optimised for; turning the camera costs nothing.
+aircraft turns away from the nearest private point; the heading is then chosen among eight so
+the whole hop to the next photo sees nothing.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+import shapely
+from scipy.spatial import cKDTree
 
 from voar.errors import PrivacyError
 from voar.kernels.scene import build_scene
 from voar.kernels.visibility import camera_views
 from voar.mission.model import with_photo_turns
+from voar.privacy.zones import over_zones
 from voar.route.flight import FlightModel
 
-#: Headings tried for a stowed camera, relative to "away from the nearest private sector".
+#: Headings tried for a stowed camera, relative to "away from the nearest private point".
 STOW_HEADINGS_DEG = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
-
-
-@dataclass(frozen=True)
-class _NoSurface:
-    xyz: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    area_m2: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -52,28 +56,49 @@ class Hop:
     pitch_deg: float
 
 
+#: Nearest range of a privacy view the scene may resolve, metres.
+PRIVACY_NEAR_M = 0.01
+
+
 @dataclass(frozen=True)
 class Audit:
-    """Result of ``audit_mission``; sector indices refer to ``sectors``."""
+    """Result of ``audit_mission``; sample indices refer to ``samples``."""
 
-    sectors: object  # PrivateSectors
-    by_photo: dict  # camera index -> sorted sector indices seen
-    by_hop: dict  # (sortie, hop index) -> sorted sector indices seen in transit
+    samples: object  # PrivateSamples
+    by_photo: dict  # camera index -> sorted sample indices seen
+    by_hop: dict  # (sortie, hop index) -> sorted sample indices seen in transit
     transit_checks: int
-    violated: np.ndarray  # (n_sectors,) bool
+    seen: np.ndarray  # (n,) bool
+    nearest_m: np.ndarray  # (n,) the nearest range each sample was seen at (inf: never)
+    pixel_per_m: float  # the camera's GSD per metre of range
+    photos_over: tuple  # camera indices of photos standing over a private zone
+    legs_over: dict  # (sortie, hop index) -> metres flown over a private zone
 
     @property
-    def n_violated(self) -> int:
-        return int(self.violated.sum())
+    def n_seen(self) -> int:
+        return int(self.seen.sum())
+
+    @property
+    def sectors_touched(self) -> np.ndarray:
+        return self.samples.sectors_of(self.seen)
 
     def summary(self) -> dict:
+        seen = self.seen
+        nearest = float(self.nearest_m[seen].min()) if seen.any() else None
         return {
-            "sectors": self.sectors.n,
-            "violated": self.n_violated,
-            "violated_by_photos": _distinct(self.by_photo.values()),
-            "violated_in_transit": _distinct(self.by_hop.values()),
-            "photos_violating": sum(1 for v in self.by_photo.values() if v.size),
-            "legs_violating": sum(1 for v in self.by_hop.values() if v.size),
+            "samples": self.samples.n,
+            "samples_seen": self.n_seen,
+            "seen_by_photos": _distinct(self.by_photo.values()),
+            "seen_in_transit": _distinct(self.by_hop.values()),
+            "sectors": self.samples.n_sectors,
+            "sectors_touched": int(self.sectors_touched.sum()),
+            "photos_seeing": sum(1 for v in self.by_photo.values() if v.size),
+            "legs_seeing": sum(1 for v in self.by_hop.values() if v.size),
+            "nearest_view_m": nearest,
+            "finest_gsd_m": None if nearest is None else nearest * self.pixel_per_m,
+            "photos_over_zones": len(self.photos_over),
+            "legs_over_zones": len(self.legs_over),
+            "metres_over_zones": float(sum(self.legs_over.values())),
             "transit_checks": self.transit_checks,
             "per_photo": {int(k): [int(i) for i in v] for k, v in self.by_photo.items() if v.size},
             "per_leg": {f"{s}:{h}": [int(i) for i in v] for (s, h), v in self.by_hop.items() if v.size},
@@ -85,30 +110,40 @@ def _distinct(groups) -> int:
     return int(np.unique(np.concatenate(groups)).size) if groups else 0
 
 
-def privacy_scene(site, camera, spec, sectors):
-    """A scene holding only the privacy sectors, with the job's visibility settings."""
+def privacy_far_m(camera, privacy_spec) -> float:
+    """Where the camera's GSD reaches ``privacy.max_gsd_m``: beyond it a view is no intrusion."""
+    return float(camera.distance_for_gsd_m(privacy_spec.max_gsd_m))
+
+
+def privacy_scene(site, camera, spec, samples):
+    """A scene of the privacy samples alone, under privacy's rules (range from the GSD, any
+    facing view within ``privacy.max_incidence_deg``), with the job's line of sight."""
     return build_scene(
-        _NoSurface(),
+        samples,
         site.terrain,
         camera,
-        near_m=spec.camera.near_m,
-        far_m=spec.camera.far_m,
-        target_gsd_m=spec.camera.target_gsd_m,
-        max_incidence_deg=spec.fitness.max_incidence_deg,
+        near_m=PRIVACY_NEAR_M,
+        far_m=privacy_far_m(camera, spec.privacy),
+        max_incidence_deg=spec.privacy.max_incidence_deg,
         sectors=spec.fitness.sectors,
         occlusion=spec.fitness.occlusion == "los",
         march_step=spec.fitness.march_step,
-        private=dataclasses.replace(sectors, weight=-np.ones(sectors.n)),
         surface=site.surface,
     )
 
 
-def seen_sectors(scene, pose) -> np.ndarray:
-    """Sorted indices of the privacy sectors a camera at ``pose`` sees."""
+def seen_samples(scene, pose) -> np.ndarray:
+    """Sorted indices of the privacy samples a camera at ``pose`` sees."""
+    return _seen(scene, pose)[0]
+
+
+def _seen(scene, pose) -> tuple[np.ndarray, np.ndarray]:
     if scene.n == 0:
-        return np.zeros(0, np.int64)
+        return np.zeros(0, np.int64), np.zeros(0)
     views = camera_views(scene, np.asarray(pose, dtype=np.float64))
-    return np.sort(scene.order[views.index] - scene.n_surface)
+    index = scene.order[views.index]
+    order = np.argsort(index)
+    return index[order], views.dist_m[order]
 
 
 def mission_hops(site, mission) -> list[Hop]:
@@ -150,38 +185,57 @@ def transit_positions(points: np.ndarray, model: FlightModel, step_s: float) -> 
     return np.vstack(out)
 
 
-def audit_mission(site, camera, spec, mission, poses: np.ndarray, sectors) -> Audit:
-    """Audit every photo of ``poses`` and every hop of ``mission`` against ``sectors``."""
-    scene = privacy_scene(site, camera, spec, sectors)
+def audit_mission(site, camera, spec, mission, poses: np.ndarray, samples, zones=()) -> Audit:
+    """Audit every photo of ``poses`` and every hop of ``mission`` against the privacy ``samples``;
+    ``zones`` (the job's) give the overflight figures."""
+    scene = privacy_scene(site, camera, spec, samples)
     model = FlightModel.from_spec(spec.route)
-    by_photo = {i: seen_sectors(scene, p) for i, p in enumerate(poses)}
-    by_hop, checks = {}, 0
+    nearest = np.full(samples.n, np.inf)
+    by_photo = {}
+    for i, pose in enumerate(poses):
+        index, dist = _seen(scene, pose)
+        np.minimum.at(nearest, index, dist)
+        by_photo[i] = index
+    by_hop, legs_over, checks = {}, {}, 0
+    private = [z.local for z in zones if z.kind == "private"]
     for hop in mission_hops(site, mission):
         positions = transit_positions(hop.points, model, spec.privacy.transit_step_s)
         checks += len(positions)
-        by_hop[(hop.sortie, hop.index)] = _seen_along(scene, positions, hop.yaw_deg, hop.pitch_deg)
-    violated = np.zeros(sectors.n, bool)
-    for seen in [*by_photo.values(), *by_hop.values()]:
-        violated[seen] = True
-    return Audit(sectors=sectors, by_photo=by_photo, by_hop=by_hop, transit_checks=checks, violated=violated)
+        index, dist = _seen_along(scene, positions, hop.yaw_deg, hop.pitch_deg)
+        np.minimum.at(nearest, index, dist)
+        by_hop[(hop.sortie, hop.index)] = index
+        over = _metres_over(hop.points, private)
+        if over > 0.0:
+            legs_over[(hop.sortie, hop.index)] = over
+    photos_over = tuple(int(i) for i in np.flatnonzero(over_zones(zones, poses[:, 0], poses[:, 1]))) if len(poses) else ()
+    return Audit(samples=samples, by_photo=by_photo, by_hop=by_hop, transit_checks=checks, seen=np.isfinite(nearest), nearest_m=nearest,
+                 pixel_per_m=camera.pixel_pitch_mm / camera.focal_mm, photos_over=photos_over, legs_over=legs_over)
 
 
-def stow_transit(site, camera, spec, mission, sectors):
-    """The mission with transit poses that see no private sector (forbid mode).
+def _metres_over(points: np.ndarray, private: list) -> float:
+    """Horizontal length of a polyline inside the private zones (their boundaries excluded)."""
+    if not private or len(points) < 2:
+        return 0.0
+    line = shapely.LineString(points[:, :2])
+    return float(sum(shapely.intersection(line, zone).length for zone in private))
+
+
+def stow_transit(site, camera, spec, mission, samples):
+    """The mission with transit poses that see no privacy sample (forbid mode).
 
     Raises ``PrivacyError`` naming the hop when no stowed heading keeps the camera off every
-    sector.
+    private point.
     """
-    scene = privacy_scene(site, camera, spec, sectors)
+    scene = privacy_scene(site, camera, spec, samples)
     model = FlightModel.from_spec(spec.route)
     pitch = camera.gimbal_pitch_max_deg
     chosen = {}
     for hop in mission_hops(site, mission):
         positions = transit_positions(hop.points, model, spec.privacy.transit_step_s)
-        away = _away_heading(positions, sectors)
+        away = _away_heading(positions, samples)
         for turn in STOW_HEADINGS_DEG:
             yaw = (away + turn) % 360.0
-            if _seen_along(scene, positions, yaw, pitch).size == 0:
+            if _seen_along(scene, positions, yaw, pitch)[0].size == 0:
                 chosen[(hop.sortie, hop.index)] = yaw
                 break
         else:
@@ -205,18 +259,27 @@ def stow_transit(site, camera, spec, mission, sectors):
     return dataclasses.replace(mission, sorties=tuple(sorties))
 
 
-def _seen_along(scene, positions: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
-    seen = [seen_sectors(scene, (x, y, z, yaw, pitch)) for x, y, z in positions]
-    return np.unique(np.concatenate(seen)) if seen else np.zeros(0, np.int64)
+def _seen_along(scene, positions: np.ndarray, yaw: float, pitch: float) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted sample indices, nearest range of each) seen from any of ``positions``."""
+    found = [_seen(scene, (x, y, z, yaw, pitch)) for x, y, z in positions]
+    if not found:
+        return np.zeros(0, np.int64), np.zeros(0)
+    index = np.concatenate([i for i, _ in found])
+    dist = np.concatenate([d for _, d in found])
+    unique, inverse = np.unique(index, return_inverse=True)
+    nearest = np.full(unique.size, np.inf)
+    np.minimum.at(nearest, inverse.ravel(), dist)
+    return unique, nearest
 
 
-def _away_heading(positions: np.ndarray, sectors) -> float:
-    """Heading (deg from north, clockwise) pointing from the nearest private sector to the hop."""
-    if sectors.n == 0:
+def _away_heading(positions: np.ndarray, samples) -> float:
+    """Heading (deg from north, clockwise) pointing from the nearest private point to the hop."""
+    if samples.n == 0:
         return 0.0
-    d = np.linalg.norm(positions[:, None, :2] - sectors.xyz[None, :, :2], axis=2)
-    p, s = np.unravel_index(np.argmin(d), d.shape)
-    dx, dy = positions[p, :2] - sectors.xyz[s, :2]
+    tree = cKDTree(samples.xyz[:, :2])
+    d, s = tree.query(positions[:, :2])
+    p = int(np.argmin(d))
+    dx, dy = positions[p, :2] - samples.xyz[s[p], :2]
     return math.degrees(math.atan2(dx, dy)) % 360.0
 
 

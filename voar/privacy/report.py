@@ -1,5 +1,5 @@
 """The audit's files: ``privacy/audit.json``, ``privacy/violations.kml``, ``privacy/map.png``,
-and the per-sector rows of the run store's ``privacy`` table."""
+and the per-point rows of the run store's ``privacy`` table."""
 
 from __future__ import annotations
 
@@ -15,20 +15,21 @@ from voar.fileio import atomic_path
 KML_NS = "http://www.opengis.net/kml/2.2"
 
 
-def sector_rows(site, audit) -> dict:
-    """Columns of the store's ``privacy`` table: one row per sector."""
-    sectors = audit.sectors
-    lon, lat = site.frame.to_lonlat(sectors.xyz[:, 0], sectors.xyz[:, 1])
-    by_photo = np.zeros(sectors.n, np.int32)
-    by_leg = np.zeros(sectors.n, np.int32)
+def privacy_rows(site, audit) -> dict:
+    """Columns of the store's ``privacy`` table: one row per privacy sample (private point)."""
+    samples = audit.samples
+    lon, lat = site.frame.to_lonlat(samples.xyz[:, 0], samples.xyz[:, 1])
+    by_photo = np.zeros(samples.n, np.int32)
+    by_leg = np.zeros(samples.n, np.int32)
     for seen in audit.by_photo.values():
         by_photo[seen] += 1
     for seen in audit.by_hop.values():
         by_leg[seen] += 1
+    nearest = np.where(audit.seen, audit.nearest_m, np.nan)
     return {
-        "sector": np.arange(sectors.n), "zone": sectors.zone, "x": sectors.xyz[:, 0], "y": sectors.xyz[:, 1],
-        "z": sectors.xyz[:, 2], "lat": lat, "lon": lon, "violated": audit.violated,
-        "photos_seeing": by_photo, "legs_seeing": by_leg,
+        "sample": np.arange(samples.n), "zone": samples.zone, "sector": samples.sector, "kind": samples.kind.astype(np.int32),
+        "x": samples.xyz[:, 0], "y": samples.xyz[:, 1], "z": samples.xyz[:, 2], "lat": lat, "lon": lon, "seen": audit.seen,
+        "photos_seeing": by_photo, "legs_seeing": by_leg, "nearest_m": nearest, "gsd_m": nearest * audit.pixel_per_m,
     }
 
 
@@ -48,17 +49,24 @@ def write_audit(out_dir: Path, site, audit, zones, paths, footprints, title: str
 
 
 def write_violations_kml(site, audit, zones, path: Path) -> None:
-    """Private zones and every sector, red when seen (with who saw it), green otherwise."""
-    seen_by = {i: [] for i in range(audit.sectors.n)}
+    """Private zones and every sector, red when any of its points is seen (by whom, how
+    close), green otherwise."""
+    samples = audit.samples
+    seen_by = {k: set() for k in range(samples.n_sectors)}
     for photo, seen in audit.by_photo.items():
-        for i in seen:
-            seen_by[int(i)].append(f"photo {photo}")
+        for k in np.unique(samples.sector[seen]):
+            seen_by[int(k)].add(f"photo {photo}")
     for (sortie, hop), seen in audit.by_hop.items():
-        for i in seen:
-            seen_by[int(i)].append(f"sortie {sortie} transit {hop}")
+        for k in np.unique(samples.sector[seen]):
+            seen_by[int(k)].add(f"sortie {sortie} transit {hop}")
+    total = np.bincount(samples.sector, minlength=samples.n_sectors)
+    seen_count = np.bincount(samples.sector[audit.seen], minlength=samples.n_sectors)
+    nearest = np.full(samples.n_sectors, np.inf)
+    np.minimum.at(nearest, samples.sector, audit.nearest_m)
+    touched = audit.sectors_touched
     kml = etree.Element(f"{{{KML_NS}}}kml", nsmap={None: KML_NS})
     doc = _sub(kml, "Document")
-    _sub(doc, "name", f"{site.name}: privacy audit ({audit.n_violated} of {audit.sectors.n} sectors seen)")
+    _sub(doc, "name", f"{site.name}: privacy audit ({audit.n_seen} of {samples.n} private points seen, {int(touched.sum())} of {samples.n_sectors} sectors)")
     for name, colour in (("seen", "c01f30d7"), ("unseen", "c0509819"), ("zone", "00ffffff")):
         style = _sub(doc, "Style", id=name)
         line = _sub(style, "LineStyle")
@@ -73,10 +81,16 @@ def write_violations_kml(site, audit, zones, path: Path) -> None:
                 _polygon(folder, zone.name, "#zone", list(part.exterior.coords))
     folder = _sub(doc, "Folder")
     _sub(folder, "name", "Sectors")
-    for i, square in enumerate(audit.sectors.squares()):
+    for k, square in enumerate(samples.squares()):
         ring = shapely.transform(square, lambda xy: np.column_stack(site.frame.to_lonlat(xy[:, 0], xy[:, 1])))
-        placemark = _polygon(folder, f"sector {i}", "#seen" if audit.violated[i] else "#unseen", list(ring.exterior.coords))
-        _sub(placemark, "description", "seen by " + ", ".join(seen_by[i]) if seen_by[i] else "not seen")
+        placemark = _polygon(folder, f"sector {k}", "#seen" if touched[k] else "#unseen", list(ring.exterior.coords))
+        if touched[k]:
+            gsd = 100 * nearest[k] * audit.pixel_per_m
+            text = (f"{seen_count[k]} of {total[k]} points seen, nearest at {nearest[k]:.1f} m ({gsd:.1f} cm/px), "
+                    f"by {', '.join(sorted(seen_by[k]))}")
+        else:
+            text = f"none of {total[k]} points seen"
+        _sub(placemark, "description", text)
     with atomic_path(path) as tmp:
         tmp.write_bytes(etree.tostring(kml, xml_declaration=True, encoding="UTF-8", pretty_print=True))
 

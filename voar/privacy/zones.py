@@ -1,11 +1,11 @@
 """Private zones and regions of interest: polygons, privacy sectors on the DSM, reward weights.
 
-Thesis ch. 6: each private area is split into square sectors (5 m by default) and a sector is
-violated when its centre is seen.  Here a sector is every ``privacy.sector_m`` square of a
-grid aligned to the local frame's origin that meets a private polygon; its centre is the
-square's centre when that lies in the polygon, else a point of the square's part inside it,
-and it sits on the DSM (roofs included) with the DSM's normal there, so privacy uses exactly
-the visibility rules of the coverage kernels.
+Thesis ch. 6 split each private area into 5 m sectors and called a sector violated when its
+centre was seen.  A neighbour is not helped by a hidden sector centre, so here every surface
+point of a private zone at the DSM's resolution is a privacy sample (ground, roofs and walls,
+sampled as the survey's own surface is), and a sector (every ``privacy.sector_m`` square of a
+grid aligned to the local frame's origin) is touched when any of its samples is seen.  Sectors
+only group the samples for reporting.
 
 The reward map around a region of interest is the thesis' 2D Gaussian of the distance to the
 nearest point of the region (zero inside): a surface sample's weight is multiplied by
@@ -15,6 +15,7 @@ the survey: their coverage weight is 0.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,7 @@ import shapely
 
 from voar.errors import PrivacyError, SiteError
 from voar.site.aoi import load_aoi, validate_polygon
+from voar.site.samples import make_samples
 
 #: A private area this close to the whole AOI (share of its area) leaves nothing to survey.
 MIN_SURVEYABLE_SHARE = 0.01
@@ -37,25 +39,44 @@ class Zone:
 
 
 @dataclass(frozen=True)
-class PrivateSectors:
-    """Sector centres of all private zones, in the site's local frame."""
+class PrivateSamples:
+    """Every surface point of the private zones, in the site's local frame, and their sectors.
 
-    xyz: np.ndarray  # (n, 3) on the DSM
-    normal: np.ndarray  # (n, 3) unit, the DSM's
+    The samples are the DSM's own (``voar.site.samples``, with the zone polygon as the area):
+    one per grid node whose cell meets the zone, at the DSM's resolution, roofs included, and
+    the walls standing in the zone sampled up their faces.  Sectors are ``sector_m`` squares
+    of a grid aligned to the local frame's origin; they group the samples for reporting only.
+    """
+
+    xyz: np.ndarray  # (n, 3) on the DSM's surface
+    normal: np.ndarray  # (n, 3) unit, outward
+    area_m2: np.ndarray  # (n,) surface area each sample stands for
+    kind: np.ndarray  # (n,) voar.site.samples.KIND_*
     zone: np.ndarray  # (n,) index into the private zones
     weight: np.ndarray  # (n,) the zone's weight
+    sector: np.ndarray  # (n,) index into the sectors
+    sector_xy: np.ndarray  # (m, 2) south-west corner of each sector's square
+    sector_zone: np.ndarray  # (m,) index into the private zones
     sector_m: float
 
     @property
     def n(self) -> int:
         return int(self.xyz.shape[0])
 
+    @property
+    def n_sectors(self) -> int:
+        return int(self.sector_xy.shape[0])
+
     def squares(self) -> list[shapely.Polygon]:
-        """The sector squares (local frame) around each centre's grid cell."""
+        """The sectors' squares (local frame)."""
         s = self.sector_m
-        x0 = np.floor(self.xyz[:, 0] / s) * s
-        y0 = np.floor(self.xyz[:, 1] / s) * s
-        return [shapely.box(a, b, a + s, b + s) for a, b in zip(x0, y0)]
+        return [shapely.box(a, b, a + s, b + s) for a, b in self.sector_xy]
+
+    def sectors_of(self, seen: np.ndarray) -> np.ndarray:
+        """(n_sectors,) bool: sectors holding a sample where ``seen`` (n,) is true."""
+        out = np.zeros(self.n_sectors, bool)
+        out[self.sector[seen]] = True
+        return out
 
 
 def load_zones(job, site) -> list[Zone]:
@@ -80,32 +101,58 @@ def load_zones(job, site) -> list[Zone]:
     return zones
 
 
-def private_sectors(site, zones: list[Zone], sector_m: float) -> PrivateSectors:
-    """Sector centres of the private zones on the DSM; ``PrivacyError`` past the terrain's edge."""
+def private_samples(site, zones: list[Zone], sector_m: float, wall_slope_deg: float) -> PrivateSamples:
+    """Every surface point of the private zones; ``PrivacyError`` for a zone past the terrain's edge.
+
+    Ground the DSM does not know is sampled too (at its stand-in height): a neighbour's plot
+    stays private where the raster has a hole.
+    """
     private = [z for z in zones if z.kind == "private"]
-    xs, ys, idx, wts = [], [], [], []
     xmin_t, ymin_t, xmax_t, ymax_t = site.terrain.bounds_m
+    # Unknown ground is not surveyed, but it is still somebody's: sample it all.
+    grid = dataclasses.replace(site.terrain, state=None)
+    parts, keys = [], []
     for k, zone in enumerate(private):
         zxmin, zymin, zxmax, zymax = zone.local.bounds
-        if zxmin < xmin_t or zymin < ymin_t or zxmax > xmax_t or zymax > ymax_t:
+        tol = 1e-3  # a zone drawn to the raster's edge, through a round trip to lon/lat
+        if zxmin < xmin_t - tol or zymin < ymin_t - tol or zxmax > xmax_t + tol or zymax > ymax_t + tol:
             raise PrivacyError(
                 f"Private zone '{zone.name}' reaches beyond the terrain loaded for the site (the AOI plus site.margin_m): "
                 "raise site.margin_m so the DSM covers it."
             )
-        for x, y in _centres(zone.local, sector_m):
-            xs.append(x)
-            ys.append(y)
-            idx.append(k)
-            wts.append(zone.weight)
-    x, y = np.array(xs, float), np.array(ys, float)
-    z = site.terrain.height_at(x, y) if x.size else np.zeros(0)
-    return PrivateSectors(
-        xyz=np.column_stack([x, y, z]) if x.size else np.zeros((0, 3)),
-        normal=_dsm_normals(site.terrain, x, y),
-        zone=np.array(idx, np.int64),
-        weight=np.array(wts, float),
+        samples = make_samples(grid, zone.local, wall_slope_deg=wall_slope_deg, surface=site.surface)
+        parts.append((k, zone.weight, samples))
+        cells = np.floor(samples.xyz[:, :2] / sector_m).astype(np.int64)
+        keys.append(np.column_stack([np.full(samples.n, k), cells]))
+    if not parts:
+        empty = np.zeros((0, 3))
+        return PrivateSamples(empty, empty, np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64),
+                              np.zeros((0, 2)), np.zeros(0, np.int64), float(sector_m))
+    key = np.vstack(keys)
+    unique, sector = np.unique(key, axis=0, return_inverse=True)
+    cat = lambda name: np.concatenate([getattr(s, name) for _, _, s in parts])  # noqa: E731
+    return PrivateSamples(
+        xyz=cat("xyz"),
+        normal=cat("normal"),
+        area_m2=cat("area_m2"),
+        kind=cat("kind"),
+        zone=np.concatenate([np.full(s.n, k, np.int64) for k, _, s in parts]),
+        weight=np.concatenate([np.full(s.n, w, float) for _, w, s in parts]),
+        sector=sector.ravel().astype(np.int64),
+        sector_xy=unique[:, 1:].astype(float) * sector_m,
+        sector_zone=unique[:, 0].astype(np.int64),
         sector_m=float(sector_m),
     )
+
+
+def over_zones(zones: list[Zone], x, y) -> np.ndarray:
+    """Whether local points (x, y) lie over a private zone (its boundary included)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    out = np.zeros(np.broadcast(x, y).shape, bool)
+    for zone in zones:
+        if zone.kind == "private":
+            out |= shapely.intersects_xy(zone.local, x, y)
+    return out
 
 
 def sample_weights(site, zones: list[Zone], sigma_m: float) -> np.ndarray | None:
@@ -126,37 +173,6 @@ def sample_weights(site, zones: list[Zone], sigma_m: float) -> np.ndarray | None
         if zone.kind == "private":
             weights[shapely.contains_xy(zone.local, xy[:, 0], xy[:, 1])] = 0.0
     return weights
-
-
-def _centres(polygon, s: float) -> list[tuple[float, float]]:
-    xmin, ymin, xmax, ymax = polygon.bounds
-    x0, y0 = np.meshgrid(np.arange(np.floor(xmin / s) * s, xmax, s), np.arange(np.floor(ymin / s) * s, ymax, s))
-    x0, y0 = x0.ravel(), y0.ravel()
-    squares = shapely.box(x0, y0, x0 + s, y0 + s)
-    shapely.prepare(polygon)
-    parts = shapely.intersection(squares, polygon)
-    keep = shapely.area(parts) > 1e-9 * s * s  # not a mere touch along an edge
-    cx, cy = x0 + s / 2, y0 + s / 2
-    inside = shapely.contains_xy(polygon, cx, cy)
-    out = []
-    for k in np.flatnonzero(keep):
-        if inside[k]:
-            out.append((float(cx[k]), float(cy[k])))
-        else:
-            point = parts[k].representative_point()
-            out.append((point.x, point.y))
-    return out
-
-
-def _dsm_normals(terrain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Unit normals of the bilinear DSM by central differences one cell wide."""
-    if x.size == 0:
-        return np.zeros((0, 3))
-    h = terrain.cell_m
-    gx = (terrain.height_at(x + h, y) - terrain.height_at(x - h, y)) / (2 * h)
-    gy = (terrain.height_at(x, y + h) - terrain.height_at(x, y - h)) / (2 * h)
-    n = np.column_stack([-gx, -gy, np.ones_like(gx)])
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 def _check_surveyable(site, private: list[Zone]) -> None:

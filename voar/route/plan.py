@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
+import shapely.ops
 
 from voar.errors import InfeasibleMission
+from voar.route.detour import Detours
 from voar.route.flight import FlightModel, leg_clearance, unknown_clearance
 
 
@@ -48,16 +50,26 @@ class Route:
     notes: tuple = field(default_factory=tuple)
 
 
-def choose_home(site, poses: np.ndarray, route_spec) -> np.ndarray:
-    """Home (x, y, ground z): ``route.home`` if given, else the AOI edge point nearest the photos' centre."""
+def choose_home(site, poses: np.ndarray, route_spec, avoid=None) -> np.ndarray:
+    """Home (x, y, ground z): ``route.home`` if given, else the AOI edge point nearest the
+    photos' centre (outside the zones ``avoid``, if given)."""
     if route_spec.home is not None:
         lat, lon = route_spec.home
         x, y = site.frame.to_local(lon, lat)
         x, y = float(x), float(y)
+        if avoid is not None and shapely.intersects_xy(avoid, x, y):
+            raise InfeasibleMission(f"route.home {route_spec.home} lies in a private zone the flight must keep off: "
+                                    "set route.home outside the zone, or privacy.allow_overflight = true.")
     else:
         centre = shapely.Point(poses[:, 0].mean(), poses[:, 1].mean())
         edge = site.aoi_local.boundary
-        point = edge.interpolate(edge.project(centre))
+        if avoid is not None and edge.intersects(avoid):
+            edge = edge.difference(avoid.buffer(1.0))
+            if edge.is_empty:
+                raise InfeasibleMission("Every point of the AOI's edge lies in a private zone, so there is nowhere to take off: set route.home.")
+            point = shapely.ops.nearest_points(edge, centre)[0]
+        else:
+            point = edge.interpolate(edge.project(centre))
         x, y = point.x, point.y
     xmin, ymin, xmax, ymax = site.terrain.bounds_m
     if not (xmin <= x <= xmax and ymin <= y <= ymax):
@@ -68,13 +80,18 @@ def choose_home(site, poses: np.ndarray, route_spec) -> np.ndarray:
     return np.array([x, y, float(site.terrain.height_at(x, y))])
 
 
-def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0) -> Route:
-    """Order the photos into sorties that fit the battery, lifted clear of the terrain."""
+def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0, avoid=None, over=None, over_agl_m: float | None = None) -> Route:
+    """Order the photos into sorties that fit the battery, lifted clear of the terrain.
+
+    ``avoid`` (local geometry): zones no leg may pass over; legs fly around them
+    (``voar.route.detour``).  ``over`` with ``over_agl_m``: zones legs may cross only at least
+    that high above the ground.
+    """
     from voar.route.sorties import solve_sorties
 
     model = FlightModel.from_spec(route_spec)
     clearance = route_spec.min_clearance_m
-    home = choose_home(site, poses, route_spec)
+    home = choose_home(site, poses, route_spec, avoid)
     home_air = home + [0.0, 0.0, clearance]
     nodes = np.vstack([home_air, poses[:, :3]])
     takeoff_heading = np.nan if route_spec.takeoff_heading_deg is None else route_spec.takeoff_heading_deg
@@ -95,8 +112,16 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
         low = unknown_clear < route_spec.unknown_clearance_m - 1e-9
         z_safe = np.where(low, np.maximum(z_safe, unknown_top + route_spec.unknown_clearance_m), z_safe)
         lifted |= low
+    if over is not None and over_agl_m is not None:
+        crossing = Detours(over).over(a, b)
+        low = crossing & (z_safe < max_ground + over_agl_m)
+        z_safe = np.where(low, max_ground + over_agl_m, z_safe)
+        lifted |= low
     travel = np.where(lifted, model.lifted_s(a, b, z_safe), straight).reshape(n, n)
     lift_z = np.where(lifted, z_safe, np.nan).reshape(n, n)
+    via = {}
+    if avoid is not None:
+        via = _detour_legs(site, Detours(avoid), nodes, travel, lift_z, model, clearance, route_spec)
     np.fill_diagonal(travel, 0.0)
 
     photo = np.zeros((n, n))
@@ -121,7 +146,7 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
     orders = solve_sorties(cost, battery_s, route_spec.max_waypoints, route_spec.solver, seed)
     if route_spec.unknown_terrain == "refuse":
         _refuse_unknown_legs(site, orders, over_unknown.reshape(n, n), nodes)
-    sorties = [_sortie(order, nodes, home, cost, photo, lift_z) for order in orders]
+    sorties = [_sortie(order, nodes, home, cost, photo, lift_z, via) for order in orders]
     # Clearance and ceiling over what is really flown (vertical take-off and landing excluded).
     flown_min, flown_max = math.inf, -math.inf
     for s in sorties:
@@ -137,6 +162,9 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0)
         f"home {'from route.home' if route_spec.home else 'on the AOI edge nearest the photos'}",
         f"{int(lifted.sum())} of {n * (n - 1)} candidate legs needed lifting over terrain",
     ]
+    detoured = [(i, j) for order in orders for i, j in zip([0, *order], [*order, 0]) if (i, j) in via]
+    if detoured:
+        notes.append(f"{len(detoured)} flown legs go around private zones (privacy.allow_overflight = false)")
     flown_unknown = sum(int(over_unknown.reshape(n, n)[i, j]) for order in orders for i, j in zip([0, *order], [*order, 0]))
     if flown_unknown:
         notes.append(f"{flown_unknown} flown legs cross terrain the DSM does not know and climb to "
@@ -166,15 +194,53 @@ def _refuse_unknown_legs(site, orders, over_unknown: np.ndarray, nodes: np.ndarr
                 )
 
 
-def _sortie(order, nodes, home, cost, photo, lift_z) -> Sortie:
+def _detour_legs(site, detours, nodes, travel, lift_z, model, clearance, route_spec) -> dict:
+    """Legs over a zone to avoid, flown around it instead: (i, j) -> the corners' (k, 3) path
+    at one safe height.  ``travel`` and ``lift_z`` are updated in place."""
+    n = len(nodes)
+    i_all, j_all = np.nonzero(~np.eye(n, dtype=bool))
+    crossing = detours.over(nodes[i_all], nodes[j_all])
+    via, paths = {}, {}
+    for i, j in zip(i_all[crossing], j_all[crossing]):
+        key = (min(i, j), max(i, j))
+        if key not in paths:
+            paths[key] = detours.path(nodes[key[0]], nodes[key[1]])
+        corners = paths[key]
+        if corners is None:
+            lon, lat = site.frame.to_lonlat(*nodes[i, :2])
+            raise InfeasibleMission(f"No way around the private zones reaches the waypoint at ({float(lat):.6f}, {float(lon):.6f}): "
+                                    "move the zone's edge or set privacy.allow_overflight = true.")
+        corners = corners if i < j else corners[::-1]
+        xy = np.vstack([nodes[i, :2], corners, nodes[j, :2]])
+        # The whole way round at one height: clear of the terrain under every piece.
+        _, ground, _ = leg_clearance(site.terrain, np.column_stack([xy[:-1], np.zeros(len(xy) - 1)]),
+                                     np.column_stack([xy[1:], np.zeros(len(xy) - 1)]), site.terrain.cell_m)
+        z = max(float(ground.max()) + clearance, nodes[i, 2], nodes[j, 2])
+        if np.isfinite(lift_z[i, j]):
+            z = max(z, float(lift_z[i, j]))
+        horizontal = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) / model.speed_mps
+        travel[i, j] = (z - nodes[i, 2]) / model.climb_mps + horizontal + (z - nodes[j, 2]) / model.descent_mps
+        lift_z[i, j] = z
+        via[(i, j)] = np.column_stack([corners, np.full(len(corners), z)])
+    return via
+
+
+def _sortie(order, nodes, home, cost, photo, lift_z, via=None) -> Sortie:
     """Expand a node order (photo nodes 1..n, depot implied) into the flown 3D path and timings."""
     seq = [0, *order, 0]
     points = [home, nodes[0]]
     arrival = []
     t = 0.0
+    via = via or {}
     for i, j in zip(seq[:-1], seq[1:]):
         z = lift_z[i, j]
-        if np.isfinite(z):
+        if (i, j) in via:
+            if z > nodes[i, 2] + 1e-9:
+                points.append(np.array([nodes[i, 0], nodes[i, 1], z]))
+            points.extend(via[(i, j)])
+            if z > nodes[j, 2] + 1e-9:
+                points.append(np.array([nodes[j, 0], nodes[j, 1], z]))
+        elif np.isfinite(z):
             points.append(np.array([nodes[i, 0], nodes[i, 1], z]))
             points.append(np.array([nodes[j, 0], nodes[j, 1], z]))
         points.append(nodes[j])
