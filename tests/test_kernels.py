@@ -125,6 +125,42 @@ def test_privacy_weights_subtract_when_seen():
     assert state.score < Evaluator(scene).state(poses).score
 
 
+def test_privacy_samples_follow_their_own_scene_and_overflight_rules_poses_out():
+    """Privacy samples appended to a scene are seen under the privacy scene's rules (longer
+    range, any facing view), not the survey's; a pose over the overflight zone sees the last one.
+    The compiled kernel, the NumPy reference and the evaluator's score agree."""
+    from types import SimpleNamespace
+
+    scene, terrain = random_scene(11)
+    x1 = terrain.xs_m[-1]
+    zone = shapely.box(x1 * 0.6, x1 * 0.6, x1 - 2, x1 - 2)
+    samples = make_samples(terrain, zone)
+    privacy = build_scene(samples, terrain, CAMERA, near_m=0.01, far_m=70.0, max_incidence_deg=90.0)
+    private = SimpleNamespace(xyz=np.vstack([samples.xyz, samples.xyz.mean(axis=0)]), normal=np.vstack([samples.normal, [0, 0, 1.0]]),
+                              weight=np.full(samples.n + 1, -5.0))
+    base = make_samples(terrain, shapely.box(3, 3, x1 - 3, x1 - 3))
+    both = build_scene(base, terrain, CAMERA, far_m=30.0, private=private, privacy=privacy, overflight=zone)
+    assert both.n == base.n + samples.n + 1 and both.overflight_index == both.n - 1
+    rng = np.random.default_rng(11)
+    poses = random_poses(rng, terrain, 25)
+    poses[0, :2] = zone.centroid.x, zone.centroid.y
+    seen_private = 0
+    for pose in poses:
+        fast = camera_views(both, pose)
+        slow_index, _, slow_dist = ref.camera_views(both, pose)
+        order = np.argsort(fast.index)
+        np.testing.assert_array_equal(fast.index[order], np.sort(slow_index))
+        np.testing.assert_allclose(fast.dist_m[order], slow_dist[np.argsort(slow_index)])
+        private_views = fast.index[fast.index >= base.n]
+        seen_private += private_views.size
+        # Every privacy view is the privacy scene's own.
+        np.testing.assert_array_equal(np.sort(private_views[private_views < both.overflight_index] - base.n),
+                                      np.sort(privacy.order[camera_views(privacy, pose).index]))
+    assert both.overflight_index in camera_views(both, poses[0]).index
+    assert seen_private > samples.n // 10, "the test needs private points in view"
+    assert Evaluator(both).state(poses).score == ref.score(both, poses)
+
+
 def test_cameras_shuffled_give_the_same_score():
     scene, terrain = random_scene(4)
     poses = random_poses(np.random.default_rng(4), terrain, 12)

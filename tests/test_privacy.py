@@ -359,6 +359,28 @@ def test_a_zone_over_the_whole_aoi_exits_2_and_leaves_the_store_alone(tmp_path, 
     assert not store.exists() or not any(store.iterdir())
 
 
+def test_a_home_inside_a_zone_to_keep_off_exits_2_before_any_work(demo_zone, tmp_path, cli):
+    from voar.config import load_job
+    from voar.inputs import site_for
+
+    job = load_job(demo_zone, ["site.cell_m=3"])
+    site = site_for(job)
+    centre = site.terrain.bounds_m[2] - 10, site.aoi_local.centroid.y  # inside the neighbour's strip
+    lon, lat = site.frame.to_lonlat(*centre)
+    store = tmp_path / "runs"
+    args = ["plan", str(demo_zone), *FAST, "--set", f'store.path="{store}"', "--set", 'privacy.mode="forbid"', "--set", f"route.home=[{float(lat)}, {float(lon)}]"]
+    code, out, err = cli(*args)
+    assert code == 2 and "lies in a private zone the flight must keep off" in err and "Traceback" not in err
+    assert err.count(". ") == 0 and (not store.exists() or not any(store.iterdir()))
+
+
+def test_an_overflight_height_without_overflight_exits_2(tmp_path, cli):
+    store = tmp_path / "runs"
+    code, out, err = cli("plan", str(DEMO), *FAST, "--set", f'store.path="{store}"', "--set", "privacy.overflight_agl_m=60")
+    assert code == 2 and "needs privacy.allow_overflight = true" in err and "Traceback" not in err
+    assert not store.exists()
+
+
 def test_formats_without_transit_poses_refuse_a_stowed_mission(tmp_path):
     from voar.errors import MissionError
     from voar.mission.export import write_formats

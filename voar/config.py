@@ -298,6 +298,12 @@ class PrivacySpec(_Section):
     #: Longest flight time between two transit checks of the audit, seconds.
     transit_step_s: float = Field(default=1.0, gt=0, le=10)
 
+    @model_validator(mode="after")
+    def _overflight_height_needs_overflight(self) -> "PrivacySpec":
+        if self.overflight_agl_m is not None and not self.allow_overflight:
+            raise ValueError("privacy.overflight_agl_m sets how high legs cross a private zone, so it needs privacy.allow_overflight = true")
+        return self
+
 
 class StoreSpec(_Section):
     """Where runs are kept."""

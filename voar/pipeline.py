@@ -128,11 +128,13 @@ def _route_privacy(privacy) -> dict:
     """``plan_route``'s privacy arguments: zones to fly around (forbid mode without
     overflight), or zones to cross only ``privacy.overflight_agl_m`` high."""
     zones = privacy.private_local()
-    if zones is None or privacy.mode != "forbid":
+    if zones is None:
         return {}
     if privacy.keep_off:
         return {"avoid": zones}
-    return {"over": zones, "over_agl_m": privacy.spec.overflight_agl_m}
+    if privacy.spec.overflight_agl_m is not None:
+        return {"over": zones, "over_agl_m": privacy.spec.overflight_agl_m}
+    return {}
 
 
 def _check_forbid(privacy, audit) -> None:
@@ -212,7 +214,7 @@ def run_job(
 
     root = Path(store_root if store_root is not None else spec.store.path)
     store = RunStore(root)
-    check_reachable(site, spec.route, spec.network)
+    check_reachable(site, spec.route, spec.network, _route_privacy(privacy).get("avoid"))
     settings = GASettings.from_spec(spec.optimizer)
     arch = ArchipelagoSettings.from_spec(spec.optimizer)
     fingerprint = spec_fingerprint(spec.model_dump_json(exclude={"store", "name", "description"}), package_versions()["voar"])

@@ -253,8 +253,9 @@ def _sortie(order, nodes, home, cost, photo, lift_z, via=None) -> Sortie:
     return Sortie(photos=np.asarray(order, dtype=np.int64) - 1, path=path, arrival_s=np.array(arrival), time_s=float(t), distance_m=distance)
 
 
-def check_reachable(site, route_spec, network_spec) -> None:
-    """Refuse, before any optimisation, a battery that cannot reach the far corners of the site.
+def check_reachable(site, route_spec, network_spec, avoid=None) -> None:
+    """Refuse, before any optimisation, a battery that cannot reach the far corners of the site,
+    or a ``route.home`` inside the zones ``avoid``.
 
     Home is ``route.home`` or the AOI edge point nearest the AOI's centre; each corner of the
     AOI's bounding box at the highest allowed photo height must be reachable and left again.
@@ -262,7 +263,7 @@ def check_reachable(site, route_spec, network_spec) -> None:
     model = FlightModel.from_spec(route_spec)
     centre = site.aoi_local.centroid
     fake = np.array([[centre.x, centre.y, 0.0, 0.0, -90.0]])
-    home = choose_home(site, fake, route_spec) + [0.0, 0.0, route_spec.min_clearance_m]
+    home = choose_home(site, fake, route_spec, avoid) + [0.0, 0.0, route_spec.min_clearance_m]
     xmin, ymin, xmax, ymax = site.aoi_local.bounds
     corners = np.array([[x, y] for x in (xmin, xmax) for y in (ymin, ymax)])
     top = min(network_spec.max_agl_m, network_spec.ceiling_agl_m)
