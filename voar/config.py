@@ -126,6 +126,10 @@ class FitnessSpec(_Section):
     min_parallax_deg: float = Field(default=5.0, ge=0, lt=90)
     occlusion: Literal["los", "none"] = "los"
     march_step: float = Field(default=1.0, gt=0, le=1)
+    #: What a minute of flight costs in the search, as a share of the survey's weight (the
+    #: score of every surface sample seen once): 0 (the default) leaves flight time out.  The
+    #: search scores each network's flight with a fast estimate (``voar.kernels.flight``).
+    flight_weight: float = Field(default=0.0, ge=0, le=100)
 
 
 class GridSpec(_Section):
@@ -205,6 +209,9 @@ class RouteSpec(_Section):
     battery_min: float = Field(default=20.0, gt=0)
     reserve_pct: float = Field(default=20.0, ge=0, lt=100)
     max_waypoints: int = Field(default=0, ge=0)
+    #: The whole flight in one sortie of at most this many minutes (None: as many batteries as
+    #: the photos need).  The search keeps every network's estimated flight within it.
+    max_flight_min: float | None = Field(default=None, gt=0)
     min_clearance_m: float = Field(default=5.0, ge=0)
     #: A leg over terrain the DSM does not know (beyond the raster, a nodata hole left out):
     #: fly it ``unknown_clearance_m`` above the highest known ground around it ("climb"), or
@@ -220,6 +227,14 @@ class RouteSpec(_Section):
         if self.home is not None:
             if len(self.home) != 2 or not (-90 <= self.home[0] <= 90 and -180 <= self.home[1] <= 180):
                 raise ValueError(f"route.home must be [lat, lon] in WGS84 degrees (got {self.home})")
+        return self
+
+    @model_validator(mode="after")
+    def _one_battery(self) -> "RouteSpec":
+        usable = self.battery_min * (1.0 - self.reserve_pct / 100.0)
+        if self.max_flight_min is not None and self.max_flight_min > usable + 1e-9:
+            raise ValueError(f"route.max_flight_min = {self.max_flight_min:g} min is more than one battery gives ({usable:g} usable min of "
+                             "route.battery_min after route.reserve_pct): lower it, or raise route.battery_min")
         return self
 
 

@@ -184,6 +184,8 @@ def run_job(
     from voar.kernels.scene import scene_for
     from voar.optimize.archipelago import ArchipelagoSettings, run_archipelago, spec_fingerprint
     from voar.optimize.backends import make_backend
+    from voar.optimize.flight import flight_term_for
+    from voar.route.estimate import flight_estimate_for
     from voar.optimize.island import GASettings
     from voar.optimize.problem import problem_for
     from voar.mission.export import export_mission
@@ -205,6 +207,7 @@ def run_job(
     privacy = privacy_setup(job, site, camera)
     scene = scene_for(site, camera, spec.camera, spec.fitness, weights=privacy.weights, **privacy.scene_args)
     problem = problem_for(site, camera, spec.network, spec.fitness.objective)
+    problem = dataclasses.replace(problem, flight=flight_term_for(site, scene, spec))
     timings["site"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -342,7 +345,8 @@ def run_job(
             "wall_s": result.wall_s,
         },
         "metrics": evaluation.metrics,
-        "route": _route_summary(route),
+        "route": {**_route_summary(route), "estimated_flight_time_s": flight_estimate_for(site, spec.route).of(poses),
+                  "max_flight_min": spec.route.max_flight_min},
         "first_generation_metrics": first_eval.metrics,
         "grid": {
             "metrics": grid_eval.metrics,

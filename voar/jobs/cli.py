@@ -1,4 +1,4 @@
-"""The job-queue commands of ``voar``: submit, jobs, logs, wait, cancel, sweep.
+"""The job-queue commands of ``voar``: submit, jobs, logs, wait, cancel, sweep, tradeoff.
 
 They are registered on the ``voar`` group (``voar.cli``) from ``COMMANDS``; user errors are
 ``VoarError`` subclasses, which the ``voar`` entry point prints as one line with exit code 2.
@@ -219,4 +219,60 @@ def _print_report(report: dict, as_json: bool) -> None:
     )
 
 
-COMMANDS = [submit, jobs_command, logs, wait, cancel, sweep]
+@click.command()
+@click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--points", type=click.IntRange(min=2, max=40), default=6, show_default=True,
+              help="Flight weights tried: 0 (coverage alone) and POINTS - 1 more, evenly spaced on a log scale from 0.01 to 1.")
+@click.option("--photos", "photos_text", metavar="N,N,...", help="Photo counts to try with each weight (default: the job's network.photos).")
+@address_option
+@runtime_env_option
+@click.option("--concurrency", type=click.IntRange(min=1), help="Runs at once (default: the cluster's CPUs).")
+@click.option("--in-process", "in_process", is_flag=True, help="Run the sweep here, one run after another, without a cluster.")
+@set_option
+@json_option
+def tradeoff(job_path: Path, points: int, photos_text: str | None, address: str | None, runtime_env_path: Path | None, concurrency: int | None,
+             in_process: bool, overrides, as_json: bool) -> None:
+    """Coverage against flight time: sweep fitness.flight_weight (and the photo count), keep the non-dominated plans."""
+    from voar.errors import SweepError
+    from voar.jobs import queue
+    from voar.jobs.sweep import run_sweep
+    from voar.jobs.tradeoff import points_of, tradeoff_sweep, write_tradeoff
+    from voar.store import RunStore
+
+    photos = None
+    if photos_text is not None:
+        try:
+            photos = [int(p) for p in photos_text.split(",") if p.strip()]
+        except ValueError:
+            raise SweepError(f"--photos {photos_text!r} is not a list of whole numbers: write e.g. --photos 40,60,80.") from None
+    spec = tradeoff_sweep(job_path, points, photos, overrides)
+    if in_process:
+        report = run_sweep(spec, on_ray=False, say=_err)
+    else:
+        client = queue.connect(address)
+        job_id = queue.submit(client, queue.sweep_request(spec, runtime_env=_runtime_env(runtime_env_path), concurrency=concurrency))
+        _err(f"trade-off {spec.sweep_id}: {len(spec.runs)} runs as job {job_id} on {client.get_address()}")
+        queue.follow_logs(client, job_id, lambda text: click.echo(text, nl=False, err=True))
+        row = queue.wait(client, job_id)
+        report = queue.result_of(queue.job_logs(client, job_id)) or {"failed": len(spec.runs)}
+        if row["status"] != "SUCCEEDED":
+            _err(f"job {job_id} {row['status'].lower()} (voar logs {job_id})")
+    found = points_of(RunStore(spec.store_path), spec)
+    if not found:
+        _err(f"trade-off {spec.sweep_id}: no run finished, so there is no front to draw (see the runs' errors above)")
+        sys.exit(1)
+    out = Path(spec.store_path) / spec.sweep_id
+    summary = write_tradeoff(out, spec, found, Path(job_path).stem)
+    if as_json:
+        _print_json({**summary, "files": [str(out / f) for f in ("tradeoff.png", "tradeoff.csv", "tradeoff.html", "tradeoff.json")]})
+    else:
+        click.echo(f"{'flight (min)':>12} {'functional':>10} {'photos':>6} {'sorties':>7} {'weight':>7}  run")
+        for p in summary["front"]:
+            click.echo(f"{p['flight_min']:>12.2f} {100 * p['functional_coverage']:>9.1f}% {p['photos']:>6d} {p['sorties']:>7d} {p['flight_weight']:>7g}  {p['run_id']}")
+        for g in summary["grids"]:
+            click.echo(f"{g['flight_min']:>12.2f} {100 * g['functional_coverage']:>9.1f}% {g['photos']:>6d} {'':>7} {'grid':>7}")
+        click.echo(f"{len(summary['front'])} non-dominated of {len(found)} runs -> {out}/tradeoff.html, tradeoff.png, tradeoff.csv")
+    sys.exit(1 if report.get("failed") else 0)
+
+
+COMMANDS = [submit, jobs_command, logs, wait, cancel, sweep, tradeoff]

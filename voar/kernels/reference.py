@@ -563,3 +563,47 @@ def _sky_misses(scene, pose) -> int:
             below = pts[:, 2] <= bilinear(scene.heights, scene.gx0, scene.gy0, scene.cell, pts[:, 0], pts[:, 1])
             misses += 0 if below.any() else 1
     return misses
+
+
+def flight_estimate_s(pos, yaw, home, params, fixed_s) -> float:
+    """``voar.kernels.flight.flight_estimate_s`` in NumPy: the leg costs as whole arrays, the
+    nearest-neighbour tour and the 2-opt passes written out plainly."""
+    pos, yaw = np.asarray(pos, float), np.asarray(yaw, float)
+    if len(pos) == 0:
+        return 0.0
+    speed, climb, descent, yaw_rate, photo_s, home_yaw = (float(v) for v in params)
+    nodes = np.vstack([np.asarray(home, float)[None], pos])
+    heading = np.concatenate([[home_yaw], yaw])
+    d = nodes[None, :, :] - nodes[:, None, :]
+    horizontal = np.hypot(d[..., 0], d[..., 1]) / speed
+    vertical = np.where(d[..., 2] >= 0, d[..., 2] / climb, -d[..., 2] / descent)
+    turn = np.abs((heading[None, :] - heading[:, None] + 180.0) % 360.0 - 180.0)
+    turn = np.where(np.isnan(turn), 180.0, turn)
+    cost = np.maximum(horizontal, vertical)
+    cost[:, 1:] += photo_s + turn[:, 1:] / yaw_rate
+    np.fill_diagonal(cost, 0.0)
+    m = len(nodes)
+    tour = [0]
+    left = set(range(1, m))
+    while left:
+        here = tour[-1]
+        nxt = min(sorted(left), key=lambda j: cost[here, j])  # the first of the cheapest
+        tour.append(nxt)
+        left.remove(nxt)
+    sym = cost + cost.T
+    for _ in range(50):
+        improved = False
+        for i in range(m - 1):
+            for k in range(i + 2, m):
+                a, b, c, e = tour[i], tour[i + 1], tour[k], tour[(k + 1) % m]
+                if e == a:
+                    continue
+                if sym[a, c] + sym[b, e] < sym[a, b] + sym[c, e] - 1e-9:
+                    tour[i + 1 : k + 1] = tour[i + 1 : k + 1][::-1]
+                    improved = True
+        if not improved:
+            break
+    legs = list(zip(tour, tour[1:] + tour[:1]))
+    forward = sum(cost[i, j] for i, j in legs)
+    backward = sum(cost[j, i] for i, j in legs)
+    return float(min(forward, backward) + fixed_s)

@@ -432,9 +432,11 @@ class PopulationCounts:
                        s.xyz, s.min_parallax_cos, self.radius, pair_stamp, raw, sectors, occupied, redundant)
         return j, SimpleNamespace(views=raw - redundant, sector_counts=sectors, occupied=occupied)
 
-    def best_replacement(self, slot: int, poses: np.ndarray, pool_threads=None, threads: int = 1):
+    def best_replacement(self, slot: int, poses: np.ndarray, pool_threads=None, threads: int = 1, penalty=None):
         """Parent 0 with the camera in ``slot`` replaced by the one of ``poses`` (k, 5) that
-        scores highest, if that beats parent 0 (the first such on ties): which one, or None."""
+        scores highest, if that beats parent 0 (the first such on ties): which one, or None.
+        ``penalty`` (networks (k, n, 5) -> scores lost, e.g. to flight time) is subtracted
+        from every score compared."""
         k, r = poses.shape[0], self.parent_rows[0]
         child_poses = np.repeat(self.rows.poses[r][None], k, axis=0)
         child_poses[:, slot] = poses
@@ -444,9 +446,15 @@ class PopulationCounts:
         child_ids[:, slot] = -1
         mothers = np.zeros(k, np.int64)
         fixed, full = self.score(child_poses, changed, mothers, child_ids, pool_threads, threads)
-        best = int(np.argmax(fixed))
-        if fixed[best] <= self.rows.fixed[r]:
-            return None
+        if penalty is None:
+            best = int(np.argmax(fixed))
+            if fixed[best] <= self.rows.fixed[r]:
+                return None
+        else:
+            adjusted = fixed / SCORE_SCALE - penalty(child_poses)
+            best = int(np.argmax(adjusted))
+            if adjusted[best] <= self.rows.fixed[r] / SCORE_SCALE - penalty(self.rows.poses[r][None])[0]:
+                return None
         self.advance(np.r_[self.parent_rows.shape[0] + best, np.arange(1, self.parent_rows.shape[0])], child_poses, changed, mothers, child_ids,
                      fixed, full)
         return best

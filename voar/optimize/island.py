@@ -176,7 +176,7 @@ class IslandRunner:
         rng.bit_generator.state = island.rng_state
         genomes = island.genomes
         parents = [self._network(g) for g in genomes]
-        scores = np.array([p[1].score for p in parents])
+        scores = np.array([p[1].score for p in parents]) - self._flight([p[2] for p in parents])
         evaluations = island.evaluations + sum(1 for g in genomes if g.tobytes() not in self._states)
         history = list(island.history)
         crossover = CROSSOVERS[s.crossover]
@@ -199,7 +199,7 @@ class IslandRunner:
             pool_genomes = np.concatenate([genomes, children])
             pool_states = [p[1] for p in parents] + child_states
             pool_poses = [p[2] for p in parents] + child_poses
-            pool_scores = np.concatenate([scores, [st.score for st in child_states]])
+            pool_scores = np.concatenate([scores, np.array([st.score for st in child_states]) - self._flight(child_poses)])
             keep = survivors(pool_scores, s.population)
             genomes = pool_genomes[keep]
             scores = pool_scores[keep]
@@ -209,7 +209,7 @@ class IslandRunner:
                 evaluations += s.local_search_proposals
                 if better is not None:
                     genomes[0], state, poses = better
-                    scores[0] = state.score
+                    scores[0] = state.score - self._flight([poses])[0]
                     parents[0] = (genomes[0].tobytes(), state, poses)
             history.append(_history_row(island.index, generation, scores, parents[0][1].views, self.scene, evaluations,
                                         wall_before + time.perf_counter() - t0))
@@ -242,7 +242,7 @@ class IslandRunner:
         genomes = island.genomes
         evaluations = island.evaluations + counts.set_parents(genomes, self._network_views)
         self._states = {}
-        scores = counts.scores()
+        scores = counts.scores() - self._flight(counts.parent_poses())
         history = list(island.history)
         wall_before = history[-1]["wall_s"] if history else 0.0
         pool_threads = self.evaluator._threads(threads) if threads > 1 else None
@@ -254,7 +254,7 @@ class IslandRunner:
                                                                                 generation, counts.parent_ids())
             child_fixed, child_full = counts.score(child_poses, changed, mothers, child_ids, pool_threads, threads)
             evaluations += s.population
-            pool_scores = np.concatenate([scores, child_fixed / SCORE_SCALE])
+            pool_scores = np.concatenate([scores, child_fixed / SCORE_SCALE - self._flight(child_poses)])
             keep = survivors(pool_scores, s.population)
             counts.advance(keep, child_poses, changed, mothers, child_ids, child_fixed, child_full)
             genomes = np.concatenate([genomes, children])[keep]
@@ -264,7 +264,7 @@ class IslandRunner:
                 evaluations += s.local_search_proposals
                 if better is not None:
                     genomes[0] = better
-                    scores[0] = counts.scores()[0]
+                    scores[0] = counts.scores()[0] - self._flight(counts.parent_poses()[:1])[0]
             history.append(_history_row(island.index, generation, scores, counts.effective_views(0), self.scene, evaluations,
                                         wall_before + time.perf_counter() - t0))
         counts.remember(genomes)
@@ -325,15 +325,16 @@ class IslandRunner:
         """
         c, without = self._weakest(rng, state, poses)
         best = None
-        best_score = state.score
+        best_score = state.score - self._flight([poses])[0]
         for gene in self._proposals(rng, genome, c, without, state.views, generation):
             child = genome.copy()
             child[c] = gene
             trial = poses.copy()
             trial[c] = self.problem.decode(child[c][None])[0]
             st = self.evaluator.derive(state, trial, np.array([c]))
-            if st.score > best_score:
-                best, best_score = (child, st, trial), st.score
+            score = st.score - self._flight([trial])[0]
+            if score > best_score:
+                best, best_score = (child, st, trial), score
         return best
 
     def _local_search_rows(self, rng, counts, genome, generation, pool_threads, threads):
@@ -344,7 +345,8 @@ class IslandRunner:
         c, without = counts.weakest(drawn)
         proposals = self._proposals(rng, genome, c, without, counts.effective_views(0), generation)
         trials = np.stack([self.problem.decode(gene[None])[0] for gene in proposals])
-        best = counts.best_replacement(c, trials, pool_threads, threads)
+        penalty = self._flight if self.problem.flight is not None else None
+        best = counts.best_replacement(c, trials, pool_threads, threads, penalty)
         if best is None:
             return None
         child = genome.copy()
@@ -430,10 +432,16 @@ class IslandRunner:
             gene[PITCH] = np.degrees(np.arctan2(look[2], np.hypot(look[0], look[1])))
         return problem.clip(gene[None])[0]
 
+    def _flight(self, poses) -> np.ndarray:
+        """What each network of ``poses`` loses to its estimated flight (``Problem.flight``)."""
+        if self.problem.flight is None:
+            return np.zeros(len(poses))
+        return self.problem.flight.penalty(np.stack([np.asarray(p, np.float64) for p in poses]))
+
     def score(self, island: IslandState) -> IslandState:
         """Score an unscored population (generation 0) without evolving it."""
         known = [self._network(g) for g in island.genomes]
-        scores = np.array([k[1].score for k in known])
+        scores = np.array([k[1].score for k in known]) - self._flight([k[2] for k in known])
         order = survivors(scores, len(scores))
         self._states = {known[i][0]: (known[i][1], known[i][2]) for i in order}
         states = [k[1] for k in known]

@@ -40,6 +40,8 @@ class Problem:
     snap_row, snap_col : (ny, nx) int64, or (0, 0) where every node may be stood over
         Per terrain node, the nearest node a camera may stand nearest to
         (``TerrainGrid.standable``): ``clip`` moves a camera over unknown terrain there.
+    flight : voar.optimize.flight.FlightTerm or None
+        What the search subtracts from a network's score for its estimated flight (None: nothing).
     """
 
     n_cam: int
@@ -50,6 +52,7 @@ class Problem:
     heading_deg: float | None = None
     snap_row: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     snap_col: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
+    flight: object = None
 
     def decode(self, genome: np.ndarray) -> np.ndarray:
         """(n_cam, 5) poses x, y, z (absolute), yaw_deg, pitch_deg."""

@@ -86,12 +86,14 @@ class Page:
     title: str
     subtitle: list[str]
     sections: dict[str, str] = field(default_factory=dict)
+    #: (id, title) of the sections this page may hold (a run's report: ``SECTIONS``).
+    known: tuple = SECTIONS
 
     def add(self, section_id: str, body: str) -> None:
         self.sections[section_id] = body
 
     def html(self) -> str:
-        titles = dict(SECTIONS)
+        titles = dict(self.known)
         nav = "".join(f'<a href="#{sid}">{html.escape(titles[sid])}</a>' for sid in self.sections)
         body = "".join(
             f'<section id="{sid}"><h2>{html.escape(titles[sid])}</h2>{fragment}</section>' for sid, fragment in self.sections.items()

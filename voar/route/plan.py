@@ -135,6 +135,8 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0,
     np.fill_diagonal(cost, 0.0)
 
     battery_s = route_spec.battery_min * 60.0 * (1.0 - route_spec.reserve_pct / 100.0)
+    if route_spec.max_flight_min is not None:
+        battery_s = min(battery_s, route_spec.max_flight_min * 60.0)
     out_and_back = cost[0, 1:] + cost[1:, 0]
     if np.any(out_and_back > battery_s):
         worst = int(np.argmax(out_and_back))
@@ -162,6 +164,9 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0,
         f"home {'from route.home' if route_spec.home else 'on the AOI edge nearest the photos'}",
         f"{int(lifted.sum())} of {n * (n - 1)} candidate legs needed lifting over terrain",
     ]
+    if route_spec.max_flight_min is not None and len(orders) > 1:
+        notes.append(f"the photos need {len(orders)} sorties of at most route.max_flight_min = {route_spec.max_flight_min:g} min: "
+                     "the search's flight estimate fell short of the route (lower route.max_flight_min a little to leave room)")
     detoured = [(i, j) for order in orders for i, j in zip([0, *order], [*order, 0]) if (i, j) in via]
     if detoured:
         notes.append(f"{len(detoured)} flown legs go around private zones (privacy.allow_overflight = false)")

@@ -1,0 +1,50 @@
+"""The flight-time estimate the search scores networks with (``voar.kernels.flight``), set up
+for a site and a job: home, the flight-time model's constants, take-off and landing.
+
+Home is where the route will most likely take off before the network is known: ``route.home``
+if given, else the AOI edge point nearest the AOI's centre (``check_reachable``'s), at
+``route.min_clearance_m``.  The route itself (``plan_route``) later takes the edge point
+nearest the photos' centre, lifts legs over the terrain and may split sorties; how far the
+estimate lands from it is measured in ``benchmarks/tradeoff.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from voar.kernels.flight import flight_estimates_s
+from voar.route.flight import FlightModel
+
+
+@dataclass(frozen=True)
+class FlightEstimate:
+    home: np.ndarray  # (3,) local, at take-off height
+    params: np.ndarray  # speed, climb, descent, yaw rate, photo time, home heading
+    fixed_s: float  # take-off and landing
+
+    def of(self, poses: np.ndarray) -> float:
+        """Estimated flight time of one network (n, 5), seconds."""
+        return float(self.of_many(np.asarray(poses, np.float64)[None])[0])
+
+    def of_many(self, poses: np.ndarray) -> np.ndarray:
+        """Estimated flight time of each network of ``poses`` (k, n, 5), seconds."""
+        return flight_estimates_s(np.ascontiguousarray(poses, dtype=np.float64), self.home, self.params, self.fixed_s)
+
+
+def flight_estimate_for(site, route_spec) -> FlightEstimate:
+    """The estimate for a job's site and ``[route]``."""
+    from voar.route.plan import choose_home
+
+    model = FlightModel.from_spec(route_spec)
+    centre = site.aoi_local.centroid
+    home = choose_home(site, np.array([[centre.x, centre.y, 0.0, 0.0, -90.0]]), route_spec)
+    clearance = route_spec.min_clearance_m
+    heading = np.nan if route_spec.takeoff_heading_deg is None else float(route_spec.takeoff_heading_deg)
+    params = np.array([model.speed_mps, model.climb_mps, model.descent_mps, model.yaw_rate_dps, model.hold_s + model.settle_s, heading])
+    return FlightEstimate(
+        home=np.array([home[0], home[1], home[2] + clearance]),
+        params=params,
+        fixed_s=clearance / model.climb_mps + clearance / model.descent_mps,
+    )
