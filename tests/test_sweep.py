@@ -157,3 +157,18 @@ def test_a_killed_sweep_rerun_finishes_only_what_is_missing(head, tmp_path, caps
     spans = sorted((r["started"], r["finished"]) for r in rows.values() if r["run_id"] not in before)
     for start, _ in spans:
         assert sum(1 for s, f in spans if s <= start < f) <= 2
+
+
+def test_a_tradeoff_runs_its_points_as_ray_tasks(head, tmp_path, capsys):
+    """``voar tradeoff`` on a cluster: the same sweep machinery, its runs as Ray tasks."""
+    from voar.store import RunStore
+
+    store = tmp_path / "store"
+    sets = sum((["--set", s] for s in [*TINY, "network.photos=20", f'store.path="{store}"']), [])
+    code, out, err = run_voar(capsys, "tradeoff", DEMO, "--points", "2", "--address", head, "--json", *sets)
+    assert code == 0, err
+    summary = json.loads(out)
+    assert "running on Ray" in err and summary["points"] == 2 and summary["front"]
+    rows = RunStore(store).runs().to_pylist()
+    assert len(rows) == 2 and {r["sweep_id"] for r in rows} == {summary["sweep_id"]} and {r["status"] for r in rows} == {"ok"}
+    assert (store / summary["sweep_id"] / "tradeoff.png").is_file()
