@@ -125,13 +125,8 @@ def write_tradeoff(out_dir: Path, sweep, points: list[dict], title: str) -> dict
     summary = {"sweep_id": sweep.sweep_id, "store": sweep.store_path, "points": len(points), "front": best, "grids": _grids(points)}
     from voar.plots.tradeoff import plot_tradeoff
 
-    fig = plot_tradeoff(points, best, summary["grids"], THESIS_REFERENCE, title)
-    with atomic_path(out_dir / "tradeoff.png") as tmp:
-        fig.savefig(tmp, format="png", bbox_inches="tight")
-    _write_page(out_dir / "tradeoff.html", summary, points, fig, title)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    png = plot_tradeoff(points, best, summary["grids"], THESIS_REFERENCE, out_dir / "tradeoff.png", title)
+    _write_page(out_dir / "tradeoff.html", summary, points, png, title)
     with atomic_path(out_dir / "tradeoff.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=1), encoding="utf-8")
     return summary
@@ -145,8 +140,8 @@ def _grids(points: list[dict]) -> list[dict]:
     return [grids[k] for k in sorted(grids)]
 
 
-def _write_page(path: Path, summary: dict, points: list[dict], fig, title: str) -> None:
-    from voar.report.page import Page, figure_png, paragraph, picture, table
+def _write_page(path: Path, summary: dict, points: list[dict], png: bytes, title: str) -> None:
+    from voar.report.page import Page, paragraph, picture, table
 
     page = Page(title=f"{title}: coverage against flight time", subtitle=[f"sweep {summary['sweep_id']}, {summary['points']} runs, store {summary['store']}"],
                 known=(("front", "Non-dominated plans"), ("all", "Every run")))
@@ -154,7 +149,7 @@ def _write_page(path: Path, summary: dict, points: list[dict], fig, title: str) 
             for p in summary["front"]]
     header = ["flight (min)", "functional coverage", "photos", "sorties", "fitness.flight_weight", "run (voar report RUN_ID)"]
     grids = "; ".join(f"{g['photos']} photos: {100 * g['functional_coverage']:.1f} % in {g['flight_min']:.2f} min" for g in summary["grids"])
-    page.add("front", picture(figure_png(fig), "functional coverage against flight time") + table(header, rows, {0, 2, 3, 4})
+    page.add("front", picture(png, "functional coverage against flight time") + table(header, rows, {0, 2, 3, 4})
              + paragraph(f"Standard grid: {grids}.", "note"))
     everything = [[f"{p['flight_min']:.2f}", f"{100 * p['functional_coverage']:.1f} %", p["photos"], p["sorties"], f"{p['flight_weight']:g}", p["run_id"]]
                   for p in sorted(points, key=lambda p: p["flight_min"])]

@@ -3,15 +3,19 @@ the standard grid of each photo count and the thesis' reference marked."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from voar.fileio import atomic_path  # noqa: E402
 
-def plot_tradeoff(points: list[dict], front: list[dict], grids: list[dict], thesis: dict, title: str = ""):
-    """A matplotlib figure (the caller saves and closes it)."""
+
+def plot_tradeoff(points: list[dict], front: list[dict], grids: list[dict], thesis: dict, path, title: str = "") -> bytes:
+    """Write the plot to ``path`` (PNG, atomically) and return its bytes (for the page)."""
     fig, ax = plt.subplots(figsize=(9, 6), dpi=110)
     counts = sorted({p["photos"] for p in points})
     markers = dict(zip(counts, "osD^vP*X"))
@@ -35,4 +39,9 @@ def plot_tradeoff(points: list[dict], front: list[dict], grids: list[dict], thes
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     ax.set_title(f"{title}: coverage against flight time", fontsize=11)
-    return fig
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", bbox_inches="tight")
+        return Path(path).read_bytes()
+    finally:
+        plt.close(fig)
