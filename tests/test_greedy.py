@@ -185,10 +185,10 @@ def memetic():
     scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
     problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
     from voar.grid import standard_grid
-    from voar.pipeline import _seed_genomes
+    from voar.optimize.search import seed_genomes
     from voar.inputs import grid_spec_for
 
-    seeds, lattice = _seed_genomes(job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print)
+    seeds, lattice = seed_genomes(job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print)
     return job, scene, problem, seeds, lattice
 
 

@@ -368,14 +368,14 @@ def test_stall_and_time_budget_stop_at_an_epoch_boundary(small):
 
 def test_grid_seeding_puts_the_grid_network_on_every_island(small):
     from voar.grid import standard_grid
-    from voar.pipeline import _seed_genomes
+    from voar.optimize.search import seed_genomes
     from voar.inputs import grid_spec_for
 
     job, site, scene, problem = small
     job = job_from_text(DEMO.read_text(), path=DEMO, overrides=SMALL + ['optimizer.init="grid"'])
     camera = camera_for(job)
     plan = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
-    seeds, lattice = _seed_genomes(job, problem, plan, scene, site, camera, print)
+    seeds, lattice = seed_genomes(job, problem, plan, scene, site, camera, print)
     assert seeds[0].shape == (problem.n_cam, 5) and lattice is None
     result = _run(small, InProcessBackend, seed_genomes=seeds)
     for island in result.first:

@@ -71,7 +71,7 @@ def test_derived_networks_that_make_and_break_close_pairs_score_as_full_evaluati
 
 
 def test_a_plan_keeps_each_pose_once_in_its_order():
-    from voar.pipeline import distinct_poses
+    from voar.poses import distinct_poses
 
     poses = np.array([[1.0, 2, 3, 0, -90], [4, 5, 6, 90, -45], [1.0, 2, 3, 0, -90], [1.0, 2, 3, 10, -90], [4, 5, 6, 90, -45]])
     kept, repeated = distinct_poses(poses)

@@ -425,7 +425,7 @@ def report(run_id: str, out_path: Path | None, store_path: Path) -> None:
 @json_option
 def audit(run_id: str, store_path: Path, as_json: bool) -> None:
     """Audit a run's photos and flight against its private zones; exit 1 if any private point is seen or flown over."""
-    from voar.privacy import audit_run
+    from voar.privacy.rerun import audit_run
     from voar.store import RunStore
 
     summary, folder = audit_run(RunStore(store_path), run_id)

@@ -175,3 +175,31 @@ def _pair_state(scene: Scene, poses: np.ndarray, per_camera=None) -> "rc.PairSta
         pairs.add(pose.tobytes(), pose, cam, views, scene)
         views[cam.index] += 1
     return pairs
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The network a run flies: its poses (no exact repeats, repaired in forbid mode), the
+    repairs made, its evaluation, and the first generation's best for comparison."""
+
+    poses: np.ndarray
+    repairs: list
+    evaluation: Evaluation
+    first_poses: np.ndarray
+    first_evaluation: Evaluation
+
+
+def evaluate_plan(site, camera, scene, spec, poses: np.ndarray, first_poses: np.ndarray, privacy, say=None) -> Plan:
+    """Repair and evaluate stage: drop exact repeats, move photos off private views in forbid
+    mode (``voar.privacy.repair_photos``), and score the network and the search's start."""
+    from voar.poses import distinct_poses
+    from voar.privacy import repair_photos
+
+    poses, repeated = distinct_poses(poses)
+    if repeated and say is not None:
+        say(f"{repeated} photos repeated another photo's pose exactly and were left out")
+    repairs: list[str] = []
+    if privacy.mode == "forbid" and privacy.samples.n:
+        poses, repairs = repair_photos(site, camera, spec, poses, privacy)
+    return Plan(poses=poses, repairs=repairs, evaluation=evaluate(site, camera, poses, spec.fitness, spec.camera, scene=scene),
+                first_poses=first_poses, first_evaluation=evaluate(site, camera, first_poses, spec.fitness, spec.camera, scene=scene))

@@ -556,3 +556,20 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
         spacing_m=(float(photo_spacing_m), float(line_spacing_m)),
         notes=tuple(notes),
     )
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """The standard grid a run is compared with, and its evaluation on the run's scene."""
+
+    plan: object  # GridPlan
+    evaluation: object  # voar.evaluate.Evaluation
+
+
+def baseline(site, camera, scene, grid_spec, spec) -> Baseline:
+    """Baseline stage: the standard grid of the job (``grid_spec``, photos defaulting to the
+    network's) and how it scores on ``scene``."""
+    from voar.evaluate import evaluate
+
+    plan = standard_grid(site, camera, grid_spec, spec.network)
+    return Baseline(plan=plan, evaluation=evaluate(site, camera, plan.poses, spec.fitness, spec.camera, scene=scene))

@@ -1,4 +1,5 @@
-"""What a job names, made real: its camera, its site and its grid settings.
+"""What a job names, made real: its camera, its site and its grid settings, and for a run
+the whole problem (``load_inputs``: the first stage of ``run_job``).
 
 Every command that runs a job (plan, grid, evaluate, audit, simulate) starts here, so they all
 read the job the same way.
@@ -6,9 +7,43 @@ read the job the same way.
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 from voar.camera import Camera, custom_camera, get_camera
 from voar.config import Job
 from voar.site import Site, build_site
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """A run's problem: the site, the camera, the privacy setup, the scene the networks are
+    scored on and the genome's problem (bounds, decoding, the flight term)."""
+
+    site: Site
+    camera: Camera
+    privacy: object  # voar.privacy.Privacy
+    scene: object  # voar.kernels.scene.Scene
+    problem: object  # voar.optimize.problem.Problem
+
+
+def load_inputs(job: Job, say=None) -> Inputs:
+    """Load stage: read the site and camera, set up privacy, build the scene and the problem."""
+    from voar.kernels.scene import scene_for
+    from voar.optimize.flight import flight_term_for
+    from voar.optimize.problem import problem_for
+    from voar.privacy import privacy_setup
+
+    spec = job.spec
+    camera = camera_for(job)
+    if say is not None:
+        say(f"loading site ({spec.site.demo or spec.site.aoi}) ...")
+    site = site_for(job)
+    privacy = privacy_setup(job, site, camera)
+    scene = scene_for(site, camera, spec.camera, spec.fitness, weights=privacy.weights, **privacy.scene_args)
+    problem = problem_for(site, camera, spec.network, spec.fitness.objective)
+    problem = dataclasses.replace(problem, flight=flight_term_for(site, scene, spec))
+    return Inputs(site=site, camera=camera, privacy=privacy, scene=scene, problem=problem)
 
 
 def camera_for(job: Job) -> Camera:

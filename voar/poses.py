@@ -108,3 +108,12 @@ def _floats(values, name: str, path: Path) -> np.ndarray:
         return np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"Pose file '{path}' column {name} holds a value that is not a number: fix that row.") from exc
+
+
+def distinct_poses(poses: np.ndarray) -> tuple[np.ndarray, int]:
+    """(poses without exact repeats, in their order; how many repeats were left out).
+
+    A second photo from the same pose adds no parallax, so no plan flies one."""
+    _, first = np.unique(np.ascontiguousarray(poses), axis=0, return_index=True)
+    keep = np.sort(first)
+    return poses[keep], len(poses) - len(keep)

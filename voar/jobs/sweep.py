@@ -421,7 +421,7 @@ def _recorded_since(store, run_id: str, since: datetime) -> bool:
 
 
 def _failure_row(job, run_id: str, sweep_id: str, started: datetime) -> dict:
-    from voar.pipeline import package_versions
+    from voar.versions import package_versions
 
     return {
         "run_id": run_id, "sweep_id": sweep_id, "job_name": job.spec.name, "job_toml": job.text,

@@ -183,56 +183,35 @@ def _candidates(site, spec, pose, private_xyz, pitch_lo: float, far_m: float):
             yield np.array([nx, ny, g + max(agl, spec.network.min_agl_m), yaw, p])
 
 
-
-def audit_run(store, run_id: str):
-    """Audit a recorded run again from its job, network and mission; rewrite its privacy files.
-
-    Returns (audit summary dict, privacy folder).  The zones are the run's own (its job text and
-    ``--set`` overrides); a run planned without zones is a ``PrivacyError``.
-    """
-    import json
-    import shutil
-    from pathlib import Path
-
-    from voar.config import job_from_text
-    from voar.errors import StoreError
-    from voar.fileio import temp_dir
-    from voar.inputs import camera_for, site_for
-    from voar.mission.export import MISSION_JSON
-    from voar.mission.model import Mission, local_footprints, sortie_paths
-    from voar.poses import read_poses
-    from voar.privacy.report import write_audit
-
-    row = store.run(run_id)
-    if row["status"] != "ok":
-        raise StoreError(f"Run {run_id} failed ({row.get('error')}), so there is no flight to audit: plan the job again.")
-    run_dir = store.run_dir(run_id)
-    summary_path = run_dir / "summary.json"
-    mission_path = run_dir / "missions" / MISSION_JSON
-    if not summary_path.is_file() or not mission_path.is_file():
-        raise StoreError(f"Run {run_id} has no summary.json or missions/{MISSION_JSON} in {run_dir}: plan the job again.")
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    job = job_from_text(row["job_toml"], overrides=row.get("overrides") or [], base_dir=Path(summary.get("job_dir", run_dir)))
-    if not job.spec.privacy.zones:
-        raise PrivacyError(f"Run {run_id} was planned without privacy zones: add [[privacy.zones]] to the job and plan it again.")
-    site = site_for(job)
-    camera = camera_for(job)
-    privacy = privacy_setup(job, site, camera)
-    mission = Mission.load(mission_path)
-    poses = read_poses(run_dir / "network.parquet", site.frame)
-    audit = audit_mission(site, camera, job.spec, mission, poses, privacy.samples, privacy.zones)
-    paths = sortie_paths(mission, site.frame)
-    target = run_dir / "privacy"
-    tmp = temp_dir(".privacy.", run_dir)
-    try:
-        write_audit(tmp, site, audit, privacy.zones, paths, local_footprints(mission, site.frame), site.name)
-        old = run_dir / ".privacy.old"
-        if target.exists():
-            target.rename(old)
-        tmp.rename(target)
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return audit.summary(), target
+def route_args(privacy: Privacy) -> dict:
+    """``plan_route``'s privacy arguments: zones to fly around (forbid mode without overflight),
+    or zones to cross only ``privacy.overflight_agl_m`` high."""
+    zones = privacy.private_local()
+    if zones is None:
+        return {}
+    if privacy.keep_off:
+        return {"avoid": zones}
+    if privacy.spec.overflight_agl_m is not None:
+        return {"over": zones, "over_agl_m": privacy.spec.overflight_agl_m}
+    return {}
 
 
+def guard_mission(site, camera, spec, mission, poses: np.ndarray, privacy: Privacy):
+    """Privacy stage: the mission with its private zones (geofences), in forbid mode its camera
+    stowed in transit, and its audit (None without private zones); forbid mode's promise is
+    checked on what will be flown (``PrivacyError`` otherwise)."""
+    import dataclasses
+
+    mission = dataclasses.replace(mission, private_zones=privacy.private_rings())
+    if not privacy.samples.n:
+        return mission, None
+    if privacy.mode == "forbid":
+        mission = stow_transit(site, camera, spec, mission, privacy.samples)
+    audit = audit_mission(site, camera, spec, mission, poses, privacy.samples, privacy.zones)
+    if privacy.mode == "forbid":
+        if audit.n_seen:
+            raise PrivacyError(f"Forbid mode still sees {audit.n_seen} private points after repair: use privacy.mode = \"penalty\" or move the zone.")
+        if privacy.keep_off and (audit.photos_over or audit.legs_over):
+            raise PrivacyError(f"Forbid mode would still fly over a private zone ({len(audit.photos_over)} photos, {len(audit.legs_over)} legs): "
+                               "set privacy.allow_overflight = true or move the zone.")
+    return mission, audit

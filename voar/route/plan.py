@@ -282,3 +282,10 @@ def check_reachable(site, route_spec, network_spec, avoid=None) -> None:
             f"Reaching the far side of the AOI and returning takes {needed.max() / 60:.1f} min, more than the usable battery "
             f"of {battery_s / 60:.1f} min: raise route.battery_min, lower route.reserve_pct, or move route.home closer."
         )
+
+
+def plan_routes(site, poses: np.ndarray, grid_poses: np.ndarray, spec, privacy_args: dict) -> tuple[Route, Route]:
+    """Route stage: the network's route (around or over private zones as ``privacy_args``
+    say) and the standard grid's, with the job's seed."""
+    route = plan_route(site, poses, spec.route, spec.network, seed=spec.optimizer.seed, **privacy_args)
+    return route, plan_route(site, grid_poses, spec.route, spec.network, seed=spec.optimizer.seed)

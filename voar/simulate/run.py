@@ -72,7 +72,7 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
     ``visibility_only`` runs just the visibility check and writes nothing (folder None).
     """
     from voar.kernels.scene import scene_for
-    from voar.pipeline import package_versions
+    from voar.versions import package_versions
     from voar.simulate.render import RayCaster
     from voar.simulate.truth import true_scene
 

@@ -1,0 +1,150 @@
+"""The optimise stage of a run: seed the islands, search, and hand back the champion.
+
+``optimise`` runs what ``[optimizer]`` and ``[network]`` ask for: the greedy network alone
+(``optimizer.method = "greedy"``), the fewest photos for ``network.target_fc``, or the islands
+from their seed (``optimizer.init``: the greedy network, the standard grid, or random), with a
+checkpoint per epoch in the run's working folder so a killed run resumes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from voar.optimize.archipelago import ArchipelagoResult, ArchipelagoSettings, run_archipelago
+from voar.optimize.backends import make_backend
+from voar.optimize.island import GASettings, IslandState
+from voar.optimize.problem import Problem
+
+
+@dataclass(frozen=True)
+class Search:
+    """What the search found: the islands' result, the problem it was solved for (the photo
+    count may differ from the job's), the fewest-photos summary if asked, and its timings."""
+
+    result: ArchipelagoResult
+    problem: Problem
+    photos: dict | None
+    timings: dict
+
+
+@contextlib.contextmanager
+def open_backend(job, scene, problem: Problem):
+    """The job's island backend, closed (its Ray actors or threads stopped) however the block ends."""
+    backend = make_backend(job.spec.optimizer.backend, scene, problem, GASettings.from_spec(job.spec.optimizer))
+    try:
+        yield backend
+    finally:
+        backend.close()
+
+
+def optimise(job, site, camera, scene, problem: Problem, grid_plan, grid_spec, backend, work: Path, resuming: bool, fingerprint: str,
+             progress=None, say=None) -> Search:
+    """Run the job's search on ``backend`` (``open_backend``), checkpointing in ``work``."""
+    say = say or (lambda msg: None)
+    spec = job.spec
+    settings = GASettings.from_spec(spec.optimizer)
+    arch = ArchipelagoSettings.from_spec(spec.optimizer)
+    timings = {}
+    greedy_only = spec.optimizer.method == "greedy"
+    target = spec.network.target_fc
+    t = time.perf_counter()
+    # A resumed run's islands already hold their start; a target search seeds each step.
+    seeds = None
+    if target is None or greedy_only:
+        seeds, lattice = seed_genomes(job, problem, grid_plan, scene, site, camera, say, lattice_only=resuming and not greedy_only)
+        backend.set_lattice(lattice)
+    timings["seed"] = time.perf_counter() - t
+    t = time.perf_counter()
+    photos = None
+    if greedy_only:
+        result = greedy_result(seeds[0], backend, timings["seed"])
+        problem = dataclasses.replace(problem, n_cam=len(seeds[0]))
+    elif target is not None:
+        from voar.optimize.fewest import fewest_photos, grid_curve, step_generations
+
+        say(f"fewest photos for {100 * target:.1f} % functional coverage (at most {problem.n_cam}): {arch.islands} islands x {settings.population}, "
+            f"backend {spec.optimizer.backend}")
+        fewest = fewest_photos(
+            scene, problem, site, camera, settings, arch, lambda p, s, lattice: make_backend(spec.optimizer.backend, scene, p, s, lattice), target,
+            step_generations(settings.generations, spec.network.target_step_generations), threads=threads_for(job), say=say, progress=progress,
+        )
+        result, problem = fewest.result, fewest.problem
+        timings["optimise"] = time.perf_counter() - t
+        t = time.perf_counter()
+        grid_photos, grid_points = grid_curve(site, camera, grid_spec, spec.network, scene, target, spec.network.photos)
+        timings["grid_target"] = time.perf_counter() - t
+        photos = {"target_fc": target, "photos": fewest.photos, "reached": fewest.reached, "steps": fewest.steps,
+                  "grid_photos": grid_photos, "curve": fewest.curve, "grid_curve": grid_points}
+        if grid_photos is None:
+            say(f"no standard grid within the altitude bounds reaches {100 * target:.1f} % functional coverage")
+        else:
+            say(f"{fewest.photos} photos hold {100 * target:.1f} % functional coverage; the standard grid needs {grid_photos}")
+        return Search(result=result, problem=problem, photos=photos, timings=timings)
+    else:
+        say(f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, {settings.generations} generations, "
+            f"backend {spec.optimizer.backend}")
+        result = run_archipelago(problem, settings, arch, backend, seed_genomes=seeds, perturb_seeds=spec.optimizer.init == "greedy",
+                                 checkpoint=work / "checkpoint.pkl", fingerprint=fingerprint, resume=resuming, progress=progress)
+    timings["optimise"] = time.perf_counter() - t
+    return Search(result=result, problem=problem, photos=photos, timings=timings)
+
+
+def seed_genomes(job, problem: Problem, grid_plan, scene, site, camera, say, lattice_only: bool = False):
+    """(seeds, lattice): starting individuals — the grid network (optimizer.init = "grid") or
+    the lazy greedy network over the candidate lattice ("greedy"), padded with random cameras
+    or trimmed — and the lattice, which the islands' local search draws from (None unless
+    "greedy").  ``lattice_only``: the lattice without a greedy run (a resumed run's islands
+    hold their start; a target search seeds each of its steps itself)."""
+    init = "greedy" if job.spec.optimizer.method == "greedy" else job.spec.optimizer.init
+    if lattice_only:
+        if init != "greedy":
+            return None, None
+        from voar.optimize.greedy import candidate_lattice, candidate_views
+
+        return None, candidate_views(scene, problem, candidate_lattice(site, camera, problem), threads_for(job))
+    if init == "random":
+        return None, None
+    lattice = None
+    if init == "grid":
+        genome = problem.encode(grid_plan.poses)
+    else:
+        from voar.optimize.greedy import greedy
+
+        target = job.spec.network.target_fc if job.spec.optimizer.method == "greedy" else None
+        found = greedy(scene, problem, site, camera, threads=threads_for(job), target_fc=target, say=say)
+        say(f"greedy: {len(found.chosen)} photos from {found.candidates:,} candidates in {sum(found.timings.values()):.1f} s")
+        genome, lattice = found.genomes, found.lattice
+        if target is not None:
+            return [genome], lattice  # the fewest photos the greedy found for the target
+    n = problem.n_cam
+    if genome.shape[0] >= n:
+        return [genome[:n]], lattice
+    rng = np.random.default_rng(job.spec.optimizer.seed)
+    return [np.concatenate([genome, problem.random(rng, n - genome.shape[0])])], lattice
+
+
+def greedy_result(genome, backend, wall_s: float) -> ArchipelagoResult:
+    """The greedy network as the run's result (``optimizer.method = "greedy"``): one scored
+    population of one network, no generations."""
+    start = IslandState(index=0, generation=0, genomes=genome[None], scores=np.full(1, np.nan), rng_state={})
+    islands = backend.score([start])
+    return ArchipelagoResult(champion=islands[0].genomes[0], score=float(islands[0].scores[0]), islands=islands, first=islands,
+                             migrations=[], generations=0, stopped="greedy", wall_s=wall_s)
+
+
+def first_generation_poses(search: Search) -> np.ndarray:
+    """The best network of the first generation, decoded (what the search started from)."""
+    first = max(search.result.first, key=lambda i: (float(i.scores[0]), -i.index))
+    return search.problem.decode(first.genomes[0])
+
+
+def threads_for(job) -> int:
+    """Threads for work outside the islands: the cores, unless the job runs in one process."""
+    return 1 if job.spec.optimizer.backend == "inprocess" else max(os.cpu_count() or 1, 1)
