@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: demo test clean browser
+.PHONY: demo test clean browser lint
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,8 +22,15 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/voar demo
 
-test: $(TEST_STAMP) browser
+test: $(TEST_STAMP) browser lint
 	$(BIN)/python -m pytest
+
+# Style and types: ruff's lint and format check on the code, mypy on the package (both pinned
+# in the test extra, so a new release cannot fail a clean checkout).
+lint: $(TEST_STAMP)
+	$(BIN)/python -m ruff check voar tests benchmarks
+	$(BIN)/python -m ruff format --check voar tests benchmarks
+	$(BIN)/python -m mypy
 
 # The report's browser test drives the system's Chromium (Playwright's own browser download
 # needs the open internet).  Installed here when missing and this user may; else the test skips.

@@ -89,6 +89,7 @@ def bench_cell(cell_m: float, repeat: int, seed: int = 7) -> dict:
     population = np.stack([random_network(rng, site, N_CAM) for _ in range(POPULATION)])
     pop_times = {}
     for threads in (1, 2):
+
         def pop(threads=threads):
             e = Evaluator(scene)
             e.evaluate_population(population, threads=threads)
@@ -153,9 +154,9 @@ def site_visibility(name: str, repeat: int) -> dict:
     from pathlib import Path
 
     from voar.config import load_job
+    from voar.inputs import camera_for, site_for
     from voar.kernels.scene import scene_for
     from voar.optimize.problem import problem_for
-    from voar.inputs import camera_for, site_for
 
     job = load_job(Path(__file__).parents[1] / "jobs" / "demo-mill.toml", [f'site.demo="{name}"'])
     site, camera = site_for(job), camera_for(job)
@@ -163,8 +164,13 @@ def site_visibility(name: str, repeat: int) -> dict:
     problem = problem_for(site, camera, job.spec.network)
     poses = problem.decode(problem.random(np.random.default_rng(0), 300))
     every_cell = replace(scene, cell_max=np.full_like(scene.cell_max, np.inf))
-    return {"site": name, "cell_m": scene.cell, "samples": scene.n, "skip_s": per_camera_s(scene, poses, repeat),
-            "every_cell_s": per_camera_s(every_cell, poses, repeat)}
+    return {
+        "site": name,
+        "cell_m": scene.cell,
+        "samples": scene.n,
+        "skip_s": per_camera_s(scene, poses, repeat),
+        "every_cell_s": per_camera_s(every_cell, poses, repeat),
+    }
 
 
 def main() -> None:
@@ -177,7 +183,9 @@ def main() -> None:
     sites = [site_visibility(name, min(args.repeat, 3)) for name in args.sites]
     print(f"tintic-mill, {N_CAM} cameras (GoPro Hero3 12 MP, far 45 m), population {POPULATION}\n")
     print("ratios (same run)")
-    print(f"{'cell':>6} {'numba/twin':>12} {'2 thr/1 thr':>12} {'bare kernel':>12}   vs 1/4-cell march: {'cell walk agree':>15} {'false vis.':>10} {'1-cell march agree':>18} {'false vis.':>10}")
+    print(
+        f"{'cell':>6} {'numba/twin':>12} {'2 thr/1 thr':>12} {'bare kernel':>12}   vs 1/4-cell march: {'cell walk agree':>15} {'false vis.':>10} {'1-cell march agree':>18} {'false vis.':>10}"
+    )
     for r in rows:
         (ea, ef), (pa, pf) = r["march"]["exact"], r["march"]["point"]
         print(
@@ -185,7 +193,9 @@ def main() -> None:
             f"{r['bare_scaling']:>11.2f}x {'':>21}{100 * ea:>14.3f}% {100 * ef:>9.3f}% {100 * pa:>17.3f}% {100 * pf:>9.3f}%"
         )
     print("\nabsolute times")
-    print(f"{'cell':>6} {'samples':>8} {'views':>8} {'full eval':>10} {'NumPy twin':>11} {'incr 1 cam':>11} {'incr 2':>8} {'incr 3':>8} {'pop 1 thr':>10} {'pop 2 thr':>10}")
+    print(
+        f"{'cell':>6} {'samples':>8} {'views':>8} {'full eval':>10} {'NumPy twin':>11} {'incr 1 cam':>11} {'incr 2':>8} {'incr 3':>8} {'pop 1 thr':>10} {'pop 2 thr':>10}"
+    )
     for r in rows:
         inc = r["incremental_s"]
         pop = r["population_s"]
@@ -197,8 +207,10 @@ def main() -> None:
         print("\nvisibility per camera on the built-in sites (free pitch, 300 random poses)")
         print(f"{'site':<17} {'cell':>5} {'samples':>8} {'cell skip':>10} {'every cell':>11} {'speed-up':>9}")
         for r in sites:
-            print(f"{r['site']:<17} {r['cell_m']:>4g}m {r['samples']:>8} {1e3 * r['skip_s']:>8.2f}ms {1e3 * r['every_cell_s']:>9.2f}ms "
-                  f"{r['every_cell_s'] / r['skip_s']:>8.2f}x")
+            print(
+                f"{r['site']:<17} {r['cell_m']:>4g}m {r['samples']:>8} {1e3 * r['skip_s']:>8.2f}ms {1e3 * r['every_cell_s']:>9.2f}ms "
+                f"{r['every_cell_s'] / r['skip_s']:>8.2f}x"
+            )
 
 
 if __name__ == "__main__":

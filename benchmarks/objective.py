@@ -15,14 +15,13 @@ import statistics
 import time
 
 import numpy as np
+from kernels import random_network, timed  # benchmarks/kernels.py, beside this script
 
 from voar.camera import get_camera
 from voar.config import CameraSpec, FitnessSpec, SiteSpec
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.scene import scene_for
 from voar.site import build_site
-
-from kernels import random_network, timed  # benchmarks/kernels.py, beside this script
 
 N_CAM = 80
 POPULATION = 20
@@ -43,7 +42,7 @@ def bench(objective: str, site, camera, repeat: int, seed: int = 7) -> dict:
             child[idx] = random_network(rng, site, k)
             ev.cameras(child[idx])  # visibility cached: time the objective, not the cameras
             children.append((child, idx))
-        out[f"incr {k}"] = timed(lambda: [ev.derive(parent, c, changed=i) for c, i in children], repeat) / len(children)
+        out[f"incr {k}"] = timed(lambda children=children: [ev.derive(parent, c, changed=i) for c, i in children], repeat) / len(children)
     population = []
     for _ in range(POPULATION):
         child = poses.copy()

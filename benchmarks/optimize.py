@@ -40,13 +40,13 @@ from pathlib import Path
 from voar.config import load_job
 from voar.evaluate import evaluate
 from voar.grid import standard_grid
+from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.kernels.scene import scene_for
 from voar.optimize.archipelago import ArchipelagoSettings, run_archipelago
 from voar.optimize.backends import make_backend
 from voar.optimize.greedy import greedy
 from voar.optimize.island import GASettings
 from voar.optimize.problem import problem_for
-from voar.inputs import camera_for, grid_spec_for, site_for
 
 ROOT = Path(__file__).parents[1]
 DEMO = ROOT / "jobs" / "demo-mill.toml"
@@ -73,8 +73,9 @@ def islands(job, scene, problem, backend="threads", seeds=None, lattice=None):
     b = make_backend(backend, scene, problem, settings, lattice)  # Ray's start is not the islands' work
     t = time.perf_counter()
     try:
-        result = run_archipelago(problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), b, seed_genomes=seeds,
-                                 perturb_seeds=seeds is not None)
+        result = run_archipelago(
+            problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), b, seed_genomes=seeds, perturb_seeds=seeds is not None
+        )
     finally:
         b.close()
     return result, time.perf_counter() - t, sum(i.evaluations for i in result.islands)
@@ -89,11 +90,25 @@ def site_rows(args) -> list[dict]:
     for name in args.sites:
         for pitch in args.pitches:
             photos, generations = SITES[name]
-            overrides = [f'site.demo="{name}"', f"network.photos={photos}", f'network.pitch="{pitch}"', 'fitness.objective="coverage"',
-                         f"optimizer.generations={args.generations or generations}", 'optimizer.init="random"', "optimizer.local_search=0"]
+            overrides = [
+                f'site.demo="{name}"',
+                f"network.photos={photos}",
+                f'network.pitch="{pitch}"',
+                'fitness.objective="coverage"',
+                f"optimizer.generations={args.generations or generations}",
+                'optimizer.init="random"',
+                "optimizer.local_search=0",
+            ]
             job, site, camera, scene, problem = setup(overrides)
             grid = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
-            row = {"site": name, "pitch": pitch, "photos": problem.n_cam, "generations": job.spec.optimizer.generations, "grid_photos": grid.n, "grid": functional(site, camera, job, scene, grid.poses)}
+            row = {
+                "site": name,
+                "pitch": pitch,
+                "photos": problem.n_cam,
+                "generations": job.spec.optimizer.generations,
+                "grid_photos": grid.n,
+                "grid": functional(site, camera, job, scene, grid.poses),
+            }
             t = time.perf_counter()
             g = greedy(scene, problem, site, camera, threads=2)
             row["greedy_s"] = time.perf_counter() - t
@@ -101,9 +116,12 @@ def site_rows(args) -> list[dict]:
             row["candidates"], row["candidate_mb"] = g.candidates, g.candidate_bytes / 1e6
             if args.greedy_only:
                 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-                print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s (candidates' visibility "
-                      f"{g.timings['views_s']:.1f} s), {g.candidates:,} candidates, "
-                      f"visibility {row['candidate_mb']:.0f} MB, peak memory of this process so far {peak:,.0f} MB", flush=True)
+                print(
+                    f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s (candidates' visibility "
+                    f"{g.timings['views_s']:.1f} s), {g.candidates:,} candidates, "
+                    f"visibility {row['candidate_mb']:.0f} MB, peak memory of this process so far {peak:,.0f} MB",
+                    flush=True,
+                )
                 continue
             memetic_job = load_job(DEMO, overrides + ['optimizer.init="greedy"', f"optimizer.local_search={args.local_search}"])
             result, wall, _ = islands(memetic_job, scene, problem, seeds=[g.genomes], lattice=g.lattice)
@@ -112,8 +130,11 @@ def site_rows(args) -> list[dict]:
             result, row["ga_s"], _ = islands(job, scene, problem)
             row["ga"] = functional(site, camera, job, scene, problem.decode(result.champion))
             rows.append(row)
-            print(f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s, memetic {100 * row['memetic']:.1f} % "
-                  f"in {row['memetic_s']:.1f} s, GA {100 * row['ga']:.1f} % in {row['ga_s']:.1f} s", flush=True)
+            print(
+                f"{name} {pitch}: greedy {100 * row['greedy']:.1f} % in {row['greedy_s']:.1f} s, memetic {100 * row['memetic']:.1f} % "
+                f"in {row['memetic_s']:.1f} s, GA {100 * row['ga']:.1f} % in {row['ga_s']:.1f} s",
+                flush=True,
+            )
     return rows
 
 
@@ -148,8 +169,9 @@ def _scaling_islands(config: str, generations: int, n: int, backend: str) -> flo
 
 def _one_island_process(config: str, generations: int) -> subprocess.Popen:
     """One island in a fresh process (``--one-island``); its steady rate is its last line."""
-    return subprocess.Popen([sys.executable, __file__, "--one-island", str(generations), "--scaling-job", config], stdout=subprocess.PIPE,
-                            text=True)
+    return subprocess.Popen(
+        [sys.executable, __file__, "--one-island", str(generations), "--scaling-job", config], stdout=subprocess.PIPE, text=True
+    )
 
 
 def _process_rate(proc: subprocess.Popen) -> float:
@@ -183,8 +205,12 @@ def scaling(generations: int) -> dict:
     memetic job 1.71x after the thesis GA's runs, 2.00x on its own)."""
     out = {}
     for config in SCALING_JOBS:
-        proc = subprocess.run([sys.executable, __file__, "--scaling-row", str(generations), "--scaling-job", config], stdout=subprocess.PIPE,
-                              text=True, check=True)
+        proc = subprocess.run(
+            [sys.executable, __file__, "--scaling-row", str(generations), "--scaling-job", config],
+            stdout=subprocess.PIPE,
+            text=True,
+            check=True,
+        )
         out[config] = json.loads(proc.stdout.splitlines()[-1])
     return out
 
@@ -196,8 +222,14 @@ def demo_row() -> dict:
     g = greedy(scene, problem, site, camera, threads=2)
     greedy_s = time.perf_counter() - t
     result, wall, _ = islands(job, scene, problem, seeds=[g.genomes], lattice=g.lattice)
-    return {"pitch": job.spec.network.pitch, "generations": job.spec.optimizer.generations, "greedy_s": greedy_s, "islands_s": wall,
-            "greedy": functional(site, camera, job, scene, g.poses), "fc": functional(site, camera, job, scene, problem.decode(result.champion))}
+    return {
+        "pitch": job.spec.network.pitch,
+        "generations": job.spec.optimizer.generations,
+        "greedy_s": greedy_s,
+        "islands_s": wall,
+        "greedy": functional(site, camera, job, scene, g.poses),
+        "fc": functional(site, camera, job, scene, problem.decode(result.champion)),
+    }
 
 
 ISLAND_CONFIGS = {
@@ -233,8 +265,18 @@ def target_row() -> dict:
     generations = job.spec.optimizer.generations
     settings, arch = GASettings.from_spec(job.spec.optimizer), ArchipelagoSettings.from_spec(job.spec.optimizer)
     t = time.perf_counter()
-    found = fewest_photos(scene, problem, site, camera, settings, arch, lambda p, s, lattice: make_backend("threads", scene, p, s, lattice), 0.9,
-                          step_generations(generations, None), threads=2)
+    found = fewest_photos(
+        scene,
+        problem,
+        site,
+        camera,
+        settings,
+        arch,
+        lambda p, s, lattice: make_backend("threads", scene, p, s, lattice),
+        0.9,
+        step_generations(generations, None),
+        threads=2,
+    )
     wall = time.perf_counter() - t
     grid_photos, _ = grid_curve(site, camera, grid_spec_for(job), job.spec.network, scene, 0.9, problem.n_cam)
     greedy_photos = max(r["photos"] for r in found.curve if r["source"] == "greedy")
@@ -247,7 +289,11 @@ def main() -> None:
     ap.add_argument("--local-search", type=float, default=0.2)
     ap.add_argument("--sites", nargs="+", default=DEFAULT_SITES, choices=list(SITES))
     ap.add_argument("--pitches", nargs="+", default=["free", "nadir"], choices=["free", "nadir"])
-    ap.add_argument("--greedy-only", action="store_true", help="only the greedy, with its lattice's size and the peak memory (e.g. for jacksboro-srtm, the largest site)")
+    ap.add_argument(
+        "--greedy-only",
+        action="store_true",
+        help="only the greedy, with its lattice's size and the peak memory (e.g. for jacksboro-srtm, the largest site)",
+    )
     ap.add_argument("--skip", nargs="*", default=[], choices=["demo", "islands", "sites", "scaling", "target"])
     ap.add_argument("--one-island", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--scaling-row", type=int, help=argparse.SUPPRESS)
@@ -268,39 +314,56 @@ def main() -> None:
     target = target_row() if "target" not in args.skip else None
 
     o = load_job(DEMO).spec.optimizer
-    print(f"\ncoverage objective, {o.islands} island(s) x {o.population} on threads, "
-          f"local search {args.local_search}, {os.cpu_count()} cores\n")
+    print(
+        f"\ncoverage objective, {o.islands} island(s) x {o.population} on threads, "
+        f"local search {args.local_search}, {os.cpu_count()} cores\n"
+    )
     print("ratios (same run)")
     if demo:
-        print(f"  demo ({demo['pitch']} pitch, {demo['generations']} generations): {100 * demo['fc']:.1f} % functional coverage "
-              f"(greedy {100 * demo['greedy']:.1f} %) in {demo['greedy_s'] + demo['islands_s']:.1f} s "
-              f"(greedy {demo['greedy_s']:.1f} s + islands {demo['islands_s']:.1f} s)")
+        print(
+            f"  demo ({demo['pitch']} pitch, {demo['generations']} generations): {100 * demo['fc']:.1f} % functional coverage "
+            f"(greedy {100 * demo['greedy']:.1f} %) in {demo['greedy_s'] + demo['islands_s']:.1f} s "
+            f"(greedy {demo['greedy_s']:.1f} s + islands {demo['islands_s']:.1f} s)"
+        )
     if archipelagos:
         print("  islands at equal evaluations on the demo (seeds 1-3): functional coverage, mean wall time")
         for r in archipelagos:
-            print(f"    {r['config']:<14} " + " ".join(f"{100 * f:.2f} %" for f in r["fc"])
-                  + f"  mean {100 * sum(r['fc']) / len(r['fc']):.2f} %, {sum(r['wall_s']) / len(r['wall_s']):.1f} s, "
-                  f"{sum(r['evaluations']) // len(r['evaluations']):,} evaluations")
+            print(
+                f"    {r['config']:<14} "
+                + " ".join(f"{100 * f:.2f} %" for f in r["fc"])
+                + f"  mean {100 * sum(r['fc']) / len(r['fc']):.2f} %, {sum(r['wall_s']) / len(r['wall_s']):.1f} s, "
+                f"{sum(r['evaluations']) // len(r['evaluations']):,} evaluations"
+            )
     if scale:
         print("  island scaling, two islands / one alone on one core (steady evaluations/s):")
         for config, r in scale.items():
-            print(f"    {config:<10} threads {r['threads']:.2f}x, Ray {r['ray']:.2f}x; two one-island processes at once {r['processes']:.2f}x "
-                  f"(the machine's own); one island {r['alone']:,.0f}/s")
+            print(
+                f"    {config:<10} threads {r['threads']:.2f}x, Ray {r['ray']:.2f}x; two one-island processes at once {r['processes']:.2f}x "
+                f"(the machine's own); one island {r['alone']:,.0f}/s"
+            )
     if target:
-        print(f"  target 90 % on the demo: {target['photos']} photos / the grid's {target['grid_photos']} = "
-              f"{target['photos'] / target['grid_photos']:.2f}x (greedy {target['greedy_photos']}; {target['wall_s']:.0f} s)")
+        print(
+            f"  target 90 % on the demo: {target['photos']} photos / the grid's {target['grid_photos']} = "
+            f"{target['photos'] / target['grid_photos']:.2f}x (greedy {target['greedy_photos']}; {target['wall_s']:.0f} s)"
+        )
     if rows:
         print(f"  {'site':<16} {'pitch':<6} {'memetic - greedy':>17} {'memetic - GA':>13} {'free - nadir':>13}")
         for r in rows:
             other = next((o for o in rows if o["site"] == r["site"] and o["pitch"] != r["pitch"]), None)
             free_gap = f"{100 * (r['memetic'] - other['memetic']):>+11.1f}pp" if other and r["pitch"] == "free" else f"{'':>13}"
-            print(f"  {r['site']:<16} {r['pitch']:<6} {100 * (r['memetic'] - r['greedy']):>+15.1f}pp {100 * (r['memetic'] - r['ga']):>+11.1f}pp {free_gap}")
+            print(
+                f"  {r['site']:<16} {r['pitch']:<6} {100 * (r['memetic'] - r['greedy']):>+15.1f}pp {100 * (r['memetic'] - r['ga']):>+11.1f}pp {free_gap}"
+            )
         print("\nabsolute: functional coverage and wall time")
-        print(f"{'site':<16} {'pitch':<6} {'photos':>6} {'gens':>5} {'grid':>13} {'candidates':>16} {'greedy':>14} {'memetic':>14} {'GA (random)':>14}")
+        print(
+            f"{'site':<16} {'pitch':<6} {'photos':>6} {'gens':>5} {'grid':>13} {'candidates':>16} {'greedy':>14} {'memetic':>14} {'GA (random)':>14}"
+        )
         for r in rows:
-            print(f"{r['site']:<16} {r['pitch']:<6} {r['photos']:>6} {r['generations']:>5} {100 * r['grid']:>5.1f}% ({r['grid_photos']:>3}) "
-                  f"{r['candidates']:>7,} {r['candidate_mb']:>5.0f} MB {100 * r['greedy']:>5.1f}% {r['greedy_s']:>5.1f}s "
-                  f"{100 * r['memetic']:>5.1f}% {r['memetic_s']:>5.1f}s {100 * r['ga']:>5.1f}% {r['ga_s']:>5.1f}s")
+            print(
+                f"{r['site']:<16} {r['pitch']:<6} {r['photos']:>6} {r['generations']:>5} {100 * r['grid']:>5.1f}% ({r['grid_photos']:>3}) "
+                f"{r['candidates']:>7,} {r['candidate_mb']:>5.0f} MB {100 * r['greedy']:>5.1f}% {r['greedy_s']:>5.1f}s "
+                f"{100 * r['memetic']:>5.1f}% {r['memetic_s']:>5.1f}s {100 * r['ga']:>5.1f}% {r['ga_s']:>5.1f}s"
+            )
 
 
 if __name__ == "__main__":

@@ -72,33 +72,45 @@ def main() -> None:
         for name in args.sites:
             photos, zone_of = SITES[name]
             base = [f'site.demo="{name}"', f"optimizer.generations={args.generations}", f"network.photos={photos}"]
-            zone = f"privacy.zones=[{{name = \"neighbour\", polygon = {zone_of(site_for(load_job(DEMO, base)))}}}]"
+            zone = f'privacy.zones=[{{name = "neighbour", polygon = {zone_of(site_for(load_job(DEMO, base)))}}}]'
             for mode in args.modes:
                 t0 = time.perf_counter()
                 result = run_job(load_job(DEMO, [*base, zone, f'privacy.mode="{mode}"']), store_root=Path(store))
                 s = result.summary
                 rows[(name, mode)] = dict(
-                    photos=photos, wall=time.perf_counter() - t0, fc=s["metrics"]["functional_coverage"], cov=s["metrics"]["coverage"],
-                    flight=s["route"]["flight_time_s"], **{**s["privacy"], "repairs": len(s["privacy"]["repairs"])},
+                    photos=photos,
+                    wall=time.perf_counter() - t0,
+                    fc=s["metrics"]["functional_coverage"],
+                    cov=s["metrics"]["coverage"],
+                    flight=s["route"]["flight_time_s"],
+                    **{**s["privacy"], "repairs": len(s["privacy"]["repairs"])},
                 )
                 print(f"  ... {name} {mode} done", flush=True)
     print()
     print(f"Ratios and differences (same run; {args.generations} generations; against audit mode on the same site)")
-    print(f"{'site':<16} {'mode':<8} {'points seen':>12} {'sectors':>8} {'over':>5} {'func. cov.':>11} {'loss (pp)':>10} {'flight/audit':>13}")
+    print(
+        f"{'site':<16} {'mode':<8} {'points seen':>12} {'sectors':>8} {'over':>5} {'func. cov.':>11} {'loss (pp)':>10} {'flight/audit':>13}"
+    )
     for (name, mode), r in rows.items():
         ref = rows.get((name, "audit"))
         loss = f"{100 * (ref['fc'] - r['fc']):>10.1f}" if ref else f"{'-':>10}"
         flight = f"{r['flight'] / ref['flight']:>13.3f}" if ref else f"{'-':>13}"
         over = r["photos_over_zones"] + r["legs_over_zones"]
-        print(f"{name:<16} {mode:<8} {r['samples_seen']:>6d}/{r['samples']:<5d} {r['sectors_touched']:>3d}/{r['sectors']:<4d} {over:>5d} "
-              f"{100 * r['fc']:>10.1f}% {loss} {flight}")
+        print(
+            f"{name:<16} {mode:<8} {r['samples_seen']:>6d}/{r['samples']:<5d} {r['sectors_touched']:>3d}/{r['sectors']:<4d} {over:>5d} "
+            f"{100 * r['fc']:>10.1f}% {loss} {flight}"
+        )
     print()
     print("Absolute")
-    print(f"{'site':<16} {'mode':<8} {'photos':>6} {'coverage':>9} {'flight min':>11} {'nearest m':>10} {'transit checks':>15} {'repairs':>8} {'wall s':>7}")
+    print(
+        f"{'site':<16} {'mode':<8} {'photos':>6} {'coverage':>9} {'flight min':>11} {'nearest m':>10} {'transit checks':>15} {'repairs':>8} {'wall s':>7}"
+    )
     for (name, mode), r in rows.items():
         nearest = f"{r['nearest_view_m']:>10.1f}" if r["nearest_view_m"] is not None else f"{'-':>10}"
-        print(f"{name:<16} {mode:<8} {r['photos']:>6d} {100 * r['cov']:>8.1f}% {r['flight'] / 60:>11.2f} {nearest} "
-              f"{r['transit_checks']:>15d} {r['repairs']:>8d} {r['wall']:>7.1f}")
+        print(
+            f"{name:<16} {mode:<8} {r['photos']:>6d} {100 * r['cov']:>8.1f}% {r['flight'] / 60:>11.2f} {nearest} "
+            f"{r['transit_checks']:>15d} {r['repairs']:>8d} {r['wall']:>7.1f}"
+        )
 
 
 if __name__ == "__main__":

@@ -24,9 +24,9 @@ from scipy.stats import spearmanr
 
 from voar.evaluate import evaluate
 from voar.grid import standard_grid
+from voar.inputs import grid_spec_for
 from voar.kernels.scene import scene_for
 from voar.obliques import grid_with_obliques
-from voar.inputs import grid_spec_for
 from voar.simulate.profiles import get_profile
 from voar.simulate.render import RayCaster
 from voar.simulate.run import load_run, simulate_network
@@ -45,7 +45,9 @@ def networks_of(store, run_ids, baselines=True):
         if baselines and "grid" not in out:
             spec = grid_spec_for(job)
             out["grid"] = standard_grid(site, camera, spec, job.spec.network).poses
-            out["grid + obliques"] = grid_with_obliques(site, camera, spec, job.spec.network, far_m=scene_for(site, camera, job.spec.camera, job.spec.fitness).far_m).poses
+            out["grid + obliques"] = grid_with_obliques(
+                site, camera, spec, job.spec.network, far_m=scene_for(site, camera, job.spec.camera, job.spec.fitness).far_m
+            ).poses
         label = f"VOAR {job_r.spec.fitness.objective}"
         if job_r.spec.optimizer.init == "grid":
             label += " (from the grid)"
@@ -69,7 +71,11 @@ def main() -> None:
     ap.add_argument("--profile", default="full", choices=["quick", "full"])
     ap.add_argument("--json", type=Path, help="also write every figure here (rows already there are kept and shown)")
     ap.add_argument("--keep", type=Path, help="keep each network's simulation (dense.ply, error map, COLMAP workspace) in this folder")
-    ap.add_argument("--rescore", action="store_true", help="networks already in --json keep their simulated figures and get only VOAR's scores again (after a change to the objective)")
+    ap.add_argument(
+        "--rescore",
+        action="store_true",
+        help="networks already in --json keep their simulated figures and get only VOAR's scores again (after a change to the objective)",
+    )
     ap.add_argument("--no-baselines", action="store_true", help="simulate only the runs' plans, not the grid and the grid with obliques")
     args = ap.parse_args()
     store = RunStore(args.store)
@@ -88,8 +94,18 @@ def main() -> None:
             continue
         with tempfile.TemporaryDirectory() as tmp:
             out_dir = args.keep / slug(label) if args.keep else Path(tmp) / "net"
-            sim = simulate_network(label, poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
-                                   profile=profile, out_dir=out_dir, seed=int(job.spec.optimizer.seed))
+            sim = simulate_network(
+                label,
+                poses,
+                site=site,
+                camera=camera,
+                truth=truth,
+                caster=caster,
+                kernel_scene=kernel_scene,
+                profile=profile,
+                out_dir=out_dir,
+                seed=int(job.spec.optimizer.seed),
+            )
         comp = sim["completeness"]["by_class"]
         rows[label] = {
             "photos": len(poses),
@@ -105,13 +121,17 @@ def main() -> None:
         }
         print(f"{label}: simulated in {rows[label]['wall_s']:.0f} s", flush=True)
     print(f"\n{site.name}, {args.profile} profile\n")
-    print("| network | photos | VOAR FC / wall FC | reconstructability / walls | photos with a partner | registered | mean / p95 error | ground / roof / wall C@10 cm | wall C@20 cm |")
+    print(
+        "| network | photos | VOAR FC / wall FC | reconstructability / walls | photos with a partner | registered | mean / p95 error | ground / roof / wall C@10 cm | wall C@20 cm |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for label, r in rows.items():
-        print(f"| {label} | {r['photos']} | {100 * r['functional_coverage']:.1f} / {100 * r['wall_functional_coverage']:.1f} % | "
-              f"{100 * r['reconstructability']:.1f} / {100 * r['wall_reconstructability']:.1f} % | {100 * r['photos_with_partner']:.0f} % | "
-              f"{r['registered']}/{r['photos']} | {r['mean_cm']:.1f} / {r['p95_cm']:.1f} cm | "
-              f"{100 * r['ground_10']:.1f} / {100 * r['roof_10']:.1f} / {100 * r['wall_10']:.1f} % | {100 * r['wall_20']:.1f} % |")
+        print(
+            f"| {label} | {r['photos']} | {100 * r['functional_coverage']:.1f} / {100 * r['wall_functional_coverage']:.1f} % | "
+            f"{100 * r['reconstructability']:.1f} / {100 * r['wall_reconstructability']:.1f} % | {100 * r['photos_with_partner']:.0f} % | "
+            f"{r['registered']}/{r['photos']} | {r['mean_cm']:.1f} / {r['p95_cm']:.1f} cm | "
+            f"{100 * r['ground_10']:.1f} / {100 * r['roof_10']:.1f} / {100 * r['wall_10']:.1f} % | {100 * r['wall_20']:.1f} % |"
+        )
     labels = list(rows)
     if len(labels) >= 3:
         for score in ("wall_reconstructability", "wall_functional_coverage"):

@@ -22,8 +22,16 @@ import time
 from pathlib import Path
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
-ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
-        "--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+ARGS = [
+    "--no-sandbox",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+]
 DRAWN = "document.body.dataset.figures === 'drawn'"
 
 
@@ -37,8 +45,10 @@ def plan_demo(store: Path) -> Path:
 
 def only(uri: str):
     """A route handler letting through ``uri`` and refusing everything else."""
+
     def handle(route):
         route.continue_() if route.request.url == uri else route.abort()
+
     return handle
 
 
@@ -93,9 +103,13 @@ def main() -> None:
         print(f"| page shown (load event) / blank page's | {med['loaded'] / med['blank']:.1f}x | |")
         print(f"| every figure drawn / page shown | {med['drawn'] / med['loaded']:.1f}x | |")
         print(f"| page size | {size_mb:.1f} MB | < 15 MB {'ok' if size_mb < 15 else 'MISSED'} |")
-        print(f"| page shown: text, tables, pictures (load event) | {med['loaded']:.2f} s | < 3 s {'ok' if med['loaded'] < 3 else 'MISSED'} |")
-        print(f"| every figure drawn, the 3D view last (WebGL in software) | {med['drawn']:.2f} s "
-              f"({min(times['drawn']):.2f}-{max(times['drawn']):.2f}) | {'< 3 s ok' if med['drawn'] < 3 else 'over 3 s'} |")
+        print(
+            f"| page shown: text, tables, pictures (load event) | {med['loaded']:.2f} s | < 3 s {'ok' if med['loaded'] < 3 else 'MISSED'} |"
+        )
+        print(
+            f"| every figure drawn, the 3D view last (WebGL in software) | {med['drawn']:.2f} s "
+            f"({min(times['drawn']):.2f}-{max(times['drawn']):.2f}) | {'< 3 s ok' if med['drawn'] < 3 else 'over 3 s'} |"
+        )
         print(f"| blank page | {med['blank']:.3f} s | |")
         print(f"| writing the page (in voar plan) | {summary['timings_s'].get('report', float('nan')):.2f} s | |")
     finally:

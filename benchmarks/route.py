@@ -68,16 +68,24 @@ def main() -> None:
     grid_plan = plan_route(site, grid.poses, job.spec.route, job.spec.network)
 
     ort, ga = rows["ortools"][0], rows["thesis-ga"][0]
-    print(f"tintic-mill demo network: {len(poses)} photos; grid {grid.n} photos; speed {job.spec.route.speed_mps} m/s, hold {job.spec.route.hold_s} s\n")
+    print(
+        f"tintic-mill demo network: {len(poses)} photos; grid {grid.n} photos; speed {job.spec.route.speed_mps} m/s, hold {job.spec.route.hold_s} s\n"
+    )
     print("ratios (same run)")
     print(f"  thesis GA tour / OR-Tools tour (single tour, flight time): {ga.time_s / ort.time_s:.3f}")
-    print(f"  optimised plan / standard grid (flight time, batteries of {job.spec.route.battery_min:g} min): {plan.time_s / grid_plan.time_s:.2f}  (thesis 1.8)")
+    print(
+        f"  optimised plan / standard grid (flight time, batteries of {job.spec.route.battery_min:g} min): {plan.time_s / grid_plan.time_s:.2f}  (thesis 1.8)"
+    )
     print("\nabsolute")
     print(f"{'what':<34} {'flight':>9} {'distance':>9} {'sorties':>8} {'min clear.':>10} {'solve':>8}")
     for name, (route, secs) in rows.items():
-        print(f"{'single tour, ' + name:<34} {route.time_s / 60:>7.2f}m {route.distance_m:>8.0f}m {len(route.sorties):>8} {route.min_clearance_m:>9.1f}m {secs:>7.2f}s")
+        print(
+            f"{'single tour, ' + name:<34} {route.time_s / 60:>7.2f}m {route.distance_m:>8.0f}m {len(route.sorties):>8} {route.min_clearance_m:>9.1f}m {secs:>7.2f}s"
+        )
     for name, route in (("optimised plan", plan), ("standard grid", grid_plan)):
-        print(f"{name:<34} {route.time_s / 60:>7.2f}m {route.distance_m:>8.0f}m {len(route.sorties):>8} {route.min_clearance_m:>9.1f}m {'':>8}")
+        print(
+            f"{name:<34} {route.time_s / 60:>7.2f}m {route.distance_m:>8.0f}m {len(route.sorties):>8} {route.min_clearance_m:>9.1f}m {'':>8}"
+        )
 
 
 if __name__ == "__main__":

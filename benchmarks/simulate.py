@@ -52,7 +52,10 @@ def main() -> None:
         ("model points", lambda r: f"{r['accuracy']['n_points']:,}"),
         ("mean error", lambda r: f"{100 * r['accuracy']['mean_m']:.1f} cm"),
         ("p95 error", lambda r: f"{100 * r['accuracy']['p95_m']:.1f} cm"),
-        ("complete 10 cm ground / roof / wall", lambda r: " / ".join(pct((r["completeness"]["by_class"].get(c) or {}).get("10cm")) for c in ("ground", "roof", "wall"))),
+        (
+            "complete 10 cm ground / roof / wall",
+            lambda r: " / ".join(pct((r["completeness"]["by_class"].get(c) or {}).get("10cm")) for c in ("ground", "roof", "wall")),
+        ),
         ("complete 5 / 10 / 20 cm", lambda r: " / ".join(pct(r["completeness"][k]) for k in ("5cm", "10cm", "20cm"))),
     ]
     for name, fn in rows:
@@ -60,7 +63,7 @@ def main() -> None:
     print("\n| stage (s) | " + " | ".join(nets) + " |")
     print("|---|" + "---|" * len(nets))
     for stage in STAGES:
-        cells = " | ".join("%.1f" % r["timings_s"].get(stage, 0.0) for r in nets.values())
+        cells = " | ".join(f"{r['timings_s'].get(stage, 0.0):.1f}" for r in nets.values())
         print(f"| {stage} | {cells} |")
     print(f"\nfiles in {folder}")
 

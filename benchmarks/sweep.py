@@ -49,12 +49,12 @@ def store_bytes(store: Path, run_id: str) -> tuple[int, int]:
 def state_sizes(generations: int) -> dict:
     """Pickled island-state bytes at generation 0 and after ``generations`` (80 photos, the demo's)."""
     from voar.config import load_job
+    from voar.inputs import camera_for, site_for
     from voar.kernels.scene import scene_for
     from voar.optimize.archipelago import ArchipelagoSettings, run_archipelago
     from voar.optimize.backends import InProcessBackend
     from voar.optimize.island import GASettings
     from voar.optimize.problem import problem_for
-    from voar.inputs import camera_for, site_for
 
     job = load_job(DEMO, ["site.cell_m=3", f"optimizer.generations={generations}", f"optimizer.migration_interval={generations}"])
     site, camera = site_for(job), camera_for(job)
@@ -68,13 +68,25 @@ def state_sizes(generations: int) -> dict:
         backend.close()
     size = lambda island: len(pickle.dumps(island, protocol=pickle.HIGHEST_PROTOCOL))  # noqa: E731
     first, last = size(result.first[0]), size(result.islands[0])
-    return {"photos": job.spec.network.photos, "population": settings.population, "first": first, "last": last,
-            "per_generation": (last - first) / generations, "scene": len(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL))}
+    return {
+        "photos": job.spec.network.photos,
+        "population": settings.population,
+        "first": first,
+        "last": last,
+        "per_generation": (last - first) / generations,
+        "scene": len(pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL)),
+    }
 
 
 def island_rate(client, queue, store: Path, islands: int, generations: int) -> dict:
     """Steady generations/s of one plan job on the head, from its progress lines."""
-    overrides = [*SMALL, f"optimizer.generations={generations}", "optimizer.migration_interval=50", f"optimizer.islands={islands}", f'store.path="{store}"']
+    overrides = [
+        *SMALL,
+        f"optimizer.generations={generations}",
+        "optimizer.migration_interval=50",
+        f"optimizer.islands={islands}",
+        f'store.path="{store}"',
+    ]
     job_id = queue.submit(client, queue.plan_request(DEMO, overrides))
     row = queue.wait(client, job_id)
     logs = queue.job_logs(client, job_id)
@@ -135,16 +147,24 @@ def main() -> None:
     print(f"load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after ({os.cpu_count()} cores)\n")
     print("ratios (same run)")
     print(f"  sweep on the Ray head / sequential in one process (runs/min):            {ray_rate / seq_rate:.2f}x")
-    print(f"  archipelago on Ray, work of 2 islands / 1 island in equal time:          {2 * two['gen_per_s'] / one['gen_per_s']:.2f}x (ideal {min(2, args.cpus)}.00x)")
-    print(f"  island state after 4000 generations / at generation 0 (history it carries): "
-          f"{(states['first'] + 4000 * states['per_generation']) / states['first']:.1f}x")
+    print(
+        f"  archipelago on Ray, work of 2 islands / 1 island in equal time:          {2 * two['gen_per_s'] / one['gen_per_s']:.2f}x (ideal {min(2, args.cpus)}.00x)"
+    )
+    print(
+        f"  island state after 4000 generations / at generation 0 (history it carries): "
+        f"{(states['first'] + 4000 * states['per_generation']) / states['first']:.1f}x"
+    )
     print("\nabsolute")
     print(f"  sequential, one process      {seq_s:7.1f} s  {seq_rate:6.1f} runs/min  (per run {min(per_run):.1f}-{max(per_run):.1f} s)")
     print(f"  Ray head, sweep job          {ray_s:7.1f} s  {ray_rate:6.1f} runs/min  (head start {head.start_s:.1f} s, not counted)")
     for r in (one, two):
-        print(f"  Ray archipelago, {r['islands']} island(s)  {r['gen_per_s']:7.1f} generations/s per island, optimiser {r['wall_s']:.1f} s, actors up and scored {r['startup_s']:.1f} s")
-    print(f"  island state ({states['photos']} photos x {states['population']}): {states['first'] / 1e3:.1f} kB at generation 0, "
-          f"+{states['per_generation']:.0f} B per generation of history ({states['last'] / 1e3:.1f} kB after 200); scene {states['scene'] / 1e6:.2f} MB, put once")
+        print(
+            f"  Ray archipelago, {r['islands']} island(s)  {r['gen_per_s']:7.1f} generations/s per island, optimiser {r['wall_s']:.1f} s, actors up and scored {r['startup_s']:.1f} s"
+        )
+    print(
+        f"  island state ({states['photos']} photos x {states['population']}): {states['first'] / 1e3:.1f} kB at generation 0, "
+        f"+{states['per_generation']:.0f} B per generation of history ({states['last'] / 1e3:.1f} kB after 200); scene {states['scene'] / 1e6:.2f} MB, put once"
+    )
     print(f"  one run in the store: {tables_b / 1e3:.0f} kB of Parquet rows, {folder_b / 1e6:.2f} MB run folder (plots, missions, network)")
 
 

@@ -67,7 +67,22 @@ def main() -> None:
         long = min(solve_tour(cost, start=s, solver="ortools", effort=long_effort)[1] for s in (0, n // 2))
         long_s = (time.perf_counter() - t0) / 2
         ref = min(ort, ga, long, ft, ft_long)
-        rows.append(dict(n=n, effort=effort, ort=ort, ort_s=ort_s, ft=ft, ft_s=ft_s, ga=ga, ga_s=ga_s, long=long, long_s=long_s, long_effort=long_effort, ref=ref))
+        rows.append(
+            dict(
+                n=n,
+                effort=effort,
+                ort=ort,
+                ort_s=ort_s,
+                ft=ft,
+                ft_s=ft_s,
+                ga=ga,
+                ga_s=ga_s,
+                long=long,
+                long_s=long_s,
+                long_effort=long_effort,
+                ref=ref,
+            )
+        )
         print(f"  ... n = {n} done", flush=True)
 
     asym = []
@@ -88,7 +103,9 @@ def main() -> None:
 
     print()
     print("Ratios — random Euclidean tours (gap to the shortest tour any run found)")
-    print(f"{'n':>5} {'fast-tsp gap %':>15} {'OR-Tools gap %':>15} {'thesis-GA gap %':>16} {'OR long gap %':>14} {'GA/OR len':>10} {'GA/OR time':>11}")
+    print(
+        f"{'n':>5} {'fast-tsp gap %':>15} {'OR-Tools gap %':>15} {'thesis-GA gap %':>16} {'OR long gap %':>14} {'GA/OR len':>10} {'GA/OR time':>11}"
+    )
     for r in rows:
         print(
             f"{r['n']:>5} {100 * (r['ft'] / r['ref'] - 1):>15.2f} {100 * (r['ort'] / r['ref'] - 1):>15.2f} {100 * (r['ga'] / r['ref'] - 1):>16.2f} "

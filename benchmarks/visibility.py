@@ -26,10 +26,10 @@ import numpy as np
 
 from voar.config import job_from_text, load_job
 from voar.grid import standard_grid
+from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.kernels.reference import camera_axes
 from voar.kernels.scene import scene_for
 from voar.kernels.visibility import camera_views
-from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.simulate.render import RayCaster
 from voar.simulate.truth import raster_scene, true_scene
 from voar.simulate.visibility import CLASSES, reach_for, sample_classes, true_points
@@ -103,7 +103,9 @@ def agreement(job) -> dict:
             for k in range(len(CLASSES)):
                 m = cand & (cls == k)
                 counts[model][k] += (m.sum(), (m & (said == truly)).sum())
-    return {model: [c[k, 1] / c[k, 0] if c[k, 0] else float("nan") for k in range(len(CLASSES))] for model, c in counts.items()}, poses.shape[0]
+    return {
+        model: [c[k, 1] / c[k, 0] if c[k, 0] else float("nan") for k in range(len(CLASSES))] for model, c in counts.items()
+    }, poses.shape[0]
 
 
 def main() -> None:
@@ -114,7 +116,11 @@ def main() -> None:
         t = time.perf_counter()
         rows, n = agreement(job)
         for model, values in rows.items():
-            print(f"| {job.spec.site.demo or job.spec.name} ({n} grid photos) | {model} | " + " | ".join(f"{100 * v:.2f} %" for v in values) + " |")
+            print(
+                f"| {job.spec.site.demo or job.spec.name} ({n} grid photos) | {model} | "
+                + " | ".join(f"{100 * v:.2f} %" for v in values)
+                + " |"
+            )
         print(f"|  | ({time.perf_counter() - t:.0f} s) |" + " |" * len(CLASSES))
 
 

@@ -48,11 +48,18 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
 #: Commands whose x, y, z are a position (AP_Mission::stored_in_location, the ones tests use).
-LOCATION_COMMANDS = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_TAKEOFF, mavlink2.MAV_CMD_NAV_LAND,
-                     mavlink2.MAV_CMD_NAV_LOITER_TIME, mavlink2.MAV_CMD_NAV_SPLINE_WAYPOINT}
+LOCATION_COMMANDS = {
+    mavlink2.MAV_CMD_NAV_WAYPOINT,
+    mavlink2.MAV_CMD_NAV_TAKEOFF,
+    mavlink2.MAV_CMD_NAV_LAND,
+    mavlink2.MAV_CMD_NAV_LOITER_TIME,
+    mavlink2.MAV_CMD_NAV_SPLINE_WAYPOINT,
+}
 #: PX4 reads a position back in the ``*_INT`` synonym of its frame.
-PX4_FRAME = {mavlink2.MAV_FRAME_GLOBAL: mavlink2.MAV_FRAME_GLOBAL_INT,
-             mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT: mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+PX4_FRAME = {
+    mavlink2.MAV_FRAME_GLOBAL: mavlink2.MAV_FRAME_GLOBAL_INT,
+    mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT: mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+}
 AUTOPILOT = {"ardupilot": mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": mavlink2.MAV_AUTOPILOT_PX4}
 #: Frames AP_Mission accepts for a position, and the frame it reads each back in.
 STORED_FRAME = {
@@ -65,8 +72,12 @@ STORED_FRAME = {
     mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT,
 }
 NAN_PARAM4_ALLOWED = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LAND, mavlink2.MAV_CMD_NAV_TAKEOFF}
-INVALID_PARAM = [mavlink2.MAV_MISSION_INVALID_PARAM1, mavlink2.MAV_MISSION_INVALID_PARAM2,
-                 mavlink2.MAV_MISSION_INVALID_PARAM3, mavlink2.MAV_MISSION_INVALID_PARAM4]
+INVALID_PARAM = [
+    mavlink2.MAV_MISSION_INVALID_PARAM1,
+    mavlink2.MAV_MISSION_INVALID_PARAM2,
+    mavlink2.MAV_MISSION_INVALID_PARAM3,
+    mavlink2.MAV_MISSION_INVALID_PARAM4,
+]
 LOCATION_ALT_MAX_M = 83000
 
 
@@ -116,8 +127,14 @@ class Vehicle:
             self._ack(msg, mavlink2.MAV_MISSION_NO_SPACE)
             return
         now = time.monotonic()
-        self.receiving = {"peer": (msg.get_srcSystem(), msg.get_srcComponent()), "count": msg.count,
-                          "next": 0, "items": [], "last_receive": now, "last_request": 0.0}
+        self.receiving = {
+            "peer": (msg.get_srcSystem(), msg.get_srcComponent()),
+            "count": msg.count,
+            "next": 0,
+            "items": [],
+            "last_receive": now,
+            "last_request": 0.0,
+        }
         if msg.count == 0:
             self._complete(msg)
             return
@@ -135,10 +152,26 @@ class Vehicle:
     def _on_mission_item(self, msg) -> None:
         # A float MISSION_ITEM becomes an INT one (AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT).
         scale = 1e7 if msg.command in LOCATION_COMMANDS else 1.0
-        self._on_mission_item_int(mavlink2.MAVLink_mission_item_int_message(
-            msg.target_system, msg.target_component, msg.seq, msg.frame, msg.command, msg.current,
-            msg.autocontinue, msg.param1, msg.param2, msg.param3, msg.param4,
-            int(msg.x * scale), int(msg.y * scale), msg.z, 0), src=msg)
+        self._on_mission_item_int(
+            mavlink2.MAVLink_mission_item_int_message(
+                msg.target_system,
+                msg.target_component,
+                msg.seq,
+                msg.frame,
+                msg.command,
+                msg.current,
+                msg.autocontinue,
+                msg.param1,
+                msg.param2,
+                msg.param3,
+                msg.param4,
+                int(msg.x * scale),
+                int(msg.y * scale),
+                msg.z,
+                0,
+            ),
+            src=msg,
+        )
 
     def _on_mission_item_int(self, msg, src=None) -> None:
         src = src or msg
@@ -216,8 +249,23 @@ class Vehicle:
         if item is not None:
             seq, frame, command, current, auto, p1, p2, p3, p4, x, y, z, mtype = item
             scale = 1e-7 if command in LOCATION_COMMANDS else 1.0
-            self.conn.mav.mission_item_send(msg.get_srcSystem(), msg.get_srcComponent(), seq, frame, command,
-                                            current, auto, p1, p2, p3, p4, x * scale, y * scale, z, mtype)
+            self.conn.mav.mission_item_send(
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                seq,
+                frame,
+                command,
+                current,
+                auto,
+                p1,
+                p2,
+                p3,
+                p4,
+                x * scale,
+                y * scale,
+                z,
+                mtype,
+            )
 
     def _served(self, msg):
         """The stored item ``msg.seq`` as AP_Mission::mission_cmd_to_mavlink_int returns it."""
@@ -233,8 +281,7 @@ class Vehicle:
         px4 = self.opts.autopilot == "px4"
         if msg.seq == 0 and not px4:
             lat, lon, alt = self.home  # slot 0 is always the vehicle's current home
-            return (0, mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_CMD_NAV_WAYPOINT, 0, 1,
-                    0.0, 0.0, 0.0, 0.0, lat, lon, alt, 0)
+            return (0, mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0, lat, lon, alt, 0)
         it = self.stored[msg.seq]
         if it.command in LOCATION_COMMANDS:
             # Location::alt is int32 centimetres: packet.z * 100.0f truncated, read back / 100.0f.
@@ -279,8 +326,13 @@ def main(argv=None) -> None:
     while True:
         now = time.monotonic()
         if not opts.no_heartbeat and now - last_heartbeat >= 1.0:
-            conn.mav.heartbeat_send(mavlink2.MAV_TYPE_QUADROTOR, AUTOPILOT[opts.autopilot],
-                                    mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, mavlink2.MAV_STATE_STANDBY)
+            conn.mav.heartbeat_send(
+                mavlink2.MAV_TYPE_QUADROTOR,
+                AUTOPILOT[opts.autopilot],
+                mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                0,
+                mavlink2.MAV_STATE_STANDBY,
+            )
             last_heartbeat = now
         msg = conn.recv_match(blocking=True, timeout=0.02)
         if msg is not None and msg.get_type() != "BAD_DATA":

@@ -39,14 +39,9 @@ def coords(points, alt: float | None = 12.5) -> str:
 
 
 def polygon_kml(outer, inners=()) -> str:
-    holes = "".join(
-        f"<innerBoundaryIs><LinearRing><coordinates>{coords(r)}</coordinates></LinearRing>"
-        "</innerBoundaryIs>"
-        for r in inners
-    )
+    holes = "".join(f"<innerBoundaryIs><LinearRing><coordinates>{coords(r)}</coordinates></LinearRing></innerBoundaryIs>" for r in inners)
     return (
-        f"<Polygon><outerBoundaryIs><LinearRing><coordinates>{coords(outer)}</coordinates>"
-        f"</LinearRing></outerBoundaryIs>{holes}</Polygon>"
+        f"<Polygon><outerBoundaryIs><LinearRing><coordinates>{coords(outer)}</coordinates></LinearRing></outerBoundaryIs>{holes}</Polygon>"
     )
 
 
@@ -181,9 +176,7 @@ def test_placemark_chosen_by_name(three_placemarks):
 
 
 def test_unknown_placemark_name_lists_the_available_ones(three_placemarks):
-    message = raises(
-        SiteError, "no placemark named 'South'", load_aoi, three_placemarks, name="South"
-    )
+    message = raises(SiteError, "no placemark named 'South'", load_aoi, three_placemarks, name="South")
     assert "'A', 'North field', 'C'" in message
     assert "Home" not in message  # a pin cannot be an AOI, so it is not offered
 
@@ -218,8 +211,11 @@ def test_kml_namespaces_do_not_matter(tmp_path, ns, extra_ns, extra):
 
 def test_coordinates_with_spaces_after_commas_and_newlines():
     text = "\n".join(f"  {x}, {y}, 0" for x, y in OUTER)
-    kml = kml_doc(placemark("hand", f"<Polygon><outerBoundaryIs><LinearRing><coordinates>{text}"
-                                    "</coordinates></LinearRing></outerBoundaryIs></Polygon>"))
+    kml = kml_doc(
+        placemark(
+            "hand", f"<Polygon><outerBoundaryIs><LinearRing><coordinates>{text}</coordinates></LinearRing></outerBoundaryIs></Polygon>"
+        )
+    )
     assert aoi_from_kml(kml).polygon.area == pytest.approx(Polygon(OUTER).area, rel=1e-9)
 
 
@@ -294,9 +290,7 @@ def test_geojson_feature_collection_union_and_choice(tmp_path):
         "type": "FeatureCollection",
         "features": [
             feature("main", geojson_polygon(OUTER)),
-            feature(
-                "annex", {"type": "MultiPolygon", "coordinates": [[[list(p) for p in SECOND]]]}
-            ),
+            feature("annex", {"type": "MultiPolygon", "coordinates": [[[list(p) for p in SECOND]]]}),
             feature("launch", {"type": "Point", "coordinates": [4.9, 52.29]}),
         ],
     }
@@ -484,8 +478,7 @@ def test_bad_kml_coordinate(tmp_path):
     ring = "4.9;52.3 4.91,52.3 4.91,52.31 4.9,52.3"
     body = placemark(
         "Bad",
-        f"<Polygon><outerBoundaryIs><LinearRing><coordinates>{ring}</coordinates>"
-        "</LinearRing></outerBoundaryIs></Polygon>",
+        f"<Polygon><outerBoundaryIs><LinearRing><coordinates>{ring}</coordinates></LinearRing></outerBoundaryIs></Polygon>",
     )
     raises(SiteError, "'4.9;52.3'", load_aoi, write(tmp_path / "bad.kml", kml_doc(body)))
 
@@ -518,8 +511,14 @@ def rd_parcels(path: Path, driver: str, **kwargs) -> Path:
     geometry = np.array([shapely.to_wkb(Polygon(r)) for r in rings], dtype=object)
     names = [np.array(["field", "yard"], dtype=object)]
     pyogrio.raw.write(
-        path, geometry=geometry, field_data=names, fields=["name"], crs="EPSG:28992",
-        geometry_type="Polygon", driver=driver, **kwargs,
+        path,
+        geometry=geometry,
+        field_data=names,
+        fields=["name"],
+        crs="EPSG:28992",
+        geometry_type="Polygon",
+        driver=driver,
+        **kwargs,
     )
     return path
 
@@ -553,8 +552,14 @@ def test_geopackage_reads_only_its_polygon_layers(tmp_path):
     path = rd_parcels(tmp_path / "farm.gpkg", "GPKG", layer="parcels")
     pin = np.array([shapely.to_wkb(Point(121000.0, 487000.0))], dtype=object)
     pyogrio.raw.write(
-        path, geometry=pin, field_data=[np.array(["take-off"], dtype=object)], fields=["name"],
-        crs="EPSG:28992", geometry_type="Point", driver="GPKG", layer="pins",
+        path,
+        geometry=pin,
+        field_data=[np.array(["take-off"], dtype=object)],
+        fields=["name"],
+        crs="EPSG:28992",
+        geometry_type="Point",
+        driver="GPKG",
+        layer="pins",
     )
     aoi = load_aoi(path)
     assert "read 1 of 2 layers (those with polygons)" in aoi.note
@@ -575,8 +580,13 @@ def test_vector_file_without_polygons(tmp_path):
     path = tmp_path / "pins.gpkg"
     pins = np.array([shapely.to_wkb(Point(4.9, 52.3)), shapely.to_wkb(Point(4.91, 52.3))], dtype=object)
     pyogrio.raw.write(
-        path, geometry=pins, field_data=[np.array(["a", "b"], dtype=object)], fields=["name"],
-        crs="EPSG:4326", geometry_type="Point", driver="GPKG",
+        path,
+        geometry=pins,
+        field_data=[np.array(["a", "b"], dtype=object)],
+        fields=["name"],
+        crs="EPSG:4326",
+        geometry_type="Point",
+        driver="GPKG",
     )
     message = raises(SiteError, "has no polygon", load_aoi, path)
     assert "2 Point" in message

@@ -18,8 +18,14 @@ def _problem(terrain, heading=None, pitch=(-90.0, -30.0)) -> Problem:
     extent = float(terrain.xs_m[-1])
     lower = np.array([0.0, 0.0, 6.0, 0.0, pitch[0]])
     upper = np.array([extent, extent, 20.0, np.nextafter(360.0, 0.0), pitch[1]])
-    return Problem(n_cam=15, lower=lower, upper=upper, free=np.array([True, True, True, True, pitch[1] > pitch[0]]), terrain=terrain,
-                   heading_deg=heading)
+    return Problem(
+        n_cam=15,
+        lower=lower,
+        upper=upper,
+        free=np.array([True, True, True, True, pitch[1] > pitch[0]]),
+        terrain=terrain,
+        heading_deg=heading,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +58,7 @@ def test_children_follow_the_operators_and_decode_as_the_problem_does(terrain, h
             assert np.array_equal(child_poses[c], problem.decode(children[c]))
             assert np.array_equal(changed[c], (children[c] != genomes[mothers[c]]).any(axis=1))
         parent_rows = {row.tobytes() for g in genomes for row in g}
-        for c, child in enumerate(children):
+        for child in children:
             assert (child >= problem.lower).all() and (child <= problem.upper).all()
             if not problem.free[4]:
                 assert (child[:, 4] == pitch[0]).all()

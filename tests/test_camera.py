@@ -54,8 +54,7 @@ def test_fov_of_nikon_d7100_matches_hand_computation():
 
 
 def test_pixel_pitch_is_the_larger_pixel_side():
-    cam = custom_camera(sensor_w_mm=17.3, sensor_h_mm=13.0, focal_mm=12.0,
-                        image_w_px=5280, image_h_px=3956)
+    cam = custom_camera(sensor_w_mm=17.3, sensor_h_mm=13.0, focal_mm=12.0, image_w_px=5280, image_h_px=3956)
     assert cam.pixel_pitch_mm == pytest.approx(13.0 / 3956)
     assert cam.pixel_pitch_mm > 17.3 / 5280
 
@@ -108,8 +107,7 @@ def test_thesis_far_plane_45_m_gives_half_a_centimetre_for_the_nikon():
 def test_thesis_code_camera_gives_half_a_centimetre_at_45_m():
     # The appendix code: focalLength = .014 (m), 4000 x 3000 px, farPlane = 45; on the GoPro's
     # 1.55 um pixel grid eq. 3.1 gives 45 m * 1.55 um / 14 mm = 4.98 mm/px.
-    code_cam = custom_camera(name="thesis-code", sensor_w_mm=6.2, sensor_h_mm=4.65,
-                             focal_mm=14.0, image_w_px=4000, image_h_px=3000)
+    code_cam = custom_camera(name="thesis-code", sensor_w_mm=6.2, sensor_h_mm=4.65, focal_mm=14.0, image_w_px=4000, image_h_px=3000)
     assert code_cam.gsd_m(45.0) == pytest.approx(0.005, rel=0.01)
 
 
@@ -187,8 +185,7 @@ def test_every_catalog_entry_is_valid_and_documented(name):
 
 
 def test_catalog_holds_the_thesis_cameras_and_five_survey_drones():
-    for name in ("gopro-hero3-black-12mp", "gopro-hero3-black-2mp", "nikon-d7100-35mm",
-                 "panasonic-lumix-zs30"):
+    for name in ("gopro-hero3-black-12mp", "gopro-hero3-black-2mp", "nikon-d7100-35mm", "panasonic-lumix-zs30"):
         assert name in CATALOG
     assert get_camera("panasonic-lumix-zs30").focal_mm == pytest.approx(4.3)  # not 24
     drones = {cam.drone for cam in list_cameras() if cam.drone and "Phantom 2" not in cam.drone}
@@ -292,8 +289,7 @@ def test_focal_length_error_warns_about_35mm_equivalent():
 
 def test_sensor_and_image_in_different_orientations_are_rejected():
     with pytest.raises(CameraError, match="sensor_w_mm x sensor_h_mm"):
-        custom_camera(sensor_w_mm=13.2, sensor_h_mm=8.8, focal_mm=8.8,
-                      image_w_px=3648, image_h_px=5472)
+        custom_camera(sensor_w_mm=13.2, sensor_h_mm=8.8, focal_mm=8.8, image_w_px=3648, image_h_px=5472)
 
 
 def test_bad_name_is_rejected():
@@ -310,10 +306,8 @@ def test_custom_camera_checks_field_names():
 
 
 def test_custom_camera_normalises_numeric_types():
-    cam = custom_camera(sensor_w_mm=np.float32(12), sensor_h_mm=9, focal_mm=8,
-                        image_w_px=np.int64(4000), image_h_px=3000.0)
+    cam = custom_camera(sensor_w_mm=np.float32(12), sensor_h_mm=9, focal_mm=8, image_w_px=np.int64(4000), image_h_px=3000.0)
     assert type(cam.sensor_w_mm) is float and type(cam.image_w_px) is int
     assert type(cam.image_h_px) is int
-    assert cam == custom_camera(sensor_w_mm=12.0, sensor_h_mm=9.0, focal_mm=8.0,
-                                image_w_px=4000, image_h_px=3000)
+    assert cam == custom_camera(sensor_w_mm=12.0, sensor_h_mm=9.0, focal_mm=8.0, image_w_px=4000, image_h_px=3000)
     assert cam.name == "custom" and cam.source

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from affine import Affine
+from conftest import DATA, write_geojson_polygon, write_geotiff, write_job
 from pyproj import Transformer
 
-from conftest import DATA, write_geojson_polygon, write_geotiff, write_job
 from voar.site.demo import _data_file
 
 MINNESOTA_DEM = _data_file("dem_minnesota_lidar_1m_epsg26915.tif")
@@ -32,7 +32,7 @@ def _aoi_ring(d=0.0005, dx=0.0):
 
 def _job(tmp_path, site_lines: str, extra: str = "") -> Path:
     store = tmp_path / "store"
-    return write_job(tmp_path / "job.toml", f"[site]\n{site_lines}\n{extra}\n[store]\npath = \"{store}\"\n")
+    return write_job(tmp_path / "job.toml", f'[site]\n{site_lines}\n{extra}\n[store]\npath = "{store}"\n')
 
 
 def _assert_user_error(code, out, err, fragment, tmp_path):
@@ -64,12 +64,27 @@ def _bad_inputs(tmp_path):
         "missing job file": (lambda: ["plan", tmp_path / "nope.toml"], "does not exist"),
         "bad toml": (lambda: ["plan", text_file("bad.toml", "[site\ndemo = 1")], "is not valid TOML"),
         "unknown key": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"\ncel_m = 2')], "unknown key 'cel_m' in section [site]"),
-        "negative cell size": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"'), "--set", "site.cell_m=-1"], "site.cell_m is invalid"),
-        "negative parallax": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"'), "--set", "fitness.min_parallax_deg=-5"],
-                              "fitness.min_parallax_deg is invalid"),
-        "unknown camera": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"', '[camera]\nmodel = "gopro-hero9"')], "Unknown camera 'gopro-hero9'"),
+        "negative cell size": (
+            lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"'), "--set", "site.cell_m=-1"],
+            "site.cell_m is invalid",
+        ),
+        "negative parallax": (
+            lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"'), "--set", "fitness.min_parallax_deg=-5"],
+            "fitness.min_parallax_deg is invalid",
+        ),
+        "unknown camera": (
+            lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"', '[camera]\nmodel = "gopro-hero9"')],
+            "Unknown camera 'gopro-hero9'",
+        ),
         "zero focal length": (
-            lambda: ["plan", _job(tmp_path, 'demo = "tintic-mill"', "[camera.custom]\nsensor_w_mm = 6.2\nsensor_h_mm = 4.65\nfocal_mm = 0\nimage_w_px = 4000\nimage_h_px = 3000")],
+            lambda: [
+                "plan",
+                _job(
+                    tmp_path,
+                    'demo = "tintic-mill"',
+                    "[camera.custom]\nsensor_w_mm = 6.2\nsensor_h_mm = 4.65\nfocal_mm = 0\nimage_w_px = 4000\nimage_h_px = 3000",
+                ),
+            ],
             "focal_mm",
         ),
         "unknown built-in site": (lambda: ["plan", _job(tmp_path, 'demo = "tintic-mil"')], "did you mean 'tintic-mill'"),
@@ -78,8 +93,14 @@ def _bad_inputs(tmp_path):
         "missing DEM file": (lambda: job_with(good_aoi(), tmp_path / "none.tif"), "does not exist"),
         "DEM not a raster": (lambda: job_with(good_aoi(), text_file("fake.tif", "not a tiff")), "is not a raster"),
         "DEM without CRS": (lambda: job_with(good_aoi(), _utm_dem(tmp_path / "nocrs.tif", crs=None)), "no coordinate reference system"),
-        "AOI outside DEM": (lambda: job_with(write_geojson_polygon(tmp_path / "far.geojson", _aoi_ring(dx=0.05)), good_dem()), "does not overlap"),
-        "AOI partly outside DEM": (lambda: job_with(write_geojson_polygon(tmp_path / "part.geojson", _aoi_ring(dx=0.0015)), good_dem()), "covers only"),
+        "AOI outside DEM": (
+            lambda: job_with(write_geojson_polygon(tmp_path / "far.geojson", _aoi_ring(dx=0.05)), good_dem()),
+            "does not overlap",
+        ),
+        "AOI partly outside DEM": (
+            lambda: job_with(write_geojson_polygon(tmp_path / "part.geojson", _aoi_ring(dx=0.0015)), good_dem()),
+            "covers only",
+        ),
         "all nodata": (lambda: job_with(good_aoi(), _utm_dem(tmp_path / "nodata.tif", value=-9999, nodata=-9999)), "only nodata"),
         "empty KML": (lambda: job_with(text_file("empty.kml", ""), good_dem()), "is empty"),
         "KML without polygon": (
@@ -94,7 +115,9 @@ def _bad_inputs(tmp_path):
         ),
         "self-intersecting polygon": (
             lambda: job_with(
-                write_geojson_polygon(tmp_path / "bowtie.geojson", [(-111.856, 39.956), (-111.854, 39.958), (-111.854, 39.956), (-111.856, 39.958)]),
+                write_geojson_polygon(
+                    tmp_path / "bowtie.geojson", [(-111.856, 39.956), (-111.854, 39.958), (-111.854, 39.956), (-111.856, 39.958)]
+                ),
                 good_dem(),
             ),
             "Self-intersection",
@@ -146,15 +169,32 @@ def test_relative_paths_in_a_job_are_relative_to_it(tmp_path, cli, monkeypatch):
 
 def test_demo_writes_a_run_directory(tmp_path, cli, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, out, err = cli("demo", "--quiet", "--json", "--set", "optimizer.generations=10", "--set", "site.cell_m=3", "--set", "network.photos=30")
+    code, out, err = cli(
+        "demo", "--quiet", "--json", "--set", "optimizer.generations=10", "--set", "site.cell_m=3", "--set", "network.photos=30"
+    )
     assert code == 0, err
     summary = json.loads(out)
     run_dir = Path(summary["run_dir"])
     assert run_dir.is_dir() and run_dir.parent == Path("runs")
     expected = {
-        "job.toml", "overrides.json", "summary.json", "checkpoint.pkl", "history.parquet", "network.parquet",
-        "network.csv", "grid.csv", "site.png", "coverage.png", "grid-coverage.png", "convergence.png", "network3d.png",
-        "route3d.png", "route-plan.png", "profile.png", "missions", "report.html",
+        "job.toml",
+        "overrides.json",
+        "summary.json",
+        "checkpoint.pkl",
+        "history.parquet",
+        "network.parquet",
+        "network.csv",
+        "grid.csv",
+        "site.png",
+        "coverage.png",
+        "grid-coverage.png",
+        "convergence.png",
+        "network3d.png",
+        "route3d.png",
+        "route-plan.png",
+        "profile.png",
+        "missions",
+        "report.html",
     }
     assert {p.name for p in run_dir.iterdir()} == expected
     missions = {p.suffix for p in (run_dir / "missions").iterdir()}

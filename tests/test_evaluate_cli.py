@@ -56,7 +56,10 @@ def test_evaluate_takes_lat_lon_alt_csv(grid_run, cli, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path / "work")
     csv_path = tmp_path / "poses" / "geo.csv"
     rows = ["lat,lon,alt,yaw_deg,pitch_deg"]
-    rows += [f"{a:.9f},{o:.9f},{z:.3f},{y},{p}" for a, o, z, y, p in zip(table["lat"], table["lon"], table["alt"], table["yaw_deg"], table["pitch_deg"])]
+    rows += [
+        f"{a:.9f},{o:.9f},{z:.3f},{y},{p}"
+        for a, o, z, y, p in zip(table["lat"], table["lon"], table["alt"], table["yaw_deg"], table["pitch_deg"])
+    ]
     csv_path.write_text("\n".join(rows) + "\n")
     code, out, err = cli("evaluate", DEMO, *FAST, "--poses", csv_path, "--json")
     assert code == 0, err
@@ -102,11 +105,10 @@ def test_grid_runs_on_every_builtin_site(cli, site):
 
 def test_evaluate_function_maps_back_to_site_order():
     from voar.camera import get_camera
-    from voar.config import SiteSpec
+    from voar.config import CameraSpec, FitnessSpec, SiteSpec
     from voar.evaluate import evaluate
     from voar.kernels import reference
     from voar.kernels.scene import scene_for
-    from voar.config import CameraSpec, FitnessSpec
     from voar.site import build_site
 
     site = build_site(SiteSpec(demo="tintic-mill", cell_m=4.0))

@@ -16,15 +16,22 @@ from voar.cli import main
 from voar.config import job_from_text
 from voar.errors import ConfigError
 from voar.grid import standard_grid
+from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.scene import scene_for
 from voar.optimize.fewest import cheapest_removal, functional_coverage, grid_curve, step_generations
-from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.store import RunStore
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
-SMALL = ["site.cell_m=3", "network.photos=30", "optimizer.population=8", "optimizer.generations=40", "optimizer.islands=2",
-         "optimizer.migration_interval=10", "network.target_step_generations=10"]
+SMALL = [
+    "site.cell_m=3",
+    "network.photos=30",
+    "optimizer.population=8",
+    "optimizer.generations=40",
+    "optimizer.islands=2",
+    "optimizer.migration_interval=10",
+    "network.target_step_generations=10",
+]
 
 
 @pytest.mark.parametrize("objective", ["coverage", "thesis", "reconstruction"])

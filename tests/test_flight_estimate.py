@@ -29,8 +29,16 @@ def test_kernel_matches_the_numpy_reference(seed):
     for n in (1, 2, 3, 7, 25, 60):
         pos, yaw = random_network(rng, n)
         home = np.array([rng.uniform(0, 250), rng.uniform(0, 250), 1405.0])
-        params = np.array([rng.uniform(2, 12), rng.uniform(1, 4), rng.uniform(0.5, 3), rng.uniform(20, 120), rng.uniform(0, 8),
-                           np.nan if seed % 2 else rng.uniform(0, 360)])
+        params = np.array(
+            [
+                rng.uniform(2, 12),
+                rng.uniform(1, 4),
+                rng.uniform(0.5, 3),
+                rng.uniform(20, 120),
+                rng.uniform(0, 8),
+                np.nan if seed % 2 else rng.uniform(0, 360),
+            ]
+        )
         fast = flight_estimate_s(pos, yaw, home, params, 7.5)
         slow = reference.flight_estimate_s(pos, yaw, home, params, 7.5)
         assert fast == pytest.approx(slow, rel=1e-12, abs=1e-9)

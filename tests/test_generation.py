@@ -19,7 +19,7 @@ def children_of(rng, parents, terrain):
     n_parents, n_cam = parents.shape[:2]
     mothers = rng.integers(n_parents, size=2 * n_parents)
     child_poses = parents[mothers].copy()
-    for c, m in enumerate(mothers):
+    for c in range(len(mothers)):
         kind = c % 5
         which = rng.choice(n_cam, size=1 + c % 3, replace=False)
         if kind == 0:
@@ -56,12 +56,14 @@ def test_children_score_and_survive_as_full_evaluations(objective, threads):
     counts = PopulationCounts(ev, n_cam, n_parents)
     counts.POOL_SLACK, counts.POOL_MIN_VIEWS = 1, 0  # compact whenever there is anything to drop
     genomes = parents.reshape(n_parents, -1)  # any bytes unique per network serve as its genome
-    assert counts.set_parents(genomes, lambda g: (ev.state(g.reshape(n_cam, 5)), g.reshape(n_cam, 5),
-                                                  ev.cameras(g.reshape(n_cam, 5)), True)) == n_parents
+    assert (
+        counts.set_parents(genomes, lambda g: (ev.state(g.reshape(n_cam, 5)), g.reshape(n_cam, 5), ev.cameras(g.reshape(n_cam, 5)), True))
+        == n_parents
+    )
     assert_rows_hold(counts, scene, parents)
     afresh = 0
     with ThreadPoolExecutor(threads) as pool:
-        for generation in range(4):
+        for _ in range(4):
             child_poses, changed, mothers = children_of(rng, parents, terrain)
             child_ids = np.where(changed, -1, counts.parent_ids()[mothers])
             fixed, full = counts.score(child_poses, changed, mothers, child_ids, pool, threads)
@@ -88,8 +90,9 @@ def test_the_local_search_move_on_rows_scores_as_full_evaluations():
     parents[1] = parents[0]  # equal networks share a row
     ev = Evaluator(scene)
     counts = PopulationCounts(ev, n_cam, 3)
-    counts.set_parents(parents.reshape(3, -1), lambda g: (ev.state(g.reshape(n_cam, 5)), g.reshape(n_cam, 5), ev.cameras(g.reshape(n_cam, 5)),
-                                                          True))
+    counts.set_parents(
+        parents.reshape(3, -1), lambda g: (ev.state(g.reshape(n_cam, 5)), g.reshape(n_cam, 5), ev.cameras(g.reshape(n_cam, 5)), True)
+    )
     assert counts.parent_rows[0] == counts.parent_rows[1]
     # Removals: the near copies (the last two slots) are counted afresh, the others by delta.
     slots = np.arange(n_cam)

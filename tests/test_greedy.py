@@ -10,12 +10,12 @@ import pytest
 
 from tests.test_kernels import CAMERA, random_poses, random_scene
 from voar.config import job_from_text
+from voar.inputs import camera_for, site_for
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.fitness import coverage_metrics
 from voar.kernels.scene import scene_for
 from voar.optimize.greedy import Gains, candidate_lattice, candidate_views, greedy, view_gain
-from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem, problem_for
-from voar.inputs import camera_for, site_for
+from voar.optimize.problem import AGL, PITCH, YAW, Problem, X, Y, problem_for
 from voar.site.samples import KIND_WALL
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
@@ -75,8 +75,18 @@ def test_gains_next_to_chosen_photos_count_only_the_parallax_they_add(objective,
         assert gains.of(c)[0] == pytest.approx(expected, abs=1e-9 * max(abs(state.score), 1.0)), c
         checked += gains._near_chosen(c)
         lo, hi = cands.indptr[c], cands.indptr[c + 1]
-        counting_all = view_gain(cands.index[lo:hi], cands.sector[lo:hi], state.views, state.sector_counts, state.occupied, scene.weight,
-                                 scene.min_views, scene.views_cap, scene.objective, scene.sectors)
+        counting_all = view_gain(
+            cands.index[lo:hi],
+            cands.sector[lo:hi],
+            state.views,
+            state.sector_counts,
+            state.occupied,
+            scene.weight,
+            scene.min_views,
+            scene.views_cap,
+            scene.objective,
+            scene.sectors,
+        )
         lowered += counting_all > expected + 1e-6
     assert checked >= 6 and lowered >= 3, (checked, lowered)
     batch, batch_cover = gains.many(np.arange(cands.m), threads=2)
@@ -127,7 +137,7 @@ def test_greedy_stops_at_the_target_coverage():
 
 @pytest.fixture(scope="module")
 def demo():
-    job = job_from_text(DEMO.read_text(), path=DEMO, overrides=["site.cell_m=3", "network.pitch=\"free\""])
+    job = job_from_text(DEMO.read_text(), path=DEMO, overrides=["site.cell_m=3", 'network.pitch="free"'])
     site, camera = site_for(job), camera_for(job)
     return job, site, camera
 
@@ -174,8 +184,16 @@ def test_greedy_on_the_demo_gives_distinct_photos_inside_the_bounds(demo):
 
 # -- the greedy network as the islands' start, and alone -------------------------------------
 
-SMALL = ["site.cell_m=3", "network.photos=20", "optimizer.population=8", "optimizer.generations=30", "optimizer.islands=2",
-         "optimizer.migration_interval=10", 'optimizer.init="greedy"', "optimizer.local_search=0.5"]
+SMALL = [
+    "site.cell_m=3",
+    "network.photos=20",
+    "optimizer.population=8",
+    "optimizer.generations=30",
+    "optimizer.islands=2",
+    "optimizer.migration_interval=10",
+    'optimizer.init="greedy"',
+    "optimizer.local_search=0.5",
+]
 
 
 @pytest.fixture(scope="module")
@@ -185,10 +203,12 @@ def memetic():
     scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
     problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
     from voar.grid import standard_grid
-    from voar.optimize.search import seed_genomes
     from voar.inputs import grid_spec_for
+    from voar.optimize.search import seed_genomes
 
-    seeds, lattice = seed_genomes(job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print)
+    seeds, lattice = seed_genomes(
+        job, problem, standard_grid(site, camera, grid_spec_for(job), job.spec.network), scene, site, camera, print
+    )
     return job, scene, problem, seeds, lattice
 
 
@@ -200,7 +220,9 @@ def _islands(memetic, backend_cls):
     settings = GASettings.from_spec(job.spec.optimizer)
     backend = backend_cls(scene, problem, settings, lattice)
     try:
-        return run_archipelago(problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), backend, seed_genomes=seeds, perturb_seeds=True)
+        return run_archipelago(
+            problem, settings, ArchipelagoSettings.from_spec(job.spec.optimizer), backend, seed_genomes=seeds, perturb_seeds=True
+        )
     finally:
         backend.close()
 
@@ -248,12 +270,23 @@ def test_the_local_search_move_keeps_only_a_higher_score(memetic):
     assert len(proposed) == 4 and all(g.tobytes() in rows for g in proposed)
     for g in proposed:
         k = next(i for i in range(lattice.m) if np.array_equal(lattice.genomes[i], g))
-        assert short & set(lattice.index[lattice.indptr[k]:lattice.indptr[k + 1]].tolist())
+        assert short & set(lattice.index[lattice.indptr[k] : lattice.indptr[k + 1]].tolist())
 
 
 def test_plan_method_greedy_writes_a_run_with_the_greedy_network(tmp_path, cli):
-    code, out, err = cli("plan", str(DEMO), "--method", "greedy", "--quiet", "--set", "site.cell_m=3", "--set", "network.photos=20",
-                         "--set", f"store.path={tmp_path.as_posix()!r}".replace("'", '"'))
+    code, out, err = cli(
+        "plan",
+        str(DEMO),
+        "--method",
+        "greedy",
+        "--quiet",
+        "--set",
+        "site.cell_m=3",
+        "--set",
+        "network.photos=20",
+        "--set",
+        f"store.path={tmp_path.as_posix()!r}".replace("'", '"'),
+    )
     assert code == 0, err
     assert "lazy greedy" in out
     run_dir = next(p for p in tmp_path.iterdir() if p.name.startswith("2") and p.is_dir())

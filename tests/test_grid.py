@@ -368,8 +368,14 @@ def test_bad_overlap_is_refused_by_the_spec():
 
 def test_pitch_outside_the_gimbal_is_refused():
     fixed = custom_camera(
-        name="fixed-nadir", sensor_w_mm=13.2, sensor_h_mm=8.8, focal_mm=8.8, image_w_px=5472,
-        image_h_px=3648, gimbal_pitch_min_deg=-90.0, gimbal_pitch_max_deg=-90.0,
+        name="fixed-nadir",
+        sensor_w_mm=13.2,
+        sensor_h_mm=8.8,
+        focal_mm=8.8,
+        image_w_px=5472,
+        image_h_px=3648,
+        gimbal_pitch_min_deg=-90.0,
+        gimbal_pitch_max_deg=-90.0,
     )
     with pytest.raises(ConfigError, match="grid.pitch_deg is -45.*fixed-nadir"):
         grid(synthetic_site(rect(200, 300)), fixed, altitude_agl_m=50.0, pitch_deg=-45.0)

@@ -111,7 +111,9 @@ def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_cha
     runtime_env.write_text('env_vars:\n  VOAR_PROGRESS_S: "0"\n')
     submitted = subprocess.run(
         [sys.executable, "-m", "voar.cli", "submit", job, "--address", head, "--json", "--runtime-env", runtime_env, *sets(overrides)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert submitted.returncode == 0, submitted.stderr
     info = json.loads(submitted.stdout)  # the submitting process has exited; the job runs on
@@ -207,7 +209,9 @@ def test_a_submission_carries_the_job_as_data_in_a_fixed_entrypoint(tmp_path):
     assert env["VOAR_JOB_BASE_DIR"] == str(DEMO.resolve().parent) and request["metadata"]["voar_run_id"] == env["VOAR_RUN_ID"]
 
     uploaded = plan_request(DEMO, FAST, working_dir=ROOT, cwd=tmp_path)
-    assert uploaded["runtime_env"]["working_dir"] == str(ROOT) and uploaded["runtime_env"]["env_vars"]["VOAR_JOB_BASE_DIR"] == str(DEMO.resolve().parent.relative_to(ROOT))
+    assert uploaded["runtime_env"]["working_dir"] == str(ROOT) and uploaded["runtime_env"]["env_vars"]["VOAR_JOB_BASE_DIR"] == str(
+        DEMO.resolve().parent.relative_to(ROOT)
+    )
 
 
 def test_the_cluster_examples_are_what_ray_accepts():

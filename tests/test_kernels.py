@@ -136,8 +136,11 @@ def test_privacy_samples_follow_their_own_scene_and_overflight_rules_poses_out()
     zone = shapely.box(x1 * 0.6, x1 * 0.6, x1 - 2, x1 - 2)
     samples = make_samples(terrain, zone)
     privacy = build_scene(samples, terrain, CAMERA, near_m=0.01, far_m=70.0, max_incidence_deg=90.0)
-    private = SimpleNamespace(xyz=np.vstack([samples.xyz, samples.xyz.mean(axis=0)]), normal=np.vstack([samples.normal, [0, 0, 1.0]]),
-                              weight=np.full(samples.n + 1, -5.0))
+    private = SimpleNamespace(
+        xyz=np.vstack([samples.xyz, samples.xyz.mean(axis=0)]),
+        normal=np.vstack([samples.normal, [0, 0, 1.0]]),
+        weight=np.full(samples.n + 1, -5.0),
+    )
     base = make_samples(terrain, shapely.box(3, 3, x1 - 3, x1 - 3))
     both = build_scene(base, terrain, CAMERA, far_m=30.0, private=private, privacy=privacy, overflight=zone)
     assert both.n == base.n + samples.n + 1 and both.overflight_index == both.n - 1
@@ -154,8 +157,10 @@ def test_privacy_samples_follow_their_own_scene_and_overflight_rules_poses_out()
         private_views = fast.index[fast.index >= base.n]
         seen_private += private_views.size
         # Every privacy view is the privacy scene's own.
-        np.testing.assert_array_equal(np.sort(private_views[private_views < both.overflight_index] - base.n),
-                                      np.sort(privacy.order[camera_views(privacy, pose).index]))
+        np.testing.assert_array_equal(
+            np.sort(private_views[private_views < both.overflight_index] - base.n),
+            np.sort(privacy.order[camera_views(privacy, pose).index]),
+        )
     assert both.overflight_index in camera_views(both, poses[0]).index
     assert seen_private > samples.n // 10, "the test needs private points in view"
     assert Evaluator(both).state(poses).score == ref.score(both, poses)
@@ -198,8 +203,16 @@ def test_chains_of_derived_networks_keep_the_exact_score_and_build_the_right_cou
     if private:
         weights = np.ones(scene.n)
         weights[: scene.n // 5] = -1.5
-        scene = build_scene(make_samples(terrain, shapely.box(3, 3, terrain.xs_m[-1] - 3, terrain.xs_m[-1] - 3)), terrain, CAMERA,
-                            far_m=30.0, weights=weights, objective=objective, views_cap=cap, sectors=5)
+        scene = build_scene(
+            make_samples(terrain, shapely.box(3, 3, terrain.xs_m[-1] - 3, terrain.xs_m[-1] - 3)),
+            terrain,
+            CAMERA,
+            far_m=30.0,
+            weights=weights,
+            objective=objective,
+            views_cap=cap,
+            sectors=5,
+        )
     rng = np.random.default_rng(7)
     poses = random_poses(rng, terrain, 6 if JIT_DISABLED else 15)
     ev = Evaluator(scene)
@@ -281,9 +294,9 @@ def test_skipping_cells_below_the_ray_changes_no_visibility_set():
     import dataclasses
 
     from voar.config import load_job
+    from voar.inputs import camera_for, site_for
     from voar.kernels.scene import scene_for
     from voar.optimize.problem import problem_for
-    from voar.inputs import camera_for, site_for
 
     job = load_job(Path(__file__).parents[1] / "jobs" / "demo-mill.toml", ['site.demo="amsterdam-ahn3"', "network.photos=40"])
     site, camera = site_for(job), camera_for(job)
@@ -300,8 +313,8 @@ def test_skipping_cells_below_the_ray_changes_no_visibility_set():
 
 def test_the_line_of_sight_meets_a_step_as_a_vertical_face():
     """A 6 m step between columns 10 and 11 stands as a face at x = 10.5, not the bilinear ramp."""
-    from voar.kernels.visibility import _line_of_sight
     from voar.kernels.scene import BLOCK_CELLS
+    from voar.kernels.visibility import _line_of_sight
 
     z = np.zeros((21, 21))
     z[:, 11:] = 6.0
@@ -316,8 +329,23 @@ def test_the_line_of_sight_meets_a_step_as_a_vertical_face():
         ((9.0, 10.0, 0.1), (16.0, 10.0, 27.2), False),
     ]
     for start, cam, clear in cases:
-        kernel = _line_of_sight(*start, *cam, scene.heights, scene.surface_arrays, scene.gx0, scene.gy0, scene.cell, scene.block_max, BLOCK_CELLS, scene.cell_max, scene.zmax, scene.step_m)
-        twin = ref.line_of_sight(np.array([start]), np.array(cam), scene.heights, scene.gx0, scene.gy0, scene.cell, scene.step_m, scene.surface)[0]
+        kernel = _line_of_sight(
+            *start,
+            *cam,
+            scene.heights,
+            scene.surface_arrays,
+            scene.gx0,
+            scene.gy0,
+            scene.cell,
+            scene.block_max,
+            BLOCK_CELLS,
+            scene.cell_max,
+            scene.zmax,
+            scene.step_m,
+        )
+        twin = ref.line_of_sight(
+            np.array([start]), np.array(cam), scene.heights, scene.gx0, scene.gy0, scene.cell, scene.step_m, scene.surface
+        )[0]
         assert kernel == twin == clear, (start, cam)
     # The wall's samples stand on that face, facing west.
     wall = samples.kind == 2

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import shapely
 from affine import Affine
+from conftest import write_geojson_polygon, write_geotiff, write_job
 from pyproj import Transformer
 
-from conftest import write_geojson_polygon, write_geotiff, write_job
 from voar.camera import get_camera
 from voar.config import NetworkSpec, OptimizerSpec, RouteSpec, SiteSpec
 from voar.errors import InfeasibleMission, SiteError
@@ -41,11 +41,23 @@ def _aoi(tmp_path, half=60.0, chamfer=0.0) -> Path:
     to_ll = Transformer.from_crs(UTM, "EPSG:4326", always_xy=True)
     square = shapely.box(cx - half, cy - half, cx + half, cy + half)
     if chamfer:
-        square = square.intersection(shapely.Point(cx, cy).buffer(np.hypot(half, half) - chamfer, quad_segs=1).envelope
-                                     .intersection(shapely.box(cx - half, cy - half, cx + half, cy + half)))
-        square = shapely.Polygon([(cx - half + chamfer, cy - half), (cx + half - chamfer, cy - half), (cx + half, cy - half + chamfer),
-                                  (cx + half, cy + half - chamfer), (cx + half - chamfer, cy + half), (cx - half + chamfer, cy + half),
-                                  (cx - half, cy + half - chamfer), (cx - half, cy - half + chamfer)])
+        square = square.intersection(
+            shapely.Point(cx, cy)
+            .buffer(np.hypot(half, half) - chamfer, quad_segs=1)
+            .envelope.intersection(shapely.box(cx - half, cy - half, cx + half, cy + half))
+        )
+        square = shapely.Polygon(
+            [
+                (cx - half + chamfer, cy - half),
+                (cx + half - chamfer, cy - half),
+                (cx + half, cy - half + chamfer),
+                (cx + half, cy + half - chamfer),
+                (cx + half - chamfer, cy + half),
+                (cx - half + chamfer, cy + half),
+                (cx - half, cy + half - chamfer),
+                (cx - half, cy - half + chamfer),
+            ]
+        )
     ring = [to_ll.transform(x, y) for x, y in square.exterior.coords]
     return write_geojson_polygon(tmp_path / "aoi.geojson", ring)
 
@@ -204,7 +216,9 @@ def test_plan_with_exclude_reports_coverage_of_the_known_area(tmp_path, cli, mon
     monkeypatch.chdir(tmp_path)
     dem = _dsm(tmp_path)
     aoi = _aoi(tmp_path)
-    job = write_job(tmp_path / "job.toml", f"""
+    job = write_job(
+        tmp_path / "job.toml",
+        f"""
 name = "lake"
 [site]
 aoi = "{aoi.name}"
@@ -217,7 +231,8 @@ photos = 20
 generations = 8
 islands = 1
 population = 12
-""")
+""",
+    )
     code, out, err = cli("plan", str(job), "--quiet", "--json")
     assert code == 0, err
     summary = json.loads(out)

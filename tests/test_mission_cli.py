@@ -16,8 +16,18 @@ from voar.store import RunStore
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
 VEHICLE = Path(__file__).parent / "mavlink_vehicle.py"
 # Nadir: a DJI Ground Station .awm mission holds no gimbal setting, so the free-pitch demo skips it.
-FAST = ["--set", "site.cell_m=3", "--set", "optimizer.generations=10", "--set", "network.photos=30", "--set", "route.battery_min=4",
-        "--set", 'network.pitch="nadir"']
+FAST = [
+    "--set",
+    "site.cell_m=3",
+    "--set",
+    "optimizer.generations=10",
+    "--set",
+    "network.photos=30",
+    "--set",
+    "route.battery_min=4",
+    "--set",
+    'network.pitch="nadir"',
+]
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +107,9 @@ def test_upload_a_sortie_to_a_vehicle(planned, cli):
     proc = subprocess.Popen([sys.executable, str(VEHICLE)], stdout=subprocess.PIPE, text=True)
     try:
         port = int(proc.stdout.readline())
-        code, out, err = cli("upload", summary["run_id"], "--store", store, "--sortie", "2", "--connect", f"tcp:127.0.0.1:{port}", "--timeout", "1", "--json")
+        code, out, err = cli(
+            "upload", summary["run_id"], "--store", store, "--sortie", "2", "--connect", f"tcp:127.0.0.1:{port}", "--timeout", "1", "--json"
+        )
     finally:
         proc.terminate()
         proc.wait(timeout=10)
@@ -112,7 +124,18 @@ def test_upload_to_nothing_exits_1_and_an_unknown_sortie_exits_2(planned, cli):
     code, out, err = cli("upload", summary["run_id"], "--store", store, "--sortie", "99", "--connect", "tcp:127.0.0.1:9")
     assert code == 2 and "has no sortie 99" in err
     code, out, err = cli(
-        "upload", summary["run_id"], "--store", store, "--sortie", "1", "--connect", "udpout:127.0.0.1:9", "--timeout", "0.5", "--heartbeat-timeout", "1"
+        "upload",
+        summary["run_id"],
+        "--store",
+        store,
+        "--sortie",
+        "1",
+        "--connect",
+        "udpout:127.0.0.1:9",
+        "--timeout",
+        "0.5",
+        "--heartbeat-timeout",
+        "1",
     )
     assert code == 1 and "heartbeat" in err.lower() and "Traceback" not in err
 

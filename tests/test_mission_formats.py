@@ -64,18 +64,28 @@ def demo() -> Mission:
 def on_camera(mission: Mission, name: str) -> Mission:
     camera = CATALOG[name]
     return dataclasses.replace(
-        mission, camera=camera.name, drone=camera.drone,
-        gimbal_pitch_min_deg=camera.gimbal_pitch_min_deg, gimbal_pitch_max_deg=camera.gimbal_pitch_max_deg,
+        mission,
+        camera=camera.name,
+        drone=camera.drone,
+        gimbal_pitch_min_deg=camera.gimbal_pitch_min_deg,
+        gimbal_pitch_max_deg=camera.gimbal_pitch_max_deg,
     )
 
 
 def corner(a: MissionItem, b: MissionItem, lift_m: float = 6.0) -> MissionItem:
     """A transit corner half-way between two items, lifted over the terrain."""
     return MissionItem(
-        lat=(a.lat + b.lat) / 2, lon=(a.lon + b.lon) / 2,
-        alt_amsl_m=max(a.alt_amsl_m, b.alt_amsl_m) + lift_m, alt_rel_m=max(a.alt_rel_m, b.alt_rel_m) + lift_m,
-        alt_agl_m=max(a.alt_agl_m, b.alt_agl_m) + lift_m, photo=-1, yaw_deg=math.nan, pitch_deg=math.nan,
-        turn_s=0.0, hold_s=0.0, arrival_s=a.arrival_s,
+        lat=(a.lat + b.lat) / 2,
+        lon=(a.lon + b.lon) / 2,
+        alt_amsl_m=max(a.alt_amsl_m, b.alt_amsl_m) + lift_m,
+        alt_rel_m=max(a.alt_rel_m, b.alt_rel_m) + lift_m,
+        alt_agl_m=max(a.alt_agl_m, b.alt_agl_m) + lift_m,
+        photo=-1,
+        yaw_deg=math.nan,
+        pitch_deg=math.nan,
+        turn_s=0.0,
+        hold_s=0.0,
+        arrival_s=a.arrival_s,
     )
 
 
@@ -83,8 +93,9 @@ def with_corners(mission: Mission) -> Mission:
     """Sortie 1 with a corner before its first photo and one between its first two photos."""
     first = mission.sorties[0]
     items = first.items
-    lead = dataclasses.replace(corner(items[0], items[0]), lat=(mission.home_lat + items[0].lat) / 2,
-                               lon=(mission.home_lon + items[0].lon) / 2, arrival_s=0.0)
+    lead = dataclasses.replace(
+        corner(items[0], items[0]), lat=(mission.home_lat + items[0].lat) / 2, lon=(mission.home_lon + items[0].lon) / 2, arrival_s=0.0
+    )
     items = (lead, items[0], corner(items[0], items[1]), *items[1:])
     return dataclasses.replace(mission, sorties=(dataclasses.replace(first, items=items), *mission.sorties[1:]))
 
@@ -112,8 +123,7 @@ def read_kmz(path: Path):
     with zipfile.ZipFile(path) as archive:
         names = archive.namelist()
         assert "wpmz/template.kml" in names and "wpmz/waylines.wpml" in names
-        return (etree.fromstring(archive.read("wpmz/template.kml")),
-                etree.fromstring(archive.read("wpmz/waylines.wpml")))
+        return (etree.fromstring(archive.read("wpmz/template.kml")), etree.fromstring(archive.read("wpmz/waylines.wpml")))
 
 
 def placemarks(root):
@@ -186,8 +196,7 @@ def test_wpml_photo_actions_are_yaw_gimbal_hover_photo_and_corners_have_none(dem
                 assert int(wtext(group, "w:actionGroupStartIndex")) == index
                 assert int(wtext(group, "w:actionGroupEndIndex")) == index
                 actions = group.findall("w:action", NS)
-                assert [wtext(a, "w:actionActuatorFunc") for a in actions] == [
-                    "rotateYaw", "gimbalRotate", "hover", "takePhoto"]
+                assert [wtext(a, "w:actionActuatorFunc") for a in actions] == ["rotateYaw", "gimbalRotate", "hover", "takePhoto"]
                 assert [int(wtext(a, "w:actionId")) for a in actions] == [0, 1, 2, 3]
                 yaw, gimbal, hover, photo = (a.find("w:actionActuatorFuncParam", NS) for a in actions)
                 aircraft_heading = float(wtext(yaw, "w:aircraftHeading"))
@@ -338,8 +347,20 @@ def test_litchi_refuses_more_than_99_waypoints(demo, tmp_path):
 
 # --- DJI Ground Station .awm ------------------------------------------------------------------
 
-AWM_FIELDS = ["Latitude", "Longitude", "Altitude", "Speed", "TimeLimit", "YawDegree", "HoldTime", "StartDelay",
-              "Period", "RepeatTime", "RepeatDistance", "TurnMode"]
+AWM_FIELDS = [
+    "Latitude",
+    "Longitude",
+    "Altitude",
+    "Speed",
+    "TimeLimit",
+    "YawDegree",
+    "HoldTime",
+    "StartDelay",
+    "Period",
+    "RepeatTime",
+    "RepeatDistance",
+    "TurnMode",
+]
 
 
 def read_awm(path: Path):
@@ -437,9 +458,11 @@ def test_kml_has_the_route_photos_footprints_and_site_of_every_sortie(demo, tmp_
         points = kml_coords(route)
         take_off = mission.home_ground_amsl_m + mission.takeoff_rel_m
         home = (mission.home_lon, mission.home_lat)
-        expected = ([(*home, mission.home_ground_amsl_m), (*home, take_off)]
-                    + [(i.lon, i.lat, i.alt_amsl_m) for i in sortie.items]
-                    + [(*home, take_off), (*home, mission.home_ground_amsl_m)])
+        expected = (
+            [(*home, mission.home_ground_amsl_m), (*home, take_off)]
+            + [(i.lon, i.lat, i.alt_amsl_m) for i in sortie.items]
+            + [(*home, take_off), (*home, mission.home_ground_amsl_m)]
+        )
         assert len(points) == len(expected)
         for (lon, lat, z), (elon, elat, ez) in zip(points, expected):
             assert abs(lon - elon) < POS_TOL_DEG and abs(lat - elat) < POS_TOL_DEG and abs(z - ez) < ALT_TOL_M
@@ -453,7 +476,7 @@ def test_kml_has_the_route_photos_footprints_and_site_of_every_sortie(demo, tmp_
             assert float(data["pitch_deg"]) == pytest.approx(item.pitch_deg)
             assert float(data["alt_agl_m"]) == pytest.approx(item.alt_agl_m)
             assert "gimbal pitch" in mark.findtext("k:description", namespaces=NS)
-            (lon, lat, z), = kml_coords(mark)
+            ((lon, lat, z),) = kml_coords(mark)
             assert abs(lon - item.lon) < POS_TOL_DEG and abs(lat - item.lat) < POS_TOL_DEG
             assert abs(z - item.alt_amsl_m) < ALT_TOL_M
 
@@ -501,7 +524,13 @@ def test_geojson_is_valid_rfc_7946_with_every_kind_of_feature(demo, tmp_path):
     kinds = [f["properties"]["kind"] for f in features]
     n_photos = sum(len(s.photos) for s in mission.sorties)
     assert {k: kinds.count(k) for k in set(kinds)} == {
-        "aoi": 1, "fence": 1, "private_zone": 1, "route": 4, "photo": n_photos, "footprint": n_photos}
+        "aoi": 1,
+        "fence": 1,
+        "private_zone": 1,
+        "route": 4,
+        "photo": n_photos,
+        "footprint": n_photos,
+    }
 
     for feature in features:
         geometry = shape(feature["geometry"])
@@ -530,8 +559,10 @@ def test_geojson_is_valid_rfc_7946_with_every_kind_of_feature(demo, tmp_path):
             assert props["photo"] == item.photo
             assert props["yaw_deg"] == pytest.approx(item.yaw_deg) and props["pitch_deg"] == pytest.approx(item.pitch_deg)
             assert abs(props["alt_rel_m"] - item.alt_rel_m) < ALT_TOL_M
-            (footprint,) = [f for f in features
-                            if f["properties"]["kind"] == "footprint" and f["properties"]["photo"] == item.photo]
+            (footprint,) = [f for f in features if f["properties"]["kind"] == "footprint" and f["properties"]["photo"] == item.photo]
             # The same ring, perhaps turned counterclockwise for RFC 7946.
-            assert shape(footprint["geometry"]).normalize().equals_exact(
-                shapely.Polygon(mission.footprints[item.photo]).normalize(), POS_TOL_DEG)
+            assert (
+                shape(footprint["geometry"])
+                .normalize()
+                .equals_exact(shapely.Polygon(mission.footprints[item.photo]).normalize(), POS_TOL_DEG)
+            )

@@ -43,8 +43,12 @@ FAST = dict(timeout_s=0.3, retries=3, heartbeat_timeout_s=5)
 POSITION_COMMANDS = {M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND}
 ALL_SPECS = [
     MissionSpec(autopilot=a, frame=f, gimbal_command=g, camera_command=c)
-    for a, f, g, c in itertools.product(("ardupilot", "px4"), ("relative", "amsl", "terrain"),
-                                        ("gimbal-manager", "mount-control"), ("image-start-capture", "digicam-control"))
+    for a, f, g, c in itertools.product(
+        ("ardupilot", "px4"),
+        ("relative", "amsl", "terrain"),
+        ("gimbal-manager", "mount-control"),
+        ("image-start-capture", "digicam-control"),
+    )
     if not (a == "px4" and f == "terrain")
 ]
 ALTITUDE = {"relative": "alt_rel_m", "amsl": "alt_amsl_m", "terrain": "alt_agl_m"}
@@ -71,8 +75,10 @@ def rows_from_pymavlink(path) -> list[Row]:
     loader = mavwp.MAVWPLoader()
     n = loader.load(str(path))
     assert n == loader.count()
-    return [_row(w.command, w.frame, (w.param1, w.param2, w.param3, w.param4), w.x, w.y, w.z, scaled=False)
-            for w in (loader.wp(i) for i in range(n))]
+    return [
+        _row(w.command, w.frame, (w.param1, w.param2, w.param3, w.param4), w.x, w.y, w.z, scaled=False)
+        for w in (loader.wp(i) for i in range(n))
+    ]
 
 
 def rows_from_mavsdk(items) -> list[Row]:
@@ -108,10 +114,9 @@ def check_sortie(rows: list[Row], mission: Mission, sortie, spec) -> None:
     stops = [k for k, r in enumerate(rows) if r.command in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LAND)]
     waypoints = stops[1:-2]  # not home, not the return over home, not the landing
     assert len(waypoints) == len(sortie.items)
-    frame = {"relative": M.MAV_FRAME_GLOBAL_RELATIVE_ALT, "amsl": M.MAV_FRAME_GLOBAL,
-             "terrain": M.MAV_FRAME_GLOBAL_TERRAIN_ALT}[spec.frame]
+    frame = {"relative": M.MAV_FRAME_GLOBAL_RELATIVE_ALT, "amsl": M.MAV_FRAME_GLOBAL, "terrain": M.MAV_FRAME_GLOBAL_TERRAIN_ALT}[spec.frame]
     for k, item, end in zip(waypoints, sortie.items, stops[2:]):
-        wp, block = rows[k], rows[k + 1:end]
+        wp, block = rows[k], rows[k + 1 : end]
         assert wp.frame == frame
         assert abs(wp.x - item.lat) <= 1e-7 and abs(wp.y - item.lon) <= 1e-7
         assert abs(wp.z - getattr(item, ALTITUDE[spec.frame])) <= 0.01
@@ -121,9 +126,11 @@ def check_sortie(rows: list[Row], mission: Mission, sortie, spec) -> None:
             continue
         expected = [M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW if spec.gimbal_command == "gimbal-manager" else M.MAV_CMD_DO_MOUNT_CONTROL]
         expected += [] if px4 else [M.MAV_CMD_CONDITION_YAW]
-        expected += [M.MAV_CMD_NAV_DELAY,
-                     M.MAV_CMD_IMAGE_START_CAPTURE if spec.camera_command == "image-start-capture" else M.MAV_CMD_DO_DIGICAM_CONTROL,
-                     M.MAV_CMD_NAV_DELAY]
+        expected += [
+            M.MAV_CMD_NAV_DELAY,
+            M.MAV_CMD_IMAGE_START_CAPTURE if spec.camera_command == "image-start-capture" else M.MAV_CMD_DO_DIGICAM_CONTROL,
+            M.MAV_CMD_NAV_DELAY,
+        ]
         assert [r.command for r in block] == expected
         gimbal, *rest = block
         # ArduPilot keeps the gimbal manager's angles in whole degrees.
@@ -157,6 +164,7 @@ def _angle_diff(a: float, b: float) -> float:
 
 # -- MAVSDK, offline ----------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def mavsdk_importer():
     """MissionRaw importers for an ArduPilot and a PX4 system, with no vehicle behind them."""
@@ -185,6 +193,7 @@ def mission() -> Mission:
 
 # -- files --------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("spec", [MissionSpec(), MissionSpec(autopilot="px4")], ids=["ardupilot", "px4"])
 def test_waypoints_round_trip_through_pymavlink(mission, spec, tmp_path):
     paths = write_waypoints(mission, spec, tmp_path)
@@ -212,7 +221,7 @@ def _shot_waits(rows: list[Row], takeoff_heading: float, settle_s: float) -> lis
         target, rate = row.params[0], row.params[1]
         turn = 180.0 if math.isnan(heading) else _angle_diff(target, heading)
         heading = target
-        shot = next(r for r in rows[k + 1:] if r.command in (M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_NAV_WAYPOINT))
+        shot = next(r for r in rows[k + 1 :] if r.command in (M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_NAV_WAYPOINT))
         if shot.command != M.MAV_CMD_IMAGE_START_CAPTURE:
             continue  # a transit turn (privacy): no shot waits on it
         delay = rows[k + 1]
@@ -231,11 +240,26 @@ def test_every_shot_waits_for_the_turn_it_needs(takeoff_heading, tmp_path):
     route = RouteSpec(battery_min=3.0, reserve_pct=0.0, takeoff_heading_deg=None if math.isnan(takeoff_heading) else takeoff_heading)
     built = ridge_mission(route)[3]
     # The same mission with its camera turned away between photos, as privacy forbid mode does.
-    stowed = dataclasses.replace(built, sorties=tuple(
-        with_photo_turns(dataclasses.replace(s, start_yaw_deg=(s.photos[0].yaw_deg + 120.0) % 360.0, start_pitch_deg=0.0, items=tuple(
-            dataclasses.replace(i, transit_yaw_deg=(i.yaw_deg + 150.0) % 360.0, transit_pitch_deg=0.0) if i.is_photo else i
-            for i in s.items)), built.takeoff_heading_deg, built.settle_s, built.yaw_rate_dps)
-        for s in built.sorties))
+    stowed = dataclasses.replace(
+        built,
+        sorties=tuple(
+            with_photo_turns(
+                dataclasses.replace(
+                    s,
+                    start_yaw_deg=(s.photos[0].yaw_deg + 120.0) % 360.0,
+                    start_pitch_deg=0.0,
+                    items=tuple(
+                        dataclasses.replace(i, transit_yaw_deg=(i.yaw_deg + 150.0) % 360.0, transit_pitch_deg=0.0) if i.is_photo else i
+                        for i in s.items
+                    ),
+                ),
+                built.takeoff_heading_deg,
+                built.settle_s,
+                built.yaw_rate_dps,
+            )
+            for s in built.sorties
+        ),
+    )
     for name, mission in (("built", built), ("stowed", stowed)):
         out = tmp_path / name
         out.mkdir()
@@ -367,9 +391,12 @@ def test_px4_heading_in_waypoint_and_no_condition_yaw(mission, tmp_path):
 
 def test_px4_with_terrain_frame_is_refused(mission, tmp_path):
     spec = MissionSpec(autopilot="px4", frame="terrain")
-    for write in (lambda: mission_items(mission, mission.sorties[0], spec),
-                  lambda: write_waypoints(mission, spec, tmp_path), lambda: write_plan(mission, spec, tmp_path)):
-        with pytest.raises(MissionError, match='mission.frame'):
+    for write in (
+        lambda: mission_items(mission, mission.sorties[0], spec),
+        lambda: write_waypoints(mission, spec, tmp_path),
+        lambda: write_plan(mission, spec, tmp_path),
+    ):
+        with pytest.raises(MissionError, match="mission.frame"):
             write()
     assert list(tmp_path.iterdir()) == []
 
@@ -415,9 +442,19 @@ def test_transit_corners_keep_the_heading(mission):
     a, b = sortie.photos[0], sortie.photos[1]
 
     def corner(p, q):
-        return MissionItem(lat=(p.lat + q.lat) / 2, lon=(p.lon + q.lon) / 2, alt_amsl_m=p.alt_amsl_m + 5,
-                           alt_rel_m=p.alt_rel_m + 5, alt_agl_m=p.alt_agl_m + 5, photo=-1, yaw_deg=math.nan,
-                           pitch_deg=math.nan, turn_s=0.0, hold_s=0.0, arrival_s=p.arrival_s)
+        return MissionItem(
+            lat=(p.lat + q.lat) / 2,
+            lon=(p.lon + q.lon) / 2,
+            alt_amsl_m=p.alt_amsl_m + 5,
+            alt_rel_m=p.alt_rel_m + 5,
+            alt_agl_m=p.alt_agl_m + 5,
+            photo=-1,
+            yaw_deg=math.nan,
+            pitch_deg=math.nan,
+            turn_s=0.0,
+            hold_s=0.0,
+            arrival_s=p.arrival_s,
+        )
 
     lifted = dataclasses.replace(sortie, items=(corner(a, a), a, corner(a, b), *sortie.items[1:]))
     lifted_mission = dataclasses.replace(mission, sorties=(lifted,))
@@ -448,6 +485,7 @@ def test_write_formats_finds_both_writers(mission, tmp_path):
 
 
 # -- upload -------------------------------------------------------------------------------
+
 
 @contextmanager
 def vehicle(*options: str):

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from pyproj import Transformer
+from test_route import X0, Y0, flat_site, photos
 
 from voar.camera import get_camera
 from voar.config import MissionSpec, NetworkSpec, RouteSpec
@@ -15,8 +16,6 @@ from voar.errors import MissionError, VoarError
 from voar.mission.export import export_mission
 from voar.mission.model import Mission, build_mission, sortie_stem
 from voar.route.plan import plan_route
-
-from test_route import X0, Y0, flat_site, photos
 
 CAMERA = get_camera("dji-mavic-3-enterprise")
 
@@ -106,8 +105,12 @@ def test_photo_turns_follow_the_stowed_transit_heading():
     stow = sortie.items[photos[0]].yaw_deg + 90.0
     items = list(sortie.items)
     items[photos[0]] = dataclasses.replace(items[photos[0]], transit_yaw_deg=stow % 360.0, transit_pitch_deg=0.0)
-    stowed = with_photo_turns(dataclasses.replace(sortie, items=tuple(items), start_yaw_deg=items[photos[0]].yaw_deg),
-                              math.nan, mission.settle_s, mission.yaw_rate_dps)
+    stowed = with_photo_turns(
+        dataclasses.replace(sortie, items=tuple(items), start_yaw_deg=items[photos[0]].yaw_deg),
+        math.nan,
+        mission.settle_s,
+        mission.yaw_rate_dps,
+    )
     first, second = stowed.items[photos[0]], stowed.items[photos[1]]
     assert first.turn_s == pytest.approx(mission.settle_s)  # the start pose is the first photo's heading
     turn = abs((second.yaw_deg - stow + 180.0) % 360.0 - 180.0)
@@ -116,7 +119,8 @@ def test_photo_turns_follow_the_stowed_transit_heading():
     grown = sum(b.turn_s - a.turn_s for a, b in zip(sortie.items, stowed.items))
     assert stowed.time_s == pytest.approx(sortie.time_s + grown)
     assert stowed.items[-1].arrival_s - sortie.items[-1].arrival_s == pytest.approx(
-        sum(b.turn_s - a.turn_s for a, b in zip(sortie.items[:-1], stowed.items[:-1])))
+        sum(b.turn_s - a.turn_s for a, b in zip(sortie.items[:-1], stowed.items[:-1]))
+    )
 
 
 def test_fence_contains_the_aoi_and_footprints_every_photo():

@@ -31,8 +31,15 @@ def blocks():
     z[(gy < 20)] += 3.0  # a terrace along the south edge, 3 m up
     terrain = TerrainGrid(heights_m=z, x0_m=0.0, y0_m=(n_y - 1) * cell, cell_m=cell, epsg=32612)
     aoi = shapely.box(20, 10, 140, 110)
-    return Site(name="blocks", aoi=None, frame=LocalFrame(32612), aoi_local=aoi, terrain=terrain,
-                samples=make_samples(terrain, aoi), dem_source="synthetic")
+    return Site(
+        name="blocks",
+        aoi=None,
+        frame=LocalFrame(32612),
+        aoi_local=aoi,
+        terrain=terrain,
+        samples=make_samples(terrain, aoi),
+        dem_source="synthetic",
+    )
 
 
 def test_structures_are_the_buildings_largest_first(blocks):
@@ -71,7 +78,15 @@ def test_obliques_see_the_walls_the_grid_misses(blocks):
 def test_a_site_without_structures_gets_the_plain_grid():
     terrain = TerrainGrid(heights_m=np.zeros((101, 101)), x0_m=0.0, y0_m=100.0, cell_m=1.0, epsg=32612)
     aoi = shapely.box(10, 10, 90, 90)
-    site = Site(name="flat", aoi=None, frame=LocalFrame(32612), aoi_local=aoi, terrain=terrain, samples=make_samples(terrain, aoi), dem_source="flat")
+    site = Site(
+        name="flat",
+        aoi=None,
+        frame=LocalFrame(32612),
+        aoi_local=aoi,
+        terrain=terrain,
+        samples=make_samples(terrain, aoi),
+        dem_source="flat",
+    )
     plan = grid_with_obliques(site, CAMERA, GridSpec(photos=30), NET)
     assert np.array_equal(plan.poses, standard_grid(site, CAMERA, GridSpec(photos=30), NET).poses)
 

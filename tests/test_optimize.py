@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 
 from voar.config import job_from_text
+from voar.grid import longest_edge_angle_deg
+from voar.inputs import camera_for, site_for
 from voar.kernels.scene import scene_for
 from voar.optimize.archipelago import ArchipelagoSettings, migrate, run_archipelago
 from voar.optimize.backends import InProcessBackend, ThreadBackend
 from voar.optimize.island import GASettings, IslandRunner, IslandState
 from voar.optimize.operators import blend_crossover, exchange_crossover, match_cameras, nonuniform_mutation, survivors, tournament
-from voar.grid import longest_edge_angle_deg
 from voar.optimize.problem import AGL, PITCH, YAW, problem_for
-from voar.inputs import camera_for, site_for
 
 SMALL = [
     "site.cell_m=3",
@@ -279,7 +279,7 @@ RESUME = [
     "optimizer.generations=1000",
     "optimizer.islands=2",
     "optimizer.migration_interval=5",
-    "optimizer.backend=\"inprocess\"",
+    'optimizer.backend="inprocess"',
 ]
 
 
@@ -368,8 +368,8 @@ def test_stall_and_time_budget_stop_at_an_epoch_boundary(small):
 
 def test_grid_seeding_puts_the_grid_network_on_every_island(small):
     from voar.grid import standard_grid
-    from voar.optimize.search import seed_genomes
     from voar.inputs import grid_spec_for
+    from voar.optimize.search import seed_genomes
 
     job, site, scene, problem = small
     job = job_from_text(DEMO.read_text(), path=DEMO, overrides=SMALL + ['optimizer.init="grid"'])

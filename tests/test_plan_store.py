@@ -17,7 +17,9 @@ def planned(tmp_path_factory):
     from conftest import run_cli_module
 
     store = tmp_path_factory.mktemp("planned") / "store"
-    code, out, err = run_cli_module(["plan", DEMO, "--quiet", "--json", *FAST, "--set", f'store.path="{store}"', "--set", "route.battery_min=4"])
+    code, out, err = run_cli_module(
+        ["plan", DEMO, "--quiet", "--json", *FAST, "--set", f'store.path="{store}"', "--set", "route.battery_min=4"]
+    )
     assert code == 0, err
     return store, json.loads(out)
 
@@ -71,7 +73,18 @@ def test_unknown_run_and_bad_sql_exit_2(planned, cli):
 def test_a_route_that_fails_after_optimising_is_recorded_as_failed(tmp_path, cli):
     store = tmp_path / "store"
     # A clearance above the photo heights lifts every leg; over the hillside that breaks the ceiling.
-    args = ["plan", DEMO, "--quiet", *FAST, "--set", f'store.path="{store}"', "--set", "route.min_clearance_m=35", "--set", "network.ceiling_agl_m=40"]
+    args = [
+        "plan",
+        DEMO,
+        "--quiet",
+        *FAST,
+        "--set",
+        f'store.path="{store}"',
+        "--set",
+        "route.min_clearance_m=35",
+        "--set",
+        "network.ceiling_agl_m=40",
+    ]
     code, out, err = cli(*args)
     assert code == 2 and "ceiling" in err.strip().splitlines()[-1]
     from voar.store import RunStore

@@ -22,7 +22,7 @@ def site():
 def stripes(site) -> np.ndarray:
     """Deterministic views from the sample positions: 0..12, so every colour bin and '10+' occur."""
     xyz = site.samples.xyz
-    return ((np.floor(xyz[:, 0] / 7.0) + np.floor(xyz[:, 1] / 11.0)).astype(np.int64) % 13)
+    return (np.floor(xyz[:, 0] / 7.0) + np.floor(xyz[:, 1] / 11.0)).astype(np.int64) % 13
 
 
 def network(site) -> np.ndarray:

@@ -29,8 +29,15 @@ def synthetic_history(n_islands: int, generations: int, seed: int = 0) -> list[d
             cov = min(1.0, cov + abs(rng.normal(0.01, 0.01)))
             evaluations += 40
             rows.append(
-                dict(island=island, generation=gen, best=best, mean=best - abs(rng.normal(3.0, 1.0)),
-                     best_functional_coverage=cov, evaluations=evaluations, wall_s=0.05 * gen)
+                dict(
+                    island=island,
+                    generation=gen,
+                    best=best,
+                    mean=best - abs(rng.normal(3.0, 1.0)),
+                    best_functional_coverage=cov,
+                    evaluations=evaluations,
+                    wall_s=0.05 * gen,
+                )
             )
     return rows
 

@@ -53,8 +53,11 @@ def synthetic_route(site, n_photos=(9, 14), seed=7):
 
 
 def footprints_of(photos, half_w=6.0, half_h=4.0):
-    return [np.array([[x - half_w, y - half_h], [x + half_w, y - half_h], [x + half_w, y + half_h],
-                      [x - half_w, y + half_h]]) for p in photos for x, y, _ in p]
+    return [
+        np.array([[x - half_w, y - half_h], [x + half_w, y - half_h], [x + half_w, y + half_h], [x - half_w, y + half_h]])
+        for p in photos
+        for x, y, _ in p
+    ]
 
 
 def assert_png(path, folder):
@@ -72,8 +75,15 @@ def flat_site(height_m=100.0, slope_east=0.0, cell_m=10.0) -> Site:
     heights = np.broadcast_to(height_m + slope_east * xs, (11, 11)).astype(np.float64)
     terrain = TerrainGrid(heights_m=heights, x0_m=0.0, y0_m=100.0, cell_m=cell_m, epsg=32612)
     aoi = shapely.box(10.0, 10.0, 90.0, 90.0)
-    return Site(name="flat", aoi=None, frame=LocalFrame(32612), aoi_local=aoi, terrain=terrain,
-                samples=make_samples(terrain, aoi), dem_source="synthetic plane")
+    return Site(
+        name="flat",
+        aoi=None,
+        frame=LocalFrame(32612),
+        aoi_local=aoi,
+        terrain=terrain,
+        samples=make_samples(terrain, aoi),
+        dem_source="synthetic plane",
+    )
 
 
 # Two sorties over flat ground at 100 m, cell 10 m.  Legs of A: take-off 50 m north (5 steps),
@@ -234,9 +244,7 @@ def test_bad_route_inputs(site, tmp_path, change, fragment):
     assert not any(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize(
-    "footprints", [[np.zeros((3, 2))], [np.zeros((4, 3))], [np.full((4, 2), np.nan)], [[[0, 0], [1, 1]], [[0]]]]
-)
+@pytest.mark.parametrize("footprints", [[np.zeros((3, 2))], [np.zeros((4, 3))], [np.full((4, 2), np.nan)], [[[0, 0], [1, 1]], [[0]]]])
 def test_bad_footprints(site, tmp_path, footprints):
     sorties, photos, home = good(site)
     with pytest.raises(ConfigError, match="footprints"):

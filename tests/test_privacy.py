@@ -13,10 +13,10 @@ from voar.camera import get_camera
 from voar.config import MissionSpec, job_from_text
 from voar.errors import PrivacyError, VoarError
 from voar.evaluate import evaluate
-from voar.kernels.scene import scene_for
-from voar.mission.model import build_mission
 from voar.kernels import reference
+from voar.kernels.scene import scene_for
 from voar.kernels.visibility import camera_views
+from voar.mission.model import build_mission
 from voar.privacy import audit_mission, privacy_setup, repair_photos, stow_transit
 from voar.privacy.audit import mission_hops, privacy_scene, seen_samples, transit_positions
 from voar.route.flight import FlightModel
@@ -42,8 +42,13 @@ def site_with(wall: float = 0.0, n: int = 161) -> Site:
     frame = LocalFrame(32612)
     lonlat = shapely.transform(aoi_local, lambda xy: np.column_stack(frame.to_lonlat(xy[:, 0], xy[:, 1])))
     return Site(
-        name="privacy-test", aoi=Aoi(polygon=lonlat, name="t", source="test", note=""), frame=frame, aoi_local=aoi_local,
-        terrain=terrain, samples=make_samples(terrain, aoi_local), dem_source="test",
+        name="privacy-test",
+        aoi=Aoi(polygon=lonlat, name="t", source="test", note=""),
+        frame=frame,
+        aoi_local=aoi_local,
+        terrain=terrain,
+        samples=make_samples(terrain, aoi_local),
+        dem_source="test",
     )
 
 
@@ -54,9 +59,7 @@ def lonlat_ring(site, x0, y0, x1, y1):
 
 
 def job_for(site, zones, mode="audit", extra=""):
-    blocks = "".join(
-        f"[[privacy.zones]]\nkind = \"{kind}\"\nname = \"{name}\"\npolygon = {json.dumps(ring)}\n" for kind, name, ring in zones
-    )
+    blocks = "".join(f'[[privacy.zones]]\nkind = "{kind}"\nname = "{name}"\npolygon = {json.dumps(ring)}\n' for kind, name, ring in zones)
     return job_from_text(f'[site]\ndemo = "tintic-mill"\n[privacy]\nmode = "{mode}"\n{extra}\n{blocks}')
 
 
@@ -205,7 +208,15 @@ def test_transit_views_are_violations_too():
     job = job_for(site, [("private", "strip", lonlat_ring(site, 50, 75, 90, 85))])
     privacy = privacy_setup(job, site, GOPRO)
     n = 6
-    poses = np.column_stack([np.full(n, X0 + 70), Y0 + np.r_[np.linspace(30, 55, 3), np.linspace(105, 130, 3)], np.full(n, 1420.0), np.zeros(n), np.full(n, -90.0)])
+    poses = np.column_stack(
+        [
+            np.full(n, X0 + 70),
+            Y0 + np.r_[np.linspace(30, 55, 3), np.linspace(105, 130, 3)],
+            np.full(n, 1420.0),
+            np.zeros(n),
+            np.full(n, -90.0),
+        ]
+    )
     mission = fly(site, job, poses)
     audit = audit_mission(site, GOPRO, job.spec, mission, poses, privacy.samples, privacy.zones)
     assert not audit.summary()["per_photo"]  # no photo sees the strip ...
@@ -339,7 +350,7 @@ def test_plan_audits_and_forbid_sees_nothing(demo_zone, tmp_path, cli, mode):
     assert "Private zones" in (run_dir / "missions" / "demo-mill.kml").read_text()
     # The report carries the audit: its counts and its map.
     report = (run_dir / "report.html").read_text(encoding="utf-8")
-    section = report[report.index('<section id="privacy">'):report.index('<section id="missions">')]
+    section = report[report.index('<section id="privacy">') : report.index('<section id="missions">')]
     assert f"<td>samples_seen</td><td>{privacy['samples_seen']}</td>" in section and "data:image/png;base64," in section
     from voar.store import RunStore
 
@@ -352,7 +363,7 @@ def test_a_zone_over_the_whole_aoi_exits_2_and_leaves_the_store_alone(tmp_path, 
     job = tmp_path / "job.toml"
     job.write_text(
         DEMO.read_text()
-        + '\n[[privacy.zones]]\npolygon = [[-111.857, 39.9555], [-111.8525, 39.9555], [-111.8525, 39.9598], [-111.857, 39.9598]]\n'
+        + "\n[[privacy.zones]]\npolygon = [[-111.857, 39.9555], [-111.8525, 39.9555], [-111.8525, 39.9598], [-111.857, 39.9598]]\n"
     )
     code, out, err = cli("plan", str(job), *FAST, "--set", f'store.path="{store}"')
     assert code == 2 and "nothing is left to photograph" in err and "Traceback" not in err
@@ -368,7 +379,17 @@ def test_a_home_inside_a_zone_to_keep_off_exits_2_before_any_work(demo_zone, tmp
     centre = site.terrain.bounds_m[2] - 10, site.aoi_local.centroid.y  # inside the neighbour's strip
     lon, lat = site.frame.to_lonlat(*centre)
     store = tmp_path / "runs"
-    args = ["plan", str(demo_zone), *FAST, "--set", f'store.path="{store}"', "--set", 'privacy.mode="forbid"', "--set", f"route.home=[{float(lat)}, {float(lon)}]"]
+    args = [
+        "plan",
+        str(demo_zone),
+        *FAST,
+        "--set",
+        f'store.path="{store}"',
+        "--set",
+        'privacy.mode="forbid"',
+        "--set",
+        f"route.home=[{float(lat)}, {float(lon)}]",
+    ]
     code, out, err = cli(*args)
     assert code == 2 and "lies in a private zone the flight must keep off" in err and "Traceback" not in err
     assert err.count(". ") == 0 and (not store.exists() or not any(store.iterdir()))

@@ -134,7 +134,9 @@ def test_every_evaluation_reports_what_the_reconstruction_objective_sees():
     n = 121
     grid = TerrainGrid(heights_m=np.zeros((n, n)), x0_m=0.0, y0_m=float(n - 1), cell_m=1.0, epsg=32612)
     aoi = shapely.box(20, 20, 100, 100)
-    site = Site(name="flat", aoi=None, frame=LocalFrame(32612), aoi_local=aoi, terrain=grid, samples=make_samples(grid, aoi), dem_source="flat")
+    site = Site(
+        name="flat", aoi=None, frame=LocalFrame(32612), aoi_local=aoi, terrain=grid, samples=make_samples(grid, aoi), dem_source="flat"
+    )
     strip = np.array([[40, 60, 25, 90, -90], [50, 60, 25, 90, -90], [60, 60, 25, 90, -90], [60, 60, 25, 0, 0.0]], dtype=np.float64)
     from voar.config import FitnessSpec
 
@@ -156,19 +158,26 @@ def test_pairs_whose_optical_axes_part_too_far_are_worth_nothing():
     assert near > 0 and opposite == 0.0
 
 
-@pytest.mark.parametrize("case, pair", [
-    ("axes 35 degrees apart", [[120, 120, 25, 90, -90], [122, 120, 25, 90, -55]]),
-    ("baseline 0.02 of the depth", [[120, 120, 25, 90, -90], [120.5, 120, 25, 90, -90]]),
-    ("baseline 1.14 of the depth, 63 % shared", [[100, 120, 25, 90, -76], [140, 120, 25, 270, -76]]),
-    ("partner along the optical axis", [[120, 120, 25, 90, -90], [120, 120, 10, 90, -90]]),
-    ("27 % shared", [[110, 120, 25, 90, -90], [140, 120, 25, 90, -90]]),
-])
+@pytest.mark.parametrize(
+    "case, pair",
+    [
+        ("axes 35 degrees apart", [[120, 120, 25, 90, -90], [122, 120, 25, 90, -55]]),
+        ("baseline 0.02 of the depth", [[120, 120, 25, 90, -90], [120.5, 120, 25, 90, -90]]),
+        ("baseline 1.14 of the depth, 63 % shared", [[100, 120, 25, 90, -76], [140, 120, 25, 270, -76]]),
+        ("partner along the optical axis", [[120, 120, 25, 90, -90], [120, 120, 10, 90, -90]]),
+        ("27 % shared", [[110, 120, 25, 90, -90], [140, 120, 25, 90, -90]]),
+    ],
+)
 def test_pairs_the_stereo_step_would_not_match_earn_nothing(case, pair):
     """Pairs the dense step would not take as partners (its rules) earn nothing, while pairs
     just inside each limit earn credit."""
     scene = _flat_scene(n=241)
     assert _pair_sum(scene, pair) == 0.0, case
-    inside = [[120, 120, 25, 90, -90], [125, 120, 25, 90, -90]], [[104, 120, 25, 90, -76], [136, 120, 25, 270, -76]], [[112, 120, 25, 90, -90], [138, 120, 25, 90, -90]]
+    inside = (
+        [[120, 120, 25, 90, -90], [125, 120, 25, 90, -90]],
+        [[104, 120, 25, 90, -76], [136, 120, 25, 270, -76]],
+        [[112, 120, 25, 90, -90], [138, 120, 25, 90, -90]],
+    )
     assert all(_pair_sum(scene, p) > 0 for p in inside)
 
 

@@ -169,5 +169,14 @@ def test_the_report_works_in_a_real_browser_with_the_network_blocked(planned, tm
 
 #: Headless Chromium as root with no network: no sandbox, no background traffic, and WebGL in
 #: software (SwiftShader) for the 3D view.
-BROWSER_ARGS = ["--no-sandbox", "--disable-gpu-sandbox", "--disable-background-networking", "--disable-component-update",
-                "--disable-sync", "--no-first-run", "--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+BROWSER_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu-sandbox",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+]

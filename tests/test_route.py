@@ -66,9 +66,7 @@ def test_leg_clearance_over_flat_ground():
 
 def test_a_leg_over_a_ridge_is_lifted_and_the_flight_keeps_its_clearance():
     site = flat_site(ridge=30.0)
-    poses = np.array(
-        [[X0 + 40, Y0 + 100, 1420.0, 0, -90], [X0 + 160, Y0 + 100, 1420.0, 0, -90], [X0 + 40, Y0 + 120, 1420.0, 0, -90]]
-    )
+    poses = np.array([[X0 + 40, Y0 + 100, 1420.0, 0, -90], [X0 + 160, Y0 + 100, 1420.0, 0, -90], [X0 + 40, Y0 + 120, 1420.0, 0, -90]])
     spec = RouteSpec(min_clearance_m=5.0, home=None)
     route = plan_route(site, poses, spec, NetworkSpec())
     assert route.min_clearance_m >= 5.0 - 1e-6
@@ -133,5 +131,7 @@ def test_sorties_that_cannot_fit_the_battery_are_a_clear_error():
     cost = np.full((4, 4), 10.0)
     cost[0, 3] = cost[3, 0] = 100.0  # photo 3 alone needs 200 s, the battery holds 60 s
     np.fill_diagonal(cost, 0.0)
-    with pytest.raises(InfeasibleMission, match="No set of sorties fits 3 photos into batteries of 1.0 usable minutes with at most 2 waypoints"):
+    with pytest.raises(
+        InfeasibleMission, match="No set of sorties fits 3 photos into batteries of 1.0 usable minutes with at most 2 waypoints"
+    ):
         solve_sorties(cost, 60.0, 2)

@@ -14,9 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pyproj import Transformer
-
 from conftest import Affine, run_cli_module, write_geojson_polygon, write_geotiff, write_job
+from pyproj import Transformer
 
 pytest.importorskip("pycolmap")
 pytest.importorskip("embreex")
@@ -171,15 +170,41 @@ def test_shuffled_camera_centres_do_not_reconstruct_the_truth(small_site, simula
     poses = networks["plan"]
 
     def run(render_poses, out):
-        return simulate_network("plan", render_poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
-                                profile=get_profile("quick"), out_dir=out, seed=3)
+        return simulate_network(
+            "plan",
+            render_poses,
+            site=site,
+            camera=camera,
+            truth=truth,
+            caster=caster,
+            kernel_scene=kernel_scene,
+            profile=get_profile("quick"),
+            out_dir=out,
+            seed=3,
+        )
 
     good = report["networks"]["plan"]
     rng = np.random.default_rng(0)
     tagged = poses[rng.permutation(poses.shape[0]), :3]  # each photo tagged with another's centre
-    bad = simulate_network("plan", poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
-                           profile=get_profile("quick"), out_dir=Path(small_site[0]) / "shuffled", seed=3, tagged_centres=tagged)
-    within = bad["aligned"] and bad["accuracy"]["n_points"] > 20_000 and (bad["accuracy"]["median_m"] or 1e9) < 0.08 and bad["completeness"]["20cm"] > 0.5
+    bad = simulate_network(
+        "plan",
+        poses,
+        site=site,
+        camera=camera,
+        truth=truth,
+        caster=caster,
+        kernel_scene=kernel_scene,
+        profile=get_profile("quick"),
+        out_dir=Path(small_site[0]) / "shuffled",
+        seed=3,
+        tagged_centres=tagged,
+    )
+    within = (
+        bad["aligned"]
+        and bad["accuracy"]["n_points"] > 20_000
+        and (bad["accuracy"]["median_m"] or 1e9) < 0.08
+        and bad["completeness"]["20cm"] > 0.5
+    )
     assert not within, (bad["aligned"], bad["accuracy"], bad["completeness"]["20cm"])
     assert good["completeness"]["20cm"] > bad["completeness"]["20cm"] + 0.3
 

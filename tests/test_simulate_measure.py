@@ -46,7 +46,7 @@ def brute_distance(vertices, faces, points, chunk=256):
     for start in range(0, points.shape[0], chunk):
         p = points[start : start + chunk, None, :]
 
-        def seg(x, y):
+        def seg(x, y, p=p):
             d = y - x
             dd = np.einsum("ij,ij->i", d, d)
             t = np.clip(np.einsum("nfk,fk->nf", p - x, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
@@ -316,7 +316,12 @@ def test_accuracy_statistics_are_those_of_the_offsets(block_scene):
     assert s["by_class"]["roof"]["n_points"] == 500
     assert s["by_class"]["roof"]["median_m"] == pytest.approx(np.median(np.abs(roof_h)), abs=1e-12)
     assert s["by_class"]["wall"] == {
-        "n_points": 0, "mean_m": None, "median_m": None, "p95_m": None, "rms_m": None, "interval95_m": None,
+        "n_points": 0,
+        "mean_m": None,
+        "median_m": None,
+        "p95_m": None,
+        "rms_m": None,
+        "interval95_m": None,
     }
     assert result.dist_m.shape == result.kept.shape == (n + 800,)
     assert not result.kept[-300:].any() and result.kept[:-300].all()
@@ -432,9 +437,7 @@ def tank_cloud(element, n, rng, noise_m=0.01):
     top = pick == 2
     r[top] = np.sqrt(rng.uniform((R - T) ** 2, R**2, top.sum()))
     z = np.where(top, H, rng.uniform(0, H, n))
-    pts = np.column_stack([
-        element.centre_xy[0] + r * np.sin(theta), element.centre_xy[1] + r * np.cos(theta), element.base_m + z
-    ])
+    pts = np.column_stack([element.centre_xy[0] + r * np.sin(theta), element.centre_xy[1] + r * np.cos(theta), element.base_m + z])
     return pts + rng.normal(0, noise_m, pts.shape)
 
 
@@ -454,14 +457,16 @@ def test_walls_and_tanks_measure_within_a_few_cm():
     # Isolated points just beyond the wall's ends, inside its grown footprint and height band.
     stray_xy = np.asarray(WALL.centre_xy) + np.outer([WALL.length_m / 2 + 0.35, -WALL.length_m / 2 - 0.45], u)
     stray = np.column_stack([stray_xy, [WALL.base_m + 1.5, WALL.base_m + 1.0]])
-    pts = np.concatenate([
-        wall_cloud(WALL, 30_000, rng),
-        wall_cloud(STEM, 30_000, rng, ends=False),  # its end faces were not reconstructed
-        tank_cloud(TANK, 60_000, rng),
-        ground_cloud(WALL.centre_xy, 5.0, WALL.base_m, 20_000, rng),
-        ground_cloud(TANK.centre_xy, 6.0, TANK.base_m, 20_000, rng),  # also inside the tank
-        stray,
-    ])
+    pts = np.concatenate(
+        [
+            wall_cloud(WALL, 30_000, rng),
+            wall_cloud(STEM, 30_000, rng, ends=False),  # its end faces were not reconstructed
+            tank_cloud(TANK, 60_000, rng),
+            ground_cloud(WALL.centre_xy, 5.0, WALL.base_m, 20_000, rng),
+            ground_cloud(TANK.centre_xy, 6.0, TANK.base_m, 20_000, rng),  # also inside the tank
+            stray,
+        ]
+    )
     rows = element_lengths([WALL, STEM, TANK], pts, seed=0)
     assert [r["name"] for r in rows] == ["wall 1", "stem wall 1", "tank 1"]
     # 1 cm of noise: the measurement includes it (about +3 sigma where end faces are seen).

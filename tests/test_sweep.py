@@ -11,7 +11,6 @@ import signal
 from pathlib import Path
 
 import pytest
-
 from test_jobs import local_head, poll, run_voar
 
 ROOT = Path(__file__).parents[1]

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import shapely
 from affine import Affine
+from conftest import write_geotiff
 from pyproj import CRS, Transformer
 
-from conftest import write_geotiff
 from voar.errors import SiteError, SiteFileError
 from voar.site.crs import LocalFrame, utm_epsg_for
 from voar.site.terrain import TerrainRequest, load_terrain
@@ -37,7 +37,9 @@ def _plane_raster(tmp_path, crs: str, centre_lonlat, cell, n=160, slope_scale=1.
 def _request(centre_lonlat, half_m=60.0, cell_m=2.0, margin_m=10.0, **kw):
     frame = LocalFrame.for_lonlat(*centre_lonlat)
     x, y = frame.to_local(*centre_lonlat)
-    aoi = shapely.Polygon([(x - half_m, y - half_m), (x + half_m, y - half_m * 0.8), (x + half_m * 0.9, y + half_m), (x - half_m, y + half_m)])
+    aoi = shapely.Polygon(
+        [(x - half_m, y - half_m), (x + half_m, y - half_m * 0.8), (x + half_m * 0.9, y + half_m), (x - half_m, y + half_m)]
+    )
     return TerrainRequest(frame=frame, aoi_local=aoi, cell_m=cell_m, margin_m=margin_m, **kw)
 
 

@@ -19,15 +19,26 @@ FAST = ["site.cell_m=3", "optimizer.generations=40", "network.photos=24"]
 
 def test_front_keeps_exactly_the_non_dominated_points():
     rng = np.random.default_rng(3)
-    points = [{"run_id": str(k), "functional_coverage": float(rng.uniform(0.5, 1)), "flight_min": float(rng.uniform(5, 20)),
-               "photos": int(rng.choice([40, 60, 80]))} for k in range(60)]
+    points = [
+        {
+            "run_id": str(k),
+            "functional_coverage": float(rng.uniform(0.5, 1)),
+            "flight_min": float(rng.uniform(5, 20)),
+            "photos": int(rng.choice([40, 60, 80])),
+        }
+        for k in range(60)
+    ]
     points.append(dict(points[0], run_id="copy"))  # an equal point dominates neither
     kept = front(points)
     ids = {p["run_id"] for p in kept}
     for p in points:
-        beaten = any(q["functional_coverage"] >= p["functional_coverage"] and q["flight_min"] <= p["flight_min"] and q["photos"] <= p["photos"]
-                     and (q["functional_coverage"], -q["flight_min"], -q["photos"]) != (p["functional_coverage"], -p["flight_min"], -p["photos"])
-                     for q in points)
+        beaten = any(
+            q["functional_coverage"] >= p["functional_coverage"]
+            and q["flight_min"] <= p["flight_min"]
+            and q["photos"] <= p["photos"]
+            and (q["functional_coverage"], -q["flight_min"], -q["photos"]) != (p["functional_coverage"], -p["flight_min"], -p["photos"])
+            for q in points
+        )
         assert (p["run_id"] in ids) == (not beaten)
     assert {"0", "copy"} <= ids or not ({"0", "copy"} & ids)
     assert [p["flight_min"] for p in kept] == sorted(p["flight_min"] for p in kept)
@@ -42,8 +53,11 @@ def test_flight_weights_start_at_coverage_alone_and_span_the_range():
 
 def test_flight_weight_shortens_the_flight_and_runs_stay_reproducible(tmp_path):
     runs = {}
-    for label, extra in (("coverage", ["fitness.flight_weight=0"]), ("flight", ["fitness.flight_weight=1"]),
-                         ("flight-threads", ["fitness.flight_weight=1", 'optimizer.backend="threads"'])):
+    for label, extra in (
+        ("coverage", ["fitness.flight_weight=0"]),
+        ("flight", ["fitness.flight_weight=1"]),
+        ("flight-threads", ["fitness.flight_weight=1", 'optimizer.backend="threads"']),
+    ):
         runs[label] = run_job(load_job(DEMO, [*FAST, *extra]), store_root=tmp_path / label)
     est = {k: r.summary["route"]["estimated_flight_time_s"] for k, r in runs.items()}
     assert est["flight"] < 0.97 * est["coverage"]
@@ -62,8 +76,17 @@ def test_tradeoff_sweep_writes_a_front_of_complete_runs(tmp_path, cli):
     from voar.store import RunStore
 
     store = tmp_path / "runs"
-    code, out, err = cli("tradeoff", str(DEMO), "--points", "3", "--in-process", "--json", *sum((["--set", s] for s in FAST), []),
-                         "--set", f'store.path="{store}"')
+    code, out, err = cli(
+        "tradeoff",
+        str(DEMO),
+        "--points",
+        "3",
+        "--in-process",
+        "--json",
+        *sum((["--set", s] for s in FAST), []),
+        "--set",
+        f'store.path="{store}"',
+    )
     assert code == 0, err
     summary = json.loads(out)
     assert summary["points"] == 3 and 1 <= len(summary["front"]) <= 3 and len(summary["grids"]) == 1
@@ -81,18 +104,30 @@ def test_tradeoff_sweep_writes_a_front_of_complete_runs(tmp_path, cli):
     page = (store / summary["sweep_id"] / "tradeoff.html").read_text(encoding="utf-8")
     assert "data:image/png;base64," in page and summary["front"][0]["run_id"] in page
     # A second call finds every run finished and draws the same front.
-    code, again, err = cli("tradeoff", str(DEMO), "--points", "3", "--in-process", "--json", *sum((["--set", s] for s in FAST), []),
-                           "--set", f'store.path="{store}"')
+    code, again, err = cli(
+        "tradeoff",
+        str(DEMO),
+        "--points",
+        "3",
+        "--in-process",
+        "--json",
+        *sum((["--set", s] for s in FAST), []),
+        "--set",
+        f'store.path="{store}"',
+    )
     assert code == 0 and json.loads(again)["front"] == summary["front"] and "3 already finished" in err
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--photos", "forty"], "is not a list of whole numbers"),
-    (["--photos", "0"], "needs photo counts of at least 1"),
-    (["--set", "route.max_flight_min=60"], "more than one battery gives"),
-    (["--set", "fitness.flight_weight=0.5"], "is what the trade-off varies"),
-    (["--photos", "30", "--set", "network.photos=20"], "is what the trade-off varies"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--photos", "forty"], "is not a list of whole numbers"),
+        (["--photos", "0"], "needs photo counts of at least 1"),
+        (["--set", "route.max_flight_min=60"], "more than one battery gives"),
+        (["--set", "fitness.flight_weight=0.5"], "is what the trade-off varies"),
+        (["--photos", "30", "--set", "network.photos=20"], "is what the trade-off varies"),
+    ],
+)
 def test_bad_tradeoff_input_exits_2_and_runs_nothing(tmp_path, cli, args, message):
     store = tmp_path / "runs"
     code, out, err = cli("tradeoff", str(DEMO), "--in-process", *args, "--set", f'store.path="{store}"')

@@ -88,7 +88,7 @@ def _pixel_count(camera: str, field: str, value: object) -> int:
     if isinstance(value, numbers.Integral):
         count = int(value)
     elif isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
-        count = int(value)
+        count = int(float(value))
     else:
         raise _fail(camera, field, value, "it must be a whole number", fix)
     if count < 1:
@@ -97,10 +97,7 @@ def _pixel_count(camera: str, field: str, value: object) -> int:
 
 
 def _pitch_deg(camera: str, field: str, value: object) -> float:
-    fix = (
-        f"give a gimbal pitch within [{PITCH_MIN_LIMIT_DEG:g}, {PITCH_MAX_LIMIT_DEG:g}] degrees "
-        "(0 = horizon, -90 = nadir)"
-    )
+    fix = f"give a gimbal pitch within [{PITCH_MIN_LIMIT_DEG:g}, {PITCH_MAX_LIMIT_DEG:g}] degrees (0 = horizon, -90 = nadir)"
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _fail(camera, field, value, "it must be a number of degrees", fix)
     pitch = float(value)
@@ -113,16 +110,11 @@ def _nonnegative_distances(value: object, field: str) -> np.ndarray:
     try:
         distances = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise CameraError(
-            f"{field} is {value!r}, which is not a number; give the distance in metres."
-        ) from exc
+        raise CameraError(f"{field} is {value!r}, which is not a number; give the distance in metres.") from exc
     bad = ~np.isfinite(distances) | (distances < 0.0)
     if bad.any():
         first = float(distances[bad].flat[0])
-        raise CameraError(
-            f"{field} is {first!r}, but it must be finite and not negative; "
-            "give the distance from the camera in metres."
-        )
+        raise CameraError(f"{field} is {first!r}, but it must be finite and not negative; give the distance from the camera in metres.")
     return distances
 
 
@@ -297,9 +289,7 @@ class Camera:
         try:
             gsd = np.asarray(gsd_m, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise CameraError(
-                f"gsd_m is {gsd_m!r}, which is not a number; give the GSD in metres per pixel."
-            ) from exc
+            raise CameraError(f"gsd_m is {gsd_m!r}, which is not a number; give the GSD in metres per pixel.") from exc
         bad = ~np.isfinite(gsd) | (gsd <= 0.0)
         if bad.any():
             first = float(gsd[bad].flat[0])
@@ -308,7 +298,7 @@ class Camera:
                 "give the wanted ground sample distance in metres per pixel, e.g. 0.01 for 1 cm/px."
             )
         distance = gsd * (self.focal_mm / self.pixel_pitch_mm)
-        return float(distance) if distance.ndim == 0 else distance
+        return float(distance) if distance.ndim == 0 else distance  # type: ignore[return-value]  # an array for an array
 
     def footprint_m(self, distance_m) -> tuple[float, float]:
         """Size of the image on a plane perpendicular to the optical axis at a distance.
@@ -575,9 +565,7 @@ def get_camera(name: str) -> Camera:
         If no camera has that key; the message suggests close matches and ``voar cameras``.
     """
     if not isinstance(name, str):
-        raise CameraError(
-            f"Camera name {name!r} is not text; give a catalog key such as 'dji-phantom-4-rtk'."
-        )
+        raise CameraError(f"Camera name {name!r} is not text; give a catalog key such as 'dji-phantom-4-rtk'.")
     key = _catalog_key(name)
     if key in CATALOG:
         return CATALOG[key]
@@ -615,9 +603,7 @@ def custom_camera(**fields_) -> Camera:
     known = [f.name for f in fields(Camera)]
     unknown = sorted(set(fields_) - set(known))
     if unknown:
-        raise CameraError(
-            f"Unknown camera field {unknown[0]!r}; the fields are {', '.join(known)}."
-        )
+        raise CameraError(f"Unknown camera field {unknown[0]!r}; the fields are {', '.join(known)}.")
     missing = [field for field in _REQUIRED_CUSTOM if field not in fields_]
     if missing:
         raise CameraError(

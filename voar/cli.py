@@ -12,6 +12,7 @@ import json
 import sys
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -20,7 +21,6 @@ from voar.errors import IslandFailed, UploadError, VoarError
 from voar.jobs.cli import COMMANDS as JOB_COMMANDS
 
 DEMO_JOB = resources.files("voar") / "data" / "demo-mill.toml"
-
 
 
 def _err(msg: str) -> None:
@@ -90,7 +90,7 @@ def cameras(as_json: bool) -> None:
     """List the camera catalog with field of view and the distance giving 1 cm/px."""
     from voar.camera import list_cameras
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     for cam in list_cameras():
         rows.append(
             {
@@ -163,10 +163,19 @@ def _print_site(summary: dict) -> None:
 
 @cli.command()
 @click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--resume", "resume_dir", type=click.Path(file_okay=False, path_type=Path), help="Continue an interrupted run from its .partial-<run id> directory.")
+@click.option(
+    "--resume",
+    "resume_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Continue an interrupted run from its .partial-<run id> directory.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option("--method", type=click.Choice(["ga", "greedy"]), default=None,
-              help="ga: the islands (the default); greedy: the lazy greedy network alone, a quick preview (optimizer.method).")
+@click.option(
+    "--method",
+    type=click.Choice(["ga", "greedy"]),
+    default=None,
+    help="ga: the islands (the default); greedy: the lazy greedy network alone, a quick preview (optimizer.method).",
+)
 @set_option
 @json_option
 def plan(job_path: Path, resume_dir: Path | None, quiet: bool, method: str | None, overrides, as_json: bool) -> None:
@@ -207,7 +216,9 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
     if opt["stopped"] == "greedy":
         click.echo(f"optimiser   lazy greedy over the candidate lattice, {opt['wall_s']:.1f} s (no islands: --method greedy)")
     else:
-        click.echo(f"optimiser   {opt['islands']} islands, {opt['generations']} generations ({opt['stopped']}), {opt['evaluations']:,} evaluations in {opt['wall_s']:.1f} s on {opt['backend']}")
+        click.echo(
+            f"optimiser   {opt['islands']} islands, {opt['generations']} generations ({opt['stopped']}), {opt['evaluations']:,} evaluations in {opt['wall_s']:.1f} s on {opt['backend']}"
+        )
     click.echo(f"{'':<28}{'optimised':>12}{'standard grid':>16}")
     rows = comparison_rows(summary, job.spec.fitness.objective)
     for label, a, b in rows:
@@ -215,12 +226,21 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
     if "photos" in summary:
         ph = summary["photos"]
         verdict = "holds" if ph["reached"] else "misses"
-        grid_needs = f"the standard grid needs {ph['grid_photos']}" if ph["grid_photos"] else "no standard grid within the altitude bounds reaches it"
-        click.echo(f"target      {ph['photos']} photos {verdict} {100 * ph['target_fc']:.1f}% functional coverage after {ph['steps']} optimisations; "
-                   f"{grid_needs} (photos.png)")
+        grid_needs = (
+            f"the standard grid needs {ph['grid_photos']}"
+            if ph["grid_photos"]
+            else "no standard grid within the altitude bounds reaches it"
+        )
+        click.echo(
+            f"target      {ph['photos']} photos {verdict} {100 * ph['target_fc']:.1f}% functional coverage after {ph['steps']} optimisations; "
+            f"{grid_needs} (photos.png)"
+        )
     missions = [m for m in summary.get("missions", []) if not m.endswith(("mission.json", "SKIPPED.txt"))]
     skipped = ", ".join(summary.get("missions_skipped", {}))
-    click.echo(f"missions    {len(missions)} files in missions/ ({', '.join(sorted({Path(m).suffix for m in missions}))})" + (f"; not written: {skipped} (see missions/SKIPPED.txt)" if skipped else ""))
+    click.echo(
+        f"missions    {len(missions)} files in missions/ ({', '.join(sorted({Path(m).suffix for m in missions}))})"
+        + (f"; not written: {skipped} (see missions/SKIPPED.txt)" if skipped else "")
+    )
     if "privacy" in summary:
         p = summary["privacy"]
         click.echo(f"privacy     mode {p['mode']}: {privacy_line(p)}; see privacy/map.png")
@@ -229,8 +249,19 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
 
 @cli.command()
 @click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--poses", "poses_path", required=True, type=click.Path(dir_okay=False, path_type=Path), help="CSV or Parquet: x, y, z or lat, lon, alt; yaw_deg, pitch_deg.")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), help="Coverage map PNG (default: POSES-NAME.coverage.png in the current folder).")
+@click.option(
+    "--poses",
+    "poses_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="CSV or Parquet: x, y, z or lat, lon, alt; yaw_deg, pitch_deg.",
+)
+@click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Coverage map PNG (default: POSES-NAME.coverage.png in the current folder).",
+)
 @set_option
 @json_option
 def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides, as_json: bool) -> None:
@@ -254,17 +285,22 @@ def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides
 @click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--poses-out", type=click.Path(dir_okay=False, path_type=Path), help="Write the grid's poses (CSV or .parquet).")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), help="Write the grid's coverage map (PNG).")
-@click.option("--obliques", type=click.IntRange(0, 36), default=0, show_default=True,
-              help="Oblique photos in an orbit about each of the largest structures (the grid gives up as many; 0: none).")
+@click.option(
+    "--obliques",
+    type=click.IntRange(0, 36),
+    default=0,
+    show_default=True,
+    help="Oblique photos in an orbit about each of the largest structures (the grid gives up as many; 0: none).",
+)
 @set_option
 @json_option
 def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, obliques: int, overrides, as_json: bool) -> None:
     """Plan and score the standard lawn-mower grid (photos from grid.photos, else network.photos)."""
     from voar.evaluate import evaluate as run_evaluate
     from voar.grid import standard_grid
+    from voar.inputs import camera_for, grid_spec_for, site_for
     from voar.kernels.scene import far_limit_m
     from voar.obliques import grid_with_obliques
-    from voar.inputs import camera_for, grid_spec_for, site_for
     from voar.poses import write_poses
 
     job = _load(job_path, overrides)
@@ -276,7 +312,15 @@ def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, oblique
     else:
         plan = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
     result = run_evaluate(site, camera, plan.poses, job.spec.fitness, job.spec.camera)
-    extra = {"grid": {"altitude_agl_m": plan.altitude_agl_m, "angle_deg": plan.angle_deg, "lines": plan.n_lines, "spacing_m": list(plan.spacing_m), "notes": list(plan.notes)}}
+    extra: dict[str, Any] = {
+        "grid": {
+            "altitude_agl_m": plan.altitude_agl_m,
+            "angle_deg": plan.angle_deg,
+            "lines": plan.n_lines,
+            "spacing_m": list(plan.spacing_m),
+            "notes": list(plan.notes),
+        }
+    }
     if poses_out is not None:
         write_poses(poses_out, plan.poses, site.frame)
         extra["poses"] = str(poses_out)
@@ -287,7 +331,9 @@ def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, oblique
 
 
 @cli.command()
-@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option(
+    "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
+)
 @click.option("--sql", "query", help="A DuckDB query over the store's tables (runs, generations, cameras, waypoints, coverage).")
 @json_option
 def runs(store_path: Path, query: str | None, as_json: bool) -> None:
@@ -319,7 +365,9 @@ def runs(store_path: Path, query: str | None, as_json: bool) -> None:
 
 @cli.command()
 @click.argument("run_id")
-@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option(
+    "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
+)
 @json_option
 def show(run_id: str, store_path: Path, as_json: bool) -> None:
     """Print one run of the store."""
@@ -349,7 +397,9 @@ def _stored_mission(run_id: str, store_path: Path, overrides):
         raise StoreError(f"Run {run_id} failed ({row.get('error')}), so it has no mission: plan the job again.")
     for item in overrides:
         if not item.startswith("mission."):
-            raise ConfigError(f"Only mission settings can change after planning, not {item.split('=')[0]!r}: plan the job again to change it.")
+            raise ConfigError(
+                f"Only mission settings can change after planning, not {item.split('=')[0]!r}: plan the job again to change it."
+            )
     job = job_from_text(row["job_toml"], overrides=[*(row.get("overrides") or []), *overrides], base_dir=Path(store_path))
     path = store.run_dir(run_id) / "missions" / MISSION_JSON
     if not path.is_file():
@@ -359,8 +409,16 @@ def _stored_mission(run_id: str, store_path: Path, overrides):
 
 @cli.command()
 @click.argument("run_id")
-@click.option("--format", "formats", multiple=True, metavar="FORMAT", help="Write only this format (repeatable): waypoints, plan, wpml, litchi, awm, kml, geojson. Default: the job's mission.formats.")
-@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option(
+    "--format",
+    "formats",
+    multiple=True,
+    metavar="FORMAT",
+    help="Write only this format (repeatable): waypoints, plan, wpml, litchi, awm, kml, geojson. Default: the job's mission.formats.",
+)
+@click.option(
+    "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
+)
 @set_option
 @json_option
 def export(run_id: str, formats, store_path: Path, overrides, as_json: bool) -> None:
@@ -385,13 +443,29 @@ def export(run_id: str, formats, store_path: Path, overrides, as_json: bool) -> 
 @cli.command()
 @click.argument("run_id")
 @click.option("--sortie", "sortie_index", type=int, required=True, help="Sortie number (1 = the first).")
-@click.option("--connect", required=True, metavar="ADDRESS", help="tcp:HOST:PORT, udp:HOST:PORT, udpout:HOST:PORT, or a serial device as /dev/ttyUSB0,57600.")
+@click.option(
+    "--connect",
+    required=True,
+    metavar="ADDRESS",
+    help="tcp:HOST:PORT, udp:HOST:PORT, udpout:HOST:PORT, or a serial device as /dev/ttyUSB0,57600.",
+)
 @click.option("--timeout", "timeout_s", default=5.0, show_default=True, type=float, help="Seconds to wait for each answer before retrying.")
-@click.option("--heartbeat-timeout", "heartbeat_timeout_s", default=30.0, show_default=True, type=float, help="Seconds to wait for the vehicle's first heartbeat.")
-@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option(
+    "--heartbeat-timeout",
+    "heartbeat_timeout_s",
+    default=30.0,
+    show_default=True,
+    type=float,
+    help="Seconds to wait for the vehicle's first heartbeat.",
+)
+@click.option(
+    "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
+)
 @set_option
 @json_option
-def upload(run_id: str, sortie_index: int, connect: str, timeout_s: float, heartbeat_timeout_s: float, store_path: Path, overrides, as_json: bool) -> None:
+def upload(
+    run_id: str, sortie_index: int, connect: str, timeout_s: float, heartbeat_timeout_s: float, store_path: Path, overrides, as_json: bool
+) -> None:
     """Send one sortie to a vehicle over the MAVLink mission protocol, then read it back to verify."""
     from dataclasses import asdict
 
@@ -408,8 +482,15 @@ def upload(run_id: str, sortie_index: int, connect: str, timeout_s: float, heart
 
 @cli.command()
 @click.argument("run_id")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), help="Where to write the page (default: runs/<run_id>/report.html).")
-@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Where to write the page (default: runs/<run_id>/report.html).",
+)
+@click.option(
+    "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
+)
 def report(run_id: str, out_path: Path | None, store_path: Path) -> None:
     """Write a run's report: one HTML page with the 3D plan, coverage check, sorties and files, to open offline and send."""
     from voar.report import report_run
@@ -421,7 +502,9 @@ def report(run_id: str, out_path: Path | None, store_path: Path) -> None:
 
 @cli.command()
 @click.argument("run_id")
-@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option(
+    "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
+)
 @json_option
 def audit(run_id: str, store_path: Path, as_json: bool) -> None:
     """Audit a run's photos and flight against its private zones; exit 1 if any private point is seen or flown over."""
@@ -440,9 +523,22 @@ def audit(run_id: str, store_path: Path, as_json: bool) -> None:
 
 @cli.command()
 @click.argument("run_id")
-@click.option("--profile", "profile_name", default="quick", show_default=True, type=click.Choice(["quick", "full"]), help="quick: small renders, for a first look and CI; full: the accuracy to report.")
-@click.option("--visibility-only", is_flag=True, help="Only check the kernels' visibility against the true scene (no renders, no SfM; writes nothing).")
-@click.option("--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path).")
+@click.option(
+    "--profile",
+    "profile_name",
+    default="quick",
+    show_default=True,
+    type=click.Choice(["quick", "full"]),
+    help="quick: small renders, for a first look and CI; full: the accuracy to report.",
+)
+@click.option(
+    "--visibility-only",
+    is_flag=True,
+    help="Only check the kernels' visibility against the true scene (no renders, no SfM; writes nothing).",
+)
+@click.option(
+    "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @json_option
 def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: Path, quiet: bool, as_json: bool) -> None:
@@ -455,7 +551,9 @@ def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: 
     profile = get_profile(profile_name)
     store = RunStore(store_path)
     with StageProgress(enabled=not quiet) as bar:
-        report, folder = simulate_run(store, run_id, profile, bar=bar, say=_err if not quiet else (lambda m: None), visibility_only=visibility_only)
+        report, folder = simulate_run(
+            store, run_id, profile, bar=bar, say=_err if not quiet else (lambda m: None), visibility_only=visibility_only
+        )
     if as_json:
         _print_json(report)
         return
@@ -487,23 +585,40 @@ def _print_simulation(report: dict) -> None:
     row("model points", lambda r: f"{r['accuracy']['n_points']:,} {r['model']}")
     row("accuracy mean", lambda r: cm(r["accuracy"]["mean_m"]))
     row("accuracy p95", lambda r: cm(r["accuracy"]["p95_m"]))
-    row("95% interval", lambda r: "-" if r["accuracy"]["interval95_m"] is None else f"{100 * r['accuracy']['interval95_m'][0]:+.1f}/{100 * r['accuracy']['interval95_m'][1]:+.1f}")
+    row(
+        "95% interval",
+        lambda r: (
+            "-"
+            if r["accuracy"]["interval95_m"] is None
+            else f"{100 * r['accuracy']['interval95_m'][0]:+.1f}/{100 * r['accuracy']['interval95_m'][1]:+.1f}"
+        ),
+    )
     for cls in ("ground", "roof", "wall"):
         row(f"complete 10 cm, {cls}", lambda r, cls=cls: pct((r["completeness"]["by_class"].get(cls) or {}).get("10cm")))
-    row("complete 5/10/20 cm, all", lambda r: "/".join("-" if r["completeness"].get(k) is None else f"{100 * r['completeness'][k]:.0f}" for k in ("5cm", "10cm", "20cm")) + "%")
+    row(
+        "complete 5/10/20 cm, all",
+        lambda r: (
+            "/".join("-" if r["completeness"].get(k) is None else f"{100 * r['completeness'][k]:.0f}" for k in ("5cm", "10cm", "20cm"))
+            + "%"
+        ),
+    )
     elements = [e["name"] for e in nets[labels[0]].get("elements", [])]
     for name in elements:
+
         def err(r, name=name):
             e = next(x for x in r["elements"] if x["name"] == name)
             return "not seen" if e["measured_m"] is None else f"{e['error_pct']:+.1f}%"
+
         truth = next(x for x in nets[labels[0]]["elements"] if x["name"] == name)["truth_m"]
         row(f"{name} ({100 * truth:.0f} cm)", err)
 
 
 def privacy_line(p: dict) -> str:
     """The audit in one line: what was seen, from where, how close, and overflight."""
-    line = (f"{p['samples_seen']} of {p['samples']} private points seen ({p['sectors_touched']} of {p['sectors']} sectors touched): "
-            f"{p['seen_by_photos']} from {p['photos_seeing']} photos, {p['seen_in_transit']} in transit on {p['legs_seeing']} legs")
+    line = (
+        f"{p['samples_seen']} of {p['samples']} private points seen ({p['sectors_touched']} of {p['sectors']} sectors touched): "
+        f"{p['seen_by_photos']} from {p['photos_seeing']} photos, {p['seen_in_transit']} in transit on {p['legs_seeing']} legs"
+    )
     if p["nearest_view_m"] is not None:
         line += f", nearest at {p['nearest_view_m']:.1f} m ({100 * p['finest_gsd_m']:.1f} cm/px)"
     if p["photos_over_zones"] or p["legs_over_zones"]:
@@ -542,16 +657,22 @@ def _report_metrics(metrics: dict, as_json: bool, extra: dict) -> None:
         return
     if "grid" in extra:
         g = extra["grid"]
-        click.echo(f"grid        {g['lines']} lines at {g['angle_deg']:.1f}°, {g['altitude_agl_m']:g} m AGL, photos every {g['spacing_m'][0]:.1f} m, lines {g['spacing_m'][1]:.1f} m apart")
+        click.echo(
+            f"grid        {g['lines']} lines at {g['angle_deg']:.1f}°, {g['altitude_agl_m']:g} m AGL, photos every {g['spacing_m'][0]:.1f} m, lines {g['spacing_m'][1]:.1f} m apart"
+        )
         for note in g["notes"]:
             click.echo(f"note        {note}")
     m = metrics
     click.echo(f"photos      {m['photos']}")
     click.echo(f"coverage    {100 * m['coverage']:.1f}% of the surface seen at least once ({100 * m['coverage_count']:.1f}% of samples)")
-    click.echo(f"functional  {100 * m['functional_coverage']:.1f}% seen by enough cameras for SfM ({100 * m['functional_coverage_count']:.1f}% of samples)")
+    click.echo(
+        f"functional  {100 * m['functional_coverage']:.1f}% seen by enough cameras for SfM ({100 * m['functional_coverage_count']:.1f}% of samples)"
+    )
     if "wall_functional_coverage" in m:
         click.echo(f"walls       {100 * m['wall_coverage']:.1f}% seen, {100 * m['wall_functional_coverage']:.1f}% functional")
-    click.echo(f"score       {m['score']:.1f} (thesis eq. 3.2), mean {m['mean_views']:.2f} views per sample, median best GSD {100 * m['median_gsd_m']:.2f} cm/px")
+    click.echo(
+        f"score       {m['score']:.1f} (thesis eq. 3.2), mean {m['mean_views']:.2f} views per sample, median best GSD {100 * m['median_gsd_m']:.2f} cm/px"
+    )
     for key in ("poses", "plot"):
         if key in extra:
             click.echo(f"{key:<11} {extra[key]}")

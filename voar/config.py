@@ -40,11 +40,11 @@ class SiteSpec(_Section):
     wall_slope_deg: float = Field(default=50.0, gt=0, lt=90)
 
     @model_validator(mode="after")
-    def _one_source(self) -> "SiteSpec":
+    def _one_source(self) -> SiteSpec:
         if self.demo is not None and (self.aoi is not None or self.dem is not None):
             raise ValueError("give either site.demo or site.aoi with site.dem, not both")
         if self.demo is None and (self.aoi is None or self.dem is None):
-            raise ValueError("give site.demo = \"NAME\" (see `voar sites`) or both site.aoi and site.dem")
+            raise ValueError('give site.demo = "NAME" (see `voar sites`) or both site.aoi and site.dem')
         return self
 
 
@@ -71,7 +71,7 @@ class CameraSpec(_Section):
     target_gsd_m: float | None = Field(default=None, gt=0)
 
     @model_validator(mode="after")
-    def _near_below_far(self) -> "CameraSpec":
+    def _near_below_far(self) -> CameraSpec:
         if self.near_m >= self.far_m:
             raise ValueError(f"camera.near_m ({self.near_m:g}) must be below camera.far_m ({self.far_m:g})")
         return self
@@ -101,13 +101,11 @@ class NetworkSpec(_Section):
     target_step_generations: int | None = Field(default=None, ge=1)
 
     @model_validator(mode="after")
-    def _ranges(self) -> "NetworkSpec":
+    def _ranges(self) -> NetworkSpec:
         if self.min_agl_m >= self.max_agl_m:
             raise ValueError(f"network.min_agl_m ({self.min_agl_m:g}) must be below network.max_agl_m ({self.max_agl_m:g})")
         if self.max_agl_m > self.ceiling_agl_m:
-            raise ValueError(
-                f"network.max_agl_m ({self.max_agl_m:g}) is above the ceiling network.ceiling_agl_m ({self.ceiling_agl_m:g})"
-            )
+            raise ValueError(f"network.max_agl_m ({self.max_agl_m:g}) is above the ceiling network.ceiling_agl_m ({self.ceiling_agl_m:g})")
         if self.pitch_min_deg > self.pitch_max_deg:
             raise ValueError("network.pitch_min_deg must not exceed network.pitch_max_deg")
         return self
@@ -146,7 +144,7 @@ class GridSpec(_Section):
     height_ref: Literal["terrain", "takeoff"] = "terrain"
 
     @model_validator(mode="after")
-    def _one_height(self) -> "GridSpec":
+    def _one_height(self) -> GridSpec:
         given = [k for k in ("photos", "altitude_agl_m", "gsd_m") if getattr(self, k) is not None]
         if len(given) > 1:
             raise ValueError(f"give at most one of grid.photos, grid.altitude_agl_m and grid.gsd_m (got {', '.join(given)})")
@@ -189,7 +187,7 @@ class OptimizerSpec(_Section):
     time_budget_s: float = Field(default=0.0, ge=0)
 
     @model_validator(mode="after")
-    def _migrants_fit(self) -> "OptimizerSpec":
+    def _migrants_fit(self) -> OptimizerSpec:
         if self.migrants >= self.population:
             raise ValueError(f"optimizer.migrants ({self.migrants}) must be below optimizer.population ({self.population})")
         return self
@@ -223,18 +221,20 @@ class RouteSpec(_Section):
     takeoff_heading_deg: float | None = Field(default=None, ge=0, lt=360)
 
     @model_validator(mode="after")
-    def _home_is_lat_lon(self) -> "RouteSpec":
+    def _home_is_lat_lon(self) -> RouteSpec:
         if self.home is not None:
             if len(self.home) != 2 or not (-90 <= self.home[0] <= 90 and -180 <= self.home[1] <= 180):
                 raise ValueError(f"route.home must be [lat, lon] in WGS84 degrees (got {self.home})")
         return self
 
     @model_validator(mode="after")
-    def _one_battery(self) -> "RouteSpec":
+    def _one_battery(self) -> RouteSpec:
         usable = self.battery_min * (1.0 - self.reserve_pct / 100.0)
         if self.max_flight_min is not None and self.max_flight_min > usable + 1e-9:
-            raise ValueError(f"route.max_flight_min = {self.max_flight_min:g} min is more than one battery gives ({usable:g} usable min of "
-                             "route.battery_min after route.reserve_pct): lower it, or raise route.battery_min")
+            raise ValueError(
+                f"route.max_flight_min = {self.max_flight_min:g} min is more than one battery gives ({usable:g} usable min of "
+                "route.battery_min after route.reserve_pct): lower it, or raise route.battery_min"
+            )
         return self
 
 
@@ -274,9 +274,9 @@ class ZoneSpec(_Section):
     weight: float = Field(default=1.0, gt=0)
 
     @model_validator(mode="after")
-    def _one_source(self) -> "ZoneSpec":
+    def _one_source(self) -> ZoneSpec:
         if (self.file is None) == (self.polygon is None):
-            raise ValueError("give each [[privacy.zones]] either file = \"...\" or polygon = [[lon, lat], ...], not both or neither")
+            raise ValueError('give each [[privacy.zones]] either file = "..." or polygon = [[lon, lat], ...], not both or neither')
         if self.polygon is not None and (len(self.polygon) < 3 or any(len(p) != 2 for p in self.polygon)):
             raise ValueError("a zone polygon needs at least 3 [lon, lat] points")
         return self
@@ -314,9 +314,11 @@ class PrivacySpec(_Section):
     transit_step_s: float = Field(default=1.0, gt=0, le=10)
 
     @model_validator(mode="after")
-    def _overflight_height_needs_overflight(self) -> "PrivacySpec":
+    def _overflight_height_needs_overflight(self) -> PrivacySpec:
         if self.overflight_agl_m is not None and not self.allow_overflight:
-            raise ValueError("privacy.overflight_agl_m sets how high legs cross a private zone, so it needs privacy.allow_overflight = true")
+            raise ValueError(
+                "privacy.overflight_agl_m sets how high legs cross a private zone, so it needs privacy.allow_overflight = true"
+            )
         return self
 
 
@@ -343,7 +345,11 @@ class JobSpec(_Section):
     store: StoreSpec = StoreSpec()
 
 
-SECTIONS = {name: field.annotation for name, field in JobSpec.model_fields.items() if isinstance(field.annotation, type) and issubclass(field.annotation, _Section)}
+SECTIONS = {
+    name: field.annotation
+    for name, field in JobSpec.model_fields.items()
+    if isinstance(field.annotation, type) and issubclass(field.annotation, _Section)
+}
 
 
 @dataclass(frozen=True)
@@ -437,7 +443,7 @@ def validate(raw: dict, where: str = "The job") -> JobSpec:
     try:
         return JobSpec.model_validate(raw)
     except ValidationError as exc:
-        raise ConfigError(_describe(exc.errors()[0], where)) from None
+        raise ConfigError(_describe(dict(exc.errors()[0]), where)) from None
 
 
 def _describe(err: dict, where: str) -> str:
@@ -464,16 +470,17 @@ def _describe(err: dict, where: str) -> str:
 
 
 def _model_at(path: list[str]):
-    model = JobSpec
+    model: type[BaseModel] = JobSpec
     for part in path:
         field = model.model_fields.get(part)
         if field is None:
             return None
         annotation = field.annotation
         candidates = getattr(annotation, "__args__", (annotation,))
-        model = next((c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)), None)
-        if model is None:
+        found = next((c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)), None)
+        if found is None:
             return None
+        model = found
     return model
 
 

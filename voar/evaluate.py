@@ -62,7 +62,9 @@ def check_poses(poses) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
-def evaluate(site, camera, poses, fitness: FitnessSpec | None = None, optics: CameraSpec | None = None, scene: Scene | None = None) -> Evaluation:
+def evaluate(
+    site, camera, poses, fitness: FitnessSpec | None = None, optics: CameraSpec | None = None, scene: Scene | None = None
+) -> Evaluation:
     """Score a camera network on a site.
 
     Parameters
@@ -100,7 +102,7 @@ def evaluate(site, camera, poses, fitness: FitnessSpec | None = None, optics: Ca
     # Privacy samples appended to the scene are not surface samples: count them apart.
     n_site = site.samples.n
     # (The overflight sample after them, if any, stands for a pose over a zone, not a point.)
-    private_seen = int((views[n_site:n_site + (scene.privacy.n if scene.privacy is not None else 0)] >= 1).sum())
+    private_seen = int((views[n_site : n_site + (scene.privacy.n if scene.privacy is not None else 0)] >= 1).sum())
     surface_view = original[scene_sample] < n_site
     views, occupied, best = views[:n_site], occupied[:n_site], best[:n_site]
 
@@ -164,7 +166,7 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site, pairs=None) ->
     return out
 
 
-def _pair_state(scene: Scene, poses: np.ndarray, per_camera=None) -> "rc.PairState":
+def _pair_state(scene: Scene, poses: np.ndarray, per_camera=None) -> rc.PairState:
     """The reconstruction objective's counts of a network scored under another objective."""
     if per_camera is None:
         per_camera = Evaluator(scene).cameras(poses)
@@ -201,5 +203,10 @@ def evaluate_plan(site, camera, scene, spec, poses: np.ndarray, first_poses: np.
     repairs: list[str] = []
     if privacy.mode == "forbid" and privacy.samples.n:
         poses, repairs = repair_photos(site, camera, spec, poses, privacy)
-    return Plan(poses=poses, repairs=repairs, evaluation=evaluate(site, camera, poses, spec.fitness, spec.camera, scene=scene),
-                first_poses=first_poses, first_evaluation=evaluate(site, camera, first_poses, spec.fitness, spec.camera, scene=scene))
+    return Plan(
+        poses=poses,
+        repairs=repairs,
+        evaluation=evaluate(site, camera, poses, spec.fitness, spec.camera, scene=scene),
+        first_poses=first_poses,
+        first_evaluation=evaluate(site, camera, first_poses, spec.fitness, spec.camera, scene=scene),
+    )

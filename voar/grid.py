@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -188,7 +189,7 @@ class _Pass:
     v_range: tuple[float, float]
 
     @classmethod
-    def build(cls, aoi_local, angle_deg: float, centre: tuple[float, float]) -> "_Pass":
+    def build(cls, aoi_local, angle_deg: float, centre: tuple[float, float]) -> _Pass:
         a = math.radians(angle_deg)
         s, c = math.sin(a), math.cos(a)
         cx, cy = centre
@@ -356,7 +357,9 @@ def _exact_count(photos: int, altitude_m: float, front: float, side: float, scan
     if n_now == photos:
         return altitude_m, front, f"the grid takes exactly the {photos} photos asked"
     n_scan = counts(scan, front, side)
-    order = [altitude_m] + [float(h) for h in scan[np.argsort(np.abs(n_scan - photos), kind="stable")][:_EXACT_ALTITUDES] if h != altitude_m]
+    order = [altitude_m] + [
+        float(h) for h in scan[np.argsort(np.abs(n_scan - photos), kind="stable")][:_EXACT_ALTITUDES] if h != altitude_m
+    ]
     best = None  # (altitude, overlap): the first altitude in ``order`` with the smallest change
     near = _FRONT_STEPS[np.abs(_FRONT_STEPS - front) <= _MAX_FRONT_CHANGE + 1e-9]
     for h in order:
@@ -367,10 +370,22 @@ def _exact_count(photos: int, altitude_m: float, front: float, side: float, scan
                 best = (h, f)
     if best is not None:
         h, f = best
-        return h, f, (f"front overlap set to {100 * f:.1f}% (asked {100 * front:.0f}%) at {h:g} m so that the grid takes "
-                      f"exactly the {photos} photos asked")
-    return altitude_m, front, (f"no altitude in range gives exactly {photos} photos within {100 * _MAX_FRONT_CHANGE:.0f} points "
-                               f"of the front overlap asked (the AOI's lines gain photos together); the grid takes {n_now}")
+        return (
+            h,
+            f,
+            (
+                f"front overlap set to {100 * f:.1f}% (asked {100 * front:.0f}%) at {h:g} m so that the grid takes "
+                f"exactly the {photos} photos asked"
+            ),
+        )
+    return (
+        altitude_m,
+        front,
+        (
+            f"no altitude in range gives exactly {photos} photos within {100 * _MAX_FRONT_CHANGE:.0f} points "
+            f"of the front overlap asked (the AOI's lines gain photos together); the grid takes {n_now}"
+        ),
+    )
 
 
 def standard_grid(site, camera, spec, network) -> GridPlan:
@@ -430,7 +445,7 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
         """Photo count at each altitude (and front overlap: a scalar, or one per altitude)."""
         altitudes_m, fronts = np.broadcast_arrays(np.asarray(altitudes_m, dtype=float), np.asarray(front, dtype=float))
         spacing = np.array([grid_spacing_m(camera, h, f, side) for h, f in zip(altitudes_m, fronts)])
-        return sum(_pass_count(p, spacing[:, 1], spacing[:, 0]) for p in passes)
+        return np.asarray(sum(_pass_count(p, spacing[:, 1], spacing[:, 0]) for p in passes))
 
     if spec.altitude_agl_m is not None:
         altitude_m = float(spec.altitude_agl_m)
@@ -439,9 +454,7 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
     elif spec.gsd_m is not None:
         altitude_m = grid_altitude_for_gsd(camera, spec.gsd_m)
         _check_altitude(altitude_m, f"grid.gsd_m = {spec.gsd_m:g} m/px", network)
-        notes.append(
-            f"altitude {altitude_m:.2f} m gives the asked nadir GSD of {100 * spec.gsd_m:.3g} cm/px on flat ground"
-        )
+        notes.append(f"altitude {altitude_m:.2f} m gives the asked nadir GSD of {100 * spec.gsd_m:.3g} cm/px on flat ground")
     elif spec.photos is not None:
         # The optimiser's own altitude bounds, so both networks fly under the same rules.
         scan = _scan_altitudes_m(network, top_m=network.max_agl_m)
@@ -466,16 +479,12 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
                 f"scanning [{network.min_agl_m:g}, {network.max_agl_m:g}] m in {ALTITUDE_STEP_M:g} m steps"
             )
             if n_scan.max() < spec.photos:
-                notes.append(
-                    f"no altitude in range comes closer: even at network.min_agl_m the grid takes only {int(n_scan.max())} photos"
-                )
+                notes.append(f"no altitude in range comes closer: even at network.min_agl_m the grid takes only {int(n_scan.max())} photos")
         altitude_m, front, note = _exact_count(int(spec.photos), altitude_m, front, side, scan, counts)
         notes.append(note)
     else:
         altitude_m = float(network.max_agl_m)
-        notes.append(
-            f"altitude {altitude_m:g} m (network.max_agl_m; set grid.altitude_agl_m, grid.gsd_m or grid.photos to choose)"
-        )
+        notes.append(f"altitude {altitude_m:g} m (network.max_agl_m; set grid.altitude_agl_m, grid.gsd_m or grid.photos to choose)")
 
     photo_spacing_m, line_spacing_m = grid_spacing_m(camera, altitude_m, front, side)
     across_m, along_m = camera.footprint_m(altitude_m)
@@ -498,7 +507,10 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
             "raise the altitude, lower the overlaps or shrink the AOI."
         )
 
-    xs, ys, yaws, lines = [], [], [], []
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    yaws: list[np.ndarray] = []
+    lines: list[np.ndarray] = []
     line_base = 0
     for i, p in enumerate(passes):
         if i == 0:
@@ -506,11 +518,7 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
         else:
             # Start the crosshatch at the corner nearest to where the first pass ended.
             last = np.array([xs[-1][-1], ys[-1][-1]])
-            options = [
-                _pass_photos(p, line_spacing_m, photo_spacing_m, rev, back)
-                for rev in (False, True)
-                for back in (False, True)
-            ]
+            options = [_pass_photos(p, line_spacing_m, photo_spacing_m, rev, back) for rev in (False, True) for back in (False, True)]
             gaps = [math.hypot(o[0][0] - last[0], o[1][0] - last[1]) for o in options]
             x, y, yaw, line = options[int(np.argmin(gaps))]
         xs.append(x)
@@ -543,9 +551,7 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
                 f"above the terrain under them (lowest {clearance_m.min():.2f} m)"
             )
     if pitch_deg != -90.0:
-        notes.append(
-            f"pitch {pitch_deg:g} deg, looking forward along each line; spacing is that of a nadir photo, as in QGC"
-        )
+        notes.append(f"pitch {pitch_deg:g} deg, looking forward along each line; spacing is that of a nadir photo, as in QGC")
 
     poses = np.column_stack((x, y, z, yaw, np.full(x.size, pitch_deg)))
     return GridPlan(
@@ -562,8 +568,8 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
 class Baseline:
     """The standard grid a run is compared with, and its evaluation on the run's scene."""
 
-    plan: object  # GridPlan
-    evaluation: object  # voar.evaluate.Evaluation
+    plan: Any  # GridPlan
+    evaluation: Any  # voar.evaluate.Evaluation
 
 
 def baseline(site, camera, scene, grid_spec, spec) -> Baseline:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 from voar.camera import Camera, custom_camera, get_camera
 from voar.config import Job
@@ -22,9 +23,9 @@ class Inputs:
 
     site: Site
     camera: Camera
-    privacy: object  # voar.privacy.Privacy
-    scene: object  # voar.kernels.scene.Scene
-    problem: object  # voar.optimize.problem.Problem
+    privacy: Any  # voar.privacy.Privacy
+    scene: Any  # voar.kernels.scene.Scene
+    problem: Any  # voar.optimize.problem.Problem
 
 
 def load_inputs(job: Job, say=None) -> Inputs:

@@ -55,7 +55,14 @@ def site_structures(site) -> list[Structure]:
         area = s.area_m2[mine]
         c = (s.xyz[mine, :2] * area[:, None]).sum(axis=0) / area.sum()
         radius = float(np.hypot(*(s.xyz[mine, :2] - c).T).max())
-        out.append(Structure((float(c[0]), float(c[1])), float(np.average(s.xyz[walls, 2], weights=s.area_m2[walls])), radius, float(s.area_m2[walls].sum())))
+        out.append(
+            Structure(
+                (float(c[0]), float(c[1])),
+                float(np.average(s.xyz[walls, 2], weights=s.area_m2[walls])),
+                radius,
+                float(s.area_m2[walls].sum()),
+            )
+        )
     return sorted(out, key=lambda st: -st.wall_area_m2)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import platform
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +41,7 @@ def run_summary(job, run_id: str, started: datetime, inputs, base, search, plan,
         "seed": spec.optimizer.seed,
         "overrides": list(job.overrides),
         "started": started.isoformat(),
-        "finished": datetime.now(timezone.utc).isoformat(),
+        "finished": datetime.now(UTC).isoformat(),
         "host": platform.node(),
         "versions": package_versions(),
         "site": site.summary(),
@@ -56,8 +56,11 @@ def run_summary(job, run_id: str, started: datetime, inputs, base, search, plan,
             "wall_s": result.wall_s,
         },
         "metrics": plan.evaluation.metrics,
-        "route": {**route_summary(flight.route), "estimated_flight_time_s": flight_estimate_for(site, spec.route).of(plan.poses),
-                  "max_flight_min": spec.route.max_flight_min},
+        "route": {
+            **route_summary(flight.route),
+            "estimated_flight_time_s": flight_estimate_for(site, spec.route).of(plan.poses),
+            "max_flight_min": spec.route.max_flight_min,
+        },
         "first_generation_metrics": plan.first_evaluation.metrics,
         "grid": {
             "metrics": base.evaluation.metrics,
@@ -74,8 +77,11 @@ def run_summary(job, run_id: str, started: datetime, inputs, base, search, plan,
     summary["missions_skipped"] = flight.skipped
     summary["job_dir"] = str(job.base_dir)
     if flight.audit is not None:
-        summary["privacy"] = {"mode": inputs.privacy.mode, "repairs": plan.repairs,
-                              **{k: v for k, v in flight.audit.summary().items() if not k.startswith("per_")}}
+        summary["privacy"] = {
+            "mode": inputs.privacy.mode,
+            "repairs": plan.repairs,
+            **{k: v for k, v in flight.audit.summary().items() if not k.startswith("per_")},
+        }
     return summary
 
 
@@ -85,8 +91,15 @@ def run_tables(inputs, search, plan, flight) -> dict:
     site, poses, evaluation, route, result = inputs.site, plan.poses, plan.evaluation, flight.route, search.result
     lon, lat = site.frame.to_lonlat(poses[:, 0], poses[:, 1])
     cameras = {
-        "camera": np.arange(len(poses)), "x": poses[:, 0], "y": poses[:, 1], "z": poses[:, 2],
-        "lat": lat, "lon": lon, "alt": poses[:, 2], "yaw_deg": poses[:, 3], "pitch_deg": poses[:, 4],
+        "camera": np.arange(len(poses)),
+        "x": poses[:, 0],
+        "y": poses[:, 1],
+        "z": poses[:, 2],
+        "lat": lat,
+        "lon": lon,
+        "alt": poses[:, 2],
+        "yaw_deg": poses[:, 3],
+        "pitch_deg": poses[:, 4],
         "samples_seen": evaluation.camera_views,
     }
     rows = [(k, q, int(c)) for k, s in enumerate(route.sorties) for q, c in enumerate(s.photos)]
@@ -94,15 +107,30 @@ def run_tables(inputs, search, plan, flight) -> dict:
     cam = np.array([r[2] for r in rows], dtype=np.int64)
     wlon, wlat = site.frame.to_lonlat(poses[cam, 0], poses[cam, 1])
     waypoints = {
-        "sortie": np.array([r[0] for r in rows], dtype=np.int64), "sequence": np.array([r[1] for r in rows], dtype=np.int64),
-        "camera": cam, "x": poses[cam, 0], "y": poses[cam, 1], "z": poses[cam, 2], "lat": wlat, "lon": wlon,
-        "alt": poses[cam, 2], "yaw_deg": poses[cam, 3], "pitch_deg": poses[cam, 4], "arrival_s": arrival,
+        "sortie": np.array([r[0] for r in rows], dtype=np.int64),
+        "sequence": np.array([r[1] for r in rows], dtype=np.int64),
+        "camera": cam,
+        "x": poses[cam, 0],
+        "y": poses[cam, 1],
+        "z": poses[cam, 2],
+        "lat": wlat,
+        "lon": wlon,
+        "alt": poses[cam, 2],
+        "yaw_deg": poses[cam, 3],
+        "pitch_deg": poses[cam, 4],
+        "arrival_s": arrival,
     }
     samples = site.samples
     coverage = {
-        "sample": np.arange(samples.n), "x": samples.xyz[:, 0], "y": samples.xyz[:, 1], "z": samples.xyz[:, 2],
-        "kind": samples.kind.astype(np.int8), "area_m2": samples.area_m2, "views": evaluation.views,
-        "sectors": evaluation.sectors_occupied, "best_gsd_m": evaluation.best_gsd_m,
+        "sample": np.arange(samples.n),
+        "x": samples.xyz[:, 0],
+        "y": samples.xyz[:, 1],
+        "z": samples.xyz[:, 2],
+        "kind": samples.kind.astype(np.int8),
+        "area_m2": samples.area_m2,
+        "views": evaluation.views,
+        "sectors": evaluation.sectors_occupied,
+        "best_gsd_m": evaluation.best_gsd_m,
     }
     tables = {"cameras": cameras, "waypoints": waypoints, "coverage": coverage}
     if result.history:
@@ -144,11 +172,21 @@ def write_run_files(work: Path, job, inputs, base, search, plan, flight) -> None
     shown = ("coverage", "functional_coverage", "wall_functional_coverage", "median_gsd_m")
     plot_site(site, work / "site.png")
     plot_coverage(
-        site, evaluation.views, min_views, work / "coverage.png", poses=poses, title=f"{site.name}: optimised network",
+        site,
+        evaluation.views,
+        min_views,
+        work / "coverage.png",
+        poses=poses,
+        title=f"{site.name}: optimised network",
         metrics={k: evaluation.metrics[k] for k in shown if k in evaluation.metrics},
     )
     plot_coverage(
-        site, grid_eval.views, min_views, work / "grid-coverage.png", poses=grid_plan.poses, title=f"{site.name}: standard grid",
+        site,
+        grid_eval.views,
+        min_views,
+        work / "grid-coverage.png",
+        poses=grid_plan.poses,
+        title=f"{site.name}: standard grid",
         metrics={k: grid_eval.metrics[k] for k in shown if k in grid_eval.metrics},
     )
     if result.history:
@@ -162,11 +200,17 @@ def write_run_files(work: Path, job, inputs, base, search, plan, flight) -> None
     if search.photos is not None:
         from voar.plots.photos import plot_photos
 
-        plot_photos(search.photos, work / "photos.png", title=f"{site.name}: photos for {100 * search.photos['target_fc']:.0f} % functional coverage")
+        plot_photos(
+            search.photos,
+            work / "photos.png",
+            title=f"{site.name}: photos for {100 * search.photos['target_fc']:.0f} % functional coverage",
+        )
     if flight.audit is not None:
         from voar.privacy.report import write_audit
 
-        write_audit(work / "privacy", site, flight.audit, inputs.privacy.zones, paths, local_footprints(flight.mission, site.frame), site.name)
+        write_audit(
+            work / "privacy", site, flight.audit, inputs.privacy.zones, paths, local_footprints(flight.mission, site.frame), site.name
+        )
 
 
 def write_summary(work: Path, summary: dict) -> None:
@@ -186,7 +230,9 @@ def run_metrics(summary: dict, search, flight) -> dict:
             metrics["grid_target_photos"] = search.photos["grid_photos"]
     audit = flight.audit
     if audit is not None:
-        metrics.update({"privacy_samples": audit.samples.n, "privacy_seen": audit.n_seen, "privacy_sectors_touched": int(audit.sectors_touched.sum())})
+        metrics.update(
+            {"privacy_samples": audit.samples.n, "privacy_seen": audit.n_seen, "privacy_sectors_touched": int(audit.sectors_touched.sum())}
+        )
     return metrics
 
 

@@ -26,8 +26,9 @@ import secrets
 import shutil
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ class RunResult:
     camera: Camera
     summary: dict
     poses: np.ndarray | None = None
-    evaluation: object = None
+    evaluation: Any = None
     timings_s: dict = field(default_factory=dict)
 
 
@@ -59,16 +60,22 @@ class Flight:
     """What will be flown: the routes of the network and of the grid, the mission (stowed and
     audited where there are private zones), its audit, and the mission files written."""
 
-    route: object
-    grid_route: object
-    mission: object
-    audit: object
+    route: Any
+    grid_route: Any
+    mission: Any
+    audit: Any
     files: list
     skipped: dict
 
 
 def run_job(
-    job: Job, store_root: Path | None = None, progress=None, resume_dir: Path | None = None, say=None, sweep_id: str | None = None, run_id: str | None = None
+    job: Job,
+    store_root: Path | None = None,
+    progress=None,
+    resume_dir: Path | None = None,
+    say=None,
+    sweep_id: str | None = None,
+    run_id: str | None = None,
 ) -> RunResult:
     """Run a job end to end (see module docstring); ``resume_dir`` continues an interrupted run.
 
@@ -85,7 +92,8 @@ def run_job(
     from voar.route.plan import check_reachable
     from voar.store import RunStore
 
-    spec, started, timings = job.spec, datetime.now(timezone.utc), {}
+    spec, started = job.spec, datetime.now(UTC)
+    timings: dict[str, float] = {}
     clock = _stopwatch(timings)
     with clock("site"):
         inputs = load_inputs(job, say)
@@ -95,13 +103,34 @@ def run_job(
     check_reachable(inputs.site, spec.route, spec.network, route_args(inputs.privacy).get("avoid"))
     with open_backend(job, inputs.scene, inputs.problem) as backend:
         run_id, work, resuming = _run_dir(job, store.root, resume_dir, run_id)
-        search = optimise(job, inputs.site, inputs.camera, inputs.scene, inputs.problem, base.plan, grid_spec_for(job), backend, work, resuming,
-                          _fingerprint(job), progress, say)
+        search = optimise(
+            job,
+            inputs.site,
+            inputs.camera,
+            inputs.scene,
+            inputs.problem,
+            base.plan,
+            grid_spec_for(job),
+            backend,
+            work,
+            resuming,
+            _fingerprint(job),
+            progress,
+            say,
+        )
     timings.update(search.timings)
     try:
         with clock("evaluate"):
-            plan = evaluate_plan(inputs.site, inputs.camera, inputs.scene, spec, search.problem.decode(search.result.champion),
-                                 first_generation_poses(search), inputs.privacy, say)
+            plan = evaluate_plan(
+                inputs.site,
+                inputs.camera,
+                inputs.scene,
+                spec,
+                search.problem.decode(search.result.champion),
+                first_generation_poses(search),
+                inputs.privacy,
+                say,
+            )
         flight = _fly(job, inputs, base, plan, run_id, work, clock)
     except VoarError as exc:
         store.record_failure(outputs.run_row(job, run_id, started, sweep_id=sweep_id), str(exc))
@@ -119,10 +148,20 @@ def run_job(
     os.replace(work, run_dir)
     summary["run_dir"] = str(run_dir)
     files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*") if p.is_file())
-    store.record(outputs.run_row(job, run_id, started, outputs.run_metrics(summary, search, flight), summary["timings_s"], files, sweep_id),
-                 outputs.run_tables(inputs, search, plan, flight))
-    return RunResult(run_id=run_id, run_dir=run_dir, site=inputs.site, camera=inputs.camera, summary=summary, poses=plan.poses,
-                     evaluation=plan.evaluation, timings_s=timings)
+    store.record(
+        outputs.run_row(job, run_id, started, outputs.run_metrics(summary, search, flight), summary["timings_s"], files, sweep_id),
+        outputs.run_tables(inputs, search, plan, flight),
+    )
+    return RunResult(
+        run_id=run_id,
+        run_dir=run_dir,
+        site=inputs.site,
+        camera=inputs.camera,
+        summary=summary,
+        poses=plan.poses,
+        evaluation=plan.evaluation,
+        timings_s=timings,
+    )
 
 
 def _fly(job: Job, inputs, base, plan, run_id: str, work: Path, clock) -> Flight:
@@ -145,6 +184,7 @@ def _fly(job: Job, inputs, base, plan, run_id: str, work: Path, clock) -> Flight
 
 def _stopwatch(timings: dict):
     """``with clock(name):`` adds the block's wall time to ``timings[name]``."""
+
     @contextlib.contextmanager
     def clock(name: str):
         t = time.perf_counter()
@@ -169,7 +209,7 @@ def _fingerprint(job: Job) -> str:
 
 def new_run_id(name: str) -> str:
     """Sortable, unique run id: UTC time, job name, random suffix."""
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     safe = "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in name)[:40] or "job"
     return f"{stamp}-{safe}-{secrets.token_hex(3)}"
 

@@ -30,7 +30,9 @@ def read_poses(path: str | os.PathLike, frame) -> np.ndarray:
     names = set(columns)
     missing_angles = [c for c in ANGLES if c not in names]
     if missing_angles:
-        raise ConfigError(f"Pose file '{path}' has no column {missing_angles[0]}: it needs yaw_deg and pitch_deg and either x, y, z or lat, lon, alt.")
+        raise ConfigError(
+            f"Pose file '{path}' has no column {missing_angles[0]}: it needs yaw_deg and pitch_deg and either x, y, z or lat, lon, alt."
+        )
     if set(LOCAL) <= names:
         x, y, z = (_floats(columns[c], c, path) for c in LOCAL)
     elif set(GEO) <= names:
@@ -75,7 +77,9 @@ def write_poses(path: str | os.PathLike, poses: np.ndarray, frame) -> Path:
                 writer = csv.writer(fh)
                 writer.writerow(list(table))
                 for row in zip(*table.values()):
-                    writer.writerow([int(row[0])] + [f"{v:.3f}" for v in row[1:4]] + [f"{row[4]:.9f}", f"{row[5]:.9f}"] + [f"{v:.3f}" for v in row[6:]])
+                    writer.writerow(
+                        [int(row[0])] + [f"{v:.3f}" for v in row[1:4]] + [f"{row[4]:.9f}", f"{row[5]:.9f}"] + [f"{v:.3f}" for v in row[6:]]
+                    )
     return path
 
 

@@ -13,6 +13,7 @@ import math
 import os
 import sys
 import time
+from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -93,9 +94,9 @@ class OptimizerProgress:
             disable=not enabled or self._lines is not None,
         )
         self._label = label
-        self._task = None
+        self._task: Any = None  # rich's TaskID once the bar is up
 
-    def __enter__(self) -> "OptimizerProgress":
+    def __enter__(self) -> OptimizerProgress:
         self._progress.__enter__()
         self._task = self._progress.add_task(self._label, total=1, coverage="-", rate="-")
         return self
@@ -131,9 +132,9 @@ class StageProgress:
             transient=False,
             disable=not enabled,
         )
-        self._task = None
+        self._task: Any = None  # rich's TaskID once the bar is up
 
-    def __enter__(self) -> "StageProgress":
+    def __enter__(self) -> StageProgress:
         self._progress.__enter__()
         return self
 

@@ -10,7 +10,7 @@ VERSIONED = ("voar", "numpy", "numba", "scipy", "rasterio", "pyproj", "shapely",
 
 def package_versions(names=VERSIONED) -> dict:
     """Installed version of each distribution in ``names`` (None where absent), and Python's."""
-    out = {"python": platform.python_version()}
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for name in names:
         try:
             out[name] = metadata.version(name)

@@ -56,7 +56,9 @@ def _run_settings(job_toml: str, overrides: list[str]) -> dict:
     try:
         spec = job_from_text(job_toml, overrides=overrides).spec
     except ConfigError:
-        return {item.split("=", 1)[0].strip().replace(".", "_"): item.split("=", 1)[1].strip().strip('"') for item in overrides if "=" in item}
+        return {
+            item.split("=", 1)[0].strip().replace(".", "_"): item.split("=", 1)[1].strip().strip('"') for item in overrides if "=" in item
+        }
     out = {}
     for section, values in spec.model_dump().items():
         if not isinstance(values, dict):

@@ -48,15 +48,29 @@ def _runtime_env(path: Path | None) -> dict | None:
 @click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
 @address_option
 @runtime_env_option
-@click.option("--working-dir", type=click.Path(file_okay=False, path_type=Path), help="Upload this folder with the job (it must hold the job file and its inputs).")
+@click.option(
+    "--working-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Upload this folder with the job (it must hold the job file and its inputs).",
+)
 @click.option("--resume", "resume_run", metavar="RUN_ID", help="Continue an interrupted run of this job from its checkpoint in the store.")
 @set_option
 @json_option
-def submit(job_path: Path, address: str | None, runtime_env_path: Path | None, working_dir: Path | None, resume_run: str | None, overrides, as_json: bool) -> None:
+def submit(
+    job_path: Path,
+    address: str | None,
+    runtime_env_path: Path | None,
+    working_dir: Path | None,
+    resume_run: str | None,
+    overrides,
+    as_json: bool,
+) -> None:
     """Submit `voar plan JOB.toml` to a Ray cluster (islands as Ray actors); print the job id."""
     from voar.jobs import queue
 
-    request = queue.plan_request(job_path, overrides, working_dir=working_dir, runtime_env=_runtime_env(runtime_env_path), resume=resume_run)
+    request = queue.plan_request(
+        job_path, overrides, working_dir=working_dir, runtime_env=_runtime_env(runtime_env_path), resume=resume_run
+    )
     client = queue.connect(address)
     job_id = queue.submit(client, request)
     meta = request["metadata"]
@@ -137,7 +151,16 @@ def cancel(job_id: str, address: str | None) -> None:
 @click.option("--in-process", "in_process", is_flag=True, help="Run the sweep here, one run after another, without a cluster.")
 @set_option
 @json_option
-def sweep(sweep_path: Path, address: str | None, runtime_env_path: Path | None, concurrency: int | None, detach: bool, in_process: bool, overrides, as_json: bool) -> None:
+def sweep(
+    sweep_path: Path,
+    address: str | None,
+    runtime_env_path: Path | None,
+    concurrency: int | None,
+    detach: bool,
+    in_process: bool,
+    overrides,
+    as_json: bool,
+) -> None:
     """Run a parameter sweep (a base job, settings to vary) as Ray tasks; skip runs already finished."""
     from voar.jobs import queue
     from voar.jobs.sweep import load_sweep, run_sweep
@@ -221,17 +244,33 @@ def _print_report(report: dict, as_json: bool) -> None:
 
 @click.command()
 @click.argument("job_path", metavar="JOB.toml", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--points", type=click.IntRange(min=2, max=40), default=6, show_default=True,
-              help="Flight weights tried: 0 (coverage alone) and POINTS - 1 more, evenly spaced on a log scale from 0.01 to 1.")
-@click.option("--photos", "photos_text", metavar="N,N,...", help="Photo counts to try with each weight (default: the job's network.photos).")
+@click.option(
+    "--points",
+    type=click.IntRange(min=2, max=40),
+    default=6,
+    show_default=True,
+    help="Flight weights tried: 0 (coverage alone) and POINTS - 1 more, evenly spaced on a log scale from 0.01 to 1.",
+)
+@click.option(
+    "--photos", "photos_text", metavar="N,N,...", help="Photo counts to try with each weight (default: the job's network.photos)."
+)
 @address_option
 @runtime_env_option
 @click.option("--concurrency", type=click.IntRange(min=1), help="Runs at once (default: the cluster's CPUs).")
 @click.option("--in-process", "in_process", is_flag=True, help="Run the sweep here, one run after another, without a cluster.")
 @set_option
 @json_option
-def tradeoff(job_path: Path, points: int, photos_text: str | None, address: str | None, runtime_env_path: Path | None, concurrency: int | None,
-             in_process: bool, overrides, as_json: bool) -> None:
+def tradeoff(
+    job_path: Path,
+    points: int,
+    photos_text: str | None,
+    address: str | None,
+    runtime_env_path: Path | None,
+    concurrency: int | None,
+    in_process: bool,
+    overrides,
+    as_json: bool,
+) -> None:
     """Coverage against flight time: sweep fitness.flight_weight (and the photo count), keep the non-dominated plans."""
     from voar.errors import SweepError
     from voar.jobs import queue
@@ -268,7 +307,9 @@ def tradeoff(job_path: Path, points: int, photos_text: str | None, address: str 
     else:
         click.echo(f"{'flight (min)':>12} {'functional':>10} {'photos':>6} {'sorties':>7} {'weight':>7}  run")
         for p in summary["front"]:
-            click.echo(f"{p['flight_min']:>12.2f} {100 * p['functional_coverage']:>9.1f}% {p['photos']:>6d} {p['sorties']:>7d} {p['flight_weight']:>7g}  {p['run_id']}")
+            click.echo(
+                f"{p['flight_min']:>12.2f} {100 * p['functional_coverage']:>9.1f}% {p['photos']:>6d} {p['sorties']:>7d} {p['flight_weight']:>7g}  {p['run_id']}"
+            )
         for g in summary["grids"]:
             click.echo(f"{g['flight_min']:>12.2f} {100 * g['functional_coverage']:>9.1f}% {g['photos']:>6d} {'':>7} {'grid':>7}")
         click.echo(f"{len(summary['front'])} non-dominated of {len(found)} runs -> {out}/tradeoff.html, tradeoff.png, tradeoff.csv")

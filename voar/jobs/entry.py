@@ -38,7 +38,9 @@ def _env(name: str) -> str:
     try:
         return os.environ[name]
     except KeyError:
-        raise ConfigError(f"This Ray job carries no {name}: submit VOAR jobs with `voar submit JOB.toml` or `voar sweep SWEEP.toml`.") from None
+        raise ConfigError(
+            f"This Ray job carries no {name}: submit VOAR jobs with `voar submit JOB.toml` or `voar sweep SWEEP.toml`."
+        ) from None
 
 
 def plan_job():
@@ -50,7 +52,12 @@ def plan_job():
     except json.JSONDecodeError as exc:
         raise ConfigError(f"This Ray job's VOAR_JOB_OVERRIDES is not JSON ({exc}): submit it again with `voar submit`.") from exc
     base = Path(_env("VOAR_JOB_BASE_DIR"))
-    return job_from_text(_env("VOAR_JOB_TEXT"), path=Path(_env("VOAR_JOB_NAME")), overrides=overrides, base_dir=base if base.is_absolute() else Path.cwd() / base)
+    return job_from_text(
+        _env("VOAR_JOB_TEXT"),
+        path=Path(_env("VOAR_JOB_NAME")),
+        overrides=overrides,
+        base_dir=base if base.is_absolute() else Path.cwd() / base,
+    )
 
 
 def run_plan() -> dict:

@@ -48,12 +48,17 @@ def local_head(cpus: int = 2):
     port, dashboard, client = free_ports(3)
     env = {k: v for k, v in os.environ.items() if k not in ("RAY_ADDRESS", "RAY_API_SERVER_ADDRESS")}
     env.update(
-        VOAR_RAY_DIR=str(head_dir), VOAR_RAY_PORT=str(port), VOAR_DASHBOARD_PORT=str(dashboard),
-        VOAR_RAY_CLIENT_PORT=str(client), RAY=str(Path(sys.executable).parent / "ray"),
+        VOAR_RAY_DIR=str(head_dir),
+        VOAR_RAY_PORT=str(port),
+        VOAR_DASHBOARD_PORT=str(dashboard),
+        VOAR_RAY_CLIENT_PORT=str(client),
+        RAY=str(Path(sys.executable).parent / "ray"),
     )
     try:
         t0 = time.perf_counter()
-        started = subprocess.run(["bash", str(CLUSTER / "start-local.sh"), str(cpus)], env=env, cwd=head_dir, capture_output=True, text=True, timeout=180)
+        started = subprocess.run(
+            ["bash", str(CLUSTER / "start-local.sh"), str(cpus)], env=env, cwd=head_dir, capture_output=True, text=True, timeout=180
+        )
         if started.returncode != 0:
             raise RuntimeError(f"cluster/start-local.sh failed: {started.stdout}{started.stderr}")
         address = (head_dir / "address").read_text().strip()

@@ -36,8 +36,7 @@ import warnings
 from pathlib import Path
 
 from voar.config import load_job
-from voar.errors import ConfigError
-from voar.errors import ClusterUnreachable, UnknownJob
+from voar.errors import ClusterUnreachable, ConfigError, UnknownJob
 
 DEFAULT_ADDRESS = "http://127.0.0.1:8265"
 #: The only commands a VOAR job ever runs on the cluster.
@@ -96,7 +95,9 @@ def _call(client, method: str, *args, job_id: str | None = None, **kwargs):
     try:
         return getattr(client, method)(*args, **kwargs)
     except requests.exceptions.ConnectionError as exc:
-        raise ClusterUnreachable(f"The Ray cluster at {client.get_address()} stopped answering: check that its head still runs (cluster/start-local.sh starts a local one).") from exc
+        raise ClusterUnreachable(
+            f"The Ray cluster at {client.get_address()} stopped answering: check that its head still runs (cluster/start-local.sh starts a local one)."
+        ) from exc
     except RuntimeError as exc:
         # The SDK reports HTTP errors as RuntimeError with the status in the text.
         if job_id is not None and ("404" in str(exc) or "does not exist" in str(exc)):
@@ -114,7 +115,15 @@ def _unknown(client, job_id: str) -> UnknownJob:
 # ------------------------------------------------------------------------------ submitting
 
 
-def plan_request(job_path, overrides=(), *, working_dir: str | Path | None = None, runtime_env: dict | None = None, resume: str | None = None, cwd: Path | None = None) -> dict:
+def plan_request(
+    job_path,
+    overrides=(),
+    *,
+    working_dir: str | Path | None = None,
+    runtime_env: dict | None = None,
+    resume: str | None = None,
+    cwd: Path | None = None,
+) -> dict:
     """What to submit for ``voar plan JOB`` on the cluster: entrypoint, runtime env, metadata, id.
 
     The job is loaded and validated here.  ``resume`` reuses a run id, so the run continues from
@@ -138,7 +147,9 @@ def plan_request(job_path, overrides=(), *, working_dir: str | Path | None = Non
             # Relative: the job's inputs resolve inside the copy Ray unpacks on the cluster.
             base_dir = str(Path(base_dir).relative_to(wd)) or "."
         except ValueError:
-            raise ConfigError(f"Job file '{job_path}' is not inside --working-dir '{working_dir}': put it (and its inputs) in that folder.") from None
+            raise ConfigError(
+                f"Job file '{job_path}' is not inside --working-dir '{working_dir}': put it (and its inputs) in that folder."
+            ) from None
         env["working_dir"] = str(wd)
     run_id = resume or new_run_id(job.spec.name)
     env_vars = {
@@ -181,13 +192,19 @@ def load_runtime_env(path: str | Path) -> dict:
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ConfigError(f"Runtime environment file '{path}' does not exist: check the path (cluster/runtime-env.yaml is an example).") from None
+        raise ConfigError(
+            f"Runtime environment file '{path}' does not exist: check the path (cluster/runtime-env.yaml is an example)."
+        ) from None
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ConfigError(f"Runtime environment file '{path}' cannot be read ({exc}): give a YAML mapping like cluster/runtime-env.yaml.") from exc
+        raise ConfigError(
+            f"Runtime environment file '{path}' cannot be read ({exc}): give a YAML mapping like cluster/runtime-env.yaml."
+        ) from exc
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError(f"Runtime environment file '{path}' is not a mapping: give keys like pip, env_vars, working_dir (see cluster/runtime-env.yaml).")
+        raise ConfigError(
+            f"Runtime environment file '{path}' is not a mapping: give keys like pip, env_vars, working_dir (see cluster/runtime-env.yaml)."
+        )
     return data
 
 
@@ -201,7 +218,9 @@ def runtime_env_from(base: dict | None) -> dict:
 def _check_size(env_vars: dict, what: str) -> None:
     size = sum(len(k) + len(v.encode()) for k, v in env_vars.items())
     if size > MAX_ENV_BYTES:
-        raise ConfigError(f"{what} is {size // 1000} kB as a job, more than the {MAX_ENV_BYTES // 1000} kB a job's environment can carry: shorten it, or split the sweep.")
+        raise ConfigError(
+            f"{what} is {size // 1000} kB as a job, more than the {MAX_ENV_BYTES // 1000} kB a job's environment can carry: shorten it, or split the sweep."
+        )
 
 
 def _absolute(path: str, cwd: Path | None) -> str:
@@ -310,7 +329,7 @@ def result_of(logs: str) -> dict | None:
     for line in reversed((logs or "").splitlines()):
         if line.startswith(RESULT):
             try:
-                return json.loads(line[len(RESULT):])
+                return json.loads(line[len(RESULT) :])
             except json.JSONDecodeError:
                 return None
     return None

@@ -42,13 +42,12 @@ import time
 import tomllib
 import traceback
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from voar.config import job_from_text
-from voar.errors import ConfigError, VoarError
-from voar.errors import SweepError
+from voar.errors import ConfigError, SweepError, VoarError
 
 SWEEP_KEYS = ("name", "job", "mode", "concurrency", "cpus_per_run", "set", "description")
 MODES = ("grid", "list")
@@ -56,10 +55,18 @@ MAX_RUNS = 10_000
 #: The backend inside each run unless the sweep sets one: the task is then one CPU's work.
 DEFAULT_BACKEND = 'optimizer.backend="inprocess"'
 #: Settings that do not change what a run computes, left out of its id.
-_NOT_IDENTITY = {"name": True, "description": True, "store": True, "optimizer": {"backend"}}
+_NOT_IDENTITY: dict[str, Any] = {"name": True, "description": True, "store": True, "optimizer": {"backend"}}
 _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 #: Metrics shown per run and returned by a task (the full row is in the store).
-REPORTED = ("functional_coverage", "coverage", "score", "route_flight_time_s", "route_sorties", "grid_functional_coverage", "grid_route_flight_time_s")
+REPORTED = (
+    "functional_coverage",
+    "coverage",
+    "score",
+    "route_flight_time_s",
+    "route_sorties",
+    "grid_functional_coverage",
+    "grid_route_flight_time_s",
+)
 
 
 @dataclass(frozen=True)
@@ -110,7 +117,9 @@ def load_sweep(path: str | Path, overrides: tuple[str, ...] | list[str] = (), cw
     raw = _parse(text, path)
     job_ref = raw.get("sweep", {}).get("job")
     if not isinstance(job_ref, str) or not job_ref:
-        raise SweepError(f"Sweep file '{path}' names no base job: add job = \"FILE.toml\" (relative to the sweep file) to its [sweep] section.")
+        raise SweepError(
+            f"Sweep file '{path}' names no base job: add job = \"FILE.toml\" (relative to the sweep file) to its [sweep] section."
+        )
     job_path = (path.resolve().parent / Path(job_ref).expanduser()).resolve()
     job_text = _read(job_path, f"Base job '{job_ref}' of sweep '{path}'", "check [sweep] job, which is relative to the sweep file")
     sweep = sweep_from_text(text, path.name, job_text, job_path.name, str(job_path.parent), overrides)
@@ -119,7 +128,9 @@ def load_sweep(path: str | Path, overrides: tuple[str, ...] | list[str] = (), cw
     root = Path(sweep.store_path).expanduser()
     if not root.is_absolute():
         absolute = (Path(cwd or Path.cwd()) / root).resolve()
-        sweep = sweep_from_text(text, path.name, job_text, job_path.name, str(job_path.parent), (*overrides, f"store.path={json.dumps(str(absolute))}"))
+        sweep = sweep_from_text(
+            text, path.name, job_text, job_path.name, str(job_path.parent), (*overrides, f"store.path={json.dumps(str(absolute))}")
+        )
     return sweep
 
 
@@ -135,10 +146,14 @@ def sweep_from_text(text: str, name: str, job_text: str, job_name: str, base_dir
     vary = _vary_section(raw, where)
     sweep_id = spec.get("name", where.stem)
     if not isinstance(sweep_id, str) or not _ID.fullmatch(sweep_id) or len(sweep_id) > 80:
-        raise SweepError(f"Sweep file '{name}': name {sweep_id!r} cannot be a sweep id: use letters, digits, '.', '-' and '_' (at most 80).")
+        raise SweepError(
+            f"Sweep file '{name}': name {sweep_id!r} cannot be a sweep id: use letters, digits, '.', '-' and '_' (at most 80)."
+        )
     mode = spec.get("mode", "grid")
     if mode not in MODES:
-        raise SweepError(f"Sweep file '{name}': mode {mode!r} is unknown: use \"grid\" (every combination) or \"list\" (the i-th values together).")
+        raise SweepError(
+            f'Sweep file \'{name}\': mode {mode!r} is unknown: use "grid" (every combination) or "list" (the i-th values together).'
+        )
     concurrency = spec.get("concurrency")
     if concurrency is not None and (isinstance(concurrency, bool) or not isinstance(concurrency, int) or concurrency < 1):
         raise SweepError(f"Sweep file '{name}': concurrency must be a whole number of at least 1 (got {concurrency!r}).")
@@ -147,7 +162,7 @@ def sweep_from_text(text: str, name: str, job_text: str, job_name: str, base_dir
         raise SweepError(f"Sweep file '{name}': cpus_per_run must be a number above 0 (got {cpus!r}).")
     sets = spec.get("set", [])
     if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
-        raise SweepError(f"Sweep file '{name}': set must be a list of \"section.key=value\" strings, e.g. set = [\"site.cell_m=3\"].")
+        raise SweepError(f'Sweep file \'{name}\': set must be a list of "section.key=value" strings, e.g. set = ["site.cell_m=3"].')
     fixed = (DEFAULT_BACKEND, *sets, *overrides)
 
     keys = tuple(vary)
@@ -155,7 +170,9 @@ def sweep_from_text(text: str, name: str, job_text: str, job_name: str, base_dir
         lengths = {k: len(v) for k, v in vary.items()}
         if len(set(lengths.values())) > 1:
             shown = ", ".join(f"{k} has {n}" for k, n in lengths.items())
-            raise SweepError(f"Sweep file '{name}': in list mode every [vary] list needs the same length ({shown}): make them equal, or use mode = \"grid\".")
+            raise SweepError(
+                f"Sweep file '{name}': in list mode every [vary] list needs the same length ({shown}): make them equal, or use mode = \"grid\"."
+            )
         combos = list(zip(*vary.values()))
     else:
         count = 1
@@ -167,11 +184,13 @@ def sweep_from_text(text: str, name: str, job_text: str, job_name: str, base_dir
     if len(combos) > MAX_RUNS:
         raise SweepError(f"Sweep file '{name}' expands to {len(combos)} runs, more than {MAX_RUNS}: split it into several sweeps.")
 
-    runs, seen, store_path = [], {}, None
+    runs: list[SweepRun] = []
+    seen: dict[str, str] = {}
+    store_path = None
     for combo in combos or [()]:
-        values = tuple(zip(keys, combo))
-        varied = tuple(f"{k}={_toml_value(v)}" for k, v in values)
-        run = SweepRun(run_id="", values=values, overrides=(*fixed, *varied))
+        run_values = tuple(zip(keys, combo))
+        varied = tuple(f"{k}={_toml_value(v)}" for k, v in run_values)
+        run = SweepRun(run_id="", values=run_values, overrides=(*fixed, *varied))
         try:
             job = job_from_text(job_text, path=Path(job_name), overrides=run.overrides, base_dir=Path(base_dir))
         except ConfigError as exc:
@@ -180,13 +199,25 @@ def sweep_from_text(text: str, name: str, job_text: str, job_name: str, base_dir
         identity = job.spec.model_dump_json(exclude=_NOT_IDENTITY)
         run_id = f"{sweep_id}-{hashlib.sha256(identity.encode()).hexdigest()[:10]}"
         if run_id in seen:
-            raise SweepError(f"Sweep '{sweep_id}': runs {seen[run_id]} and {run.label} are the same job: remove the repeated value from [vary].")
+            raise SweepError(
+                f"Sweep '{sweep_id}': runs {seen[run_id]} and {run.label} are the same job: remove the repeated value from [vary]."
+            )
         seen[run_id] = run.label
-        runs.append(SweepRun(run_id=run_id, values=values, overrides=run.overrides))
+        runs.append(SweepRun(run_id=run_id, values=run_values, overrides=run.overrides))
     source = {"text": text, "name": name, "job_text": job_text, "job_name": job_name, "base_dir": base_dir, "overrides": list(overrides)}
     return Sweep(
-        sweep_id=sweep_id, job_text=job_text, job_name=job_name, base_dir=base_dir, fixed=fixed, keys=keys, mode=mode,
-        concurrency=concurrency, cpus_per_run=float(cpus), store_path=str(store_path), runs=tuple(runs), source=source,
+        sweep_id=sweep_id,
+        job_text=job_text,
+        job_name=job_name,
+        base_dir=base_dir,
+        fixed=fixed,
+        keys=keys,
+        mode=mode,
+        concurrency=concurrency,
+        cpus_per_run=float(cpus),
+        store_path=str(store_path),
+        runs=tuple(runs),
+        source=source,
     )
 
 
@@ -235,9 +266,13 @@ def _vary_section(raw: dict, where: Path) -> dict[str, list]:
             if not isinstance(value, list) or not value:
                 raise SweepError(f"Sweep file '{where}': [vary] {name} must be a non-empty list of values, e.g. {name} = [1, 2, 3].")
             if "." not in name:
-                raise SweepError(f"Sweep file '{where}': [vary] {name} names no setting: write section.key, e.g. network.photos = [40, 60].")
+                raise SweepError(
+                    f"Sweep file '{where}': [vary] {name} names no setting: write section.key, e.g. network.photos = [40, 60]."
+                )
             if name.split(".")[0] == "store":
-                raise SweepError(f"Sweep file '{where}': [vary] {name} cannot vary, since a sweep's runs share one store: set it in [sweep] set instead.")
+                raise SweepError(
+                    f"Sweep file '{where}': [vary] {name} cannot vary, since a sweep's runs share one store: set it in [sweep] set instead."
+                )
             for item in value:
                 _toml_value(item, name, where)
             out[name] = value
@@ -283,7 +318,7 @@ def run_one(job_text: str, job_name: str, base_dir: str, overrides: list[str], s
         # A run folder without an "ok" row: the process died between renaming the folder and
         # recording the row.  The store does not know the run, so it is redone from scratch.
         shutil.rmtree(leftover)
-    started = datetime.now(timezone.utc)
+    started = datetime.now(UTC)
     try:
         run_job(job, store_root=root, sweep_id=sweep_id, run_id=run_id)
     except VoarError as exc:
@@ -399,7 +434,7 @@ def _record_crash(sweep: Sweep, run: SweepRun, exc: BaseException) -> dict:
 
     message = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
     job = job_from_text(sweep.job_text, path=Path(sweep.job_name), overrides=list(run.overrides), base_dir=Path(sweep.base_dir))
-    RunStore(sweep.store_path).record_failure(_failure_row(job, run.run_id, sweep.sweep_id, datetime.now(timezone.utc)), message)
+    RunStore(sweep.store_path).record_failure(_failure_row(job, run.run_id, sweep.sweep_id, datetime.now(UTC)), message)
     return {"run_id": run.run_id, "status": "failed", "error": message, "metrics": {}, "wall_s": None}
 
 
@@ -424,9 +459,15 @@ def _failure_row(job, run_id: str, sweep_id: str, started: datetime) -> dict:
     from voar.versions import package_versions
 
     return {
-        "run_id": run_id, "sweep_id": sweep_id, "job_name": job.spec.name, "job_toml": job.text,
-        "overrides": list(job.overrides), "seed": job.spec.optimizer.seed, "versions": package_versions(),
-        "host": platform.node(), "started": started,
+        "run_id": run_id,
+        "sweep_id": sweep_id,
+        "job_name": job.spec.name,
+        "job_toml": job.text,
+        "overrides": list(job.overrides),
+        "seed": job.spec.optimizer.seed,
+        "versions": package_versions(),
+        "host": platform.node(),
+        "started": started,
     }
 
 

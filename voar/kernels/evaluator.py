@@ -16,11 +16,19 @@ import dataclasses
 import threading
 from collections import Counter, OrderedDict
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 
 from voar.kernels.fitness import (
-    OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, add_views, apply_changes, copy_state, coverage_metrics, delta_score, score_fixed,
+    OBJECTIVE_RECONSTRUCTION,
+    SCORE_SCALE,
+    add_views,
+    apply_changes,
+    copy_state,
+    coverage_metrics,
+    delta_score,
+    score_fixed,
 )
 from voar.kernels.parallax import any_close, close_pairs, redundant_views, slot_changes_close
 from voar.kernels.reconstruction import PairState, camera_sky, network_score
@@ -65,7 +73,7 @@ class NetworkState:
         self._base = self._changes = self._views = None
 
     @classmethod
-    def derived(cls, keys, fixed: int, base: "NetworkState", changes: tuple) -> "NetworkState":
+    def derived(cls, keys, fixed: int, base: NetworkState, changes: tuple) -> NetworkState:
         """The state of ``base`` changed by ``changes`` (``apply_changes``' camera arguments)."""
         state = cls.__new__(cls)
         state.keys, state.fixed, state.score, state.pairs = keys, fixed, fixed / SCORE_SCALE, None
@@ -171,7 +179,7 @@ class Evaluator:
         (by ``map_fn``: a thread pool's ``map`` computes them in parallel)."""
         keys = keys if keys is not None else [pose_key(p) for p in poses]
         with self._lock:
-            found = [self._cache.get(k) for k in keys]
+            found: list[Any] = [self._cache.get(k) for k in keys]
             for k, hit in zip(keys, found):
                 if hit is not None:
                     self._cache.move_to_end(k)
@@ -312,8 +320,28 @@ class Evaluator:
         scratch[1] += 1
         stamp, mark, slot, touched, new_views, new_sectors, new_occupied = scratch
         redundant = parent.redundant if parent.redundant is not None else self._no_redundancy
-        delta = delta_score(parent.raw_views, parent.sector_counts, parent.occupied, redundant, index, sector, ptr, signs, s.weight, s.min_views,
-                            s.views_cap, s.objective, s.sectors, stamp, mark, slot, touched, new_views, new_sectors, new_occupied)
+        delta = delta_score(
+            parent.raw_views,
+            parent.sector_counts,
+            parent.occupied,
+            redundant,
+            index,
+            sector,
+            ptr,
+            signs,
+            s.weight,
+            s.min_views,
+            s.views_cap,
+            s.objective,
+            s.sectors,
+            stamp,
+            mark,
+            slot,
+            touched,
+            new_views,
+            new_sectors,
+            new_occupied,
+        )
         with self._lock:
             self.evaluations += 1
         return NetworkState.derived(keys, parent.fixed + int(delta), parent, (index, sector, ptr, signs))
@@ -323,8 +351,15 @@ class Evaluator:
         scratch = getattr(self._local, "scratch", None)
         if scratch is None:
             n = self.scene.n
-            scratch = [np.full(n, -1, np.int64), 0, np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32),
-                       np.zeros((n, self.scene.sectors), np.int16), np.zeros(n, np.int8)]
+            scratch = [
+                np.full(n, -1, np.int64),
+                0,
+                np.zeros(n, np.int32),
+                np.zeros(n, np.int32),
+                np.zeros(n, np.int32),
+                np.zeros((n, self.scene.sectors), np.int16),
+                np.zeros(n, np.int8),
+            ]
             self._local.scratch = scratch
         return scratch
 
@@ -339,8 +374,16 @@ class Evaluator:
             value = fixed / SCORE_SCALE
         with self._lock:
             self.evaluations += 1
-        return NetworkState(keys=keys, views=views, sector_counts=sectors, occupied=occupied, score=float(value), pairs=pairs, fixed=fixed,
-                            redundant=redundant)
+        return NetworkState(
+            keys=keys,
+            views=views,
+            sector_counts=sectors,
+            occupied=occupied,
+            score=float(value),
+            pairs=pairs,
+            fixed=fixed,
+            redundant=redundant,
+        )
 
     def evaluate_population(self, population, parents=None, threads: int = 1) -> list[NetworkState]:
         """States of every candidate network in ``population`` (P, n_cam, 5).

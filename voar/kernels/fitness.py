@@ -109,8 +109,28 @@ def score(views, occupied, weight, min_views, views_cap, objective, n_sectors):
 
 
 @jit
-def delta_score(views, sectors, occupied, redundant, index, sector, ptr, signs, weight, min_views, views_cap, objective, n_sectors,
-                stamp, mark, slot, touched, new_views, new_sectors, new_occupied):
+def delta_score(
+    views,
+    sectors,
+    occupied,
+    redundant,
+    index,
+    sector,
+    ptr,
+    signs,
+    weight,
+    min_views,
+    views_cap,
+    objective,
+    n_sectors,
+    stamp,
+    mark,
+    slot,
+    touched,
+    new_views,
+    new_sectors,
+    new_occupied,
+):
     """Change of ``score_fixed`` when cameras are added (sign 1) or removed (-1) from the
     network whose counts are given, without copying them: camera k's samples are
     index[ptr[k]:ptr[k + 1]] and their sectors.  The samples it touches get their new counts
@@ -154,7 +174,7 @@ def apply_changes(views0, sectors0, occupied0, index, sector, ptr, signs):
     """Copies of a network's counts with the cameras of ``delta_score``'s arguments added or removed."""
     views, sectors, occupied = views0.copy(), sectors0.copy(), occupied0.copy()
     for k in range(signs.shape[0]):
-        add_views(index[ptr[k]:ptr[k + 1]], sector[ptr[k]:ptr[k + 1]], signs[k], views, sectors, occupied)
+        add_views(index[ptr[k] : ptr[k + 1]], sector[ptr[k] : ptr[k + 1]], signs[k], views, sectors, occupied)
     return views, sectors, occupied
 
 

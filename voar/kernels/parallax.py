@@ -187,8 +187,13 @@ def slot_changes_close(poses, slots, old, radius):
     n, k = poses.shape[0], slots.shape[0]
     for t in range(k):
         s = slots[t]
-        if poses[s, 0] == old[t, 0] and poses[s, 1] == old[t, 1] and poses[s, 2] == old[t, 2] \
-                and poses[s, 3] == old[t, 3] and poses[s, 4] == old[t, 4]:
+        if (
+            poses[s, 0] == old[t, 0]
+            and poses[s, 1] == old[t, 1]
+            and poses[s, 2] == old[t, 2]
+            and poses[s, 3] == old[t, 3]
+            and poses[s, 4] == old[t, 4]
+        ):
             continue
         for j in range(n):
             if j == s:

@@ -390,7 +390,7 @@ class PairState:
         self.active = np.zeros(n_handles, np.bool_)
         self.handles: dict[bytes, list[int]] = {}
 
-    def copy(self) -> "PairState":
+    def copy(self) -> PairState:
         out = PairState.__new__(PairState)
         for name in ("slots", "pair_q", "shared", "cam_pos", "cam_axes", "n_views", "depth", "sky", "active"):
             setattr(out, name, getattr(self, name).copy())
@@ -428,7 +428,24 @@ class PairState:
             if need > self.slots.shape[1]:
                 extra = -(-(need - self.slots.shape[1]) // self.SLOT_STEP) * self.SLOT_STEP
                 self.slots = np.pad(self.slots, ((0, 0), (0, extra)), constant_values=-1)
-        add_pairs(cam.index, h, 1, views, self.slots, self.pair_q, self.shared, self.n_views, self.depth, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
+        add_pairs(
+            cam.index,
+            h,
+            1,
+            views,
+            self.slots,
+            self.pair_q,
+            self.shared,
+            self.n_views,
+            self.depth,
+            scene.xyz,
+            scene.normal,
+            scene.weight,
+            self.cam_pos,
+            self.cam_axes,
+            scene.far_m,
+            PARALLAX,
+        )
         self.handles.setdefault(key, []).append(h)
 
     def remove(self, key: bytes, cam, views: np.ndarray, scene) -> None:
@@ -436,7 +453,24 @@ class PairState:
         h = self.handles[key].pop()
         if not self.handles[key]:
             del self.handles[key]
-        add_pairs(cam.index, h, -1, views, self.slots, self.pair_q, self.shared, self.n_views, self.depth, scene.xyz, scene.normal, scene.weight, self.cam_pos, self.cam_axes, scene.far_m, PARALLAX)
+        add_pairs(
+            cam.index,
+            h,
+            -1,
+            views,
+            self.slots,
+            self.pair_q,
+            self.shared,
+            self.n_views,
+            self.depth,
+            scene.xyz,
+            scene.normal,
+            scene.weight,
+            self.cam_pos,
+            self.cam_axes,
+            scene.far_m,
+            PARALLAX,
+        )
         self.active[h] = False
         self.n_views[h] = 0
         self.sky[h] = 0
@@ -469,5 +503,16 @@ def network_score(views: np.ndarray, pairs: PairState, scene, n_cam: int) -> flo
 
 def camera_sky(scene, pose: np.ndarray) -> int:
     """Rays of the SKY_RAYS x SKY_RAYS grid from ``pose`` that see nothing of the site."""
-    return int(sky_rays(np.ascontiguousarray(pose, dtype=np.float64), scene.heights, scene.gx0, scene.gy0, scene.cell,
-                        scene.tan_half_h, scene.tan_half_v, 2.0 * scene.far_m, scene.cell))
+    return int(
+        sky_rays(
+            np.ascontiguousarray(pose, dtype=np.float64),
+            scene.heights,
+            scene.gx0,
+            scene.gy0,
+            scene.cell,
+            scene.tan_half_h,
+            scene.tan_half_v,
+            2.0 * scene.far_m,
+            scene.cell,
+        )
+    )

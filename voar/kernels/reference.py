@@ -296,13 +296,13 @@ def parallax_redundancy(scene, poses) -> np.ndarray:
         cams = [k for k in range(len(poses)) if i in seen[k]]
         group = {k: k for k in cams}
 
-        def root(k):
+        def root(k, group=group):
             while group[k] != k:
                 k = group[k]
             return k
 
         for x, a in enumerate(cams):
-            for b in cams[x + 1:]:
+            for b in cams[x + 1 :]:
                 if np.linalg.norm(poses[a, :3] - poses[b, :3]) >= scene.parallax_radius_m:
                     continue
                 ra, rb = poses[a, :3] - scene.xyz[i], poses[b, :3] - scene.xyz[i]
@@ -409,7 +409,7 @@ def solid_noise_reference(points, footprint_m, seed, base_wavelength_m, octaves)
         fade = np.where(wavelength >= 4.0 * f, 1.0, np.where(wavelength <= 2.0 * f, 0.0, t * t * (3.0 - 2.0 * t)))
         weight = amplitude * fade
         coords = [points[:, a] * frequency + offset[a] for a in range(3)]
-        total += weight * gradient_noise(*coords, salt)
+        total += weight * gradient_noise(coords[0], coords[1], coords[2], salt)
         weight_sum += weight
         scale *= 2.0
         amplitude *= 0.8
@@ -424,7 +424,7 @@ def reconstruction_score(scene, poses) -> float:
     poses = np.asarray(poses, dtype=np.float64)
     seen = [camera_views(scene, p) for p in poses]
     axes = [camera_axes(float(p[3]), float(p[4])) for p in poses]
-    cams = [[] for _ in range(scene.n)]
+    cams: list[list[int]] = [[] for _ in range(scene.n)]
     for c, (index, _, _) in enumerate(seen):
         for i in index:
             cams[i].append(c)
@@ -553,7 +553,11 @@ def _sky_misses(scene, pose) -> int:
     steps = np.arange(1, int(2.0 * scene.far_m / scene.cell) + 1) * scene.cell
     for i in range(rc.SKY_RAYS):
         for j in range(rc.SKY_RAYS):
-            d = f + (2.0 * (i + 0.5) / rc.SKY_RAYS - 1.0) * scene.tan_half_h * r + (2.0 * (j + 0.5) / rc.SKY_RAYS - 1.0) * scene.tan_half_v * u
+            d = (
+                f
+                + (2.0 * (i + 0.5) / rc.SKY_RAYS - 1.0) * scene.tan_half_h * r
+                + (2.0 * (j + 0.5) / rc.SKY_RAYS - 1.0) * scene.tan_half_v * u
+            )
             d = d / np.linalg.norm(d)
             pts = pose[:3] + steps[:, None] * d
             inside = (pts[:, 0] >= x_lo) & (pts[:, 0] <= x_hi) & (pts[:, 1] >= y_lo) & (pts[:, 1] <= y_hi)

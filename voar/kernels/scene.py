@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -90,10 +91,10 @@ class Scene:
     #: The privacy samples' own scene (its far limit and incidence are privacy's, not the
     #: survey's): the samples appended here after ``n_surface`` lie outside the bins, and a
     #: camera sees them when it sees the privacy scene's samples (``camera_views``).
-    privacy: "Scene | None" = None
+    privacy: Scene | None = None
     #: Private zones no photo may stand over (forbid mode), or None: a pose over them sees
     #: the sample ``overflight_index``, whose weight rules it out.
-    overflight: object = None
+    overflight: Any = None
     overflight_index: int = -1
 
     @property
@@ -112,9 +113,22 @@ class Scene:
         cached = self.__dict__.get("_fparams")
         if cached is None:
             cached = np.array(
-                [self.bin_x0, self.bin_y0, self.bin_size, self.gx0, self.gy0, self.cell, self.zmax,
-                 self.tan_half_h, self.tan_half_v, self.near_m, self.far_m, self.cos_max_incidence,
-                 self.eps_m, self.step_m],
+                [
+                    self.bin_x0,
+                    self.bin_y0,
+                    self.bin_size,
+                    self.gx0,
+                    self.gy0,
+                    self.cell,
+                    self.zmax,
+                    self.tan_half_h,
+                    self.tan_half_v,
+                    self.near_m,
+                    self.far_m,
+                    self.cos_max_incidence,
+                    self.eps_m,
+                    self.step_m,
+                ],
                 dtype=np.float64,
             )
             self.__dict__["_fparams"] = cached

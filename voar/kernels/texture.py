@@ -219,9 +219,7 @@ def solid_noise(
     if points.ndim != 2 or points.shape[1] != 3:
         raise SimulateError(f"points must be an (n, 3) array, not shape {points.shape}; pass one x, y, z row per point.")
     if footprint_m.shape != (points.shape[0],):
-        raise SimulateError(
-            f"footprint_m must be an ({points.shape[0]},) array, one value per point, not shape {footprint_m.shape}."
-        )
+        raise SimulateError(f"footprint_m must be an ({points.shape[0]},) array, one value per point, not shape {footprint_m.shape}.")
     if not (math.isfinite(base_wavelength_m) and base_wavelength_m > 0.0):
         raise SimulateError(f"base_wavelength_m must be a positive number of metres, not {base_wavelength_m!r}.")
     if int(octaves) != octaves or not 1 <= octaves <= MAX_OCTAVES:

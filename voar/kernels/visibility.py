@@ -299,7 +299,9 @@ def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_
             elif min(z_a, z_b) > cell_max[r0, c0] + tol:
                 pass  # above the cell's highest point: clear without the exact test
             elif surf[4][r0, c0] != 0:
-                if not _step_cell_clear(heights, surf[0], surf[1], surf[2], surf[3], r0, c0, cp + t_a * dc, rp + t_a * dr, dc, dr, z_a, dz, t_b - t_a):
+                if not _step_cell_clear(
+                    heights, surf[0], surf[1], surf[2], surf[3], r0, c0, cp + t_a * dc, rp + t_a * dr, dc, dr, z_a, dz, t_b - t_a
+                ):
                     return False
             else:
                 u0 = (cp + t_a * dc) - c0
@@ -398,7 +400,9 @@ def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, cell_m
 
 
 @jit
-def _shared_centre_views(poses, xyz, normal, bin_start, heights, surf, block_max, cell_max, fparams, iparams, out_index, out_sector, out_dist, counts):
+def _shared_centre_views(
+    poses, xyz, normal, bin_start, heights, surf, block_max, cell_max, fparams, iparams, out_index, out_sector, out_dist, counts
+):
     """``_camera_views`` of several poses with one camera centre (headings and pitches of one
     spot), each line of sight walked once for all of them: counts[p] samples of pose p go to
     out_index[p], out_sector[p], out_dist[p].  The same sets as one pose at a time, since
@@ -503,8 +507,22 @@ def shared_centre_views(scene, poses) -> list[CameraViews]:
     sector = np.empty((g, n), np.int8)
     dist = np.empty((g, n), np.float64)
     counts = np.zeros(g, np.int64)
-    status = _shared_centre_views(poses, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max, scene.cell_max,
-                                  scene.fparams, scene.iparams, index, sector, dist, counts)
+    status = _shared_centre_views(
+        poses,
+        scene.xyz,
+        scene.normal,
+        scene.bin_start,
+        scene.heights,
+        scene.surface_arrays,
+        scene.block_max,
+        scene.cell_max,
+        scene.fparams,
+        scene.iparams,
+        index,
+        sector,
+        dist,
+        counts,
+    )
     if status < 0:
         raise VoarError(f"Camera poses {poses.tolist()} are not all finite: every pose needs numeric x, y, z, yaw and pitch.")
     views = [CameraViews(index=index[p, :c].copy(), sector=sector[p, :c].copy(), dist_m=dist[p, :c].copy()) for p, c in enumerate(counts)]
@@ -527,8 +545,19 @@ def camera_views(scene, pose) -> CameraViews:
     sector = np.empty(n, np.int8)
     dist = np.empty(n, np.float64)
     count = _camera_views(
-        pose, scene.xyz, scene.normal, scene.bin_start, scene.heights, scene.surface_arrays, scene.block_max, scene.cell_max,
-        scene.fparams, scene.iparams, index, sector, dist,
+        pose,
+        scene.xyz,
+        scene.normal,
+        scene.bin_start,
+        scene.heights,
+        scene.surface_arrays,
+        scene.block_max,
+        scene.cell_max,
+        scene.fparams,
+        scene.iparams,
+        index,
+        sector,
+        dist,
     )
     if count < 0:
         raise VoarError(f"Camera pose {pose.tolist()} is not finite: every pose needs numeric x, y, z, yaw and pitch.")

@@ -23,7 +23,15 @@ from voar.errors import MissionError
 from voar.fileio import temp_dir
 
 #: Format -> (module, function).  The keys are ``mission.formats``' values.
-SUFFIXES = {"waypoints": ".waypoints", "plan": ".plan", "wpml": ".kmz", "litchi": ".csv", "awm": ".awm", "kml": ".kml", "geojson": ".geojson"}
+SUFFIXES = {
+    "waypoints": ".waypoints",
+    "plan": ".plan",
+    "wpml": ".kmz",
+    "litchi": ".csv",
+    "awm": ".awm",
+    "kml": ".kml",
+    "geojson": ".geojson",
+}
 WRITERS = {
     "waypoints": ("voar.mission.mavlink", "write_waypoints"),
     "plan": ("voar.mission.qgc_plan", "write_plan"),

@@ -22,8 +22,8 @@ import math
 from pathlib import Path
 
 import shapely
-from shapely.geometry.polygon import orient
 from lxml import etree
+from shapely.geometry.polygon import orient
 
 from voar.mission.model import Mission, SortieMission, file_stem
 
@@ -56,8 +56,7 @@ def write_kml(mission: Mission, spec, out_dir: Path, private_zones=None) -> list
 
     site = _folder(doc, "Site")
     _polygon_placemark(site, "AOI", "aoi", mission.aoi)
-    _polygon_placemark(site, "Fence", "fence", mission.fence,
-                       f"Inclusion fence: the AOI plus {spec.fence_margin_m:g} m.")
+    _polygon_placemark(site, "Fence", "fence", mission.fence, f"Inclusion fence: the AOI plus {spec.fence_margin_m:g} m.")
     if private_zones:
         zones = _folder(doc, "Private zones")
         for k, ring in enumerate(private_zones, start=1):
@@ -97,20 +96,35 @@ def write_geojson(mission: Mission, spec, out_dir: Path, private_zones=None) -> 
         features.append(_feature(_polygon(ring), kind="private_zone", name=f"Private zone {k}"))
     for sortie in mission.sorties:
         lonlat, alt_amsl, alt_rel = _route(mission, sortie)
-        features.append(_feature(
-            {"type": "LineString", "coordinates": [list(p) for p in lonlat]},
-            kind="route", sortie=sortie.index, distance_m=sortie.distance_m, time_s=sortie.time_s,
-            alt_amsl_m=alt_amsl, alt_rel_m=alt_rel,
-        ))
+        features.append(
+            _feature(
+                {"type": "LineString", "coordinates": [list(p) for p in lonlat]},
+                kind="route",
+                sortie=sortie.index,
+                distance_m=sortie.distance_m,
+                time_s=sortie.time_s,
+                alt_amsl_m=alt_amsl,
+                alt_rel_m=alt_rel,
+            )
+        )
         for item in sortie.photos:
-            features.append(_feature(
-                {"type": "Point", "coordinates": [item.lon, item.lat]},
-                kind="photo", sortie=sortie.index, **_pose(item),
-            ))
+            features.append(
+                _feature(
+                    {"type": "Point", "coordinates": [item.lon, item.lat]},
+                    kind="photo",
+                    sortie=sortie.index,
+                    **_pose(item),
+                )
+            )
             if item.photo in mission.footprints:
-                features.append(_feature(
-                    _polygon(mission.footprints[item.photo]), kind="footprint", sortie=sortie.index, photo=item.photo,
-                ))
+                features.append(
+                    _feature(
+                        _polygon(mission.footprints[item.photo]),
+                        kind="footprint",
+                        sortie=sortie.index,
+                        photo=item.photo,
+                    )
+                )
     collection = {
         "type": "FeatureCollection",
         "name": mission.name,
@@ -131,8 +145,7 @@ def _route(mission: Mission, sortie: SortieMission):
     take_off = mission.home_ground_amsl_m + mission.takeoff_rel_m
     home = (mission.home_lon, mission.home_lat)
     lonlat = [home, home] + [(item.lon, item.lat) for item in sortie.items] + [home, home]
-    alt_amsl = ([mission.home_ground_amsl_m, take_off] + [item.alt_amsl_m for item in sortie.items]
-                + [take_off, mission.home_ground_amsl_m])
+    alt_amsl = [mission.home_ground_amsl_m, take_off] + [item.alt_amsl_m for item in sortie.items] + [take_off, mission.home_ground_amsl_m]
     alt_rel = [a - mission.home_ground_amsl_m for a in alt_amsl]
     return lonlat, alt_amsl, alt_rel
 
@@ -195,9 +208,7 @@ def _style(doc, name: str, line: str, width: float, fill) -> None:
 
 def _coords(points) -> str:
     # Nine decimals of a degree are about 0.1 mm; heights to the millimetre.
-    return " ".join(
-        f"{p[0]:.9f},{p[1]:.9f}" + (f",{p[2]:.3f}" if len(p) > 2 else "") for p in points
-    )
+    return " ".join(f"{p[0]:.9f},{p[1]:.9f}" + (f",{p[2]:.3f}" if len(p) > 2 else "") for p in points)
 
 
 def _route_placemark(folder, mission: Mission, sortie: SortieMission) -> None:
@@ -214,12 +225,16 @@ def _photo_placemark(folder, item) -> None:
     pose = _pose(item)
     placemark = _sub(folder, "Placemark")
     _sub(placemark, "name", f"Photo {item.photo}")
-    _sub(placemark, "description", (
-        f"Heading {item.yaw_deg:.1f} deg, gimbal pitch {item.pitch_deg:.1f} deg; "
-        f"{item.alt_amsl_m:.2f} m above sea level, {item.alt_rel_m:.2f} m above home, "
-        f"{item.alt_agl_m:.2f} m above the ground; arrival {item.arrival_s:.1f} s after take-off, "
-        f"hold {item.turn_s + item.hold_s:.1f} s."
-    ))
+    _sub(
+        placemark,
+        "description",
+        (
+            f"Heading {item.yaw_deg:.1f} deg, gimbal pitch {item.pitch_deg:.1f} deg; "
+            f"{item.alt_amsl_m:.2f} m above sea level, {item.alt_rel_m:.2f} m above home, "
+            f"{item.alt_agl_m:.2f} m above the ground; arrival {item.arrival_s:.1f} s after take-off, "
+            f"hold {item.turn_s + item.hold_s:.1f} s."
+        ),
+    )
     _sub(placemark, "styleUrl", "#photo")
     data = _sub(placemark, "ExtendedData")
     for name, value in pose.items():

@@ -29,14 +29,29 @@ import math
 from pathlib import Path
 
 from voar.errors import MissionError
-from voar.mission.model import Mission, SortieMission, carried_poses, check_no_transit_poses, check_photo_pitch, sortie_stem, turns_clockwise
+from voar.mission.model import (
+    Mission,
+    SortieMission,
+    carried_poses,
+    check_no_transit_poses,
+    check_photo_pitch,
+    sortie_stem,
+    turns_clockwise,
+)
 
 HEADER = (
-    ["latitude", "longitude", "altitude(m)", "heading(deg)", "curvesize(m)", "rotationdir",
-     "gimbalmode", "gimbalpitchangle"]
+    ["latitude", "longitude", "altitude(m)", "heading(deg)", "curvesize(m)", "rotationdir", "gimbalmode", "gimbalpitchangle"]
     + [name for k in range(1, 16) for name in (f"actiontype{k}", f"actionparam{k}")]
-    + ["altitudemode", "speed(m/s)", "poi_latitude", "poi_longitude", "poi_altitude(m)",
-       "poi_altitudemode", "photo_timeinterval", "photo_distinterval"]
+    + [
+        "altitudemode",
+        "speed(m/s)",
+        "poi_latitude",
+        "poi_longitude",
+        "poi_altitude(m)",
+        "poi_altitudemode",
+        "photo_timeinterval",
+        "photo_distinterval",
+    ]
 )
 
 MAX_WAYPOINTS = 99
@@ -108,8 +123,16 @@ def _rows(mission: Mission, sortie: SortieMission, frame: str) -> list[list]:
         actions = _actions(item, sortie) if item.is_photo else []
         slots = actions + [(ACTION_NONE, 0)] * (MAX_ACTIONS - len(actions))
         rows.append(
-            [_deg(item.lat), _deg(item.lon), _num(altitude), _num(yaw % 360.0), 0,
-             ROTATE_CLOCKWISE if clockwise else ROTATE_COUNTERCLOCKWISE, GIMBAL_INTERPOLATE, _num(pitch)]
+            [
+                _deg(item.lat),
+                _deg(item.lon),
+                _num(altitude),
+                _num(yaw % 360.0),
+                0,
+                ROTATE_CLOCKWISE if clockwise else ROTATE_COUNTERCLOCKWISE,
+                GIMBAL_INTERPOLATE,
+                _num(pitch),
+            ]
             + [value for slot in slots for value in slot]
             + [mode, _num(mission.speed_mps), 0, 0, 0, 0, -1, -1]
         )
@@ -119,7 +142,7 @@ def _rows(mission: Mission, sortie: SortieMission, frame: str) -> list[list]:
 
 def _actions(item, sortie: SortieMission) -> list[tuple]:
     """Rotate, tilt, stay, photo: the (type, param) pairs of one photo waypoint."""
-    actions = [(ACTION_ROTATE, _num(item.yaw_deg % 360.0)), (ACTION_TILT, _num(item.pitch_deg))]
+    actions: list[tuple] = [(ACTION_ROTATE, _num(item.yaw_deg % 360.0)), (ACTION_TILT, _num(item.pitch_deg))]
     stay_ms = int(math.ceil((item.turn_s + item.hold_s) * 1000.0 - 1e-6))
     while stay_ms > 0:
         part = min(stay_ms, MAX_STAY_MS)

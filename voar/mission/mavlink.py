@@ -86,11 +86,10 @@ import math
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from pymavlink.dialects.v20.ardupilotmega import MAVLink_mission_item_int_message as MissionItemInt
 
 from voar.errors import MissionError
 from voar.mission.model import Mission, SortieMission, carried_poses, check_photo_pitch, sortie_stem
-
-MissionItemInt = mavlink2.MAVLink_mission_item_int_message
 
 #: Altitude frame and the ``MissionItem`` altitude it takes, per ``mission.frame``.
 FRAMES = {
@@ -129,22 +128,21 @@ def mission_items(mission: Mission, sortie: SortieMission, spec) -> list[Mission
     headings = _headings(sortie)
     climb_z, land_z = _home_heights(mission, spec.frame)
 
-    items = [_item(mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_FRAME_GLOBAL, lat=home_lat, lon=home_lon,
-                   z=mission.home_ground_amsl_m)]
+    items = [_item(mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_FRAME_GLOBAL, lat=home_lat, lon=home_lon, z=mission.home_ground_amsl_m)]
     first_heading = headings[0] if headings else 0.0
     stowed_start = math.isfinite(sortie.start_pitch_deg)
     if stowed_start:
         # DO items before the first NAV item run at mission start: the gimbal is stowed on the
         # ground, before the climb can show the camera anything.
         items.append(_gimbal(sortie.start_pitch_deg, sortie.start_yaw_deg, spec))
-    items.append(_item(mavlink2.MAV_CMD_NAV_TAKEOFF, frame, p4=first_heading if px4 else 0.0,
-                       lat=home_lat, lon=home_lon, z=climb_z))
+    items.append(_item(mavlink2.MAV_CMD_NAV_TAKEOFF, frame, p4=first_heading if px4 else 0.0, lat=home_lat, lon=home_lon, z=climb_z))
     if stowed_start and not px4:
         items.append(_yaw(sortie.start_yaw_deg, mission.yaw_rate_dps))
     shots = 0
     for item, heading in zip(sortie.items, headings):
-        items.append(_item(mavlink2.MAV_CMD_NAV_WAYPOINT, frame, p4=heading if px4 else 0.0,
-                           lat=item.lat, lon=item.lon, z=getattr(item, altitude)))
+        items.append(
+            _item(mavlink2.MAV_CMD_NAV_WAYPOINT, frame, p4=heading if px4 else 0.0, lat=item.lat, lon=item.lon, z=getattr(item, altitude))
+        )
         if item.is_photo:
             shots += 1
             items += _photo_items(item, shots, mission.yaw_rate_dps, spec)
@@ -155,13 +153,11 @@ def mission_items(mission: Mission, sortie: SortieMission, spec) -> list[Mission
                     items.append(_yaw(item.transit_yaw_deg, mission.yaw_rate_dps))
 
     last_heading = headings[-1] if headings else 0.0
-    items.append(_item(mavlink2.MAV_CMD_NAV_WAYPOINT, frame, p4=last_heading if px4 else 0.0,
-                       lat=home_lat, lon=home_lon, z=climb_z))
+    items.append(_item(mavlink2.MAV_CMD_NAV_WAYPOINT, frame, p4=last_heading if px4 else 0.0, lat=home_lat, lon=home_lon, z=climb_z))
     # ArduPilot keeps only the sign of NAV_LAND's param4 (a deep-stall direction Copter ignores)
     # and reads it back as +1 or -1, so +1 is the value that survives its readback; PX4 takes the
     # heading to land with.
-    items.append(_item(mavlink2.MAV_CMD_NAV_LAND, frame, p4=last_heading if px4 else 1.0,
-                       lat=home_lat, lon=home_lon, z=land_z))
+    items.append(_item(mavlink2.MAV_CMD_NAV_LAND, frame, p4=last_heading if px4 else 1.0, lat=home_lat, lon=home_lon, z=land_z))
 
     for seq, msg in enumerate(items):
         msg.seq = seq
@@ -196,9 +192,17 @@ def waypoints_text(items: list[MissionItemInt]) -> str:
     lines = [WAYPOINTS_HEADER]
     for msg in items:
         x, y = file_xy(msg)
-        fields = [str(msg.seq), str(msg.current), str(msg.frame), str(msg.command),
-                  *(_number(p) for p in (msg.param1, msg.param2, msg.param3, msg.param4)),
-                  f"{x + 0.0:.8f}", f"{y + 0.0:.8f}", _number(msg.z), str(msg.autocontinue)]
+        fields = [
+            str(msg.seq),
+            str(msg.current),
+            str(msg.frame),
+            str(msg.command),
+            *(_number(p) for p in (msg.param1, msg.param2, msg.param3, msg.param4)),
+            f"{x + 0.0:.8f}",
+            f"{y + 0.0:.8f}",
+            _number(msg.z),
+            str(msg.autocontinue),
+        ]
         lines.append("\t".join(fields))
     return "\n".join(lines) + "\n"
 
@@ -264,8 +268,7 @@ def _gimbal(pitch_deg: float, yaw_deg: float, spec) -> MissionItemInt:
         yaw = _angle((yaw_deg + 180.0) % 360.0 - 180.0)
         if spec.autopilot == "ardupilot":
             pitch, yaw = float(round(pitch)), float(round(yaw))
-        return _item(mavlink2.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, p1=pitch, p2=yaw,
-                     x=mavlink2.GIMBAL_MANAGER_FLAGS_YAW_LOCK)
+        return _item(mavlink2.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, p1=pitch, p2=yaw, x=mavlink2.GIMBAL_MANAGER_FLAGS_YAW_LOCK)
     # DO_MOUNT_CONTROL's yaw is relative to the aircraft, which turns to the heading itself.
     # PX4 reads param7 as the mount mode (0 would retract it); ArduPilot ignores it and stores
     # nothing there, so it stays 0 to read back equal.
@@ -294,15 +297,40 @@ def _home_heights(mission: Mission, frame: str) -> tuple[float, float]:
     return mission.takeoff_rel_m, 0.0
 
 
-def _item(command: int, frame: int = mavlink2.MAV_FRAME_MISSION, p1: float = 0.0, p2: float = 0.0,
-          p3: float = 0.0, p4: float = 0.0, lat: float | None = None, lon: float | None = None,
-          x: int = 0, y: int = 0, z: float = 0.0) -> MissionItemInt:
+def _item(
+    command: int,
+    frame: int = mavlink2.MAV_FRAME_MISSION,
+    p1: float = 0.0,
+    p2: float = 0.0,
+    p3: float = 0.0,
+    p4: float = 0.0,
+    lat: float | None = None,
+    lon: float | None = None,
+    x: int = 0,
+    y: int = 0,
+    z: float = 0.0,
+) -> MissionItemInt:
     """A MISSION_ITEM_INT addressed to nobody yet (the uploader sets the target and seq)."""
-    if lat is not None:
+    if lat is not None and lon is not None:
         x, y = int(round(lat * 1e7)), int(round(lon * 1e7))
         z = round(float(z), 2)
-    return MissionItemInt(0, 0, 0, frame, command, 0, 1, float(p1), float(p2), float(p3), float(p4),
-                          int(x), int(y), float(z), mavlink2.MAV_MISSION_TYPE_MISSION)
+    return MissionItemInt(
+        0,
+        0,
+        0,
+        frame,
+        command,
+        0,
+        1,
+        float(p1),
+        float(p2),
+        float(p3),
+        float(p4),
+        int(x),
+        int(y),
+        float(z),
+        mavlink2.MAV_MISSION_TYPE_MISSION,
+    )
 
 
 def _angle(deg: float) -> float:

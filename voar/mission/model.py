@@ -136,10 +136,12 @@ class Mission:
         return json.dumps(data, indent=1, default=float, allow_nan=True)
 
     @classmethod
-    def from_json(cls, text: str) -> "Mission":
+    def from_json(cls, text: str) -> Mission:
         data = json.loads(text)
         if data.get("version") != MISSION_VERSION:
-            raise MissionError(f"This mission.json has version {data.get('version')!r}, but VOAR reads version {MISSION_VERSION}: plan the run again.")
+            raise MissionError(
+                f"This mission.json has version {data.get('version')!r}, but VOAR reads version {MISSION_VERSION}: plan the run again."
+            )
         sorties = tuple(
             SortieMission(
                 index=s["index"],
@@ -159,7 +161,7 @@ class Mission:
         return cls(**{k: v for k, v in data.items() if k in names}, sorties=sorties)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Mission":
+    def load(cls, path: str | Path) -> Mission:
         return cls.from_json(Path(path).read_text(encoding="utf-8"))
 
     def sortie(self, index: int) -> SortieMission:
@@ -194,10 +196,24 @@ def build_mission(site, camera, poses: np.ndarray, route, route_spec, mission_sp
         for p, point in enumerate(points):
             is_photo = pending is not None and np.allclose(point, poses[pending[0], :3], atol=1e-6)
             if is_photo:
+                assert pending is not None  # is_photo says so
                 cam, arrival = pending
                 # turn_s is set by with_photo_turns below, from the heading the aircraft has.
-                items.append(_item(lat[p], lon[p], point[2], home_ground, ground[p], cam, float(poses[cam, 3]) % 360.0,
-                                   float(poses[cam, 4]), 0.0, route_spec.hold_s, arrival))
+                items.append(
+                    _item(
+                        lat[p],
+                        lon[p],
+                        point[2],
+                        home_ground,
+                        ground[p],
+                        cam,
+                        float(poses[cam, 3]) % 360.0,
+                        float(poses[cam, 4]),
+                        0.0,
+                        route_spec.hold_s,
+                        arrival,
+                    )
+                )
                 t_last = arrival
                 pending = next(photo_iter, None)
             else:
@@ -234,8 +250,9 @@ def build_mission(site, camera, poses: np.ndarray, route, route_spec, mission_sp
     return mission
 
 
-def with_photo_turns(sortie: SortieMission, takeoff_heading_deg: float, settle_s: float, yaw_rate_dps: float,
-                     retime: bool = True) -> SortieMission:
+def with_photo_turns(
+    sortie: SortieMission, takeoff_heading_deg: float, settle_s: float, yaw_rate_dps: float, retime: bool = True
+) -> SortieMission:
     """The sortie with each photo's ``turn_s`` from the heading the aircraft really has there.
 
     That heading is the previous photo's, or the transit heading the camera was turned to after
@@ -259,8 +276,16 @@ def with_photo_turns(sortie: SortieMission, takeoff_heading_deg: float, settle_s
 
 def _item(lat, lon, z, home_ground, ground, photo, yaw, pitch, turn_s, hold_s, arrival_s) -> MissionItem:
     return MissionItem(
-        lat=float(lat), lon=float(lon), alt_amsl_m=float(z), alt_rel_m=float(z - home_ground), alt_agl_m=float(z - ground),
-        photo=int(photo), yaw_deg=float(yaw), pitch_deg=float(pitch), turn_s=float(turn_s), hold_s=float(hold_s),
+        lat=float(lat),
+        lon=float(lon),
+        alt_amsl_m=float(z),
+        alt_rel_m=float(z - home_ground),
+        alt_agl_m=float(z - ground),
+        photo=int(photo),
+        yaw_deg=float(yaw),
+        pitch_deg=float(pitch),
+        turn_s=float(turn_s),
+        hold_s=float(hold_s),
         arrival_s=float(arrival_s),
     )
 
@@ -299,7 +324,6 @@ def _footprints(site, camera, poses: np.ndarray) -> dict:
         lon, lat = site.frame.to_lonlat(cx, cy)
         out[i] = tuple((float(a), float(b)) for a, b in zip(lon, lat))
     return out
-
 
 
 def local_footprints(mission: Mission, frame) -> list[np.ndarray]:

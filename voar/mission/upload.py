@@ -69,8 +69,9 @@ class UploadReport:
     resends: int
 
 
-def upload_sortie(mission, spec, sortie_index: int, connect: str, timeout_s: float = 5.0, retries: int = 3,
-                  heartbeat_timeout_s: float = 30, progress=None) -> UploadReport:
+def upload_sortie(
+    mission, spec, sortie_index: int, connect: str, timeout_s: float = 5.0, retries: int = 3, heartbeat_timeout_s: float = 30, progress=None
+) -> UploadReport:
     """Upload sortie ``sortie_index`` of ``mission`` to the vehicle at ``connect`` and verify it.
 
     Parameters
@@ -96,13 +97,28 @@ def upload_sortie(mission, spec, sortie_index: int, connect: str, timeout_s: flo
     cannot be reached, refuses the mission or reads it back different.
     """
     items = mission_items(mission, mission.sortie(sortie_index), spec)
-    return upload_items(items, connect, autopilot=spec.autopilot, sortie=sortie_index, timeout_s=timeout_s,
-                        retries=retries, heartbeat_timeout_s=heartbeat_timeout_s, progress=progress)
+    return upload_items(
+        items,
+        connect,
+        autopilot=spec.autopilot,
+        sortie=sortie_index,
+        timeout_s=timeout_s,
+        retries=retries,
+        heartbeat_timeout_s=heartbeat_timeout_s,
+        progress=progress,
+    )
 
 
-def upload_items(items: list[MissionItemInt], connect: str, autopilot: str | None = None, sortie: int = 0,
-                 timeout_s: float = 5.0, retries: int = 3, heartbeat_timeout_s: float = 30,
-                 progress=None) -> UploadReport:
+def upload_items(
+    items: list[MissionItemInt],
+    connect: str,
+    autopilot: str | None = None,
+    sortie: int = 0,
+    timeout_s: float = 5.0,
+    retries: int = 3,
+    heartbeat_timeout_s: float = 30,
+    progress=None,
+) -> UploadReport:
     """Upload MISSION_ITEM_INT ``items`` (seq 0 = home, as ``mission_items`` builds them) and verify them.
 
     ``autopilot`` ("ardupilot" or "px4"), when given, must match the vehicle's heartbeat.  The
@@ -123,9 +139,16 @@ def upload_items(items: list[MissionItemInt], connect: str, autopilot: str | Non
         resends += _verify_mission(link, items, vehicle.autopilot != "px4", timeout_s, retries, progress)
     finally:
         link.close()
-    return UploadReport(sortie=sortie, items_sent=len(items), verified=True, seconds=time.monotonic() - start,
-                        vehicle_sysid=vehicle.sysid, vehicle_compid=vehicle.compid, autopilot=vehicle.autopilot,
-                        resends=resends)
+    return UploadReport(
+        sortie=sortie,
+        items_sent=len(items),
+        verified=True,
+        seconds=time.monotonic() - start,
+        vehicle_sysid=vehicle.sysid,
+        vehicle_compid=vehicle.compid,
+        autopilot=vehicle.autopilot,
+        resends=resends,
+    )
 
 
 def parse_address(connect: str) -> tuple[str, int]:
@@ -158,22 +181,25 @@ class _Link:
         self.conn = conn
         self.mav = conn.mav
         self.address = address
-        self.sysid = None
-        self.compid = None
+        self.sysid: int | None = None
+        self.compid: int | None = None
         self._last_heartbeat = -math.inf
 
     @classmethod
-    def open(cls, address: str) -> "_Link":
+    def open(cls, address: str) -> _Link:
         device, baud = parse_address(address)
         try:
             # retries=0: one TCP connect attempt (pymavlink would print and sleep between more).
-            conn = mavutil.mavlink_connection(device, baud=baud, source_system=SOURCE_SYSTEM,
-                                              source_component=SOURCE_COMPONENT, retries=0, autoreconnect=False)
+            conn = mavutil.mavlink_connection(
+                device, baud=baud, source_system=SOURCE_SYSTEM, source_component=SOURCE_COMPONENT, retries=0, autoreconnect=False
+            )
         except ImportError as exc:
             raise UploadError(f"Opening the serial port {device} needs the pyserial package: pip install pyserial.") from exc
         except (OSError, ValueError) as exc:
-            raise UploadError(f"Cannot open the MAVLink connection {address} ({exc}): check the address and that the "
-                              "vehicle or simulator is up and listening there.") from exc
+            raise UploadError(
+                f"Cannot open the MAVLink connection {address} ({exc}): check the address and that the "
+                "vehicle or simulator is up and listening there."
+            ) from exc
         link = cls(conn, address)
         link._speak_mavlink2()
         if isinstance(conn, mavutil.mavtcp):
@@ -190,8 +216,9 @@ class _Link:
         self.conn.WIRE_PROTOCOL_VERSION = "2.0"
 
     def _closed(self) -> None:
-        raise UploadError(f"The vehicle at {self.address} closed the connection: check that no other program "
-                          "holds that port and try again.")
+        raise UploadError(
+            f"The vehicle at {self.address} closed the connection: check that no other program holds that port and try again."
+        )
 
     def close(self) -> None:
         try:
@@ -209,8 +236,9 @@ class _Link:
                     "(and the baud rate of a serial port) and that the autopilot is powered and sending MAVLink there."
                 )
             if msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID and msg.type != mavlink2.MAV_TYPE_GCS:
-                self.sysid, self.compid = msg.get_srcSystem(), msg.get_srcComponent()
-                return _Vehicle(self.sysid, self.compid, AUTOPILOTS.get(msg.autopilot, "other"))
+                sysid, compid = int(msg.get_srcSystem()), int(msg.get_srcComponent())
+                self.sysid, self.compid = sysid, compid
+                return _Vehicle(sysid, compid, AUTOPILOTS.get(msg.autopilot, "other"))
 
     def recv(self, types: list[str], timeout_s: float):
         """The next message of ``types`` from the vehicle to us, or None after ``timeout_s``."""
@@ -243,9 +271,23 @@ class _Link:
             self._last_heartbeat = now
 
     def send_item(self, msg: MissionItemInt) -> None:
-        self.mav.mission_item_int_send(self.sysid, self.compid, msg.seq, msg.frame, msg.command, msg.current,
-                                       msg.autocontinue, msg.param1, msg.param2, msg.param3, msg.param4,
-                                       msg.x, msg.y, msg.z, mavlink2.MAV_MISSION_TYPE_MISSION)
+        self.mav.mission_item_int_send(
+            self.sysid,
+            self.compid,
+            msg.seq,
+            msg.frame,
+            msg.command,
+            msg.current,
+            msg.autocontinue,
+            msg.param1,
+            msg.param2,
+            msg.param3,
+            msg.param4,
+            msg.x,
+            msg.y,
+            msg.z,
+            mavlink2.MAV_MISSION_TYPE_MISSION,
+        )
 
 
 def _send_mission(link: _Link, items: list[MissionItemInt], timeout_s: float, retries: int, progress) -> int:
@@ -307,20 +349,30 @@ def _clear(link: _Link, timeout_s: float, retries: int) -> int:
     )
 
 
-def _verify_mission(link: _Link, items: list[MissionItemInt], home_in_slot0: bool, timeout_s: float, retries: int,
-                    progress) -> int:
+def _verify_mission(link: _Link, items: list[MissionItemInt], home_in_slot0: bool, timeout_s: float, retries: int, progress) -> int:
     """Read the mission back and compare it with ``items``; returns the number of resends."""
     count_msg, resends = _ask(
-        link, lambda: link.mav.mission_request_list_send(link.sysid, link.compid, mavlink2.MAV_MISSION_TYPE_MISSION),
-        "MISSION_COUNT", timeout_s, retries, "the mission count",
+        link,
+        lambda: link.mav.mission_request_list_send(link.sysid, link.compid, mavlink2.MAV_MISSION_TYPE_MISSION),
+        "MISSION_COUNT",
+        timeout_s,
+        retries,
+        "the mission count",
     )
     if count_msg.count != len(items):
-        raise UploadError(f"The vehicle at {link.address} holds {count_msg.count} mission items after the upload, "
-                          f"not the {len(items)} sent: upload again.")
+        raise UploadError(
+            f"The vehicle at {link.address} holds {count_msg.count} mission items after the upload, "
+            f"not the {len(items)} sent: upload again."
+        )
     for seq, sent in enumerate(items):
         got, more = _ask(
-            link, lambda: link.mav.mission_request_int_send(link.sysid, link.compid, seq, mavlink2.MAV_MISSION_TYPE_MISSION),
-            "MISSION_ITEM_INT", timeout_s, retries, f"item {seq}", seq=seq,
+            link,
+            lambda seq=seq: link.mav.mission_request_int_send(link.sysid, link.compid, seq, mavlink2.MAV_MISSION_TYPE_MISSION),
+            "MISSION_ITEM_INT",
+            timeout_s,
+            retries,
+            f"item {seq}",
+            seq=seq,
         )
         resends += more
         difference = _difference(sent, got, compare_position=not (home_in_slot0 and seq == 0))
@@ -343,8 +395,10 @@ def _ask(link: _Link, send, answer: str, timeout_s: float, retries: int, what: s
         while (msg := link.recv([answer, "MISSION_ACK"], deadline - time.monotonic())) is not None:
             if msg.get_type() == "MISSION_ACK":
                 if msg.type != mavlink2.MAV_MISSION_ACCEPTED:
-                    raise UploadError(f"The vehicle at {link.address} refused to send {what} of its mission back with "
-                                      f"{_result_name(msg.type)}: wait until no other program is using it and try again.")
+                    raise UploadError(
+                        f"The vehicle at {link.address} refused to send {what} of its mission back with "
+                        f"{_result_name(msg.type)}: wait until no other program is using it and try again."
+                    )
             elif seq is None or msg.seq == seq:
                 return msg, attempt
     raise UploadError(
@@ -385,8 +439,10 @@ def _refusal(link: _Link, result: int, items: list[MissionItemInt], pending: int
         where = f"its {len(items)} items"
     else:
         where = f"item {pending} ({command_name(items[pending].command)})"
-    return (f"The vehicle at {link.address} refused the mission at {where} with {_result_name(result)}: check that "
-            "mission.autopilot, mission.frame, mission.gimbal_command and mission.camera_command suit this aircraft and its firmware.")
+    return (
+        f"The vehicle at {link.address} refused the mission at {where} with {_result_name(result)}: check that "
+        "mission.autopilot, mission.frame, mission.gimbal_command and mission.camera_command suit this aircraft and its firmware."
+    )
 
 
 def _result_name(result: int) -> str:
@@ -397,5 +453,20 @@ def _result_name(result: int) -> str:
 
 
 def _renumbered(msg: MissionItemInt, seq: int) -> MissionItemInt:
-    return MissionItemInt(0, 0, seq, msg.frame, msg.command, 1 if seq == 0 else 0, msg.autocontinue,
-                          msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z, msg.mission_type)
+    return MissionItemInt(
+        0,
+        0,
+        seq,
+        msg.frame,
+        msg.command,
+        1 if seq == 0 else 0,
+        msg.autocontinue,
+        msg.param1,
+        msg.param2,
+        msg.param3,
+        msg.param4,
+        msg.x,
+        msg.y,
+        msg.z,
+        msg.mission_type,
+    )

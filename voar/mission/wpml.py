@@ -38,13 +38,22 @@ from __future__ import annotations
 import math
 import re
 import zipfile
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from lxml import etree
 
 from voar.errors import MissionError
-from voar.mission.model import Mission, SortieMission, carried_poses, check_no_transit_poses, check_photo_pitch, signed_heading, sortie_stem, turns_clockwise
+from voar.mission.model import (
+    Mission,
+    SortieMission,
+    carried_poses,
+    check_no_transit_poses,
+    check_photo_pitch,
+    signed_heading,
+    sortie_stem,
+    turns_clockwise,
+)
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 #: The WPML version of DJI's published samples; Pilot 2 reads older versions too.
@@ -288,23 +297,28 @@ def _photo_actions(placemark, group_id: int, index: int, item, previous_heading)
     _leaf(trigger, "actionTriggerType", "reachPoint")
 
     clockwise = previous_heading is None or turns_clockwise(previous_heading, item.yaw_deg)
-    actions = [
-        ("rotateYaw", [("aircraftHeading", signed_heading(item.yaw_deg)),
-                       ("aircraftPathMode", "clockwise" if clockwise else "counterClockwise")]),
-        ("gimbalRotate", [
-            ("payloadPositionIndex", 0),
-            ("gimbalHeadingYawBase", "north"),
-            ("gimbalRotateMode", "absoluteAngle"),
-            ("gimbalPitchRotateEnable", 1),
-            ("gimbalPitchRotateAngle", float(item.pitch_deg)),
-            ("gimbalRollRotateEnable", 0),
-            ("gimbalRollRotateAngle", 0),
-            # The camera's heading is the aircraft's (rotateYaw); the gimbal's yaw stays centred.
-            ("gimbalYawRotateEnable", 0),
-            ("gimbalYawRotateAngle", 0),
-            ("gimbalRotateTimeEnable", 0),
-            ("gimbalRotateTime", 0),
-        ]),
+    actions: list[tuple[str, list]] = [
+        (
+            "rotateYaw",
+            [("aircraftHeading", signed_heading(item.yaw_deg)), ("aircraftPathMode", "clockwise" if clockwise else "counterClockwise")],
+        ),
+        (
+            "gimbalRotate",
+            [
+                ("payloadPositionIndex", 0),
+                ("gimbalHeadingYawBase", "north"),
+                ("gimbalRotateMode", "absoluteAngle"),
+                ("gimbalPitchRotateEnable", 1),
+                ("gimbalPitchRotateAngle", float(item.pitch_deg)),
+                ("gimbalRollRotateEnable", 0),
+                ("gimbalRollRotateAngle", 0),
+                # The camera's heading is the aircraft's (rotateYaw); the gimbal's yaw stays centred.
+                ("gimbalYawRotateEnable", 0),
+                ("gimbalYawRotateAngle", 0),
+                ("gimbalRotateTimeEnable", 0),
+                ("gimbalRotateTime", 0),
+            ],
+        ),
         ("hover", [("hoverTime", float(item.turn_s + item.hold_s))]),
         ("takePhoto", [("payloadPositionIndex", 0), ("fileSuffix", f"photo{item.photo:03d}")]),
     ]
@@ -328,7 +342,7 @@ def _created_ms(run_id: str):
     match = re.match(r"(\d{8}T\d{6}Z)", run_id)
     if match is None:
         return None
-    start = datetime.strptime(match.group(1), "%Y%m%dT%H%M%SZ").replace(tzinfo=timezone.utc)
+    start = datetime.strptime(match.group(1), "%Y%m%dT%H%M%SZ").replace(tzinfo=UTC)
     return int(start.timestamp() * 1000)
 
 

@@ -38,7 +38,7 @@ class ArchipelagoSettings:
     time_budget_s: float = 0.0
 
     @classmethod
-    def from_spec(cls, spec) -> "ArchipelagoSettings":
+    def from_spec(cls, spec) -> ArchipelagoSettings:
         return cls(**section_values(cls, spec))
 
 
@@ -150,6 +150,7 @@ def run_archipelago(
     population are perturbations of the first seed (``island.new_island``)."""
     t0 = time.perf_counter()
     if resume:
+        assert checkpoint is not None, "resume needs the checkpoint to resume from"
         data = load_checkpoint(checkpoint, fingerprint)
         islands, first, migrations = data["islands"], data["first"], data["migrations"]
     else:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 from voar.errors import BackendUnavailable, IslandFailed
 from voar.optimize.island import IslandRunner, IslandState
@@ -112,7 +113,9 @@ class RayBackend:
 
     name = "ray"
 
-    def __init__(self, scene, problem, settings, lattice=None, address: str | None = None, num_cpus: int | None = None, max_restarts: int = 3):
+    def __init__(
+        self, scene, problem, settings, lattice=None, address: str | None = None, num_cpus: int | None = None, max_restarts: int = 3
+    ):
         if not (address or os.environ.get("RAY_ADDRESS")):
             # A Ray started here is this machine's alone: keep it on loopback (Ray 2.61 resolves
             # 127.0.0.1 to the outward interface otherwise).  Read when Ray is first imported.
@@ -120,7 +123,9 @@ class RayBackend:
         try:
             import ray
         except ImportError as exc:
-            raise BackendUnavailable("optimizer.backend = \"ray\" needs Ray: pip install 'ray[default]', or use the threads backend.") from exc
+            raise BackendUnavailable(
+                "optimizer.backend = \"ray\" needs Ray: pip install 'ray[default]', or use the threads backend."
+            ) from exc
         self._ray = ray
         self._started = False
         if not ray.is_initialized():
@@ -140,7 +145,7 @@ class RayBackend:
         self.max_restarts = max_restarts
         self.restarts = 0
         self._actor_cls = ray.remote(_IslandActor)
-        self._actors: dict[int, object] = {}
+        self._actors: dict[int, Any] = {}  # Ray actor handles
         self._cpus: float | None = None
 
     def _actor(self, index: int, n_islands: int):
@@ -148,7 +153,9 @@ class RayBackend:
             if self._cpus is None:
                 total = float(self._ray.cluster_resources().get("CPU", 1.0))
                 self._cpus = 1.0 if n_islands <= total else total / n_islands
-            self._actors[index] = self._actor_cls.options(num_cpus=self._cpus).remote(self._scene_ref, self._problem_ref, self._settings.for_island(index), self._lattice_ref)
+            self._actors[index] = self._actor_cls.options(num_cpus=self._cpus).remote(
+                self._scene_ref, self._problem_ref, self._settings.for_island(index), self._lattice_ref
+            )
         return self._actors[index]
 
     def _submit(self, island, n_islands: int, method: str, args):
@@ -172,10 +179,16 @@ class RayBackend:
                 return ray.get(ref)
             except ray.exceptions.RayActorError as exc:
                 if attempt > self.max_restarts:
-                    raise IslandFailed(f"Island {island.index}'s Ray actor died {attempt} times in one epoch ({exc}): check the workers' logs for why they are killed (memory?).") from exc
+                    raise IslandFailed(
+                        f"Island {island.index}'s Ray actor died {attempt} times in one epoch ({exc}): check the workers' logs for why they are killed (memory?)."
+                    ) from exc
                 log.warning(
                     "island %d: its Ray actor died (%s); restarting it from the epoch's checkpoint at generation %d (attempt %d of %d)",
-                    island.index, type(exc).__name__, island.generation, attempt, self.max_restarts,
+                    island.index,
+                    type(exc).__name__,
+                    island.generation,
+                    attempt,
+                    self.max_restarts,
                 )
                 ray.kill(self._actors.pop(island.index), no_restart=True)
                 self.restarts += 1

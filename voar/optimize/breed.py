@@ -78,8 +78,33 @@ def _snap(snap_row, snap_col, x0, y0, cell, child):
 
 
 @jit
-def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_mutation, a, cameras, z, x0, y0, cell, heading,
-          snap_row, snap_col, children, child_poses, changed, mothers, child_ids):
+def breed(
+    genomes,
+    poses,
+    ids,
+    scores,
+    u,
+    lower,
+    upper,
+    free,
+    k,
+    p_crossover,
+    p_mutation,
+    a,
+    cameras,
+    z,
+    x0,
+    y0,
+    cell,
+    heading,
+    snap_row,
+    snap_col,
+    children,
+    child_poses,
+    changed,
+    mothers,
+    child_ids,
+):
     """Fill ``children`` (P, n_cam, 5), their decoded ``child_poses``, ``changed`` (P, n_cam)
     (slots whose camera differs from the mother's) and ``mothers`` (P,) from the parents'
     ``genomes``, ``poses`` and ``scores``; ``u`` (P, uniforms_per_child) the random numbers,
@@ -116,9 +141,9 @@ def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_
             n = min(slots.size, donors.size)
             if n > 0:
                 if slots.size > n:
-                    slots = _smallest_keys(uc[at + 3: at + 3 + n_cam], slots, n)
+                    slots = _smallest_keys(uc[at + 3 : at + 3 + n_cam], slots, n)
                 if donors.size > n:
-                    donors = _smallest_keys(uc[at + 3 + n_cam: at + 3 + 2 * n_cam], donors, n)
+                    donors = _smallest_keys(uc[at + 3 + n_cam : at + 3 + 2 * n_cam], donors, n)
                 for j in range(n):
                     children[c, slots[j]] = genomes[father, donors[j]]
                     child_poses[c, slots[j]] = poses[father, donors[j]]
@@ -127,7 +152,7 @@ def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_
         do_mutate = uc[at] < p_mutation
         at += 1
         if do_mutate:
-            chosen = _smallest_keys(uc[at: at + n_cam], everyone, min(cameras, n_cam))
+            chosen = _smallest_keys(uc[at : at + n_cam], everyone, min(cameras, n_cam))
             g_at = at + n_cam
             for i in chosen:
                 child_ids[c, i] = -1
@@ -136,7 +161,7 @@ def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_
                         continue
                     r, side = uc[g_at], uc[g_at + 1]
                     g_at += 2
-                    step = 1.0 - r ** a
+                    step = 1.0 - r**a
                     v = children[c, i, gene]
                     if side < 0.5:
                         v += (upper[gene] - v) * step
@@ -166,8 +191,16 @@ def breed(genomes, poses, ids, scores, u, lower, upper, free, k, p_crossover, p_
                 child_ids[c, i] = ids[mother, i]
 
 
-def breed_children(rng: np.random.Generator, genomes: np.ndarray, poses: np.ndarray, scores: np.ndarray, problem: Problem, settings,
-                   generation: int, ids=None):
+def breed_children(
+    rng: np.random.Generator,
+    genomes: np.ndarray,
+    poses: np.ndarray,
+    scores: np.ndarray,
+    problem: Problem,
+    settings,
+    generation: int,
+    ids=None,
+):
     """(children, child_poses, changed, mothers, child_ids) of one generation (module
     docstring; ``ids`` the parents' camera ids, or none)."""
     n_children, n_cam = settings.population, genomes.shape[1]
@@ -182,7 +215,31 @@ def breed_children(rng: np.random.Generator, genomes: np.ndarray, poses: np.ndar
     child_ids = np.empty((n_children, n_cam), np.int64)
     t = problem.terrain
     heading = np.nan if problem.heading_deg is None else float(problem.heading_deg)
-    breed(genomes, poses, ids, scores, u, problem.lower, problem.upper, problem.free, settings.tournament, settings.p_crossover, settings.p_mutation,
-          a, cameras, t.heights_m, float(t.x0_m), float(t.y0_m), float(t.cell_m), heading, problem.snap_row, problem.snap_col,
-          children, child_poses, changed, mothers, child_ids)
+    breed(
+        genomes,
+        poses,
+        ids,
+        scores,
+        u,
+        problem.lower,
+        problem.upper,
+        problem.free,
+        settings.tournament,
+        settings.p_crossover,
+        settings.p_mutation,
+        a,
+        cameras,
+        t.heights_m,
+        float(t.x0_m),
+        float(t.y0_m),
+        float(t.cell_m),
+        heading,
+        problem.snap_row,
+        problem.snap_col,
+        children,
+        child_poses,
+        changed,
+        mothers,
+        child_ids,
+    )
     return children, child_poses, changed, mothers, child_ids

@@ -84,8 +84,20 @@ def cheapest_removal(ev: Evaluator, poses: np.ndarray) -> int:
     return int(np.argmax(scores))
 
 
-def fewest_photos(scene, problem: Problem, site, camera, settings, arch, new_backend, target_fc: float, generations_per_step: int,
-                  threads: int = 1, say=lambda msg: None, progress=None) -> FewestPhotos:
+def fewest_photos(
+    scene,
+    problem: Problem,
+    site,
+    camera,
+    settings,
+    arch,
+    new_backend,
+    target_fc: float,
+    generations_per_step: int,
+    threads: int = 1,
+    say=lambda msg: None,
+    progress=None,
+) -> FewestPhotos:
     """Search the fewest photos (module docstring); ``new_backend(problem, settings, lattice)``
     makes the islands' backend for each optimisation (its photo count and generations differ;
     the greedy's candidate lattice feeds the local search)."""
@@ -97,7 +109,9 @@ def fewest_photos(scene, problem: Problem, site, camera, settings, arch, new_bac
     if greedy_fc >= target_fc:
         say(f"greedy: {100 * target_fc:.1f} % functional coverage with {len(genome)} photos")
     else:
-        say(f"greedy: {100 * greedy_fc:.1f} % functional coverage with {len(genome)} photos, short of {100 * target_fc:.1f} %: optimising the cap of {problem.n_cam}")
+        say(
+            f"greedy: {100 * greedy_fc:.1f} % functional coverage with {len(genome)} photos, short of {100 * target_fc:.1f} %: optimising the cap of {problem.n_cam}"
+        )
         rng = np.random.default_rng(arch.seed)
         genome = np.concatenate([genome, problem.random(rng, problem.n_cam - len(genome))])
 
@@ -142,7 +156,9 @@ def grid_curve(site, camera, grid_spec, network, scene, target_fc: float, cap: i
 
     def measure(asked: int) -> int | None:
         try:
-            plan = standard_grid(site, camera, grid_spec.model_copy(update={"photos": int(asked), "altitude_agl_m": None, "gsd_m": None}), network)
+            plan = standard_grid(
+                site, camera, grid_spec.model_copy(update={"photos": int(asked), "altitude_agl_m": None, "gsd_m": None}), network
+            )
         except ConfigError:
             return None
         if plan.n not in by_photos:

@@ -20,7 +20,6 @@ import numpy as np
 
 from voar.route.estimate import FlightEstimate, flight_estimate_for
 
-
 #: The search keeps the estimate within this share of route.max_flight_min: room for the
 #: route's lifts over terrain and its other home, which the estimate leaves out.
 CAP_SHARE = 0.95

@@ -59,8 +59,8 @@ class CameraPool:
             size = max(2 * self.index.shape[0], self.n_views + n)
             self.index = np.concatenate([self.index[: self.n_views], np.zeros(size - self.n_views, np.int32)])
             self.sector = np.concatenate([self.sector[: self.n_views], np.zeros(size - self.n_views, np.int8)])
-        self.index[self.n_views: self.n_views + n] = index
-        self.sector[self.n_views: self.n_views + n] = sector
+        self.index[self.n_views : self.n_views + n] = index
+        self.sector[self.n_views : self.n_views + n] = sector
         self.start[k], self.count[k] = self.n_views, n
         self.ids[key] = k
         self.n_cams += 1
@@ -78,7 +78,7 @@ class CameraPool:
         renumber = np.full(old_start.shape[0], -1, np.int64)
         for k in keep:
             s, n = old_start[k], old_count[k]
-            renumber[k] = self._add(keys[k], old_index[s: s + n], old_sector[s: s + n])
+            renumber[k] = self._add(keys[k], old_index[s : s + n], old_sector[s : s + n])
         return renumber[live]
 
 
@@ -198,8 +198,29 @@ def _redundancy(child_ids, positions, start, count, pool_index, xyz, cos_min, ra
 
 
 @jit
-def _changed_counts(r, ops, signs, m, child_ids, positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz, cos_min,
-                    radius, pair_stamp, out_raw, out_sectors, out_occupied, out_redundant):
+def _changed_counts(
+    r,
+    ops,
+    signs,
+    m,
+    child_ids,
+    positions,
+    raw,
+    sectors,
+    occupied,
+    start,
+    count,
+    pool_index,
+    pool_sector,
+    xyz,
+    cos_min,
+    radius,
+    pair_stamp,
+    out_raw,
+    out_sectors,
+    out_occupied,
+    out_redundant,
+):
     """Counts of a child counted afresh: row ``r`` (its mother's) with the ``m`` cameras of
     ``ops`` removed or added, and its redundant views from its own close pairs."""
     out_raw[:] = raw[r]
@@ -207,15 +228,53 @@ def _changed_counts(r, ops, signs, m, child_ids, positions, raw, sectors, occupi
     out_occupied[:] = occupied[r]
     for k in range(m):
         s, n = start[ops[k]], count[ops[k]]
-        add_views(pool_index[s: s + n], pool_sector[s: s + n], signs[k], out_raw, out_sectors, out_occupied)
+        add_views(pool_index[s : s + n], pool_sector[s : s + n], signs[k], out_raw, out_sectors, out_occupied)
     _redundancy(child_ids, positions, start, count, pool_index, xyz, cos_min, radius, pair_stamp, out_redundant)
 
 
 @jit
-def score_children(first, last, mothers, parent_rows, changed, child_ids, child_poses, raw, sectors, occupied, redundant, fixed, row_ids,
-                   row_poses, start, count, pool_index, pool_sector, weight, min_views, views_cap, objective, n_sectors, xyz, cos_min,
-                   radius, stamp, mark, pair_stamp, slot, touched, new_views, new_sectors, new_occupied, full_raw, full_sectors,
-                   full_occupied, full_redundant, out_fixed, out_full):
+def score_children(
+    first,
+    last,
+    mothers,
+    parent_rows,
+    changed,
+    child_ids,
+    child_poses,
+    raw,
+    sectors,
+    occupied,
+    redundant,
+    fixed,
+    row_ids,
+    row_poses,
+    start,
+    count,
+    pool_index,
+    pool_sector,
+    weight,
+    min_views,
+    views_cap,
+    objective,
+    n_sectors,
+    xyz,
+    cos_min,
+    radius,
+    stamp,
+    mark,
+    pair_stamp,
+    slot,
+    touched,
+    new_views,
+    new_sectors,
+    new_occupied,
+    full_raw,
+    full_sectors,
+    full_occupied,
+    full_redundant,
+    out_fixed,
+    out_full,
+):
     """Fixed-point scores of children ``first:last``: each from its mother's row changed by the
     cameras it removes and adds; when as many cameras change as it has or a changed camera is
     close to another (``out_full``), the counts changed in scratch and the score and redundant
@@ -236,21 +295,85 @@ def score_children(first, last, mothers, parent_rows, changed, child_ids, child_
         out_full[c] = full
         if full:
             positions = np.ascontiguousarray(child_poses[c, :, :3])
-            _changed_counts(r, ops, signs, m, child_ids[c], positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz,
-                            cos_min, radius, pair_stamp, full_raw, full_sectors, full_occupied, full_redundant)
+            _changed_counts(
+                r,
+                ops,
+                signs,
+                m,
+                child_ids[c],
+                positions,
+                raw,
+                sectors,
+                occupied,
+                start,
+                count,
+                pool_index,
+                pool_sector,
+                xyz,
+                cos_min,
+                radius,
+                pair_stamp,
+                full_raw,
+                full_sectors,
+                full_occupied,
+                full_redundant,
+            )
             out_fixed[c] = score_fixed(full_raw - full_redundant, full_occupied, weight, min_views, views_cap, objective, n_sectors)
         else:
             index, sector, ptr, sg = _gather(ops, signs, m, start, count, pool_index, pool_sector)
             mark += 1
-            out_fixed[c] = fixed[r] + delta_score(raw[r], sectors[r], occupied[r], redundant[r], index, sector, ptr, sg, weight, min_views,
-                                                  views_cap, objective, n_sectors, stamp, mark, slot, touched, new_views, new_sectors,
-                                                  new_occupied)
+            out_fixed[c] = fixed[r] + delta_score(
+                raw[r],
+                sectors[r],
+                occupied[r],
+                redundant[r],
+                index,
+                sector,
+                ptr,
+                sg,
+                weight,
+                min_views,
+                views_cap,
+                objective,
+                n_sectors,
+                stamp,
+                mark,
+                slot,
+                touched,
+                new_views,
+                new_sectors,
+                new_occupied,
+            )
     return mark
 
 
 @jit
-def build_rows(kept, targets, mothers, parent_rows, changed, child_ids, child_poses, child_fixed, child_full, raw, sectors, occupied,
-               redundant, fixed, row_ids, row_poses, start, count, pool_index, pool_sector, xyz, cos_min, radius, pair_stamp):
+def build_rows(
+    kept,
+    targets,
+    mothers,
+    parent_rows,
+    changed,
+    child_ids,
+    child_poses,
+    child_fixed,
+    child_full,
+    raw,
+    sectors,
+    occupied,
+    redundant,
+    fixed,
+    row_ids,
+    row_poses,
+    start,
+    count,
+    pool_index,
+    pool_sector,
+    xyz,
+    cos_min,
+    radius,
+    pair_stamp,
+):
     """Rows ``targets`` of the kept children ``kept`` (free rows: no parent's), from their
     mothers' rows changed as ``score_children`` scored them (their redundancy counted afresh
     where it did)."""
@@ -263,8 +386,29 @@ def build_rows(kept, targets, mothers, parent_rows, changed, child_ids, child_po
         m, _ = _changes(row_ids[r], child_ids[c], changed[c], ops, signs)
         if child_full[c]:
             positions = np.ascontiguousarray(child_poses[c, :, :3])
-            _changed_counts(r, ops, signs, m, child_ids[c], positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz,
-                            cos_min, radius, pair_stamp, raw[t], sectors[t], occupied[t], redundant[t])
+            _changed_counts(
+                r,
+                ops,
+                signs,
+                m,
+                child_ids[c],
+                positions,
+                raw,
+                sectors,
+                occupied,
+                start,
+                count,
+                pool_index,
+                pool_sector,
+                xyz,
+                cos_min,
+                radius,
+                pair_stamp,
+                raw[t],
+                sectors[t],
+                occupied[t],
+                redundant[t],
+            )
         else:
             # Written out rather than shared with _changed_counts and score_children: a shared
             # helper for the copy and the delta cost a tenth of an island's evaluations/s.
@@ -274,16 +418,49 @@ def build_rows(kept, targets, mothers, parent_rows, changed, child_ids, child_po
             redundant[t] = redundant[r]
             for k in range(m):
                 s, n = start[ops[k]], count[ops[k]]
-                add_views(pool_index[s: s + n], pool_sector[s: s + n], signs[k], raw[t], sectors[t], occupied[t])
+                add_views(pool_index[s : s + n], pool_sector[s : s + n], signs[k], raw[t], sectors[t], occupied[t])
         fixed[t] = child_fixed[c]
         row_ids[t] = child_ids[c]
         row_poses[t] = child_poses[c]
 
 
 @jit
-def removal_scores(r, slots, raw, sectors, occupied, redundant, fixed, row_ids, row_poses, start, count, pool_index, pool_sector, weight,
-                   min_views, views_cap, objective, n_sectors, xyz, cos_min, radius, stamp, mark, pair_stamp, slot, touched, new_views,
-                   new_sectors, new_occupied, full_raw, full_sectors, full_occupied, full_redundant, out_fixed):
+def removal_scores(
+    r,
+    slots,
+    raw,
+    sectors,
+    occupied,
+    redundant,
+    fixed,
+    row_ids,
+    row_poses,
+    start,
+    count,
+    pool_index,
+    pool_sector,
+    weight,
+    min_views,
+    views_cap,
+    objective,
+    n_sectors,
+    xyz,
+    cos_min,
+    radius,
+    stamp,
+    mark,
+    pair_stamp,
+    slot,
+    touched,
+    new_views,
+    new_sectors,
+    new_occupied,
+    full_raw,
+    full_sectors,
+    full_occupied,
+    full_redundant,
+    out_fixed,
+):
     """Fixed-point scores of row ``r``'s network without the camera in each of ``slots``:
     from the row less that camera's views, or counted afresh (``removed_counts``) when it has
     a close neighbour, whose redundancy its removal changes.  Returns ``mark`` advanced."""
@@ -292,16 +469,54 @@ def removal_scores(r, slots, raw, sectors, occupied, redundant, fixed, row_ids, 
     for t in range(slots.shape[0]):
         j = slots[t]
         if _has_close(row_poses[r], j, radius):
-            removed_counts(r, j, raw, sectors, occupied, row_ids, row_poses, start, count, pool_index, pool_sector, xyz, cos_min, radius,
-                           pair_stamp, full_raw, full_sectors, full_occupied, full_redundant)
+            removed_counts(
+                r,
+                j,
+                raw,
+                sectors,
+                occupied,
+                row_ids,
+                row_poses,
+                start,
+                count,
+                pool_index,
+                pool_sector,
+                xyz,
+                cos_min,
+                radius,
+                pair_stamp,
+                full_raw,
+                full_sectors,
+                full_occupied,
+                full_redundant,
+            )
             out_fixed[t] = score_fixed(full_raw - full_redundant, full_occupied, weight, min_views, views_cap, objective, n_sectors)
         else:
             ops[0] = row_ids[r, j]
             index, sector, ptr, sg = _gather(ops, minus, 1, start, count, pool_index, pool_sector)
             mark += 1
-            out_fixed[t] = fixed[r] + delta_score(raw[r], sectors[r], occupied[r], redundant[r], index, sector, ptr, sg, weight, min_views,
-                                                  views_cap, objective, n_sectors, stamp, mark, slot, touched, new_views, new_sectors,
-                                                  new_occupied)
+            out_fixed[t] = fixed[r] + delta_score(
+                raw[r],
+                sectors[r],
+                occupied[r],
+                redundant[r],
+                index,
+                sector,
+                ptr,
+                sg,
+                weight,
+                min_views,
+                views_cap,
+                objective,
+                n_sectors,
+                stamp,
+                mark,
+                slot,
+                touched,
+                new_views,
+                new_sectors,
+                new_occupied,
+            )
     return mark
 
 
@@ -317,8 +532,27 @@ def _has_close(poses, j, radius):
 
 
 @jit
-def removed_counts(r, j, raw, sectors, occupied, row_ids, row_poses, start, count, pool_index, pool_sector, xyz, cos_min, radius,
-                   pair_stamp, out_raw, out_sectors, out_occupied, out_redundant):
+def removed_counts(
+    r,
+    j,
+    raw,
+    sectors,
+    occupied,
+    row_ids,
+    row_poses,
+    start,
+    count,
+    pool_index,
+    pool_sector,
+    xyz,
+    cos_min,
+    radius,
+    pair_stamp,
+    out_raw,
+    out_sectors,
+    out_occupied,
+    out_redundant,
+):
     """Counts of row ``r``'s network without the camera in slot ``j``, into the ``out_`` arrays."""
     n_cam = row_ids.shape[1]
     ids = np.empty(n_cam - 1, np.int64)
@@ -331,8 +565,29 @@ def removed_counts(r, j, raw, sectors, occupied, row_ids, row_poses, start, coun
             q += 1
     ops = np.full(1, row_ids[r, j], np.int64)
     minus = np.full(1, -1, np.int64)
-    _changed_counts(r, ops, minus, 1, ids, positions, raw, sectors, occupied, start, count, pool_index, pool_sector, xyz, cos_min, radius,
-                    pair_stamp, out_raw, out_sectors, out_occupied, out_redundant)
+    _changed_counts(
+        r,
+        ops,
+        minus,
+        1,
+        ids,
+        positions,
+        raw,
+        sectors,
+        occupied,
+        start,
+        count,
+        pool_index,
+        pool_sector,
+        xyz,
+        cos_min,
+        radius,
+        pair_stamp,
+        out_raw,
+        out_sectors,
+        out_occupied,
+        out_redundant,
+    )
 
 
 class PopulationCounts:
@@ -422,14 +677,65 @@ class PopulationCounts:
         stamp, mark, pair_stamp, slot, touched, new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant = scratch
         r = int(self.parent_rows[0])
         out = np.empty(slots.shape[0], np.int64)
-        scratch[1] = removal_scores(r, slots.astype(np.int64), rows.raw, rows.sectors, rows.occupied, rows.redundant, rows.fixed, rows.ids,
-                                    rows.poses, pool.start, pool.count, pool.index, pool.sector, s.weight, s.min_views, s.views_cap,
-                                    s.objective, s.sectors, s.xyz, s.min_parallax_cos, self.radius, stamp, mark, pair_stamp, slot, touched,
-                                    new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant, out)
+        scratch[1] = removal_scores(
+            r,
+            slots.astype(np.int64),
+            rows.raw,
+            rows.sectors,
+            rows.occupied,
+            rows.redundant,
+            rows.fixed,
+            rows.ids,
+            rows.poses,
+            pool.start,
+            pool.count,
+            pool.index,
+            pool.sector,
+            s.weight,
+            s.min_views,
+            s.views_cap,
+            s.objective,
+            s.sectors,
+            s.xyz,
+            s.min_parallax_cos,
+            self.radius,
+            stamp,
+            mark,
+            pair_stamp,
+            slot,
+            touched,
+            new_views,
+            new_sectors,
+            new_occupied,
+            f_raw,
+            f_sectors,
+            f_occupied,
+            f_redundant,
+            out,
+        )
         j = int(slots[int(np.argmax(out))])
         raw, sectors, occupied, redundant = (np.empty_like(a) for a in (f_raw, f_sectors, f_occupied, f_redundant))
-        removed_counts(r, j, rows.raw, rows.sectors, rows.occupied, rows.ids, rows.poses, pool.start, pool.count, pool.index, pool.sector,
-                       s.xyz, s.min_parallax_cos, self.radius, pair_stamp, raw, sectors, occupied, redundant)
+        removed_counts(
+            r,
+            j,
+            rows.raw,
+            rows.sectors,
+            rows.occupied,
+            rows.ids,
+            rows.poses,
+            pool.start,
+            pool.count,
+            pool.index,
+            pool.sector,
+            s.xyz,
+            s.min_parallax_cos,
+            self.radius,
+            pair_stamp,
+            raw,
+            sectors,
+            occupied,
+            redundant,
+        )
         return j, SimpleNamespace(views=raw - redundant, sector_counts=sectors, occupied=occupied)
 
     def best_replacement(self, slot: int, poses: np.ndarray, pool_threads=None, threads: int = 1, penalty=None):
@@ -455,8 +761,15 @@ class PopulationCounts:
             best = int(np.argmax(adjusted))
             if adjusted[best] <= self.rows.fixed[r] / SCORE_SCALE - penalty(self.rows.poses[r][None])[0]:
                 return None
-        self.advance(np.r_[self.parent_rows.shape[0] + best, np.arange(1, self.parent_rows.shape[0])], child_poses, changed, mothers, child_ids,
-                     fixed, full)
+        self.advance(
+            np.r_[self.parent_rows.shape[0] + best, np.arange(1, self.parent_rows.shape[0])],
+            child_poses,
+            changed,
+            mothers,
+            child_ids,
+            fixed,
+            full,
+        )
         return best
 
     # -- children --------------------------------------------------------------------------
@@ -474,8 +787,9 @@ class PopulationCounts:
 
         def run(k: int) -> None:
             scratch = self._scratch[k]
-            scratch[1] = self._score_range(int(bounds[k]), int(bounds[k + 1]), child_poses, changed, mothers, child_ids, scratch, out_fixed,
-                                           out_full)
+            scratch[1] = self._score_range(
+                int(bounds[k]), int(bounds[k + 1]), child_poses, changed, mothers, child_ids, scratch, out_fixed, out_full
+            )
 
         if chunks == 1 or pool_threads is None:
             for k in range(chunks):
@@ -504,17 +818,65 @@ class PopulationCounts:
     def _score_range(self, first, last, child_poses, changed, mothers, child_ids, scratch, out_fixed, out_full) -> int:
         s, rows, pool = self.scene, self.rows, self.pool
         stamp, mark, pair_stamp, slot, touched, new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant = scratch
-        return score_children(first, last, mothers, self.parent_rows, changed, child_ids, child_poses, rows.raw, rows.sectors, rows.occupied,
-                              rows.redundant, rows.fixed, rows.ids, rows.poses, pool.start, pool.count, pool.index, pool.sector, s.weight,
-                              s.min_views, s.views_cap, s.objective, s.sectors, s.xyz, s.min_parallax_cos, self.radius, stamp, mark,
-                              pair_stamp, slot, touched, new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant,
-                              out_fixed, out_full)
+        return score_children(
+            first,
+            last,
+            mothers,
+            self.parent_rows,
+            changed,
+            child_ids,
+            child_poses,
+            rows.raw,
+            rows.sectors,
+            rows.occupied,
+            rows.redundant,
+            rows.fixed,
+            rows.ids,
+            rows.poses,
+            pool.start,
+            pool.count,
+            pool.index,
+            pool.sector,
+            s.weight,
+            s.min_views,
+            s.views_cap,
+            s.objective,
+            s.sectors,
+            s.xyz,
+            s.min_parallax_cos,
+            self.radius,
+            stamp,
+            mark,
+            pair_stamp,
+            slot,
+            touched,
+            new_views,
+            new_sectors,
+            new_occupied,
+            f_raw,
+            f_sectors,
+            f_occupied,
+            f_redundant,
+            out_fixed,
+            out_full,
+        )
 
     def _new_scratch(self) -> list:
         n, sectors = self.scene.n, self.scene.sectors
-        return [np.full(n, -1, np.int64), 0, np.full(n, -1, np.int64), np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32),
-                np.zeros((n, sectors), np.int16), np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, sectors), np.int16),
-                np.zeros(n, np.int8), np.zeros(n, np.int32)]
+        return [
+            np.full(n, -1, np.int64),
+            0,
+            np.full(n, -1, np.int64),
+            np.zeros(n, np.int32),
+            np.zeros(n, np.int32),
+            np.zeros(n, np.int32),
+            np.zeros((n, sectors), np.int16),
+            np.zeros(n, np.int8),
+            np.zeros(n, np.int32),
+            np.zeros((n, sectors), np.int16),
+            np.zeros(n, np.int8),
+            np.zeros(n, np.int32),
+        ]
 
     def advance(self, keep: np.ndarray, child_poses, changed, mothers, child_ids, child_fixed, child_full) -> None:
         """The survivors ``keep`` (indices into parents then children) become the parents."""
@@ -522,8 +884,31 @@ class PopulationCounts:
         kept = keep[keep >= n_parents] - n_parents
         targets = self._free_rows(kept.size)
         s, rows, pool = self.scene, self.rows, self.pool
-        build_rows(kept.astype(np.int64), targets.astype(np.int64), mothers, self.parent_rows, changed, child_ids, child_poses, child_fixed,
-                   child_full, rows.raw, rows.sectors, rows.occupied, rows.redundant, rows.fixed, rows.ids, rows.poses, pool.start, pool.count,
-                   pool.index, pool.sector, s.xyz, s.min_parallax_cos, self.radius, self._scratch[0][2])
+        build_rows(
+            kept.astype(np.int64),
+            targets.astype(np.int64),
+            mothers,
+            self.parent_rows,
+            changed,
+            child_ids,
+            child_poses,
+            child_fixed,
+            child_full,
+            rows.raw,
+            rows.sectors,
+            rows.occupied,
+            rows.redundant,
+            rows.fixed,
+            rows.ids,
+            rows.poses,
+            pool.start,
+            pool.count,
+            pool.index,
+            pool.sector,
+            s.xyz,
+            s.min_parallax_cos,
+            self.radius,
+            self._scratch[0][2],
+        )
         row_of_child = dict(zip(kept.tolist(), targets.tolist()))
         self.parent_rows = np.array([self.parent_rows[j] if j < n_parents else row_of_child[j - n_parents] for j in keep], np.int64)

@@ -26,18 +26,19 @@ import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from voar.grid import longest_edge_angle_deg
+from voar.kernels import reconstruction as rc
 from voar.kernels._jit import jit
 from voar.kernels.evaluator import Evaluator
-from voar.kernels.parallax import any_close, close_pairs, component_of, redundant_views
 from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics, fixed_term, sample_score
-from voar.kernels import reconstruction as rc
+from voar.kernels.parallax import any_close, close_pairs, component_of, redundant_views
 from voar.kernels.reconstruction import camera_sky
 from voar.kernels.visibility import camera_axes, camera_views, shared_centre_views
-from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
+from voar.optimize.problem import AGL, PITCH, YAW, Problem, X, Y
 from voar.site.samples import KIND_WALL
 
 #: Height levels from the ceiling down, each this factor lower, while within the bounds.
@@ -133,8 +134,11 @@ def candidate_lattice(site, camera, problem: Problem, max_candidates: int = MAX_
         for h in height_levels(problem):
             for p in pitches:
                 step = scale * max((NADIR_STEP if p <= -80.0 else OBLIQUE_STEP) * 2.0 * h * tan_short, 1.0)
-                gx, gy = (a.ravel() for a in np.meshgrid(_axis(problem.lower[X], problem.upper[X], step), _axis(problem.lower[Y], problem.upper[Y], step)))
-                for yaw in (nadir_yaws if p <= -80.0 else yaws):
+                gx, gy = (
+                    a.ravel()
+                    for a in np.meshgrid(_axis(problem.lower[X], problem.upper[X], step), _axis(problem.lower[Y], problem.upper[Y], step))
+                )
+                for yaw in nadir_yaws if p <= -80.0 else yaws:
                     out.append(np.column_stack([gx, gy, np.full(gx.size, h), np.full(gx.size, yaw), np.full(gx.size, p)]))
         out.append(walls)
         total = sum(g.shape[0] for g in out)
@@ -157,7 +161,7 @@ def _axis(lo: float, hi: float, step: float) -> np.ndarray:
 def _wall_candidates(site, problem: Problem, pitch: float) -> np.ndarray:
     """Photos facing wall samples along their normals, from each height level that frames them."""
     s = site.samples
-    wall = np.flatnonzero((s.kind == KIND_WALL))
+    wall = np.flatnonzero(s.kind == KIND_WALL)
     if wall.size == 0:
         return np.zeros((0, 5))
     xyz, normal = s.xyz[wall], s.normal[wall]
@@ -209,7 +213,7 @@ def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int =
             by_spot = list(pool.map(one_spot, members))
     else:
         by_spot = [one_spot(ks) for ks in members]
-    found = [None] * len(poses)
+    found: list[Any] = [None] * len(poses)
     for ks, views in zip(members, by_spot):
         for k, item in zip(ks, views):
             found[k] = item
@@ -218,8 +222,15 @@ def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int =
     cat = lambda name, dtype: np.concatenate([getattr(cam, name) for cam, _ in found]).astype(dtype) if found else np.zeros(0, dtype)  # noqa: E731
     # Distances only feed the reconstruction objective's photo depths (kept exact, as the evaluator's).
     dist = cat("dist_m", np.float64) if pairs else np.zeros(0)
-    return Candidates(genomes=genomes, poses=poses, indptr=indptr, index=cat("index", np.int32), sector=cat("sector", np.int8),
-                      dist_m=dist, sky=np.array([s for _, s in found], np.int32))
+    return Candidates(
+        genomes=genomes,
+        poses=poses,
+        indptr=indptr,
+        index=cat("index", np.int32),
+        sector=cat("sector", np.int8),
+        dist_m=dist,
+        sky=np.array([s for _, s in found], np.int32),
+    )
 
 
 @jit
@@ -247,20 +258,42 @@ def _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, w
 def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
     """Exact change of a count-based objective (``fitness.score``, its rounded terms) if one camera were added."""
     every_view_counts = np.zeros(0, np.int32)
-    return _gain_fixed(index, sector, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap, objective,
-                       n_sectors) / SCORE_SCALE
+    return (
+        _gain_fixed(index, sector, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors)
+        / SCORE_SCALE
+    )
 
 
 @jit
 def view_gain_adding(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
     """``view_gain`` of a camera some of whose views add no parallax (``_gain_fixed``)."""
-    return _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective,
-                       n_sectors) / SCORE_SCALE
+    return (
+        _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors)
+        / SCORE_SCALE
+    )
 
 
 @jit
-def view_gains(ks, indptr, index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors,
-               cand_pos, chosen_pos, radius, gain, cover, near):
+def view_gains(
+    ks,
+    indptr,
+    index,
+    sector,
+    views,
+    sector_counts,
+    occupied,
+    weight,
+    min_views,
+    views_cap,
+    objective,
+    n_sectors,
+    cand_pos,
+    chosen_pos,
+    radius,
+    gain,
+    cover,
+    near,
+):
     """``view_gain`` of candidates ``ks`` under the objective and the coverage objective, into
     gain[t] and cover[t]; near[t] = 1 (gains left unset) where a candidate lies closer than
     ``radius`` to a chosen photo (``chosen_pos``), whose views it may repeat."""
@@ -278,19 +311,60 @@ def view_gains(ks, indptr, index, sector, views, sector_counts, occupied, weight
                 break
         if near[t]:
             continue
-        seen, sectors = index[indptr[k]:indptr[k + 1]], sector[indptr[k]:indptr[k + 1]]
-        cover[t] = _gain_fixed(seen, sectors, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap,
-                               OBJECTIVE_COVERAGE, n_sectors) / SCORE_SCALE
+        seen, sectors = index[indptr[k] : indptr[k + 1]], sector[indptr[k] : indptr[k + 1]]
+        cover[t] = (
+            _gain_fixed(
+                seen,
+                sectors,
+                every_view_counts,
+                views,
+                sector_counts,
+                occupied,
+                weight,
+                min_views,
+                views_cap,
+                OBJECTIVE_COVERAGE,
+                n_sectors,
+            )
+            / SCORE_SCALE
+        )
         if objective == OBJECTIVE_COVERAGE:
             gain[t] = cover[t]
         else:
-            gain[t] = _gain_fixed(seen, sectors, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap,
-                                  objective, n_sectors) / SCORE_SCALE
+            gain[t] = (
+                _gain_fixed(
+                    seen, sectors, every_view_counts, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors
+                )
+                / SCORE_SCALE
+            )
 
 
 @jit
-def pair_gain(index, dist, sky_c, c_pos, c_axes, views, slots, pair_q, n_views, depth, active, partners, cam_pos, cam_axes,
-              xyz, normal, weight, far, table, total_w, n_cam, partner_sum, sky_sum):
+def pair_gain(
+    index,
+    dist,
+    sky_c,
+    c_pos,
+    c_axes,
+    views,
+    slots,
+    pair_q,
+    n_views,
+    depth,
+    active,
+    partners,
+    cam_pos,
+    cam_axes,
+    xyz,
+    normal,
+    weight,
+    far,
+    table,
+    total_w,
+    n_cam,
+    partner_sum,
+    sky_sum,
+):
     """Exact change of the reconstruction objective (``reconstruction.network_score``) if a
     camera at ``c_pos`` seeing ``index`` (distances ``dist``, ``sky_c`` sky rays) were added:
     its pairs' credit on its samples, its own partners and those it gives others, its sky, and
@@ -309,7 +383,9 @@ def pair_gain(index, dist, sky_c, c_pos, c_axes, views, slots, pair_q, n_views, 
     c_depth = dsum / c_views if c_views else 0.0
     rot_w = np.zeros(n)
     for b in range(n):
-        if shared_c[b] > 0 and rc.stereo_pair_of(c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_c[b]):
+        if shared_c[b] > 0 and rc.stereo_pair_of(
+            c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_c[b]
+        ):
             rot_w[b] = rc.pair_rotation_weight(c_axes, cam_axes[b])
     delta = 0.0
     for k in range(index.shape[0]):
@@ -320,7 +396,9 @@ def pair_gain(index, dist, sky_c, c_pos, c_axes, views, slots, pair_q, n_views, 
             for s in range(views[i]):
                 b = slots[i, s]
                 if rot_w[b] > 0.0:
-                    add += rc.pair_credit(xyz[i, 0], xyz[i, 1], xyz[i, 2], normal[i, 0], normal[i, 1], normal[i, 2], c_pos, cam_pos[b], rot_w[b], far, table)
+                    add += rc.pair_credit(
+                        xyz[i, 0], xyz[i, 1], xyz[i, 2], normal[i, 0], normal[i, 1], normal[i, 2], c_pos, cam_pos[b], rot_w[b], far, table
+                    )
             if add > 0:
                 old = pair_q[i]
                 before = rc.sample_value(old / rc.Q_SCALE) if old > 0 else 0.0
@@ -377,7 +455,7 @@ class Gains:
         self.axes = np.array([camera_axes(float(p[3]), float(p[4])) for p in cands.poses]) if cands.m else np.zeros((0, 9))
         self.total_w = rc.total_weight(scene)
         self.evaluations = 0
-        self.state = None
+        self.state: Any = None  # the NetworkState gains are scored against (``on``)
         # Under the parallax rule a candidate close to a chosen photo may see samples that
         # photo already sees from (nearly) the same direction; its gain is then the
         # evaluator's own difference of scores, exact but slower.
@@ -405,13 +483,37 @@ class Gains:
         cover = self._cover(index, sector)
         if self.pairs:
             p = st.pairs
-            gain = pair_gain(index, cands.dist_m[lo:hi], int(cands.sky[c]), cands.poses[c, :3], self.axes[c], st.views, p.slots, p.pair_q,
-                             p.n_views, p.depth, p.active, self.partners, p.cam_pos, p.cam_axes, s.xyz, s.normal, s.weight, s.far_m,
-                             rc.PARALLAX, self.total_w, len(st.keys), self.partner_sum, self.sky_sum)
+            gain = pair_gain(
+                index,
+                cands.dist_m[lo:hi],
+                int(cands.sky[c]),
+                cands.poses[c, :3],
+                self.axes[c],
+                st.views,
+                p.slots,
+                p.pair_q,
+                p.n_views,
+                p.depth,
+                p.active,
+                self.partners,
+                p.cam_pos,
+                p.cam_axes,
+                s.xyz,
+                s.normal,
+                s.weight,
+                s.far_m,
+                rc.PARALLAX,
+                self.total_w,
+                len(st.keys),
+                self.partner_sum,
+                self.sky_sum,
+            )
         elif s.objective == OBJECTIVE_COVERAGE:
             gain = cover
         else:
-            gain = view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors)
+            gain = view_gain(
+                index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors
+            )
         return gain, cover
 
     def many(self, ks: np.ndarray, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -428,8 +530,26 @@ class Gains:
         views, sector_counts, occupied = st.views, st.sector_counts, st.occupied
 
         def run(part: slice) -> None:
-            view_gains(ks[part], cands.indptr, cands.index, cands.sector, views, sector_counts, occupied, s.weight, s.min_views, s.views_cap,
-                       s.objective, s.sectors, self.cand_xyz, chosen, radius, gain[part], cover[part], near[part])
+            view_gains(
+                ks[part],
+                cands.indptr,
+                cands.index,
+                cands.sector,
+                views,
+                sector_counts,
+                occupied,
+                s.weight,
+                s.min_views,
+                s.views_cap,
+                s.objective,
+                s.sectors,
+                self.cand_xyz,
+                chosen,
+                radius,
+                gain[part],
+                cover[part],
+                near[part],
+            )
 
         if threads > 1 and len(ks) >= 4096:  # the first scoring of every candidate
             bounds = np.linspace(0, len(ks), threads + 1).astype(int)
@@ -445,13 +565,21 @@ class Gains:
 
     def _cover(self, index, sector) -> float:
         s, st = self.scene, self.state
-        return view_gain(index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors)
+        return view_gain(
+            index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors
+        )
 
     def _near_chosen(self, c: int) -> bool:
         if not len(self.chosen_poses):
             return False
-        return bool(any_close(self.cands.poses[c, :3][None], np.ascontiguousarray(self.chosen_poses[:, :3]), np.array([-1], np.int64),
-                              self.scene.parallax_radius_m))
+        return bool(
+            any_close(
+                self.cands.poses[c, :3][None],
+                np.ascontiguousarray(self.chosen_poses[:, :3]),
+                np.array([-1], np.int64),
+                self.scene.parallax_radius_m,
+            )
+        )
 
     def _near_gain(self, c: int, index, sector) -> tuple[float, float]:
         """Gains of a candidate close to a chosen photo, exact under the parallax rule.
@@ -463,6 +591,7 @@ class Gains:
         positions = np.ascontiguousarray(np.vstack([self.cands.poses[c, :3][None], self.chosen_poses[:, :3]]))
         members = component_of(0, positions, s.parallax_radius_m)
         near = members[1:] - 1
+        assert self.evaluator is not None  # only under the parallax rule
         cams = self.evaluator.cameras(np.ascontiguousarray(self.chosen_poses[near]))
         ptr = np.zeros(len(cams) + 2, np.int64)
         np.cumsum([len(index)] + [cam.n for cam in cams], out=ptr[1:])
@@ -473,16 +602,51 @@ class Gains:
         stamp = np.full(s.n, -1, np.int64)
         redundant_views(local, close_pairs(local, s.parallax_radius_m), all_index, ptr, s.xyz, s.min_parallax_cos, stamp, with_c)
         rest = close_pairs(local[1:], s.parallax_radius_m)
-        redundant_views(local[1:], rest, all_index[ptr[1]:], ptr[1:] - ptr[1], s.xyz, s.min_parallax_cos, stamp, without)
-        gain = view_gain_adding(index, sector, with_c - without, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap,
-                                s.objective, s.sectors)
-        cover = gain if s.objective == OBJECTIVE_COVERAGE else view_gain_adding(
-            index, sector, with_c - without, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors)
+        redundant_views(local[1:], rest, all_index[ptr[1] :], ptr[1:] - ptr[1], s.xyz, s.min_parallax_cos, stamp, without)
+        gain = view_gain_adding(
+            index,
+            sector,
+            with_c - without,
+            st.views,
+            st.sector_counts,
+            st.occupied,
+            s.weight,
+            s.min_views,
+            s.views_cap,
+            s.objective,
+            s.sectors,
+        )
+        cover = (
+            gain
+            if s.objective == OBJECTIVE_COVERAGE
+            else view_gain_adding(
+                index,
+                sector,
+                with_c - without,
+                st.views,
+                st.sector_counts,
+                st.occupied,
+                s.weight,
+                s.min_views,
+                s.views_cap,
+                OBJECTIVE_COVERAGE,
+                s.sectors,
+            )
+        )
         return gain, cover
 
 
-def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, threads: int = 1,
-           target_fc: float | None = None, say=lambda msg: None, candidates: Candidates | None = None) -> GreedyResult:
+def greedy(
+    scene,
+    problem: Problem,
+    site,
+    camera,
+    n_photos: int | None = None,
+    threads: int = 1,
+    target_fc: float | None = None,
+    say=lambda msg: None,
+    candidates: Candidates | None = None,
+) -> GreedyResult:
     """Lazy greedy network of up to ``n_photos`` (default ``problem.n_cam``) distinct candidates.
 
     Stops early once ``target_fc`` functional coverage holds, or when no candidate adds
@@ -552,9 +716,18 @@ def greedy(scene, problem: Problem, site, camera, n_photos: int | None = None, t
     ev.close()
     if gains.evaluator is not None:
         gains.evaluator.close()
-    return GreedyResult(genomes=cands.genomes[chosen], poses=cands.poses[chosen], score=float(state.score), chosen=np.array(chosen, np.int64),
-                        candidates=cands.m, candidate_bytes=cands.nbytes, gain_evaluations=gains.evaluations, curve=curve,
-                        timings={"views_s": t_views, "greedy_s": time.perf_counter() - t0 - t_views}, lattice=cands)
+    return GreedyResult(
+        genomes=cands.genomes[chosen],
+        poses=cands.poses[chosen],
+        score=float(state.score),
+        chosen=np.array(chosen, np.int64),
+        candidates=cands.m,
+        candidate_bytes=cands.nbytes,
+        gain_evaluations=gains.evaluations,
+        curve=curve,
+        timings={"views_s": t_views, "greedy_s": time.perf_counter() - t0 - t_views},
+        lattice=cands,
+    )
 
 
 def candidate_inverse(cands: Candidates, n_samples: int) -> tuple[np.ndarray, np.ndarray]:

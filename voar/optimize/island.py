@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from voar.optimize.breed import breed_children
 from voar.optimize.generation import PopulationCounts
 from voar.optimize.greedy import candidate_inverse, view_gains
 from voar.optimize.operators import CROSSOVERS, nonuniform_mutation, survivors, tournament
-from voar.optimize.problem import AGL, PITCH, X, Y, YAW, Problem
+from voar.optimize.problem import AGL, PITCH, YAW, Problem, X, Y
 
 
 @dataclass(frozen=True)
@@ -40,17 +41,22 @@ class GASettings:
     island_variety: str = "none"
 
     @classmethod
-    def from_spec(cls, spec) -> "GASettings":
+    def from_spec(cls, spec) -> GASettings:
         return cls(**section_values(cls, spec))
 
-    def for_island(self, index: int) -> "GASettings":
+    def for_island(self, index: int) -> GASettings:
         """The settings island ``index`` evolves with: the job's own, or with
         ``island_variety = "rates"`` one of ``VARIETY`` in turn (island 0 keeps the job's)."""
         if self.island_variety == "none":
             return self
         b_factor, cameras_add, p_factor, local = VARIETY[index % len(VARIETY)]
-        return replace(self, mutation_b=self.mutation_b * b_factor, mutation_cameras=self.mutation_cameras + cameras_add,
-                       p_mutation=min(1.0, self.p_mutation * p_factor), local_search=min(1.0, self.local_search + local))
+        return replace(
+            self,
+            mutation_b=self.mutation_b * b_factor,
+            mutation_cameras=self.mutation_cameras + cameras_add,
+            p_mutation=min(1.0, self.p_mutation * p_factor),
+            local_search=min(1.0, self.local_search + local),
+        )
 
 
 #: Per-island changes of ``island_variety = "rates"``: (factor on mutation_b, cameras added to
@@ -103,13 +109,20 @@ PERTURB_SHARE = 0.1
 
 
 def _history_row(index, generation, scores, best_views, scene, evaluations, wall_s) -> dict:
-    return {"island": index, "generation": generation, "best": float(scores[0]), "mean": float(scores.mean()),
-            "best_functional_coverage": coverage_metrics(best_views, scene)["functional_coverage"], "evaluations": evaluations,
-            "wall_s": wall_s}
+    return {
+        "island": index,
+        "generation": generation,
+        "best": float(scores[0]),
+        "mean": float(scores.mean()),
+        "best_functional_coverage": coverage_metrics(best_views, scene)["functional_coverage"],
+        "evaluations": evaluations,
+        "wall_s": wall_s,
+    }
 
 
-def new_island(index: int, seed_sequence: np.random.SeedSequence, problem: Problem, settings: GASettings, seed_genomes=None,
-               perturb: bool = False) -> IslandState:
+def new_island(
+    index: int, seed_sequence: np.random.SeedSequence, problem: Problem, settings: GASettings, seed_genomes=None, perturb: bool = False
+) -> IslandState:
     """A fresh island, unscored: random population, optionally starting with given genomes;
     with ``perturb``, the rest of the population are perturbations of the first seed (each
     with ``PERTURB_SHARE`` of its cameras, at least one, drawn again), so the island starts
@@ -131,7 +144,7 @@ def new_island(index: int, seed_sequence: np.random.SeedSequence, problem: Probl
         generation=0,
         genomes=genomes,
         scores=np.full(settings.population, np.nan),
-        rng_state=rng.bit_generator.state,
+        rng_state=dict(rng.bit_generator.state),
     )
 
 
@@ -147,8 +160,8 @@ class IslandRunner:
         self.lattice = lattice
         self._inverse = None
         self.evaluator = Evaluator(scene)
-        self._counts = None
-        self._states: dict[bytes, object] = {}
+        self._counts: PopulationCounts | None = None
+        self._states: dict[bytes, tuple[Any, np.ndarray]] = {}
 
     def _network(self, genome: np.ndarray):
         """(key, state, poses) of a genome: from the last generation if known, else evaluated."""
@@ -189,7 +202,9 @@ class IslandRunner:
         for _ in range(generations):
             generation += 1
             if compiled:
-                children, stacked, changed, mothers, _ = breed_children(rng, genomes, np.stack([p[2] for p in parents]), scores, problem, s, generation)
+                children, stacked, changed, mothers, _ = breed_children(
+                    rng, genomes, np.stack([p[2] for p in parents]), scores, problem, s, generation
+                )
                 child_poses = list(stacked)
                 bred = [(parents[m][1], child_poses[c], np.flatnonzero(changed[c])) for c, m in enumerate(mothers)]
             else:
@@ -211,8 +226,11 @@ class IslandRunner:
                     genomes[0], state, poses = better
                     scores[0] = state.score - self._flight([poses])[0]
                     parents[0] = (genomes[0].tobytes(), state, poses)
-            history.append(_history_row(island.index, generation, scores, parents[0][1].views, self.scene, evaluations,
-                                        wall_before + time.perf_counter() - t0))
+            history.append(
+                _history_row(
+                    island.index, generation, scores, parents[0][1].views, self.scene, evaluations, wall_before + time.perf_counter() - t0
+                )
+            )
         self._states = {key: (state, poses) for key, state, poses in parents}
         return replace(
             island,
@@ -250,8 +268,9 @@ class IslandRunner:
         generation = island.generation
         for _ in range(generations):
             generation += 1
-            children, child_poses, changed, mothers, child_ids = breed_children(rng, genomes, counts.parent_poses(), scores, problem, s,
-                                                                                generation, counts.parent_ids())
+            children, child_poses, changed, mothers, child_ids = breed_children(
+                rng, genomes, counts.parent_poses(), scores, problem, s, generation, counts.parent_ids()
+            )
             child_fixed, child_full = counts.score(child_poses, changed, mothers, child_ids, pool_threads, threads)
             evaluations += s.population
             pool_scores = np.concatenate([scores, child_fixed / SCORE_SCALE - self._flight(child_poses)])
@@ -265,11 +284,27 @@ class IslandRunner:
                 if better is not None:
                     genomes[0] = better
                     scores[0] = counts.scores()[0] - self._flight(counts.parent_poses()[:1])[0]
-            history.append(_history_row(island.index, generation, scores, counts.effective_views(0), self.scene, evaluations,
-                                        wall_before + time.perf_counter() - t0))
+            history.append(
+                _history_row(
+                    island.index,
+                    generation,
+                    scores,
+                    counts.effective_views(0),
+                    self.scene,
+                    evaluations,
+                    wall_before + time.perf_counter() - t0,
+                )
+            )
         counts.remember(genomes)
-        return replace(island, generation=generation, genomes=genomes, scores=scores, rng_state=rng.bit_generator.state,
-                       history=tuple(history), evaluations=evaluations)
+        return replace(
+            island,
+            generation=generation,
+            genomes=genomes,
+            scores=scores,
+            rng_state=rng.bit_generator.state,
+            history=tuple(history),
+            evaluations=evaluations,
+        )
 
     def _network_views(self, genome: np.ndarray):
         """(state, poses, cameras' visibility, whether it was evaluated) of a genome: from the
@@ -387,13 +422,31 @@ class IslandRunner:
             return []
         lattice, (inv_ptr, inv_cand) = self.lattice, self._lattice_inverse()
         picks = short[rng.integers(short.size, size=LATTICE_SAMPLES)]
-        ks = np.unique(np.concatenate([inv_cand[inv_ptr[i]:inv_ptr[i + 1]] for i in picks])).astype(np.int64)
+        ks = np.unique(np.concatenate([inv_cand[inv_ptr[i] : inv_ptr[i + 1]] for i in picks])).astype(np.int64)
         if not ks.size:
             return []
         gain, cover, near = np.empty(ks.size), np.empty(ks.size), np.empty(ks.size, np.int8)
         scene = self.scene
-        view_gains(ks, lattice.indptr, lattice.index, lattice.sector, without.views, without.sector_counts, without.occupied, scene.weight,
-                   scene.min_views, scene.views_cap, OBJECTIVE_COVERAGE, scene.sectors, lattice.poses, np.zeros((0, 3)), 0.0, gain, cover, near)
+        view_gains(
+            ks,
+            lattice.indptr,
+            lattice.index,
+            lattice.sector,
+            without.views,
+            without.sector_counts,
+            without.occupied,
+            scene.weight,
+            scene.min_views,
+            scene.views_cap,
+            OBJECTIVE_COVERAGE,
+            scene.sectors,
+            lattice.poses,
+            np.zeros((0, 3)),
+            0.0,
+            gain,
+            cover,
+            near,
+        )
         return [lattice.genomes[t].copy() for t in ks[np.argsort(-cover, kind="stable")[:k]]]
 
     def _lattice_inverse(self):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from voar.optimize.problem import PITCH, X, Y, YAW, Problem
+from voar.optimize.problem import PITCH, YAW, Problem, X, Y
 
 
 def tournament(rng: np.random.Generator, scores: np.ndarray, k: int) -> int:
@@ -64,7 +64,7 @@ def blend_crossover(rng: np.random.Generator, mother: np.ndarray, father: np.nda
     Yaw is blended along the shorter arc.  Returns the child and the changed slots.
     """
     partner = father[match_cameras(mother, father)]
-    r = rng.integers(1, 11, size=mother.shape[0]) / 10.0
+    r = np.asarray(rng.integers(1, 11, size=mother.shape[0]), dtype=np.float64) / 10.0
     child = mother * r[:, None] + partner * (1.0 - r[:, None])
     dyaw = (partner[:, YAW] - mother[:, YAW] + 180.0) % 360.0 - 180.0
     child[:, YAW] = (mother[:, YAW] + (1.0 - r) * dyaw) % 360.0

@@ -9,6 +9,7 @@ near-nadir cameras the site heading where the job fixes one (``network.heading``
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -48,11 +49,11 @@ class Problem:
     lower: np.ndarray
     upper: np.ndarray
     free: np.ndarray
-    terrain: object
+    terrain: Any
     heading_deg: float | None = None
     snap_row: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     snap_col: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
-    flight: object = None
+    flight: Any = None
 
     def decode(self, genome: np.ndarray) -> np.ndarray:
         """(n_cam, 5) poses x, y, z (absolute), yaw_deg, pitch_deg."""
@@ -108,7 +109,9 @@ def problem_for(site, camera, network, objective: str = "thesis") -> Problem:
     if network.pitch == "nadir":
         pitch_lo = pitch_hi = -90.0
         if camera.gimbal_pitch_min_deg > -90.0:
-            raise ConfigError(f"Camera '{camera.name}' cannot point straight down (gimbal from {camera.gimbal_pitch_min_deg:g} deg): use network.pitch = \"free\".")
+            raise ConfigError(
+                f"Camera '{camera.name}' cannot point straight down (gimbal from {camera.gimbal_pitch_min_deg:g} deg): use network.pitch = \"free\"."
+            )
     else:
         pitch_lo = max(network.pitch_min_deg, camera.gimbal_pitch_min_deg)
         pitch_hi = min(network.pitch_max_deg, camera.gimbal_pitch_max_deg)
@@ -124,8 +127,9 @@ def problem_for(site, camera, network, objective: str = "thesis") -> Problem:
     # A nadir camera's yaw is the heading's: no gene to search.
     free = np.array([True, True, True, heading is None or pitch_hi > NEAR_NADIR_DEG, pitch_hi > pitch_lo])
     snap_row, snap_col = _snap_to_standable(t, lower, upper)
-    return Problem(n_cam=int(network.photos), lower=lower, upper=upper, free=free, terrain=t, heading_deg=heading,
-                   snap_row=snap_row, snap_col=snap_col)
+    return Problem(
+        n_cam=int(network.photos), lower=lower, upper=upper, free=free, terrain=t, heading_deg=heading, snap_row=snap_row, snap_col=snap_col
+    )
 
 
 def _snap_to_standable(terrain, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -44,8 +44,21 @@ def open_backend(job, scene, problem: Problem):
         backend.close()
 
 
-def optimise(job, site, camera, scene, problem: Problem, grid_plan, grid_spec, backend, work: Path, resuming: bool, fingerprint: str,
-             progress=None, say=None) -> Search:
+def optimise(
+    job,
+    site,
+    camera,
+    scene,
+    problem: Problem,
+    grid_plan,
+    grid_spec,
+    backend,
+    work: Path,
+    resuming: bool,
+    fingerprint: str,
+    progress=None,
+    say=None,
+) -> Search:
     """Run the job's search on ``backend`` (``open_backend``), checkpointing in ``work``."""
     say = say or (lambda msg: None)
     spec = job.spec
@@ -64,34 +77,66 @@ def optimise(job, site, camera, scene, problem: Problem, grid_plan, grid_spec, b
     t = time.perf_counter()
     photos = None
     if greedy_only:
+        assert seeds is not None  # the greedy network is the result
         result = greedy_result(seeds[0], backend, timings["seed"])
         problem = dataclasses.replace(problem, n_cam=len(seeds[0]))
     elif target is not None:
         from voar.optimize.fewest import fewest_photos, grid_curve, step_generations
 
-        say(f"fewest photos for {100 * target:.1f} % functional coverage (at most {problem.n_cam}): {arch.islands} islands x {settings.population}, "
-            f"backend {spec.optimizer.backend}")
+        say(
+            f"fewest photos for {100 * target:.1f} % functional coverage (at most {problem.n_cam}): {arch.islands} islands x {settings.population}, "
+            f"backend {spec.optimizer.backend}"
+        )
         fewest = fewest_photos(
-            scene, problem, site, camera, settings, arch, lambda p, s, lattice: make_backend(spec.optimizer.backend, scene, p, s, lattice), target,
-            step_generations(settings.generations, spec.network.target_step_generations), threads=threads_for(job), say=say, progress=progress,
+            scene,
+            problem,
+            site,
+            camera,
+            settings,
+            arch,
+            lambda p, s, lattice: make_backend(spec.optimizer.backend, scene, p, s, lattice),
+            target,
+            step_generations(settings.generations, spec.network.target_step_generations),
+            threads=threads_for(job),
+            say=say,
+            progress=progress,
         )
         result, problem = fewest.result, fewest.problem
         timings["optimise"] = time.perf_counter() - t
         t = time.perf_counter()
         grid_photos, grid_points = grid_curve(site, camera, grid_spec, spec.network, scene, target, spec.network.photos)
         timings["grid_target"] = time.perf_counter() - t
-        photos = {"target_fc": target, "photos": fewest.photos, "reached": fewest.reached, "steps": fewest.steps,
-                  "grid_photos": grid_photos, "curve": fewest.curve, "grid_curve": grid_points}
+        photos = {
+            "target_fc": target,
+            "photos": fewest.photos,
+            "reached": fewest.reached,
+            "steps": fewest.steps,
+            "grid_photos": grid_photos,
+            "curve": fewest.curve,
+            "grid_curve": grid_points,
+        }
         if grid_photos is None:
             say(f"no standard grid within the altitude bounds reaches {100 * target:.1f} % functional coverage")
         else:
             say(f"{fewest.photos} photos hold {100 * target:.1f} % functional coverage; the standard grid needs {grid_photos}")
         return Search(result=result, problem=problem, photos=photos, timings=timings)
     else:
-        say(f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, {settings.generations} generations, "
-            f"backend {spec.optimizer.backend}")
-        result = run_archipelago(problem, settings, arch, backend, seed_genomes=seeds, perturb_seeds=spec.optimizer.init == "greedy",
-                                 checkpoint=work / "checkpoint.pkl", fingerprint=fingerprint, resume=resuming, progress=progress)
+        say(
+            f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, {settings.generations} generations, "
+            f"backend {spec.optimizer.backend}"
+        )
+        result = run_archipelago(
+            problem,
+            settings,
+            arch,
+            backend,
+            seed_genomes=seeds,
+            perturb_seeds=spec.optimizer.init == "greedy",
+            checkpoint=work / "checkpoint.pkl",
+            fingerprint=fingerprint,
+            resume=resuming,
+            progress=progress,
+        )
     timings["optimise"] = time.perf_counter() - t
     return Search(result=result, problem=problem, photos=photos, timings=timings)
 
@@ -135,8 +180,16 @@ def greedy_result(genome, backend, wall_s: float) -> ArchipelagoResult:
     population of one network, no generations."""
     start = IslandState(index=0, generation=0, genomes=genome[None], scores=np.full(1, np.nan), rng_state={})
     islands = backend.score([start])
-    return ArchipelagoResult(champion=islands[0].genomes[0], score=float(islands[0].scores[0]), islands=islands, first=islands,
-                             migrations=[], generations=0, stopped="greedy", wall_s=wall_s)
+    return ArchipelagoResult(
+        champion=islands[0].genomes[0],
+        score=float(islands[0].scores[0]),
+        islands=islands,
+        first=islands,
+        migrations=[],
+        generations=0,
+        stopped="greedy",
+        wall_s=wall_s,
+    )
 
 
 def first_generation_poses(search: Search) -> np.ndarray:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import textwrap
+from typing import Any
 
 import matplotlib
 
@@ -39,7 +40,7 @@ MARKERS_UP_TO = 30
 HISTORY_KEYS = ("island", "generation", "best", "mean", "best_functional_coverage", "evaluations", "wall_s")
 #: The summary under the title wraps beyond this many characters.
 SUMMARY_LINE_CHARS = 140
-MIGRATION_STYLE = dict(color="0.45", lw=0.9, ls=":", alpha=0.8, zorder=1)
+MIGRATION_STYLE: dict[str, Any] = dict(color="0.45", lw=0.9, ls=":", alpha=0.8, zorder=1)
 
 
 def plot_convergence(history: list[dict], migrations: list[int], path: str | os.PathLike, title: str = "") -> None:
@@ -80,9 +81,7 @@ def plot_convergence(history: list[dict], migrations: list[int], path: str | os.
         islands = np.asarray(kept)
     colors = island_colors(len(islands))
 
-    fig, (ax, cax) = plt.subplots(
-        2, 1, figsize=(12.5, 8.6), dpi=110, sharex=True, height_ratios=[1.6, 1.0], layout="constrained"
-    )
+    fig, (ax, cax) = plt.subplots(2, 1, figsize=(12.5, 8.6), dpi=110, sharex=True, height_ratios=[1.6, 1.0], layout="constrained")
     try:
         decimated = False
         for k, isl in enumerate(islands):
@@ -98,7 +97,7 @@ def plot_convergence(history: list[dict], migrations: list[int], path: str | os.
                 keep = decimate_indices(y)
                 decimated |= keep.size < y.size
                 # Short runs get markers: a one-generation line would not show at all.
-                marker = dict(marker="o", ms=3.5) if keep.size <= MARKERS_UP_TO else {}
+                marker: dict[str, Any] = dict(marker="o", ms=3.5) if keep.size <= MARKERS_UP_TO else {}
                 axis.plot(gen[keep], y[keep], color=colors[k], zorder=3, **style, **marker)
         if marks:
             # Hundreds of migrations would grey the panels out: fade the lines as they crowd.
@@ -131,13 +130,13 @@ def plot_convergence(history: list[dict], migrations: list[int], path: str | os.
             Line2D([], [], color="black", lw=0.9, ls="--", label="mean"),
         ]
         if marks:
-            handles.append(Line2D([], [], **(MIGRATION_STYLE | {"alpha": 1.0, "lw": 1.2}), label="migration"))
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8.5, frameon=False,
-                  ncol=1 if len(handles) <= 12 else 2)
-
-        summary = textwrap.fill(
-            _summary_line(table, islands, marks, decimated), SUMMARY_LINE_CHARS, break_on_hyphens=False
+            legend_style: dict[str, Any] = {**MIGRATION_STYLE, "alpha": 1.0, "lw": 1.2}
+            handles.append(Line2D([], [], **legend_style, label="migration"))
+        ax.legend(
+            handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8.5, frameon=False, ncol=1 if len(handles) <= 12 else 2
         )
+
+        summary = textwrap.fill(_summary_line(table, islands, marks, decimated), SUMMARY_LINE_CHARS, break_on_hyphens=False)
         fig.suptitle((title or "Convergence") + "\n" + summary, fontsize=11)
         with atomic_path(path) as tmp:
             fig.savefig(tmp, format="png")
@@ -190,17 +189,13 @@ def island_colors(k: int) -> list:
 def _check_history(history) -> dict[str, np.ndarray]:
     """Validate the rows and turn them into one array per key."""
     if history is None or isinstance(history, (str, bytes, dict)) or not hasattr(history, "__iter__"):
-        raise ConfigError(
-            f"history is {type(history).__name__}: pass the list of per-generation rows (dicts) of a run."
-        )
+        raise ConfigError(f"history is {type(history).__name__}: pass the list of per-generation rows (dicts) of a run.")
     history = list(history)
     if len(history) == 0:
         raise ConfigError("history is empty: run at least one generation before plotting convergence.")
     for i, row in enumerate(history):
         if not isinstance(row, dict):
-            raise ConfigError(
-                f"history row {i} is a {type(row).__name__}, not a dict: pass the rows the islands record."
-            )
+            raise ConfigError(f"history row {i} is a {type(row).__name__}, not a dict: pass the rows the islands record.")
         missing = [key for key in HISTORY_KEYS if key not in row]
         if missing:
             lacks = ", ".join(repr(m) for m in missing)
@@ -210,9 +205,7 @@ def _check_history(history) -> dict[str, np.ndarray]:
         try:
             values = np.array([row[key] for row in history], dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ConfigError(
-                f"history column {key!r} holds a value that is not a number: pass numbers only."
-            ) from exc
+            raise ConfigError(f"history column {key!r} holds a value that is not a number: pass numbers only.") from exc
         if values.ndim != 1:
             raise ConfigError(f"history column {key!r} holds arrays, not one number per row: pass scalars only.")
         bad = ~np.isfinite(values)
@@ -232,10 +225,7 @@ def _check_history(history) -> dict[str, np.ndarray]:
     cov = table["best_functional_coverage"]
     if cov.min() < 0.0 or cov.max() > 1.0:
         i = int(np.argmax((cov < 0.0) | (cov > 1.0)))
-        raise ConfigError(
-            f"history row {i} has best_functional_coverage {cov[i]:g}: "
-            "give it as a share between 0 and 1, not a percentage."
-        )
+        raise ConfigError(f"history row {i} has best_functional_coverage {cov[i]:g}: give it as a share between 0 and 1, not a percentage.")
     pairs = table["island"] * (int(table["generation"].max()) + 1) + table["generation"]
     _, first, counts = np.unique(pairs, return_index=True, return_counts=True)
     if (counts > 1).any():
@@ -284,8 +274,7 @@ def _summary_line(table, islands, marks, decimated: bool) -> str:
         f"{k} island{'s' if k != 1 else ''}",
         f"{g_max:,} generation{'s' if g_max != 1 else ''}",
         _migrations_text(marks),
-        f"best score {table['best'][best_row]:.4g} (island {table['island'][best_row]}, "
-        f"generation {table['generation'][best_row]:,})",
+        f"best score {table['best'][best_row]:.4g} (island {table['island'][best_row]}, generation {table['generation'][best_row]:,})",
         f"best functional coverage {100.0 * table['best_functional_coverage'].max():.1f} %",
         f"{evaluations:,} evaluations",
         f"{_duration(wall)} wall",

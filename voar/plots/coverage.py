@@ -19,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import BoundaryNorm, LightSource, ListedColormap, to_rgba  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
@@ -132,8 +133,14 @@ def plot_coverage(
         ax.set_title("plan: views per sample" + merged, fontsize=10)
         scale_bar(ax, terrain)
         north_arrow(ax, terrain)
-        ax.legend(handles=_plan_legend(is_wall.any(), poses), loc="upper center", bbox_to_anchor=(0.5, -0.075),
-                  ncol=3, fontsize=8.5, frameon=False)
+        ax.legend(
+            handles=_plan_legend(is_wall.any(), poses),
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.075),
+            ncol=3,
+            fontsize=8.5,
+            frameon=False,
+        )
 
         _colorbar(fig, ax, cmap, norm, min_views, cap)
         _histogram(hax, views, is_wall, samples.area_m2, min_views, cap, cmap, norm)
@@ -268,9 +275,7 @@ def _check_views(views, n_samples: int) -> np.ndarray:
 
 def _check_min_views(min_views) -> int:
     if isinstance(min_views, bool) or not isinstance(min_views, (int, np.integer)) or min_views < 1:
-        raise ConfigError(
-            f"min_views is {min_views!r}: give a whole number of views of at least 1 (fitness.min_views)."
-        )
+        raise ConfigError(f"min_views is {min_views!r}: give a whole number of views of at least 1 (fitness.min_views).")
     return int(min_views)
 
 
@@ -348,8 +353,8 @@ def _draw_poses(ax, poses, width_m: float) -> None:
         x1 = x0 + tick_m * np.sin(yaw[oblique])
         y1 = y0 + tick_m * np.cos(yaw[oblique])
         segs = np.stack([np.stack([x0, y0], axis=1), np.stack([x1, y1], axis=1)], axis=1)
-        ax.add_collection(LineCollection(segs, colors="white", linewidths=2.2, zorder=6))
-        ax.add_collection(LineCollection(segs, colors="black", linewidths=1.0, zorder=6))
+        ax.add_collection(LineCollection(list(segs), colors="white", linewidths=2.2, zorder=6))
+        ax.add_collection(LineCollection(list(segs), colors="black", linewidths=1.0, zorder=6))
     ax.scatter(x, y, s=dot_pt**2, c="white", edgecolors="black", linewidths=0.7, zorder=7)
 
 
@@ -360,13 +365,24 @@ def _is_oblique(pitch_deg: np.ndarray) -> np.ndarray:
 def _plan_legend(has_walls: bool, poses) -> list:
     handles = [Line2D([], [], color="black", lw=1.6, label="AOI")]
     if has_walls:
-        handles.append(Line2D([], [], marker="s", ls="", markerfacecolor="0.75", markeredgecolor="black",
-                              markersize=7, label="wall: worst views of the faces at that spot"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="s",
+                ls="",
+                markerfacecolor="0.75",
+                markeredgecolor="black",
+                markersize=7,
+                label="wall: worst views of the faces at that spot",
+            )
+        )
     if poses is not None and poses.shape[0]:
         oblique = _is_oblique(poses[:, 4]).any()
         label = f"camera ({poses.shape[0]:,})" + (", tick = heading of oblique view" if oblique else ", all nadir")
-        handles.append(Line2D([], [], marker="o", ls="-" if oblique else "", color="black",
-                              markerfacecolor="white", markersize=5, label=label))
+        handles.append(
+            Line2D([], [], marker="o", ls="-" if oblique else "", color="black", markerfacecolor="white", markersize=5, label=label)
+        )
     return handles
 
 
@@ -404,12 +420,12 @@ def _histogram(hax, views, is_wall, area_m2, min_views: int, cap: int, cmap, nor
     hax.axvline(min_views - 0.5, color="black", ls="--", lw=1.2)
     # Headroom above the tallest bar for the share box.
     hax.set_ylim(0, max(hax.get_ylim()[1], 1.0) * 1.6)
-    hax.set_xticks(bins, [_bin_label(v, cap).replace(" unseen", "") for v in bins])
+    hax.set_xticks(bins, [_bin_label(int(v), cap).replace(" unseen", "") for v in bins])
     hax.set_xlim(-0.6, cap + 0.6)
     hax.set_xlabel("views (cameras seeing the sample)")
     hax.set_ylabel("share of samples of that kind (%)")
     hax.set_title("views per sample", fontsize=10)
-    legend = [Patch(facecolor="0.8", edgecolor="black", label=f"ground/roof ({int((~is_wall).sum()):,})")]
+    legend: list[Artist] = [Patch(facecolor="0.8", edgecolor="black", label=f"ground/roof ({int((~is_wall).sum()):,})")]
     if is_wall.any():
         legend.append(Patch(facecolor="0.8", edgecolor="black", hatch="////", label=f"wall ({int(is_wall.sum()):,})"))
     legend.append(Line2D([], [], color="black", ls="--", lw=1.2, label=f"min_views = {min_views}"))
@@ -424,7 +440,14 @@ def _histogram(hax, views, is_wall, area_m2, min_views: int, cap: int, cmap, nor
     if views.size:
         lines.append(f"{'unseen':<13}{100.0 * (views == 0).mean():6.1f} %")
     hax.text(
-        0.97, 0.97, "\n".join(lines), transform=hax.transAxes, ha="right", va="top", family="monospace", fontsize=8.5,
+        0.97,
+        0.97,
+        "\n".join(lines),
+        transform=hax.transAxes,
+        ha="right",
+        va="top",
+        family="monospace",
+        fontsize=8.5,
         bbox=dict(boxstyle="round,pad=0.4", facecolor="white", edgecolor="0.6", alpha=0.9),
     )
 

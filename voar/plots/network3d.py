@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+from typing import cast
 
 import matplotlib
 
@@ -24,6 +25,7 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 from matplotlib.colors import LightSource, Normalize  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
+from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # noqa: E402
 
 from voar.errors import ConfigError  # noqa: E402
@@ -78,10 +80,14 @@ def plot_network_3d(
     last = _check_poses(last_poses, "last_poses")
     first = None if first_poses is None else _check_poses(first_poses, "first_poses")
     terrain = site.terrain
-    panels = [("last generation (best)", last)] if first is None else [
-        ("first generation (best)", first),
-        ("last generation (best)", last),
-    ]
+    panels = (
+        [("last generation (best)", last)]
+        if first is None
+        else [
+            ("first generation (best)", first),
+            ("last generation (best)", last),
+        ]
+    )
     all_poses = np.concatenate([p for _, p in panels])
     agl = [p[:, 2] - terrain.height_at(p[:, 0], p[:, 1]) for _, p in panels]
     all_agl = np.concatenate(agl)
@@ -121,7 +127,7 @@ def plot_network_3d(
         for k, (label, poses) in enumerate(panels):
             rect = (k * 0.45, -0.05, width, 0.95)
             # computed_zorder off: terrain, then AOI, then view lines, then cameras, always on top.
-            ax = fig.add_axes(rect, projection="3d", computed_zorder=False)
+            ax = cast(Axes3D, fig.add_axes(rect, projection="3d", computed_zorder=False))
             ax.set_facecolor((1.0, 1.0, 1.0, 0.0))
             draw_terrain_surface(ax, xs - origin[0], ys - origin[1], zs, rgb)
             for ring in aoi_lines:
@@ -133,15 +139,22 @@ def plot_network_3d(
                     ground = poses[:, :3].copy()
                     ground[:, 2] -= agl[k]
                     drops = np.stack([poses[:, :3], ground], axis=1) - origin
-                    ax.add_collection3d(Line3DCollection(drops, colors="white", linewidths=0.5, alpha=0.6,
-                                                         linestyles=(0, (2, 2)), zorder=3))
+                    ax.add_collection3d(
+                        Line3DCollection(drops, colors="white", linewidths=0.5, alpha=0.6, linestyles=(0, (2, 2)), zorder=3)
+                    )
                 segs = np.stack([poses[:, :3], ends[k]], axis=1) - origin
                 lw = 1.2 if poses.shape[0] <= 300 else 0.7
                 ax.add_collection3d(Line3DCollection(segs, colors="0.08", linewidths=lw, zorder=3))
                 ax.scatter(
-                    poses[:, 0] - origin[0], poses[:, 1] - origin[1], poses[:, 2], c=colors,
-                    s=22 if poses.shape[0] <= 300 else 9, edgecolors="black", linewidths=0.4,
-                    depthshade=False, zorder=4,
+                    poses[:, 0] - origin[0],
+                    poses[:, 1] - origin[1],
+                    poses[:, 2],
+                    c=colors,
+                    s=22 if poses.shape[0] <= 300 else 9,
+                    edgecolors="black",
+                    linewidths=0.4,
+                    depthshade=False,
+                    zorder=4,
                 )
             frame_axes(ax, lo, hi, origin, exag, xmin, ymin)
             ax.set_title(f"{label}\n{_panel_line(poses, agl[k])}", fontsize=10, y=0.93)
@@ -236,13 +249,9 @@ def _check_poses(poses, name: str) -> np.ndarray:
     try:
         arr = np.asarray(poses, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            f"{name} is not a numeric array: pass (n_cam, 5) rows of x_m, y_m, z_m, yaw_deg, pitch_deg."
-        ) from exc
+        raise ConfigError(f"{name} is not a numeric array: pass (n_cam, 5) rows of x_m, y_m, z_m, yaw_deg, pitch_deg.") from exc
     if arr.ndim != 2 or arr.shape[1] != 5:
-        raise ConfigError(
-            f"{name} has shape {arr.shape}: pass (n_cam, 5) rows of x_m, y_m, z_m, yaw_deg, pitch_deg."
-        )
+        raise ConfigError(f"{name} has shape {arr.shape}: pass (n_cam, 5) rows of x_m, y_m, z_m, yaw_deg, pitch_deg.")
     if not np.all(np.isfinite(arr)):
         row = int(np.argmax(~np.isfinite(arr).all(axis=1)))
         raise ConfigError(f"{name} row {row} holds NaN or infinite values: every camera needs a finite pose.")
@@ -273,12 +282,15 @@ def draw_terrain_surface(ax, xs, ys, zs, rgb, zorder: float = 1.0) -> None:
     arrays: matplotlib converts plot_surface's colours one quad at a time, a second or more per
     figure on a 100 x 100 surface.
     """
-    corners = [(slice(None, -1), slice(None, -1)), (slice(None, -1), slice(1, None)),
-               (slice(1, None), slice(1, None)), (slice(1, None), slice(None, -1))]
+    corners = [
+        (slice(None, -1), slice(None, -1)),
+        (slice(None, -1), slice(1, None)),
+        (slice(1, None), slice(1, None)),
+        (slice(1, None), slice(None, -1)),
+    ]
     verts = np.stack([np.stack([a[r, c] for a in (xs, ys, zs)], axis=-1) for r, c in corners], axis=2)
     colours = np.asarray(rgb)[:-1, :-1].reshape(-1, np.asarray(rgb).shape[-1])
-    quads = Poly3DCollection(verts.reshape(-1, 4, 3), facecolors=colours, edgecolors="none", linewidths=0,
-                             antialiased=False, zorder=zorder)
+    quads = Poly3DCollection(verts.reshape(-1, 4, 3), facecolors=colours, edgecolors="none", linewidths=0, antialiased=False, zorder=zorder)
     ax.add_collection3d(quads)
     ax.auto_scale_xyz(xs, ys, zs, ax.has_data())
 
@@ -311,10 +323,7 @@ def _panel_line(poses: np.ndarray, agl: np.ndarray) -> str:
     if n == 0:
         return "no cameras"
     nadir = int(np.sum(np.abs(poses[:, 4] + 90.0) <= 1.0))
-    return (
-        f"{n:,} camera{'s' if n != 1 else ''} ({nadir:,} nadir), "
-        f"{float(agl.min()):.0f}–{float(agl.max()):.0f} m above ground"
-    )
+    return f"{n:,} camera{'s' if n != 1 else ''} ({nadir:,} nadir), {float(agl.min()):.0f}–{float(agl.max()):.0f} m above ground"
 
 
 def frame_axes(ax, lo, hi, origin, exag: float, xmin: float, ymin: float) -> None:

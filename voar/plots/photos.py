@@ -28,15 +28,42 @@ def plot_photos(photos: dict, path: str | os.PathLike, title: str = "") -> None:
     fig, ax = plt.subplots(figsize=(8, 5), dpi=110, layout="constrained")
     try:
         if greedy:
-            ax.plot([r["photos"] for r in greedy], [100 * r["functional_coverage"] for r in greedy], color="tab:blue", lw=1.5, label="greedy, photo by photo")
+            ax.plot(
+                [r["photos"] for r in greedy],
+                [100 * r["functional_coverage"] for r in greedy],
+                color="tab:blue",
+                lw=1.5,
+                label="greedy, photo by photo",
+            )
         if optimised:
-            ax.plot([r["photos"] for r in optimised], [100 * r["functional_coverage"] for r in optimised], "o", color="tab:orange", ms=5,
-                    label="optimised networks")
-            ax.plot([photos["photos"]], [100 * next(r["functional_coverage"] for r in reversed(optimised) if r["photos"] == photos["photos"])], "o",
-                    mfc="none", mec="black", ms=11, mew=1.5, label=f"chosen: {photos['photos']} photos")
+            ax.plot(
+                [r["photos"] for r in optimised],
+                [100 * r["functional_coverage"] for r in optimised],
+                "o",
+                color="tab:orange",
+                ms=5,
+                label="optimised networks",
+            )
+            ax.plot(
+                [photos["photos"]],
+                [100 * next(r["functional_coverage"] for r in reversed(optimised) if r["photos"] == photos["photos"])],
+                "o",
+                mfc="none",
+                mec="black",
+                ms=11,
+                mew=1.5,
+                label=f"chosen: {photos['photos']} photos",
+            )
         if grid:
-            ax.plot([r["photos"] for r in grid], [100 * r["functional_coverage"] for r in grid], "s-", color="tab:gray", ms=3, lw=1,
-                    label="standard grid" + (f" (needs {photos['grid_photos']})" if photos.get("grid_photos") else ""))
+            ax.plot(
+                [r["photos"] for r in grid],
+                [100 * r["functional_coverage"] for r in grid],
+                "s-",
+                color="tab:gray",
+                ms=3,
+                lw=1,
+                label="standard grid" + (f" (needs {photos['grid_photos']})" if photos.get("grid_photos") else ""),
+            )
         ax.axhline(target, color="tab:red", ls="--", lw=1, label=f"target {target:.0f} %")
         right = max([photos["photos"], *(r["photos"] for r in greedy)]) * 2
         if photos.get("grid_photos"):

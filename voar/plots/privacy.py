@@ -34,13 +34,15 @@ def plot_privacy(site, audit, paths, footprints, path: str | os.PathLike, title:
             ax.add_collection(PolyCollection(footprints, facecolors="0.2", edgecolors="0.2", alpha=0.08, linewidths=0.5, zorder=2))
         faces = ["#fdae61" if v else "#1a9850" for v in touched]
         ax.add_collection(
-            PolyCollection([list(sq.exterior.coords) for sq in squares], facecolors=faces, edgecolors="white", linewidths=0.4, alpha=0.6, zorder=3)
+            PolyCollection(
+                [list(sq.exterior.coords) for sq in squares], facecolors=faces, edgecolors="white", linewidths=0.4, alpha=0.6, zorder=3
+            )
         )
         seen = audit.seen
         if seen.any():
             ax.scatter(samples.xyz[seen, 0], samples.xyz[seen, 1], s=4, c="#d7301f", marker="s", linewidths=0, zorder=4)
         draw_aoi(ax, site.aoi_local, lw=2.4, zorder=4)
-        for k, (line, color) in enumerate(zip(paths, sortie_colors(len(paths)))):
+        for line, color in zip(paths, sortie_colors(len(paths))):
             ax.plot(line[:, 0], line[:, 1], color=color, lw=1.4, zorder=5)
         n, bad = samples.n_sectors, int(touched.sum())
         handles = [

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from typing import Any, cast
 
 import matplotlib
 
@@ -26,6 +27,7 @@ import numpy as np  # noqa: E402
 from matplotlib import patheffects  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
+from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
 from voar.errors import ConfigError  # noqa: E402
@@ -60,7 +62,7 @@ ARROW_SPACING_SHARE = 0.12
 MAX_ARROWS_PER_SORTIE = 40
 #: Sortie colours: saturated, and clear of gist_earth's greens and browns.
 PALETTE = ("#1f5fd6", "#ff7f0e", "#d62fc4", "#00c2d1", "#7b2fd6", "#ffd400", "#e8112d", "#7fd400")
-HOME_STYLE = dict(marker="*", color="#ffd400", edgecolor="black", linewidth=1.0, zorder=10)
+HOME_STYLE: dict[str, Any] = dict(marker="*", color="#ffd400", edgecolor="black", linewidth=1.0, zorder=10)
 BELOW_COLOR = "#e8112d"
 GROUND_COLOR = "#b89b72"
 
@@ -119,7 +121,7 @@ def plot_route_3d(site, sorties, photos, home, path: str | os.PathLike, title: s
 
     fig = plt.figure(figsize=(10.5, 8.4), dpi=110)
     try:
-        ax = fig.add_axes((-0.01, -0.1, 0.86, 1.08), projection="3d", computed_zorder=False)
+        ax = cast(Axes3D, fig.add_axes((-0.01, -0.1, 0.86, 1.08), projection="3d", computed_zorder=False))
         ax.set_facecolor((1.0, 1.0, 1.0, 0.0))
         draw_terrain_surface(ax, xs - origin[0], ys - origin[1], zs, rgb)
         for ring in aoi_lines:
@@ -131,8 +133,7 @@ def plot_route_3d(site, sorties, photos, home, path: str | os.PathLike, title: s
             ground = shot.copy()
             ground[:, 2] = terrain.height_at(shot[:, 0], shot[:, 1])
             drops = np.stack([shot, ground], axis=1) - origin
-            ax.add_collection3d(Line3DCollection(drops, colors="white", linewidths=0.5, alpha=0.6,
-                                                 linestyles=(0, (2, 2)), zorder=3))
+            ax.add_collection3d(Line3DCollection(drops, colors="white", linewidths=0.5, alpha=0.6, linestyles=(0, (2, 2)), zorder=3))
         handles = []
         for k, (line, shot) in enumerate(zip(sorties, photos)):
             r = line - origin
@@ -140,33 +141,42 @@ def plot_route_3d(site, sorties, photos, home, path: str | os.PathLike, title: s
             ax.plot(r[:, 0], r[:, 1], r[:, 2], color=colors[k], lw=1.8, zorder=5, solid_capstyle="round")
             if shot.shape[0]:
                 s = shot - origin
-                ax.scatter(s[:, 0], s[:, 1], s[:, 2], s=18 if n_photos <= 300 else 8, color=colors[k],
-                           edgecolors="black", linewidths=0.5, depthshade=False, zorder=6)
+                ax.scatter(
+                    s[:, 0],
+                    s[:, 1],
+                    s[:, 2],
+                    s=18 if n_photos <= 300 else 8,
+                    color=colors[k],
+                    edgecolors="black",
+                    linewidths=0.5,
+                    depthshade=False,
+                    zorder=6,
+                )
             handles.append(_sortie_handle(k, line, shot, colors[k]))
         h = home - origin
         ax.scatter([h[0]], [h[1]], [h[2]], s=260, depthshade=False, **HOME_STYLE)
         handles.append(_home_handle())
 
         frame_axes(ax, lo, hi, origin, exag, xmin, ymin)
-        fig.legend(handles=handles, loc="upper right", bbox_to_anchor=(0.99, 0.86), fontsize=8.5,
-                   framealpha=0.9, title="sorties", title_fontsize=9)
+        fig.legend(
+            handles=handles, loc="upper right", bbox_to_anchor=(0.99, 0.86), fontsize=8.5, framealpha=0.9, title="sorties", title_fontsize=9
+        )
 
         step = _stride(terrain)
         notes = [_summary_line(sorties, photos)]
         terrain_note = f"terrain {terrain.cell_m:g} m cells" + (f", drawn every {step} nodes" if step > 1 else "")
         if exag > 1.0:
             terrain_note += f", heights exaggerated ×{exag:g}"
-        notes.append(terrain_note + "; AOI outline black"
-                     + ("; dotted = drop from photo to ground" if 0 < n_photos <= DROP_LINES_UP_TO else ""))
+        notes.append(
+            terrain_note + "; AOI outline black" + ("; dotted = drop from photo to ground" if 0 < n_photos <= DROP_LINES_UP_TO else "")
+        )
         fig.suptitle((title or f"Route — {site.name}") + "\n" + "\n".join(notes), fontsize=11)
         _save(fig, path)
     finally:
         plt.close(fig)
 
 
-def plot_route_plan(
-    site, sorties, photos, home, path: str | os.PathLike, title: str = "", footprints=None
-) -> None:
+def plot_route_plan(site, sorties, photos, home, path: str | os.PathLike, title: str = "", footprints=None) -> None:
     """Write the route in plan over the hillshade (PNG) atomically.
 
     Sorties are drawn in their colours with arrows in the direction of flight, photos are
@@ -204,33 +214,50 @@ def plot_route_plan(
                 fc = [colors[k] for k in face]
             else:
                 fc = ["0.3"] * len(polys)
-            ax.add_collection(PolyCollection(polys, facecolors=fc, edgecolors=fc, alpha=0.12, linewidths=0.6,
-                                             zorder=2))
+            ax.add_collection(PolyCollection(list(polys), facecolors=fc, edgecolors=fc, alpha=0.12, linewidths=0.6, zorder=2))
         draw_aoi(ax, site.aoi_local, lw=2.4, zorder=3)
         draw_aoi(ax, site.aoi_local, color="white", lw=0.8, zorder=3)
         handles = []
         number = 0
         for k, (line, shot) in enumerate(zip(sorties, photos)):
-            ax.plot(line[:, 0], line[:, 1], color=colors[k], lw=1.8, zorder=4, path_effects=outline,
-                    solid_joinstyle="round")
+            ax.plot(line[:, 0], line[:, 1], color=colors[k], lw=1.8, zorder=4, path_effects=outline, solid_joinstyle="round")
             for p, d in _arrow_points(line, ARROW_SPACING_SHARE * size_m):
-                ax.annotate("", xy=p + d * 1e-3 * size_m, xytext=p - d * 1e-3 * size_m, zorder=5,
-                            arrowprops=dict(arrowstyle="-|>", mutation_scale=14, color=colors[k], ec="black",
-                                            lw=0.6, shrinkA=0, shrinkB=0))
+                ax.annotate(
+                    "",
+                    xy=p + d * 1e-3 * size_m,
+                    xytext=p - d * 1e-3 * size_m,
+                    zorder=5,
+                    arrowprops=dict(arrowstyle="-|>", mutation_scale=14, color=colors[k], ec="black", lw=0.6, shrinkA=0, shrinkB=0),
+                )
             if shot.shape[0]:
-                ax.scatter(shot[:, 0], shot[:, 1], s=22 if n_photos <= 300 else 8, color=colors[k],
-                           edgecolors="black", linewidths=0.6, zorder=6)
+                ax.scatter(
+                    shot[:, 0], shot[:, 1], s=22 if n_photos <= 300 else 8, color=colors[k], edgecolors="black", linewidths=0.6, zorder=6
+                )
                 if n_photos <= NUMBER_PHOTOS_UP_TO:
                     for x, y in shot[:, :2]:
                         number += 1
-                        ax.annotate(str(number), (x, y), xytext=(3, 3), textcoords="offset points",
-                                    fontsize=6.5, zorder=7,
-                                    path_effects=[patheffects.withStroke(linewidth=2.0, foreground="white")])
+                        ax.annotate(
+                            str(number),
+                            (x, y),
+                            xytext=(3, 3),
+                            textcoords="offset points",
+                            fontsize=6.5,
+                            zorder=7,
+                            path_effects=[patheffects.withStroke(linewidth=2.0, foreground="white")],
+                        )
             handles.append(_sortie_handle(k, line, shot, colors[k]))
         ax.scatter([home[0]], [home[1]], s=320, **HOME_STYLE)
         handles.append(_home_handle())
-        handles.append(Line2D([], [], color="black", lw=2.4, label="AOI",
-                              path_effects=[patheffects.Normal(), patheffects.Stroke(linewidth=0.8, foreground="white")]))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color="black",
+                lw=2.4,
+                label="AOI",
+                path_effects=[patheffects.Normal(), patheffects.Stroke(linewidth=0.8, foreground="white")],
+            )
+        )
         scale_bar(ax, terrain)
         north_arrow(ax, terrain)
 
@@ -290,8 +317,7 @@ def plot_profile(site, sorties, path: str | os.PathLike, min_clearance_m: float,
     unit, scale = ("km", 1e-3) if km else ("m", 1.0)
     d = prof.distance_m * scale
 
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(12, 7.5), dpi=110, sharex=True,
-                                      gridspec_kw=dict(height_ratios=(3, 2), hspace=0.08))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(12, 7.5), dpi=110, sharex=True, gridspec_kw=dict(height_ratios=(3, 2), hspace=0.08))
     try:
         floor = float(min(prof.ground_m.min(), prof.altitude_m.min()))
         span = float(max(prof.ground_m.max(), prof.altitude_m.max()) - floor)
@@ -318,26 +344,48 @@ def plot_profile(site, sorties, path: str | os.PathLike, min_clearance_m: float,
                 ax.axvline(start * scale, color="0.25", lw=1.0, ls=":", zorder=5)
         for k in range(len(sorties)):
             mid = 0.5 * (prof.starts_m[k] + prof.starts_m[k + 1]) * scale
-            top.text(mid, 1.01, f"sortie {k + 1}", transform=top.get_xaxis_transform(), ha="center",
-                     va="bottom", fontsize=8.5, color=colors[k], weight="bold")
+            top.text(
+                mid,
+                1.01,
+                f"sortie {k + 1}",
+                transform=top.get_xaxis_transform(),
+                ha="center",
+                va="bottom",
+                fontsize=8.5,
+                color=colors[k],
+                weight="bold",
+            )
         # Headroom above the flight for the legend, so it never hides the track.
         top.set_ylim(floor, floor + 1.08 * max(span, 1.0) * 1.22)
         top.set_ylabel("height (m)")
-        top.legend(handles=[
-            Line2D([], [], color="0.2", lw=1.8, label="flight altitude (sortie colour)"),
-            plt.Rectangle((0, 0), 1, 1, color=GROUND_COLOR, label="terrain under the track"),
-            Line2D([], [], color=BELOW_COLOR, lw=0.9, ls="--", label=f"terrain + {limit:g} m"),
-            Line2D([], [], color=BELOW_COLOR, lw=2.2, label="below it"),
-            plt.Rectangle((0, 0), 1, 1, color="0.5", alpha=0.18, label="take-off / landing leg"),
-        ], loc="upper center", ncol=5, fontsize=8, framealpha=0.9)
+        top.legend(
+            handles=[
+                Line2D([], [], color="0.2", lw=1.8, label="flight altitude (sortie colour)"),
+                plt.Rectangle((0, 0), 1, 1, color=GROUND_COLOR, label="terrain under the track"),
+                Line2D([], [], color=BELOW_COLOR, lw=0.9, ls="--", label=f"terrain + {limit:g} m"),
+                Line2D([], [], color=BELOW_COLOR, lw=2.2, label="below it"),
+                plt.Rectangle((0, 0), 1, 1, color="0.5", alpha=0.18, label="take-off / landing leg"),
+            ],
+            loc="upper center",
+            ncol=5,
+            fontsize=8,
+            framealpha=0.9,
+        )
 
         i = worst
         txt = f"lowest en route: {clear[i]:.1f} m\nat {d[i]:,.{2 if km else 0}f} {unit} (sortie {prof.sortie[i] + 1})"
         right = d[i] > 0.6 * d[-1] if d[-1] > 0 else False
-        bottom.annotate(txt, (d[i], clear[i]), xytext=(-20 if right else 20, 28), textcoords="offset points",
-                        ha="right" if right else "left", fontsize=9, zorder=6,
-                        bbox=dict(boxstyle="round,pad=0.3", fc="white", ec="0.4", alpha=0.9),
-                        arrowprops=dict(arrowstyle="->", color="black", lw=1.0))
+        bottom.annotate(
+            txt,
+            (d[i], clear[i]),
+            xytext=(-20 if right else 20, 28),
+            textcoords="offset points",
+            ha="right" if right else "left",
+            fontsize=9,
+            zorder=6,
+            bbox=dict(boxstyle="round,pad=0.3", fc="white", ec="0.4", alpha=0.9),
+            arrowprops=dict(arrowstyle="->", color="black", lw=1.0),
+        )
         bottom.scatter([d[i]], [clear[i]], s=36, facecolor="none", edgecolor="black", lw=1.2, zorder=6)
         c_lo = min(float(clear.min()), limit)
         c_hi = max(float(clear.max()), limit)
@@ -491,13 +539,20 @@ def _sortie_handle(k: int, line: np.ndarray, shot: np.ndarray, color) -> Line2D:
     seg = np.diff(line, axis=0)
     km = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) / 1000.0
     n = shot.shape[0]
-    return Line2D([], [], color=color, lw=2.2, marker="o", markersize=5, markeredgecolor="black",
-                  label=f"sortie {k + 1}: {n} photo{'s' if n != 1 else ''}, {km:.2f} km")
+    return Line2D(
+        [],
+        [],
+        color=color,
+        lw=2.2,
+        marker="o",
+        markersize=5,
+        markeredgecolor="black",
+        label=f"sortie {k + 1}: {n} photo{'s' if n != 1 else ''}, {km:.2f} km",
+    )
 
 
 def _home_handle() -> Line2D:
-    return Line2D([], [], ls="", marker="*", markersize=14, markerfacecolor=HOME_STYLE["color"],
-                  markeredgecolor="black", label="home")
+    return Line2D([], [], ls="", marker="*", markersize=14, markerfacecolor=HOME_STYLE["color"], markeredgecolor="black", label="home")
 
 
 def _summary_line(sorties, photos) -> str:
@@ -529,9 +584,7 @@ def _check_sorties(sorties) -> list[np.ndarray]:
     for k, line in enumerate(sorties):
         arr = _as_array(line, f"sortie {k}", "(k, 3) rows of x, y, z in metres")
         if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < 2:
-            raise ConfigError(
-                f"sortie {k} has shape {arr.shape}: pass a (k, 3) polyline of x, y, z metres with k >= 2."
-            )
+            raise ConfigError(f"sortie {k} has shape {arr.shape}: pass a (k, 3) polyline of x, y, z metres with k >= 2.")
         _check_finite(arr, f"sortie {k}")
         out.append(np.ascontiguousarray(arr))
     return out
@@ -541,9 +594,7 @@ def _check_route(sorties, photos, home):
     lines = _check_sorties(sorties)
     if isinstance(photos, (str, bytes)) or not hasattr(photos, "__len__") or len(photos) != len(lines):
         got = len(photos) if hasattr(photos, "__len__") else type(photos).__name__
-        raise ConfigError(
-            f"photos has {got} entries for {len(lines)} sorties: pass one (m, 3) array of photo positions per sortie."
-        )
+        raise ConfigError(f"photos has {got} entries for {len(lines)} sorties: pass one (m, 3) array of photo positions per sortie.")
     shots = []
     for k, p in enumerate(photos):
         arr = _as_array(p, f"photos of sortie {k}", "(m, 3) rows of x, y, z in metres")

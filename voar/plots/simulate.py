@@ -67,8 +67,7 @@ def plot_error_map(
         raise SimulateError(f"points_xyz has shape {xyz.shape}: pass (n, 3) x, y, z in local metres.")
     if dist.shape != (xyz.shape[0],):
         raise SimulateError(
-            f"dist_m has shape {dist.shape} for {xyz.shape[0]:,} points: pass one distance per point "
-            "(Accuracy.dist_m of the same cloud)."
+            f"dist_m has shape {dist.shape} for {xyz.shape[0]:,} points: pass one distance per point (Accuracy.dist_m of the same cloud)."
         )
     if not (isinstance(vmax_m, (int, float, np.integer, np.floating)) and np.isfinite(vmax_m) and vmax_m > 0):
         raise SimulateError(f"vmax_m is {vmax_m!r}: give the top of the colour scale as a positive distance in metres.")

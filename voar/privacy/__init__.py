@@ -15,6 +15,7 @@ costs the same.  The champion is then repaired (``repair_photos``) if it still s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -56,7 +57,7 @@ class Privacy:
     weights: np.ndarray | None
     #: ``scene_for``'s privacy arguments (private, privacy, overflight); empty in audit mode.
     scene_args: dict
-    spec: object  # PrivacySpec
+    spec: Any  # PrivacySpec
 
     @property
     def active(self) -> bool:
@@ -145,6 +146,7 @@ def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tu
             why = f"{seen.size} private points in view"
         else:
             # Standing over a zone: move towards its nearest edge (away from the mirror image).
+            assert keep_off is not None  # a pose sees nothing yet is not clear: it stands over a zone
             edge = shapely.shortest_line(shapely.Point(pose[:2]), keep_off.boundary).coords[1]
             nearest = 2.0 * pose[:3] - np.array([edge[0], edge[1], pose[2]])
             why = "over a private zone"
@@ -156,7 +158,7 @@ def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tu
         else:
             raise PrivacyError(
                 f"Photo {i} sees a private zone from every nearby pose tried: move the private zone's edge away from the AOI "
-                "or use privacy.mode = \"penalty\"."
+                'or use privacy.mode = "penalty".'
             )
     return poses, notes
 
@@ -210,8 +212,12 @@ def guard_mission(site, camera, spec, mission, poses: np.ndarray, privacy: Priva
     audit = audit_mission(site, camera, spec, mission, poses, privacy.samples, privacy.zones)
     if privacy.mode == "forbid":
         if audit.n_seen:
-            raise PrivacyError(f"Forbid mode still sees {audit.n_seen} private points after repair: use privacy.mode = \"penalty\" or move the zone.")
+            raise PrivacyError(
+                f'Forbid mode still sees {audit.n_seen} private points after repair: use privacy.mode = "penalty" or move the zone.'
+            )
         if privacy.keep_off and (audit.photos_over or audit.legs_over):
-            raise PrivacyError(f"Forbid mode would still fly over a private zone ({len(audit.photos_over)} photos, {len(audit.legs_over)} legs): "
-                               "set privacy.allow_overflight = true or move the zone.")
+            raise PrivacyError(
+                f"Forbid mode would still fly over a private zone ({len(audit.photos_over)} photos, {len(audit.legs_over)} legs): "
+                "set privacy.allow_overflight = true or move the zone."
+            )
     return mission, audit

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -64,7 +65,7 @@ PRIVACY_NEAR_M = 0.01
 class Audit:
     """Result of ``audit_mission``; sample indices refer to ``samples``."""
 
-    samples: object  # PrivateSamples
+    samples: Any  # PrivateSamples
     by_photo: dict  # camera index -> sorted sample indices seen
     by_hop: dict  # (sortie, hop index) -> sorted sample indices seen in transit
     transit_checks: int
@@ -208,8 +209,17 @@ def audit_mission(site, camera, spec, mission, poses: np.ndarray, samples, zones
         if over > 0.0:
             legs_over[(hop.sortie, hop.index)] = over
     photos_over = tuple(int(i) for i in np.flatnonzero(over_zones(zones, poses[:, 0], poses[:, 1]))) if len(poses) else ()
-    return Audit(samples=samples, by_photo=by_photo, by_hop=by_hop, transit_checks=checks, seen=np.isfinite(nearest), nearest_m=nearest,
-                 pixel_per_m=camera.pixel_pitch_mm / camera.focal_mm, photos_over=photos_over, legs_over=legs_over)
+    return Audit(
+        samples=samples,
+        by_photo=by_photo,
+        by_hop=by_hop,
+        transit_checks=checks,
+        seen=np.isfinite(nearest),
+        nearest_m=nearest,
+        pixel_per_m=camera.pixel_pitch_mm / camera.focal_mm,
+        photos_over=photos_over,
+        legs_over=legs_over,
+    )
 
 
 def _metres_over(points: np.ndarray, private: list) -> float:

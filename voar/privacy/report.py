@@ -27,9 +27,20 @@ def privacy_rows(site, audit) -> dict:
         by_leg[seen] += 1
     nearest = np.where(audit.seen, audit.nearest_m, np.nan)
     return {
-        "sample": np.arange(samples.n), "zone": samples.zone, "sector": samples.sector, "kind": samples.kind.astype(np.int32),
-        "x": samples.xyz[:, 0], "y": samples.xyz[:, 1], "z": samples.xyz[:, 2], "lat": lat, "lon": lon, "seen": audit.seen,
-        "photos_seeing": by_photo, "legs_seeing": by_leg, "nearest_m": nearest, "gsd_m": nearest * audit.pixel_per_m,
+        "sample": np.arange(samples.n),
+        "zone": samples.zone,
+        "sector": samples.sector,
+        "kind": samples.kind.astype(np.int32),
+        "x": samples.xyz[:, 0],
+        "y": samples.xyz[:, 1],
+        "z": samples.xyz[:, 2],
+        "lat": lat,
+        "lon": lon,
+        "seen": audit.seen,
+        "photos_seeing": by_photo,
+        "legs_seeing": by_leg,
+        "nearest_m": nearest,
+        "gsd_m": nearest * audit.pixel_per_m,
     }
 
 
@@ -52,7 +63,7 @@ def write_violations_kml(site, audit, zones, path: Path) -> None:
     """Private zones and every sector, red when any of its points is seen (by whom, how
     close), green otherwise."""
     samples = audit.samples
-    seen_by = {k: set() for k in range(samples.n_sectors)}
+    seen_by: dict[int, set[str]] = {k: set() for k in range(samples.n_sectors)}
     for photo, seen in audit.by_photo.items():
         for k in np.unique(samples.sector[seen]):
             seen_by[int(k)].add(f"photo {photo}")
@@ -66,7 +77,11 @@ def write_violations_kml(site, audit, zones, path: Path) -> None:
     touched = audit.sectors_touched
     kml = etree.Element(f"{{{KML_NS}}}kml", nsmap={None: KML_NS})
     doc = _sub(kml, "Document")
-    _sub(doc, "name", f"{site.name}: privacy audit ({audit.n_seen} of {samples.n} private points seen, {int(touched.sum())} of {samples.n_sectors} sectors)")
+    _sub(
+        doc,
+        "name",
+        f"{site.name}: privacy audit ({audit.n_seen} of {samples.n} private points seen, {int(touched.sum())} of {samples.n_sectors} sectors)",
+    )
     for name, colour in (("seen", "c01f30d7"), ("unseen", "c0509819"), ("zone", "00ffffff")):
         style = _sub(doc, "Style", id=name)
         line = _sub(style, "LineStyle")
@@ -86,8 +101,10 @@ def write_violations_kml(site, audit, zones, path: Path) -> None:
         placemark = _polygon(folder, f"sector {k}", "#seen" if touched[k] else "#unseen", list(ring.exterior.coords))
         if touched[k]:
             gsd = 100 * nearest[k] * audit.pixel_per_m
-            text = (f"{seen_count[k]} of {total[k]} points seen, nearest at {nearest[k]:.1f} m ({gsd:.1f} cm/px), "
-                    f"by {', '.join(sorted(seen_by[k]))}")
+            text = (
+                f"{seen_count[k]} of {total[k]} points seen, nearest at {nearest[k]:.1f} m ({gsd:.1f} cm/px), "
+                f"by {', '.join(sorted(seen_by[k]))}"
+            )
         else:
             text = f"none of {total[k]} points seen"
         _sub(placemark, "description", text)

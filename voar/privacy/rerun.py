@@ -55,5 +55,3 @@ def audit_run(store, run_id: str):
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return audit.summary(), target
-
-

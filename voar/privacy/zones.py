@@ -126,8 +126,18 @@ def private_samples(site, zones: list[Zone], sector_m: float, wall_slope_deg: fl
         keys.append(np.column_stack([np.full(samples.n, k), cells]))
     if not parts:
         empty = np.zeros((0, 3))
-        return PrivateSamples(empty, empty, np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64),
-                              np.zeros((0, 2)), np.zeros(0, np.int64), float(sector_m))
+        return PrivateSamples(
+            empty,
+            empty,
+            np.zeros(0),
+            np.zeros(0, np.int8),
+            np.zeros(0, np.int64),
+            np.zeros(0),
+            np.zeros(0, np.int64),
+            np.zeros((0, 2)),
+            np.zeros(0, np.int64),
+            float(sector_m),
+        )
     key = np.vstack(keys)
     unique, sector = np.unique(key, axis=0, return_inverse=True)
     cat = lambda name: np.concatenate([getattr(s, name) for _, _, s in parts])  # noqa: E731

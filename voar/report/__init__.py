@@ -71,8 +71,10 @@ def build_report(run_dir: Path, summary: dict, site, camera, job, evaluation) ->
     m, spec = summary["metrics"], job.spec
     page = Page(
         title=f"{spec.name}: survey plan",
-        subtitle=[f"run {summary['run_id']}, planned {summary.get('finished', '')[:19].replace('T', ' ')} UTC on {summary.get('host', '')}",
-                  f"site {site.name}, {camera.label}, {m['photos']} photos"],
+        subtitle=[
+            f"run {summary['run_id']}, planned {summary.get('finished', '')[:19].replace('T', ' ')} UTC on {summary.get('host', '')}",
+            f"site {site.name}, {camera.label}, {m['photos']} photos",
+        ],
     )
     page.add("summary", _summary(summary))
     page.add("site", _site(site, run_dir))
@@ -130,12 +132,15 @@ def _site(site, run_dir: Path) -> str:
         plt.close(fig)
     state = t.state if t.state is not None else np.zeros(t.shape, np.uint8)
     shares = [100.0 * float((state == k).mean()) for k in range(3)]
-    facts = table(["", ""], [
-        ["area of interest", f"{site.aoi_local.area / 1e4:.2f} ha"],
-        ["terrain", f"{site.dem_source}, {t.cell_m:g} m cells, {t.shape[1]} x {t.shape[0]} nodes, EPSG:{t.epsg}"],
-        ["nodes measured / filled / not known", f"{shares[0]:.1f}% / {shares[1]:.1f}% / {shares[2]:.1f}%"],
-        ["surface samples", ", ".join(f"{n:,} {k}" for k, n in site.samples.counts_by_kind().items())],
-    ])
+    facts = table(
+        ["", ""],
+        [
+            ["area of interest", f"{site.aoi_local.area / 1e4:.2f} ha"],
+            ["terrain", f"{site.dem_source}, {t.cell_m:g} m cells, {t.shape[1]} x {t.shape[0]} nodes, EPSG:{t.epsg}"],
+            ["nodes measured / filled / not known", f"{shares[0]:.1f}% / {shares[1]:.1f}% / {shares[2]:.1f}%"],
+            ["surface samples", ", ".join(f"{n:,} {k}" for k, n in site.samples.counts_by_kind().items())],
+        ],
+    )
     return f'<div class="two"><div>{picture(png, "site map")}</div><div>{facts}</div></div>'
 
 
@@ -144,12 +149,21 @@ def _qa(site, evaluation, min_views: int, run_dir: Path) -> str:
     under = views < min_views
     area = site.samples.area_m2
     spots = figures.worst_spots(site, views, min_views)
-    rows = [[k + 1, f"{s['lat']:.6f}", f"{s['lon']:.6f}", f"{s['area_m2']:.0f}", s["fewest_views"], s["kinds"]] for k, s in enumerate(spots)]
-    listing = table(["#", "lat", "lon", "area under-viewed (m²)", "fewest views", "samples"], rows, numeric={0, 3, 4}) if rows else \
-        paragraph(f"Every sample has at least {min_views} views.")
-    text = paragraph(f"{100 * area[under].sum() / area.sum():.1f}% of the surface ({int(under.sum()):,} of {views.size:,} samples) has fewer than "
-                     f"{min_views} views; the squares of {figures.SPOT_M:g} m holding most of it are listed below, worst first.")
-    return picture(_read(run_dir / "coverage.png"), "views per sample") + picture(_gsd_png(site, gsd), "best GSD per sample") + text + listing
+    rows = [
+        [k + 1, f"{s['lat']:.6f}", f"{s['lon']:.6f}", f"{s['area_m2']:.0f}", s["fewest_views"], s["kinds"]] for k, s in enumerate(spots)
+    ]
+    listing = (
+        table(["#", "lat", "lon", "area under-viewed (m²)", "fewest views", "samples"], rows, numeric={0, 3, 4})
+        if rows
+        else paragraph(f"Every sample has at least {min_views} views.")
+    )
+    text = paragraph(
+        f"{100 * area[under].sum() / area.sum():.1f}% of the surface ({int(under.sum()):,} of {views.size:,} samples) has fewer than "
+        f"{min_views} views; the squares of {figures.SPOT_M:g} m holding most of it are listed below, worst first."
+    )
+    return (
+        picture(_read(run_dir / "coverage.png"), "views per sample") + picture(_gsd_png(site, gsd), "best GSD per sample") + text + listing
+    )
 
 
 def _gsd_png(site, best_gsd_m: np.ndarray) -> bytes:
@@ -183,8 +197,11 @@ def _gsd_png(site, best_gsd_m: np.ndarray) -> bytes:
 def _comparison(summary: dict, spec, run_dir: Path) -> str:
     rows = comparison_rows(summary, spec.fitness.objective)
     out = table(["", "optimised", "standard grid"], [list(r) for r in rows], numeric={1, 2})
-    out += paragraph(f"The grid: {summary['grid']['altitude_agl_m']:.1f} m above ground, lines at {summary['grid']['angle_deg']:.0f}°. "
-                     + " ".join(summary["grid"].get("notes", [])), "note")
+    out += paragraph(
+        f"The grid: {summary['grid']['altitude_agl_m']:.1f} m above ground, lines at {summary['grid']['angle_deg']:.0f}°. "
+        + " ".join(summary["grid"].get("notes", [])),
+        "note",
+    )
     history = None
     if (run_dir / "history.parquet").is_file():
         import pyarrow.parquet as pq
@@ -205,13 +222,31 @@ def _sorties(site, mission, paths, summary: dict, spec, run_dir: Path) -> str:
     for sortie, path in zip(mission.sorties, paths):
         flown = path[1:-1]  # the vertical take-off and landing are not legs over terrain
         clear, _, agl = leg_clearance(site.terrain, flown[:-1], flown[1:], site.terrain.cell_m)
-        rows.append([sortie.index, len(sortie.photos), f"{sortie.time_s / 60:.1f}", f"{sortie.distance_m:.0f}",
-                     f"{100 * sortie.time_s / full_s:.0f}%", f"{float(clear.min()):.1f}", f"{float(agl.max()):.1f}"])
-    out = table(["sortie", "photos", "flight time (min)", "distance (m)", "battery used", "lowest clearance (m)", "highest above ground (m)"],
-                rows, numeric=set(range(7)))
-    out += paragraph(f"Battery {spec.route.battery_min:g} min, {spec.route.reserve_pct:g}% kept in reserve; take-off heading "
-                     + ("not known, so each sortie's first photo waits for a 180° turn." if spec.route.takeoff_heading_deg is None
-                        else f"{spec.route.takeoff_heading_deg:g}°."), "note")
+        rows.append(
+            [
+                sortie.index,
+                len(sortie.photos),
+                f"{sortie.time_s / 60:.1f}",
+                f"{sortie.distance_m:.0f}",
+                f"{100 * sortie.time_s / full_s:.0f}%",
+                f"{float(clear.min()):.1f}",
+                f"{float(agl.max()):.1f}",
+            ]
+        )
+    out = table(
+        ["sortie", "photos", "flight time (min)", "distance (m)", "battery used", "lowest clearance (m)", "highest above ground (m)"],
+        rows,
+        numeric=set(range(7)),
+    )
+    out += paragraph(
+        f"Battery {spec.route.battery_min:g} min, {spec.route.reserve_pct:g}% kept in reserve; take-off heading "
+        + (
+            "not known, so each sortie's first photo waits for a 180° turn."
+            if spec.route.takeoff_heading_deg is None
+            else f"{spec.route.takeoff_heading_deg:g}°."
+        ),
+        "note",
+    )
     return out + picture(_read(run_dir / "profile.png"), "altitude and clearance profile")
 
 
@@ -233,18 +268,33 @@ def _missions(summary: dict, spec) -> str:
 
 
 def _reproduce(summary: dict, job) -> str:
-    rows = [["run", summary["run_id"]], ["seed", summary["seed"]], ["host", summary.get("host", "")],
-            ["started", summary.get("started", "")], ["finished", summary.get("finished", "")],
-            ["overrides", " ".join(summary.get("overrides", [])) or "none"]]
+    rows = [
+        ["run", summary["run_id"]],
+        ["seed", summary["seed"]],
+        ["host", summary.get("host", "")],
+        ["started", summary.get("started", "")],
+        ["finished", summary.get("finished", "")],
+        ["overrides", " ".join(summary.get("overrides", [])) or "none"],
+    ]
     rows += [[f"version of {k}", v] for k, v in summary.get("versions", {}).items()]
     timings = summary.get("timings_s", {})
     out = table(["", ""], rows) + table(["stage", "seconds"], [[k, f"{v:.2f}"] for k, v in timings.items()], numeric={1})
     out += paragraph("The job as planned (the overrides above apply on top):") + preformatted(job.text)
-    return out + paragraph("Run again with the same job, overrides and seed to get the same network and mission:", "note") + \
-        preformatted(shlex.join(["voar", "plan", job.path.name if job.path else "JOB.toml",
-                                 *(a for o in summary.get("overrides", []) for a in ("--set", o))]))
+    return (
+        out
+        + paragraph("Run again with the same job, overrides and seed to get the same network and mission:", "note")
+        + preformatted(
+            shlex.join(
+                [
+                    "voar",
+                    "plan",
+                    job.path.name if job.path else "JOB.toml",
+                    *(a for o in summary.get("overrides", []) for a in ("--set", o)),
+                ]
+            )
+        )
+    )
 
 
 def _read(path: Path) -> bytes | None:
     return path.read_bytes() if path.is_file() else None
-

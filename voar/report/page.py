@@ -37,7 +37,7 @@ AIRCRAFT_SETTINGS = {
         ("WP_YAW_BEHAVIOR", "0", "never change yaw: otherwise the nose turns to each waypoint and undoes the planned heading"),
         ("MNT1_TYPE", "the gimbal's driver (e.g. 1 = Servo)", "with MNT1_PITCH_MIN / MNT1_PITCH_MAX covering the planned pitches"),
         ("CAM1_TYPE", "the camera trigger (e.g. 1 = Servo, 2 = Relay)", "so IMAGE_START_CAPTURE / DO_DIGICAM_CONTROL fire the shutter"),
-        ("TERRAIN_ENABLE", "1", "only for mission.frame = \"terrain\", with terrain data for the whole area on board"),
+        ("TERRAIN_ENABLE", "1", 'only for mission.frame = "terrain", with terrain data for the whole area on board'),
         ("take-off point", "the planned home", "relative altitudes and the landing point are measured from it"),
     ],
     "px4": [
@@ -100,8 +100,8 @@ class Page:
         )
         subtitle = "".join(f"<p>{html.escape(line)}</p>" for line in self.subtitle)
         return (
-            "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{html.escape(self.title)}</title>"
+            '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
+            f'<meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(self.title)}</title>'
             f"<style>{CSS}</style><script>{plotly_js()}</script></head><body>"
             f"<header><h1>{html.escape(self.title)}</h1>{subtitle}</header><nav>{nav}</nav><main>{body}</main>"
             f"<script>{DRAW_FIGURES}</script></body></html>"
@@ -115,8 +115,10 @@ def figure(fig, div_id: str, order: int = 0) -> str:
     # "</" would end the script element early.
     spec = fig.to_json().replace("</", "<\\/")
     height = fig.layout.height or 450
-    return (f'<div id="{div_id}" class="figure" data-order="{order}" style="height:{height}px"></div>'
-            f'<script type="application/json" id="{div_id}-json">{spec}</script>')
+    return (
+        f'<div id="{div_id}" class="figure" data-order="{order}" style="height:{height}px"></div>'
+        f'<script type="application/json" id="{div_id}-json">{spec}</script>'
+    )
 
 
 def picture(png: bytes | None, alt: str) -> str:
@@ -133,12 +135,15 @@ def figure_png(fig) -> bytes:
     return buffer.getvalue()
 
 
-def table(header: list[str], rows: list[list], numeric: set[int] = frozenset()) -> str:
+def table(header: list[str], rows: list[list], numeric: set[int] | frozenset[int] = frozenset()) -> str:
     """An HTML table; cells are escaped, columns in ``numeric`` right-aligned."""
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
     body = "".join(
-        "<tr>" + "".join(f'<td class="n">{html.escape(str(c))}</td>' if k in numeric else f"<td>{html.escape(str(c))}</td>"
-                         for k, c in enumerate(row)) + "</tr>"
+        "<tr>"
+        + "".join(
+            f'<td class="n">{html.escape(str(c))}</td>' if k in numeric else f"<td>{html.escape(str(c))}</td>" for k, c in enumerate(row)
+        )
+        + "</tr>"
         for row in rows
     )
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"

@@ -60,7 +60,7 @@ class Detours:
         u, v = np.unravel_index(np.argmin(total), total.shape)
         if not np.isfinite(total[u, v]):
             return None
-        chain = [v]
+        chain: list[int] = [int(v)]
         while chain[-1] != u:
             chain.append(int(self.pred[u, chain[-1]]))
         return self.corners[chain[::-1]]

@@ -30,7 +30,7 @@ class FlightModel:
     hold_s: float = 4.0
 
     @classmethod
-    def from_spec(cls, route) -> "FlightModel":
+    def from_spec(cls, route) -> FlightModel:
         return cls(**section_values(cls, route))
 
     def straight_s(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -58,15 +58,19 @@ def choose_home(site, poses: np.ndarray, route_spec, avoid=None) -> np.ndarray:
         x, y = site.frame.to_local(lon, lat)
         x, y = float(x), float(y)
         if avoid is not None and shapely.intersects_xy(avoid, x, y):
-            raise InfeasibleMission(f"route.home {route_spec.home} lies in a private zone the flight must keep off: "
-                                    "set route.home outside the zone, or privacy.allow_overflight = true.")
+            raise InfeasibleMission(
+                f"route.home {route_spec.home} lies in a private zone the flight must keep off: "
+                "set route.home outside the zone, or privacy.allow_overflight = true."
+            )
     else:
         centre = shapely.Point(poses[:, 0].mean(), poses[:, 1].mean())
         edge = site.aoi_local.boundary
         if avoid is not None and edge.intersects(avoid):
             edge = edge.difference(avoid.buffer(1.0))
             if edge.is_empty:
-                raise InfeasibleMission("Every point of the AOI's edge lies in a private zone, so there is nowhere to take off: set route.home.")
+                raise InfeasibleMission(
+                    "Every point of the AOI's edge lies in a private zone, so there is nowhere to take off: set route.home."
+                )
             point = shapely.ops.nearest_points(edge, centre)[0]
         else:
             point = edge.interpolate(edge.project(centre))
@@ -80,7 +84,9 @@ def choose_home(site, poses: np.ndarray, route_spec, avoid=None) -> np.ndarray:
     return np.array([x, y, float(site.terrain.height_at(x, y))])
 
 
-def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0, avoid=None, over=None, over_agl_m: float | None = None) -> Route:
+def plan_route(
+    site, poses: np.ndarray, route_spec, network_spec, seed: int = 0, avoid=None, over=None, over_agl_m: float | None = None
+) -> Route:
     """Order the photos into sorties that fit the battery, lifted clear of the terrain.
 
     ``avoid`` (local geometry): zones no leg may pass over; legs fly around them
@@ -165,15 +171,19 @@ def plan_route(site, poses: np.ndarray, route_spec, network_spec, seed: int = 0,
         f"{int(lifted.sum())} of {n * (n - 1)} candidate legs needed lifting over terrain",
     ]
     if route_spec.max_flight_min is not None and len(orders) > 1:
-        notes.append(f"the photos need {len(orders)} sorties of at most route.max_flight_min = {route_spec.max_flight_min:g} min: "
-                     "the search's flight estimate fell short of the route (lower route.max_flight_min a little to leave room)")
+        notes.append(
+            f"the photos need {len(orders)} sorties of at most route.max_flight_min = {route_spec.max_flight_min:g} min: "
+            "the search's flight estimate fell short of the route (lower route.max_flight_min a little to leave room)"
+        )
     detoured = [(i, j) for order in orders for i, j in zip([0, *order], [*order, 0]) if (i, j) in via]
     if detoured:
         notes.append(f"{len(detoured)} flown legs go around private zones (privacy.allow_overflight = false)")
     flown_unknown = sum(int(over_unknown.reshape(n, n)[i, j]) for order in orders for i, j in zip([0, *order], [*order, 0]))
     if flown_unknown:
-        notes.append(f"{flown_unknown} flown legs cross terrain the DSM does not know and climb to "
-                     f"route.unknown_clearance_m = {route_spec.unknown_clearance_m:g} m above the highest known ground around it")
+        notes.append(
+            f"{flown_unknown} flown legs cross terrain the DSM does not know and climb to "
+            f"route.unknown_clearance_m = {route_spec.unknown_clearance_m:g} m above the highest known ground around it"
+        )
     return Route(
         home=home,
         sorties=sorties,
@@ -194,7 +204,7 @@ def _refuse_unknown_legs(site, orders, over_unknown: np.ndarray, nodes: np.ndarr
                 lon, lat = site.frame.to_lonlat(*(0.5 * (nodes[i, :2] + nodes[j, :2])))
                 raise InfeasibleMission(
                     f"Sortie {k + 1} would fly over terrain the DSM does not know (beyond the raster or in a nodata hole) "
-                    f"near ({float(lat):.6f}, {float(lon):.6f}): set route.unknown_terrain = \"climb\" to cross it "
+                    f'near ({float(lat):.6f}, {float(lon):.6f}): set route.unknown_terrain = "climb" to cross it '
                     "route.unknown_clearance_m above the highest known ground, or use a raster that covers the margin."
                 )
 
@@ -213,13 +223,19 @@ def _detour_legs(site, detours, nodes, travel, lift_z, model, clearance, route_s
         corners = paths[key]
         if corners is None:
             lon, lat = site.frame.to_lonlat(*nodes[i, :2])
-            raise InfeasibleMission(f"No way around the private zones reaches the waypoint at ({float(lat):.6f}, {float(lon):.6f}): "
-                                    "move the zone's edge or set privacy.allow_overflight = true.")
+            raise InfeasibleMission(
+                f"No way around the private zones reaches the waypoint at ({float(lat):.6f}, {float(lon):.6f}): "
+                "move the zone's edge or set privacy.allow_overflight = true."
+            )
         corners = corners if i < j else corners[::-1]
         xy = np.vstack([nodes[i, :2], corners, nodes[j, :2]])
         # The whole way round at one height: clear of the terrain under every piece.
-        _, ground, _ = leg_clearance(site.terrain, np.column_stack([xy[:-1], np.zeros(len(xy) - 1)]),
-                                     np.column_stack([xy[1:], np.zeros(len(xy) - 1)]), site.terrain.cell_m)
+        _, ground, _ = leg_clearance(
+            site.terrain,
+            np.column_stack([xy[:-1], np.zeros(len(xy) - 1)]),
+            np.column_stack([xy[1:], np.zeros(len(xy) - 1)]),
+            site.terrain.cell_m,
+        )
         z = max(float(ground.max()) + clearance, nodes[i, 2], nodes[j, 2])
         if np.isfinite(lift_z[i, j]):
             z = max(z, float(lift_z[i, j]))
@@ -255,7 +271,9 @@ def _sortie(order, nodes, home, cost, photo, lift_z, via=None) -> Sortie:
     points.append(home)
     path = np.array(points)
     distance = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    return Sortie(photos=np.asarray(order, dtype=np.int64) - 1, path=path, arrival_s=np.array(arrival), time_s=float(t), distance_m=distance)
+    return Sortie(
+        photos=np.asarray(order, dtype=np.int64) - 1, path=path, arrival_s=np.array(arrival), time_s=float(t), distance_m=distance
+    )
 
 
 def check_reachable(site, route_spec, network_spec, avoid=None) -> None:

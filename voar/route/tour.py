@@ -195,7 +195,9 @@ def held_karp(cost, start: int = 0) -> tuple[np.ndarray, float]:
     n = cost.shape[0]
     start = _checked_start(start, n)
     if n > EXACT_MAX_NODES:
-        raise InfeasibleMission(f"The exact tour solver takes at most {EXACT_MAX_NODES} nodes, not {n}: use solver 'ortools' for larger tours.")
+        raise InfeasibleMission(
+            f"The exact tour solver takes at most {EXACT_MAX_NODES} nodes, not {n}: use solver 'ortools' for larger tours."
+        )
     if n <= 2:
         return _trivial(cost, start)
     others = np.array([i for i in range(n) if i != start], dtype=np.int64)
@@ -325,12 +327,12 @@ def _ortools_tour(cost: np.ndarray, start: int, effort: int) -> tuple[np.ndarray
     del limit
     if solution is None:  # every order is a tour of a complete graph, so this is a bug
         raise RuntimeError(f"OR-Tools returned no tour for {n} nodes (routing status {routing.status()}).")
-    order = []
+    nodes = []
     index = routing.Start(0)
     while not routing.IsEnd(index):
-        order.append(manager.IndexToNode(index))
+        nodes.append(manager.IndexToNode(index))
         index = solution.Value(routing.NextVar(index))
-    order = np.array(order, dtype=np.int64)
+    order = np.array(nodes, dtype=np.int64)
     return order, _closed_cost(cost, order)
 
 
@@ -428,7 +430,7 @@ def _checked_cost(cost) -> np.ndarray:
 
 
 def _checked_start(start, n: int) -> int:
-    if isinstance(start, bool) or not isinstance(start, Integral) or not 0 <= start < n:
+    if isinstance(start, bool) or not isinstance(start, Integral) or not 0 <= int(start) < n:
         raise InfeasibleMission(f"The tour's start {start!r} is not a node: use an integer in 0..{n - 1}.")
     return int(start)
 

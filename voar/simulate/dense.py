@@ -195,8 +195,16 @@ def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
         return None
     block = 5
     sgbm = cv2.StereoSGBM_create(
-        minDisparity=d_min, numDisparities=d_span, blockSize=block, P1=8 * block * block, P2=32 * block * block,
-        disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+        minDisparity=d_min,
+        numDisparities=d_span,
+        blockSize=block,
+        P1=8 * block * block,
+        P2=32 * block * block,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
     )
     # SGBM leaves a band as wide as the disparity range unmatched at the image's side; padding
     # both images moves that band off the reference image, so every pixel can find its match.
@@ -223,5 +231,7 @@ def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
     # Rays behind the rectified camera read outside the image (OpenCV wants finite maps).
     map_x = np.where(front, np.clip(p1[0, 0] * ray[..., 0] / safe + p1[0, 2], -2.0, size[0] + 1.0), -2.0).astype(np.float32)
     map_y = np.where(front, np.clip(p1[1, 1] * ray[..., 1] / safe + p1[1, 2], -2.0, size[1] + 1.0), -2.0).astype(np.float32)
-    sampled = cv2.remap(z_rect.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+    sampled = cv2.remap(
+        z_rect.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan")
+    )
     return np.where(front, sampled / safe, np.nan)

@@ -156,18 +156,13 @@ class FaceIndex:
         vertices = np.asarray(scene.vertices, dtype=np.float64)
         if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] == 0:
             raise SimulateError(
-                f"the true scene has faces of shape {faces.shape}: a mesh to measure against needs at least one "
-                "(f, 3) triangle."
+                f"the true scene has faces of shape {faces.shape}: a mesh to measure against needs at least one (f, 3) triangle."
             )
         if vertices.ndim != 2 or vertices.shape[1] != 3 or not np.all(np.isfinite(vertices)):
-            raise SimulateError(
-                f"the true scene's vertices (shape {vertices.shape}) are not finite (v, 3) coordinates: "
-                "rebuild the scene."
-            )
+            raise SimulateError(f"the true scene's vertices (shape {vertices.shape}) are not finite (v, 3) coordinates: rebuild the scene.")
         if faces.min() < 0 or faces.max() >= vertices.shape[0]:
             raise SimulateError(
-                f"the true scene's faces index vertices {faces.min()}..{faces.max()} but it has {vertices.shape[0]}: "
-                "rebuild the scene."
+                f"the true scene's faces index vertices {faces.min()}..{faces.max()} but it has {vertices.shape[0]}: rebuild the scene."
             )
         self.origin = np.round(vertices.mean(axis=0), 0)
         self.vertices = vertices - self.origin
@@ -196,7 +191,7 @@ class FaceIndex:
         return int(self.faces.shape[0])
 
 
-def face_index(scene: TrueScene) -> "FaceIndex":
+def face_index(scene: TrueScene) -> FaceIndex:
     """The scene's search structure, built once per scene and kept on it (scenes are immutable)."""
     cached = scene.__dict__.get("_face_index")
     if cached is None:
@@ -240,8 +235,7 @@ def point_to_mesh(scene: TrueScene, points: np.ndarray, index: FaceIndex | None 
     index = FaceIndex(scene) if index is None else index
     if index.n_faces != scene.n_faces:
         raise SimulateError(
-            f"the face index has {index.n_faces} faces but the scene {scene.n_faces}: build FaceIndex(scene) "
-            "from the scene being measured."
+            f"the face index has {index.n_faces} faces but the scene {scene.n_faces}: build FaceIndex(scene) from the scene being measured."
         )
     n = pts.shape[0]
     dist = np.empty(n)
@@ -334,9 +328,7 @@ def _nearest_faces(index: FaceIndex, p: np.ndarray):
         open_ = np.nonzero(dc[:, -1] - r_group <= best.dist + BOUND_SLACK_M)[0]
         for start in range(0, open_.shape[0], BALL_CHUNK):
             sub = open_[start : start + BALL_CHUNK]
-            found = tree.query_ball_point(
-                p[sub], best.dist[sub] + r_group + BOUND_SLACK_M, return_sorted=False, workers=-1
-            )
+            found = tree.query_ball_point(p[sub], best.dist[sub] + r_group + BOUND_SLACK_M, return_sorted=False, workers=-1)
             counts = np.fromiter(map(len, found), dtype=np.intp, count=sub.shape[0])
             local = np.fromiter(itertools.chain.from_iterable(found), dtype=np.intp, count=int(counts.sum()))
             rows = np.repeat(sub, counts)
@@ -347,7 +339,7 @@ def _nearest_faces(index: FaceIndex, p: np.ndarray):
     return best.dist, best.offset, best.face
 
 
-def _search_dense(index: FaceIndex, p: np.ndarray, best: "_Best", ids: np.ndarray) -> None:
+def _search_dense(index: FaceIndex, p: np.ndarray, best: _Best, ids: np.ndarray) -> None:
     """Try a small face group on every point, a block of neighbouring points at a time.
 
     The points arrive in Morton order, so a block of them fills a small box; faces whose
@@ -430,11 +422,15 @@ def _pair_distance(index: FaceIndex, p: np.ndarray, fids: np.ndarray):
     bad = index.degenerate[fids]
     if bad.any():
         pb = p[bad]
-        dist[bad] = np.sqrt(np.minimum.reduce([
-            _segment_sqdist(pb, a[bad], b[bad]),
-            _segment_sqdist(pb, b[bad], c[bad]),
-            _segment_sqdist(pb, c[bad], a[bad]),
-        ]))
+        dist[bad] = np.sqrt(
+            np.minimum.reduce(
+                [
+                    _segment_sqdist(pb, a[bad], b[bad]),
+                    _segment_sqdist(pb, b[bad], c[bad]),
+                    _segment_sqdist(pb, c[bad], a[bad]),
+                ]
+            )
+        )
     offset = _dot(index.normals[fids], p - a)
     return dist, offset
 
@@ -537,11 +533,7 @@ def _sample_faces(scene: TrueScene, ids: np.ndarray, n: int, rng: np.random.Gene
     s1 = np.sqrt(r[:, 0])
     v = np.asarray(scene.vertices, dtype=np.float64)
     tri = np.asarray(scene.faces)[face]
-    pts = (
-        (1.0 - s1)[:, None] * v[tri[:, 0]]
-        + (s1 * (1.0 - r[:, 1]))[:, None] * v[tri[:, 1]]
-        + (s1 * r[:, 1])[:, None] * v[tri[:, 2]]
-    )
+    pts = (1.0 - s1)[:, None] * v[tri[:, 0]] + (s1 * (1.0 - r[:, 1]))[:, None] * v[tri[:, 1]] + (s1 * r[:, 1])[:, None] * v[tri[:, 2]]
     return pts, face
 
 
@@ -607,10 +599,7 @@ def accuracy(scene: TrueScene, points: np.ndarray, index: FaceIndex | None = Non
         "n_input": int(pts.shape[0]),
         **_distance_stats(dist[kept], signed[kept]),
         "n_dropped": int((~kept).sum()),
-        "by_class": {
-            name: _distance_stats(dist[kept & (cls == code)], signed[kept & (cls == code)])
-            for code, name in CLASS_NAMES.items()
-        },
+        "by_class": {name: _distance_stats(dist[kept & (cls == code)], signed[kept & (cls == code)]) for code, name in CLASS_NAMES.items()},
     }
     return Accuracy(summary=summary, dist_m=dist, signed_m=signed, face=face, kept=kept)
 
@@ -715,7 +704,7 @@ def completeness(
         by_class[name] = {"area_m2": area, "n_samples": n_c, **{k: float(s) for k, s in zip(keys, shares)}}
     return {
         "thresholds_m": thresholds,
-        "n_samples": int(sum(c["n_samples"] for c in by_class.values())),
+        "n_samples": int(sum(int(c["n_samples"] or 0) for c in by_class.values())),
         "area_m2": total_area,
         **{k: float(min(1.0, s)) for k, s in zip(keys, total)},
         "by_class": by_class,
@@ -836,8 +825,7 @@ def element_lengths(
 def _check_element(element) -> None:
     if element.kind not in STRAIGHT_KINDS + RING_KINDS:
         raise SimulateError(
-            f"element {element.name!r} has kind {element.kind!r}: measurable kinds are "
-            f"{', '.join(STRAIGHT_KINDS + RING_KINDS)}."
+            f"element {element.name!r} has kind {element.kind!r}: measurable kinds are {', '.join(STRAIGHT_KINDS + RING_KINDS)}."
         )
     if not (element.length_m > 0 and element.thickness_m > 0 and element.top_m > element.base_m):
         raise SimulateError(

@@ -69,8 +69,27 @@ class Profile:
 
 
 PROFILES = {
-    "quick": Profile(name="quick", width_px=640, max_features=2000, max_neighbours=8, sift_first_octave=0, dense_scale=1.0, max_disparities=512, dense_step=3, completeness_samples=60_000),
-    "full": Profile(name="full", width_px=1200, max_features=4000, max_neighbours=10, sift_first_octave=0, dense_scale=0.5, max_disparities=512, dense_step=2),
+    "quick": Profile(
+        name="quick",
+        width_px=640,
+        max_features=2000,
+        max_neighbours=8,
+        sift_first_octave=0,
+        dense_scale=1.0,
+        max_disparities=512,
+        dense_step=3,
+        completeness_samples=60_000,
+    ),
+    "full": Profile(
+        name="full",
+        width_px=1200,
+        max_features=4000,
+        max_neighbours=10,
+        sift_first_octave=0,
+        dense_scale=0.5,
+        max_disparities=512,
+        dense_step=2,
+    ),
 }
 
 
@@ -81,5 +100,7 @@ def get_profile(name: str, **changes) -> Profile:
     profile = PROFILES[name]
     unknown = set(changes) - {f.name for f in dataclasses.fields(Profile)}
     if unknown:
-        raise SimulateError(f"Unknown simulation setting {sorted(unknown)[0]!r}: use one of {', '.join(f.name for f in dataclasses.fields(Profile) if f.name != 'name')}.")
+        raise SimulateError(
+            f"Unknown simulation setting {sorted(unknown)[0]!r}: use one of {', '.join(f.name for f in dataclasses.fields(Profile) if f.name != 'name')}."
+        )
     return dataclasses.replace(profile, **changes)

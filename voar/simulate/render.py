@@ -89,7 +89,9 @@ class RayCaster:
             from embreex import rtcore_scene
             from embreex.mesh_construction import TriangleMesh
         except ImportError as exc:
-            raise SimulateError("voar simulate needs embreex for ray casting: install the extra with pip install -e '.[simulate]'.") from exc
+            raise SimulateError(
+                "voar simulate needs embreex for ray casting: install the extra with pip install -e '.[simulate]'."
+            ) from exc
         self.scene = scene
         self.origin = np.round(scene.vertices.mean(axis=0))
         self._embree = rtcore_scene.EmbreeScene()
@@ -150,4 +152,3 @@ def look_at_points(poses: np.ndarray, ground_z: float, max_range_m: float) -> np
             rng = min(max_range_m, (pose[2] - ground_z) / -f[2])
         out[i] = np.asarray(pose[:3]) + max(rng, 0.0) * f
     return out
-

@@ -37,7 +37,9 @@ def _check_optional() -> None:
         except ImportError:
             missing.append(package)
     if missing:
-        raise SimulateError(f"voar simulate needs {', '.join(missing)}, which {'is' if len(missing) == 1 else 'are'} not installed: run pip install -e '.[simulate]' (make test installs it).")
+        raise SimulateError(
+            f"voar simulate needs {', '.join(missing)}, which {'is' if len(missing) == 1 else 'are'} not installed: run pip install -e '.[simulate]' (make test installs it)."
+        )
 
 
 def load_run(store, run_id: str):
@@ -72,9 +74,9 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
     ``visibility_only`` runs just the visibility check and writes nothing (folder None).
     """
     from voar.kernels.scene import scene_for
-    from voar.versions import package_versions
     from voar.simulate.render import RayCaster
     from voar.simulate.truth import true_scene
+    from voar.versions import package_versions
 
     _check_optional()
     job, site, camera, networks = load_run(store, run_id)
@@ -107,8 +109,19 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
         results = {}
         for label, poses in networks.items():
             results[label] = simulate_network(
-                label, poses, site=site, camera=camera, truth=truth, caster=caster, kernel_scene=kernel_scene,
-                profile=profile, out_dir=tmp / label, seed=seed, bar=bar, say=tell, visibility_only=visibility_only,
+                label,
+                poses,
+                site=site,
+                camera=camera,
+                truth=truth,
+                caster=caster,
+                kernel_scene=kernel_scene,
+                profile=profile,
+                out_dir=tmp / label,
+                seed=seed,
+                bar=bar,
+                say=tell,
+                visibility_only=visibility_only,
             )
         report = {
             "run_id": run_id,
@@ -136,8 +149,23 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene, profile, out_dir: Path, seed: int, bar=None, say=lambda m: None, visibility_only=False,
-                     tagged_centres: np.ndarray | None = None) -> dict:
+def simulate_network(
+    label,
+    poses,
+    *,
+    site,
+    camera,
+    truth,
+    caster,
+    kernel_scene,
+    profile,
+    out_dir: Path,
+    seed: int,
+    bar=None,
+    say=lambda m: None,
+    visibility_only=False,
+    tagged_centres: np.ndarray | None = None,
+) -> dict:
     """Visibility check, renders, SfM, dense and measurement of one network; files in ``out_dir``.
 
     ``tagged_centres`` (n, 3) are the positions written into the photos' tags, which guide the
@@ -194,8 +222,19 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
     _stage(bar, f"{label}: structure from motion (COLMAP)", 3)
     steps = iter(range(1, 4))
     tagged = poses[:, :3] if tagged_centres is None else np.asarray(tagged_centres, dtype=np.float64)
-    sparse = run_sfm(images_dir, names, intr, tagged, look_at + (tagged - poses[:, :3]), footprint, caster.origin, out_dir / "colmap", profile, seed,
-                     say=lambda m: (say(f"{label}: {m}"), _done(bar, next(steps, 3))))
+    sparse = run_sfm(
+        images_dir,
+        names,
+        intr,
+        tagged,
+        look_at + (tagged - poses[:, :3]),
+        footprint,
+        caster.origin,
+        out_dir / "colmap",
+        profile,
+        seed,
+        say=lambda m: (say(f"{label}: {m}"), _done(bar, next(steps, 3))),
+    )
     _done(bar, 3)
     timings["sfm"] = time.perf_counter() - t
     say(f"{label}: {sparse.n_registered} of {n} photos registered, {sparse.points.shape[0]:,} sparse points")
@@ -243,7 +282,10 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
             "models": sparse.models,
             "pairs_matched": sparse.pairs,
             "aligned": sparse.aligned,
-            "camera_centre_error_m": {"mean": _f(centre_err.mean()) if centre_err.size else None, "max": _f(centre_err.max()) if centre_err.size else None},
+            "camera_centre_error_m": {
+                "mean": _f(centre_err.mean()) if centre_err.size else None,
+                "max": _f(centre_err.max()) if centre_err.size else None,
+            },
             "sparse_points": int(sparse.points.shape[0]),
             "dense_points": int(dense.shape[0]),
             "model": "dense" if dense.shape[0] else "sparse",
@@ -260,9 +302,31 @@ def simulate_network(label, poses, *, site, camera, truth, caster, kernel_scene,
 
 def table_rows(report: dict):
     """The ``simulate`` store table: model rows per (network, class) and element rows."""
-    cols = {k: [] for k in ("row", "network", "item", "photos", "registered", "points", "mean_m", "p95_m", "interval_lo_m", "interval_hi_m",
-                            "complete_5cm", "complete_10cm", "complete_20cm", "vis_agreement", "vis_false_visible", "vis_false_hidden",
-                            "truth_m", "measured_m", "error_pct", "profile")}
+    cols: dict[str, list] = {
+        k: []
+        for k in (
+            "row",
+            "network",
+            "item",
+            "photos",
+            "registered",
+            "points",
+            "mean_m",
+            "p95_m",
+            "interval_lo_m",
+            "interval_hi_m",
+            "complete_5cm",
+            "complete_10cm",
+            "complete_20cm",
+            "vis_agreement",
+            "vis_false_visible",
+            "vis_false_hidden",
+            "truth_m",
+            "measured_m",
+            "error_pct",
+            "profile",
+        )
+    }
     profile = report["profile"]["name"]
 
     def add(**values):
@@ -279,16 +343,55 @@ def table_rows(report: dict):
             comp = res.get("completeness", {})
             c = comp if item == "all" else comp.get("by_class", {}).get(item) or {}
             interval = a.get("interval95_m") or [None, None]
-            add(row="model", network=net, item=item, photos=res["photos"], registered=res.get("registered"), points=a.get("n_points"),
-                mean_m=a.get("mean_m"), p95_m=a.get("p95_m"), interval_lo_m=interval[0], interval_hi_m=interval[1],
-                complete_5cm=c.get("5cm"), complete_10cm=c.get("10cm"), complete_20cm=c.get("20cm"),
-                vis_agreement=v["agreement"], vis_false_visible=v["false_visible"], vis_false_hidden=v["false_hidden"], profile=profile)
+            add(
+                row="model",
+                network=net,
+                item=item,
+                photos=res["photos"],
+                registered=res.get("registered"),
+                points=a.get("n_points"),
+                mean_m=a.get("mean_m"),
+                p95_m=a.get("p95_m"),
+                interval_lo_m=interval[0],
+                interval_hi_m=interval[1],
+                complete_5cm=c.get("5cm"),
+                complete_10cm=c.get("10cm"),
+                complete_20cm=c.get("20cm"),
+                vis_agreement=v["agreement"],
+                vis_false_visible=v["false_visible"],
+                vis_false_hidden=v["false_hidden"],
+                profile=profile,
+            )
         for e in res.get("elements", []):
-            add(row="element", network=net, item=e["name"], photos=res["photos"], registered=res.get("registered"), points=e.get("n_points"),
-                truth_m=e.get("truth_m"), measured_m=e.get("measured_m"), error_pct=e.get("error_pct"), profile=profile)
+            add(
+                row="element",
+                network=net,
+                item=e["name"],
+                photos=res["photos"],
+                registered=res.get("registered"),
+                points=e.get("n_points"),
+                truth_m=e.get("truth_m"),
+                measured_m=e.get("measured_m"),
+                error_pct=e.get("error_pct"),
+                profile=profile,
+            )
     import pyarrow as pa
 
-    floats = {"mean_m", "p95_m", "interval_lo_m", "interval_hi_m", "complete_5cm", "complete_10cm", "complete_20cm", "vis_agreement", "vis_false_visible", "vis_false_hidden", "truth_m", "measured_m", "error_pct"}
+    floats = {
+        "mean_m",
+        "p95_m",
+        "interval_lo_m",
+        "interval_hi_m",
+        "complete_5cm",
+        "complete_10cm",
+        "complete_20cm",
+        "vis_agreement",
+        "vis_false_visible",
+        "vis_false_hidden",
+        "truth_m",
+        "measured_m",
+        "error_pct",
+    }
     ints = {"photos", "registered", "points"}
     return pa.table({k: pa.array(v, pa.float64() if k in floats else pa.int64() if k in ints else pa.string()) for k, v in cols.items()})
 

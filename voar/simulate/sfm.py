@@ -65,7 +65,9 @@ def _pycolmap():
     try:
         import pycolmap
     except ImportError as exc:
-        raise SimulateError("voar simulate needs pycolmap for structure from motion: install the extra with pip install -e '.[simulate]'.") from exc
+        raise SimulateError(
+            "voar simulate needs pycolmap for structure from motion: install the extra with pip install -e '.[simulate]'."
+        ) from exc
     return pycolmap
 
 
@@ -90,8 +92,19 @@ def image_pairs(centres: np.ndarray, look_at: np.ndarray, footprint_m: float, ma
     return sorted(out)
 
 
-def run_sfm(image_dir: Path, names: list[str], intr, planned_centres: np.ndarray, look_at: np.ndarray, footprint_m: float,
-            origin: np.ndarray, work_dir: Path, profile, seed: int, say=lambda msg: None) -> Sparse:
+def run_sfm(
+    image_dir: Path,
+    names: list[str],
+    intr,
+    planned_centres: np.ndarray,
+    look_at: np.ndarray,
+    footprint_m: float,
+    origin: np.ndarray,
+    work_dir: Path,
+    profile,
+    seed: int,
+    say=lambda msg: None,
+) -> Sparse:
     """Extract, match, map and align (module docstring); ``planned_centres`` are local metres."""
     pycolmap = _pycolmap()
     rng = np.random.default_rng(seed)
@@ -111,9 +124,19 @@ def run_sfm(image_dir: Path, names: list[str], intr, planned_centres: np.ndarray
     say("features ...")
     _log_to(pycolmap, work_dir / "colmap.log")
     t0 = time.perf_counter()
-    pycolmap.extract_features(db_path, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+    pycolmap.extract_features(
+        db_path,
+        image_dir,
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.SINGLE,
+        reader_options=reader,
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
 
-    gnss = planned_centres + rng.normal(0.0, 1.0, planned_centres.shape) * np.array([profile.gnss_sigma_m, profile.gnss_sigma_m, 1.5 * profile.gnss_sigma_m])
+    gnss = planned_centres + rng.normal(0.0, 1.0, planned_centres.shape) * np.array(
+        [profile.gnss_sigma_m, profile.gnss_sigma_m, 1.5 * profile.gnss_sigma_m]
+    )
     shift = gnss - planned_centres
     pairs = image_pairs(gnss, look_at + shift, footprint_m, profile.max_neighbours)
     pairs_path = work_dir / "pairs.txt"
@@ -127,7 +150,9 @@ def run_sfm(image_dir: Path, names: list[str], intr, planned_centres: np.ndarray
     timings = {"features": time.perf_counter() - t0}
     say(f"matching {len(pairs)} pairs ...")
     t0 = time.perf_counter()
-    pycolmap.match_image_pairs(db_path, matching_options=matching, pairing_options=pairing, verification_options=verification, device=pycolmap.Device.cpu)
+    pycolmap.match_image_pairs(
+        db_path, matching_options=matching, pairing_options=pairing, verification_options=verification, device=pycolmap.Device.cpu
+    )
 
     options = pycolmap.IncrementalPipelineOptions()
     options.num_threads = threads
@@ -152,8 +177,18 @@ def run_sfm(image_dir: Path, names: list[str], intr, planned_centres: np.ndarray
     registered = np.zeros(n, bool)
     rotation = np.full((n, 3, 3), np.nan)
     centre = np.full((n, 3), np.nan)
-    empty = Sparse(names, registered, rotation, centre, np.zeros((0, 3)), np.zeros(0), len(models), len(pairs), False,
-                   ["COLMAP registered no model: the photos share too few features (too little overlap, or the poses do not match the views)."])
+    empty = Sparse(
+        names,
+        registered,
+        rotation,
+        centre,
+        np.zeros((0, 3)),
+        np.zeros(0),
+        len(models),
+        len(pairs),
+        False,
+        ["COLMAP registered no model: the photos share too few features (too little overlap, or the poses do not match the views)."],
+    )
     if not models:
         return empty
     rec = max(models.values(), key=lambda r: r.num_reg_images())
@@ -175,7 +210,9 @@ def run_sfm(image_dir: Path, names: list[str], intr, planned_centres: np.ndarray
             (work_dir / "aligned").mkdir(exist_ok=True)
             rec.write(work_dir / "aligned")
     if not aligned:
-        notes.append(f"The model ({len(reg_names)} photos) could not be aligned to the planned camera centres, so it is not in the site's frame.")
+        notes.append(
+            f"The model ({len(reg_names)} photos) could not be aligned to the planned camera centres, so it is not in the site's frame."
+        )
     for img in rec.images.values():
         if not img.has_pose:
             continue

@@ -50,7 +50,9 @@ def blocks_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -
     from voar.site.blocks import BLOCKS_CRS, blocks_features, blocks_ground
 
     if f"EPSG:{site.frame.epsg}" != BLOCKS_CRS:
-        raise SimulateError(f"The blocks' geometry is in {BLOCKS_CRS} but the site's frame is EPSG:{site.frame.epsg}: simulate the built-in site as it is.")
+        raise SimulateError(
+            f"The blocks' geometry is in {BLOCKS_CRS} but the site's frame is EPSG:{site.frame.epsg}: simulate the built-in site as it is."
+        )
     t = site.terrain
     ny, nx = t.shape
     x0, y1 = t.x0_m, t.y0_m
@@ -89,7 +91,9 @@ def mill_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> 
     from voar.site.mill import MILL_CRS, mill_features
 
     if f"EPSG:{site.frame.epsg}" != MILL_CRS:
-        raise SimulateError(f"The mill's geometry is in {MILL_CRS} but the site's frame is EPSG:{site.frame.epsg}: simulate the built-in site as it is.")
+        raise SimulateError(
+            f"The mill's geometry is in {MILL_CRS} but the site's frame is EPSG:{site.frame.epsg}: simulate the built-in site as it is."
+        )
     t = site.terrain
     ny, nx = t.shape
     rect = (t.x0_m, t.y0_m - t.cell_m * (ny - 1), t.x0_m + t.cell_m * (nx - 1), t.y0_m)
@@ -203,7 +207,9 @@ def _disc(cx, cy, radius, z, max_edge):
     """The debris (or floor) inside a tank, a flat disc in rings of at most ``max_edge``."""
     phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
     r = np.linspace(0.0, radius, max(1, math.ceil(radius / max_edge)) + 1)
-    pts = np.stack(np.broadcast_arrays(cx + r[:, None] * np.cos(phi)[None, :], cy + r[:, None] * np.sin(phi)[None, :], np.full((1, 1), z)), axis=-1)
+    pts = np.stack(
+        np.broadcast_arrays(cx + r[:, None] * np.cos(phi)[None, :], cy + r[:, None] * np.sin(phi)[None, :], np.full((1, 1), z)), axis=-1
+    )
     return (*_grid_mesh(pts), CLASS_GROUND)
 
 
@@ -282,15 +288,17 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     # South faces: A's SW-SE edge against its southern neighbour B's NW-NE edge.
     a, b = node[:-1, :].ravel(), node[1:, :].ravel()
     south = _skirts(verts, (v(a, sw), v(a, se)), (v(b, nw), v(b, ne)), z.ravel()[a] - z.ravel()[b], np.array([0.0, -1.0]))
-    faces = [tops]
+    face_parts = [tops]
     classes = [top_class]
     for skirt_faces, drop in (east, south):
-        faces.append(skirt_faces)
+        face_parts.append(skirt_faces)
         lower = np.concatenate([drop, drop])
         classes.append(np.where(np.abs(lower) > step, CLASS_WALL, CLASS_GROUND).astype(np.int8))
-    faces = np.concatenate(faces)
+    faces = np.concatenate(face_parts)
     face_class = np.concatenate(classes)
-    return _assemble([(verts, faces, face_class)], site.aoi_local, [], f"DSM mesh ({c:g} m pixels, vertical faces at steps along the walls)")
+    return _assemble(
+        [(verts, faces, face_class)], site.aoi_local, [], f"DSM mesh ({c:g} m pixels, vertical faces at steps along the walls)"
+    )
 
 
 def _skirts(verts, edge_a, edge_b, drop, direction):

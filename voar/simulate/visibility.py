@@ -101,7 +101,9 @@ def sample_classes(kind: np.ndarray, sample_normal: np.ndarray, true_normal: np.
 
 def _axis_aligned(normal: np.ndarray) -> np.ndarray:
     h = np.hypot(normal[:, 0], normal[:, 1])
-    off = np.degrees(np.arctan2(np.minimum(np.abs(normal[:, 0]), np.abs(normal[:, 1])), np.maximum(np.abs(normal[:, 0]), np.abs(normal[:, 1]))))
+    off = np.degrees(
+        np.arctan2(np.minimum(np.abs(normal[:, 0]), np.abs(normal[:, 1])), np.maximum(np.abs(normal[:, 0]), np.abs(normal[:, 1])))
+    )
     return (h > 0.5) & (off <= STRAIGHT_DEG)
 
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any
 
 import numpy as np
 import shapely
@@ -48,7 +49,7 @@ class Site:
     """
 
     name: str
-    aoi: object
+    aoi: Any
     frame: LocalFrame
     aoi_local: shapely.Geometry
     terrain: TerrainGrid

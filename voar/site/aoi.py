@@ -66,10 +66,8 @@ MIN_AREA_DEG2 = 1e-12
 #: Largest KML member of a KMZ read, in bytes (a guard against zip bombs; real AOIs are kilobytes).
 _MAX_KML_BYTES = 64 * 1024 * 1024
 #: What is wrong and how to mend it when GDAL cannot read a file (its own reason goes in between).
-_UNREADABLE = ("cannot be read by GDAL",
-               "save the area as KML, KMZ, GeoJSON, GeoPackage or a Shapefile (with its .shx, .dbf and .prj)")
-_MALFORMED_GEOJSON = ("is malformed",
-                      "each position must be [lon, lat] or [lon, lat, alt], so export the area as GeoJSON again")
+_UNREADABLE = ("cannot be read by GDAL", "save the area as KML, KMZ, GeoJSON, GeoPackage or a Shapefile (with its .shx, .dbf and .prj)")
+_MALFORMED_GEOJSON = ("is malformed", "each position must be [lon, lat] or [lon, lat, alt], so export the area as GeoJSON again")
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _KML_POSITION = re.compile(rf"{_NUMBER},{_NUMBER}(?:,{_NUMBER})?")  # lon,lat[,alt]
 _CRS84 = pyproj.CRS.from_user_input("OGC:CRS84")
@@ -98,11 +96,9 @@ def load_aoi(path: str | os.PathLike, name: str | None = None) -> Aoi:
     p = Path(source)
     suffix = p.suffix.lower()
     if not p.exists():
-        raise SiteFileError(f"AOI file {source!r} does not exist: check the path (relative paths start from "
-                            f"'{Path.cwd()}').")
+        raise SiteFileError(f"AOI file {source!r} does not exist: check the path (relative paths start from '{Path.cwd()}').")
     if p.is_dir() and suffix != ".gdb":  # an Esri File Geodatabase is a folder
-        raise SiteFileError(f"AOI path {source!r} is a directory, not a file: give the .kml, .geojson, .gpkg or .shp "
-                            "file inside it.")
+        raise SiteFileError(f"AOI path {source!r} is a directory, not a file: give the .kml, .geojson, .gpkg or .shp file inside it.")
     if suffix in (".kml", ".kmz"):
         return aoi_from_kml(_read_bytes(p), source=source, name=name)
     if suffix in (".geojson", ".json"):
@@ -146,12 +142,16 @@ def aoi_from_geojson(obj: dict, source: str = "inline", name: str | None = None)
     doc = _doc_label(source, "GeoJSON")
     kind = obj.get("type") if isinstance(obj, dict) else None
     if not isinstance(kind, str):
-        raise SiteError(f"{_cap(doc)} is JSON but not GeoJSON (it is not an object with a 'type' member): "
-                        "export the area as a GeoJSON Feature, FeatureCollection or Polygon.")
+        raise SiteError(
+            f"{_cap(doc)} is JSON but not GeoJSON (it is not an object with a 'type' member): "
+            "export the area as a GeoJSON Feature, FeatureCollection or Polygon."
+        )
     bare = kind not in ("Feature", "FeatureCollection")
     if bare and name and name.strip():
-        raise SiteError(f"{_cap(doc)} is a bare {kind} without feature names, so the name {name!r} cannot be chosen: "
-                        "leave the name out or wrap the geometry in a named Feature.")
+        raise SiteError(
+            f"{_cap(doc)} is a bare {kind} without feature names, so the name {name!r} cannot be chosen: "
+            "leave the name out or wrap the geometry in a named Feature."
+        )
     crs_name = _geojson_crs_name(obj)
     crs = _to_wgs84(crs_name, doc, label=crs_name) if crs_name else None
     candidates, notes = _read_features(json.dumps(obj).encode(), doc, "feature", crs=crs, fail=_MALFORMED_GEOJSON)
@@ -228,8 +228,10 @@ def _may_hold_polygons(geometry_type: str) -> bool:
 def _feature_names(fields, values, count: int) -> list[str | None]:
     """Each feature's name: its first non-blank ``name`` field (spelled so first, then in any case), else ``id``."""
     fields = [str(f) for f in fields]
-    columns = sorted((k for k, f in enumerate(fields) if f.casefold() in ("name", "id")),
-                     key=lambda k: (fields[k].casefold() == "id", fields[k] != "name"))
+    columns = sorted(
+        (k for k, f in enumerate(fields) if f.casefold() in ("name", "id")),
+        key=lambda k: (fields[k].casefold() == "id", fields[k] != "name"),
+    )
     rows = [[values[k][row] for k in columns] for row in range(count)]
     return [next((str(v).strip() for v in row if not _blank(v)), None) for row in rows]
 
@@ -267,13 +269,17 @@ def _snap_tiny_gap(poly: Polygon) -> tuple[Polygon, int]:
 def _to_wgs84(crs, doc: str, label: str | None = None) -> tuple[pyproj.Transformer | None, str]:
     """A transformer from ``crs`` to WGS84 longitude/latitude (None when none is needed), and the CRS's label."""
     if crs is None:
-        raise SiteError(f"{_cap(doc)} has no coordinate system (a Shapefile keeps it in a .prj file beside the .shp): "
-                        "put it back, or export the area in WGS84 longitude/latitude (EPSG:4326).")
+        raise SiteError(
+            f"{_cap(doc)} has no coordinate system (a Shapefile keeps it in a .prj file beside the .shp): "
+            "put it back, or export the area in WGS84 longitude/latitude (EPSG:4326)."
+        )
     try:
         src = pyproj.CRS.from_user_input(crs)
     except pyproj.exceptions.CRSError as exc:
-        raise SiteError(f"{_cap(doc)} declares the coordinate system {label or crs!r}, which pyproj does not know: "
-                        "export the file in WGS84 longitude/latitude (EPSG:4326).") from exc
+        raise SiteError(
+            f"{_cap(doc)} declares the coordinate system {label or crs!r}, which pyproj does not know: "
+            "export the file in WGS84 longitude/latitude (EPSG:4326)."
+        ) from exc
     label = label or (f"EPSG:{src.to_epsg()}" if src.to_epsg() else src.name)
     # GDAL calls 3D GeoJSON EPSG:4979; EPSG:4326 data in GeoJSON, KML and GeoPackage is longitude first.
     if src.to_2d().to_epsg() == 4326 or src.equals(_CRS84, ignore_axis_order=True):
@@ -283,7 +289,7 @@ def _to_wgs84(crs, doc: str, label: str | None = None) -> tuple[pyproj.Transform
 
 def _transform(poly: Polygon, transformer: pyproj.Transformer) -> Polygon:
     # A point pyproj cannot transform becomes inf, which `_validate` refuses as non-finite.
-    return shapely.transform(poly, lambda xy: np.column_stack(transformer.transform(*xy.T, errcheck=False)))
+    return shapely.transform(poly, lambda xy: np.column_stack(transformer.transform(xy[:, 0], xy[:, 1], errcheck=False)))
 
 
 def _main_kml_of_kmz(raw: bytes, doc: str) -> bytes:
@@ -292,16 +298,16 @@ def _main_kml_of_kmz(raw: bytes, doc: str) -> bytes:
         with zipfile.ZipFile(io.BytesIO(raw)) as zf:
             members = [i for i in zf.infolist() if i.filename.lower().endswith(".kml")]
             if not members:
-                raise SiteError(f"{_cap(doc)} is a zip archive with no .kml file inside: "
-                                "export the area again as KMZ or KML.")
+                raise SiteError(f"{_cap(doc)} is a zip archive with no .kml file inside: export the area again as KMZ or KML.")
             main = next((i for i in members if i.filename.lower() == "doc.kml"), members[0])
             if main.file_size > _MAX_KML_BYTES:
-                raise SiteError(f"{_cap(doc)} holds a {main.file_size / 1e6:.0f} MB KML file '{main.filename}', far "
-                                "larger than any area outline: export only the area.")
+                raise SiteError(
+                    f"{_cap(doc)} holds a {main.file_size / 1e6:.0f} MB KML file '{main.filename}', far "
+                    "larger than any area outline: export only the area."
+                )
             return zf.read(main)
     except (zipfile.BadZipFile, zipfile.LargeZipFile, RuntimeError, EOFError) as exc:  # RuntimeError: encrypted
-        raise SiteError(f"{_cap(doc)} is not a readable KMZ (zip) archive ({exc}): "
-                        "export it again or save it as KML.") from exc
+        raise SiteError(f"{_cap(doc)} is not a readable KMZ (zip) archive ({exc}): export it again or save it as KML.") from exc
 
 
 def _check_kml(kml: bytes, doc: str) -> tuple[bytes, dict[str | None, int]]:
@@ -309,19 +315,21 @@ def _check_kml(kml: bytes, doc: str) -> tuple[bytes, dict[str | None, int]]:
     try:
         root = etree.fromstring(kml, etree.XMLParser(resolve_entities=False, no_network=True))
     except etree.XMLSyntaxError as exc:
-        raise SiteError(f"{_cap(doc)} is not valid XML ({(exc.msg or str(exc)).strip().rstrip('.')}), so it cannot be "
-                        "KML: export the area again from Google Earth or QGIS as KML or GeoJSON.") from exc
+        raise SiteError(
+            f"{_cap(doc)} is not valid XML ({(exc.msg or str(exc)).strip().rstrip('.')}), so it cannot be "
+            "KML: export the area again from Google Earth or QGIS as KML or GeoJSON."
+        ) from exc
     tag = etree.QName(root).localname
     if tag != "kml":
-        raise SiteError(f"{_cap(doc)} is XML but not KML (its root element is <{tag}>): "
-                        "export the area as KML or GeoJSON.")
+        raise SiteError(f"{_cap(doc)} is XML but not KML (its root element is <{tag}>): export the area as KML or GeoJSON.")
     for element in root.iterfind(".//{*}Polygon//{*}coordinates"):
         # Hand edits write "lon, lat", which GDAL's KML driver (where pyogrio has no LIBKML) misreads.
         element.text = ",".join(part.strip() for part in (element.text or "").split(","))
         for token in element.text.split():
             if not _KML_POSITION.fullmatch(token):  # GDAL reads "4.9;52.3" as some other point without a word
-                raise SiteError(f"The coordinate {token!r} in {doc} is not 'lon,lat' or 'lon,lat,alt': "
-                                "fix the coordinates or export the file again.")
+                raise SiteError(
+                    f"The coordinate {token!r} in {doc} is not 'lon,lat' or 'lon,lat,alt': fix the coordinates or export the file again."
+                )
     order: dict[str | None, int] = {}
     for i, placemark in enumerate(root.iter("{*}Placemark")):
         order.setdefault((placemark.findtext("{*}name") or "").strip() or placemark.get("id"), i)
@@ -368,8 +376,7 @@ def _choose(candidates: list[_Candidate], unit: str, doc: str, source: str, name
             raise SiteError(f"{_cap(doc)} has no {unit} named {name!r}: {fix}.")
         if not any(c.polygons for c in chosen):
             alt = f"choose one of {_names(offered)} or draw" if offered else "draw"
-            raise SiteError(f"The {unit} {name!r} in {doc} has no polygon (it holds {_found(chosen)}): "
-                            f"{alt} {name!r} as a polygon.")
+            raise SiteError(f"The {unit} {name!r} in {doc} has no polygon (it holds {_found(chosen)}): {alt} {name!r} as a polygon.")
         what = f"{unit} {chosen[0].label} of {len(usable)}"  # of those the user could have chosen
         if len(chosen) > 1:
             what = f"{len(chosen)} {unit}s named {name!r} of {len(usable)}, merged"
@@ -400,25 +407,24 @@ def _validate(geom, subject: str) -> Polygon | MultiPolygon:
     """Implementation of `validate_polygon`, with ``subject`` already phrased for messages."""
     what = _cap(subject)
     if not isinstance(geom, shapely.Geometry):
-        raise SiteError(f"{what} is a {type(geom).__name__}, not a shapely geometry: "
-                        "pass a shapely Polygon or MultiPolygon.")
+        raise SiteError(f"{what} is a {type(geom).__name__}, not a shapely geometry: pass a shapely Polygon or MultiPolygon.")
     if isinstance(geom, shapely.GeometryCollection) and not isinstance(geom, MultiPolygon):
         parts = list(_flatten(geom))
         wrong = [g.geom_type for g in parts if not isinstance(g, Polygon)]
         if wrong or not parts:
-            raise SiteError(f"{what} is a GeometryCollection holding {_counted(wrong, 'nothing')}, not only polygons: "
-                            "draw the area as a polygon (not a path or a pin).")
+            raise SiteError(
+                f"{what} is a GeometryCollection holding {_counted(wrong, 'nothing')}, not only polygons: "
+                "draw the area as a polygon (not a path or a pin)."
+            )
         return _validate(shapely.unary_union([_validate(g, subject) for g in parts]), subject)
     if not isinstance(geom, (Polygon, MultiPolygon)):
-        raise SiteError(f"{what} is a {geom.geom_type}, not a polygon: "
-                        "draw the area as a polygon (not a path or a pin).")
+        raise SiteError(f"{what} is a {geom.geom_type}, not a polygon: draw the area as a polygon (not a path or a pin).")
     if geom.is_empty:
         raise SiteError(f"{what} is empty: draw the area as a polygon with at least 3 points.")
     geom = shapely.force_2d(geom)
     xy = shapely.get_coordinates(geom)
     if not np.isfinite(xy).all():
-        raise SiteError(f"{what} has non-finite coordinates (NaN or infinity): "
-                        "fix the coordinates or export the area again.")
+        raise SiteError(f"{what} has non-finite coordinates (NaN or infinity): fix the coordinates or export the area again.")
     _check_range(xy, what)
     for poly in geom.geoms if isinstance(geom, MultiPolygon) else [geom]:
         holes = [(f"inner boundary (hole) {k}", r) for k, r in enumerate(poly.interiors, start=1)]
@@ -427,17 +433,24 @@ def _validate(geom, subject: str) -> Polygon | MultiPolygon:
             distinct = len(np.unique(pts, axis=0))
             if distinct < 3:
                 s = "" if distinct == 1 else "s"
-                raise SiteError(f"{_cap(which)} of {subject} has only {distinct} distinct point{s}: "
-                                "a polygon needs at least 3, so draw the area again.")
+                raise SiteError(
+                    f"{_cap(which)} of {subject} has only {distinct} distinct point{s}: a polygon needs at least 3, so draw the area again."
+                )
             if shapely.Polygon(pts).convex_hull.area == 0.0:
-                raise SiteError(f"{_cap(which)} of {subject} has zero area because all its points lie on one line: "
-                                "draw the area as a polygon with some width.")
+                raise SiteError(
+                    f"{_cap(which)} of {subject} has zero area because all its points lie on one line: "
+                    "draw the area as a polygon with some width."
+                )
     if not geom.is_valid:
-        raise SiteError(f"{what} is not a valid polygon ({explain_validity(geom)}): "
-                        "redraw the outline so that no edges cross and every hole lies inside the outer boundary.")
+        raise SiteError(
+            f"{what} is not a valid polygon ({explain_validity(geom)}): "
+            "redraw the outline so that no edges cross and every hole lies inside the outer boundary."
+        )
     if geom.area < MIN_AREA_DEG2:
-        raise SiteError(f"{what} has an area of only {geom.area:.3g} square degrees (under about 0.01 m2): "
-                        "draw the whole area of interest, not a point-sized outline.")
+        raise SiteError(
+            f"{what} has an area of only {geom.area:.3g} square degrees (under about 0.01 m2): "
+            "draw the whole area of interest, not a point-sized outline."
+        )
     return shapely.orient_polygons(geom)  # exteriors counter-clockwise, holes clockwise
 
 
@@ -447,18 +460,26 @@ def _check_range(xy: np.ndarray, what: str) -> None:
     inside = (np.abs(lon) <= 180.0) & (np.abs(lat) <= 90.0)
     if inside.all():
         if (span := float(lon.max() - lon.min())) > 180.0:
-            raise SiteError(f"{what} spans {span:.1f} degrees of longitude, so it either crosses the antimeridian "
-                            "or is far too large: split it at 180 degrees or draw a smaller area.")
+            raise SiteError(
+                f"{what} spans {span:.1f} degrees of longitude, so it either crosses the antimeridian "
+                "or is far too large: split it at 180 degrees or draw a smaller area."
+            )
         return
     point = "({:.7g}, {:.7g})".format(*xy[~inside][0])
     if np.all(np.abs(lat) <= 180.0) and np.all(np.abs(lon) <= 90.0):
-        raise SiteError(f"{what} has the point {point} whose latitude is outside [-90, 90], so latitude and longitude "
-                        "are probably swapped: write each point as longitude first, then latitude, and load it again.")
+        raise SiteError(
+            f"{what} has the point {point} whose latitude is outside [-90, 90], so latitude and longitude "
+            "are probably swapped: write each point as longitude first, then latitude, and load it again."
+        )
     if np.all(np.abs(xy) <= 360.0):
-        raise SiteError(f"{what} has the point {point} outside the WGS84 range of longitude [-180, 180] and latitude "
-                        "[-90, 90]: fix the coordinates or export the area again.")
-    raise SiteError(f"{what} has the point {point} far outside longitude/latitude range, which looks like projected "
-                    "metres: export the area in WGS84 longitude/latitude (EPSG:4326).")
+        raise SiteError(
+            f"{what} has the point {point} outside the WGS84 range of longitude [-180, 180] and latitude "
+            "[-90, 90]: fix the coordinates or export the area again."
+        )
+    raise SiteError(
+        f"{what} has the point {point} far outside longitude/latitude range, which looks like projected "
+        "metres: export the area in WGS84 longitude/latitude (EPSG:4326)."
+    )
 
 
 def _flatten(geom) -> Iterator:
@@ -474,8 +495,7 @@ def _read_bytes(p: Path) -> bytes:
     try:
         return p.read_bytes()
     except OSError as exc:
-        raise SiteFileError(f"AOI file {str(p)!r} cannot be read ({exc.strerror or exc}): "
-                            "check that you may read it.") from exc
+        raise SiteFileError(f"AOI file {str(p)!r} cannot be read ({exc.strerror or exc}): check that you may read it.") from exc
 
 
 def _empty(doc: str) -> SiteError:

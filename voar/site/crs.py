@@ -47,7 +47,7 @@ class LocalFrame:
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
-    def for_lonlat(cls, lon_deg: float, lat_deg: float) -> "LocalFrame":
+    def for_lonlat(cls, lon_deg: float, lat_deg: float) -> LocalFrame:
         """The UTM frame of the zone holding (lon, lat)."""
         return cls(utm_epsg_for(lon_deg, lat_deg))
 

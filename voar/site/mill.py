@@ -207,13 +207,10 @@ def mill_heights(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         If ``x`` and ``y`` do not broadcast together.
     """
     try:
-        xb, yb = np.broadcast_arrays(
-            np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-        )
+        xb, yb = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
     except ValueError as exc:
         raise SiteError(
-            f"mill_heights needs x and y of broadcastable shapes, got {np.shape(x)} and "
-            f"{np.shape(y)}; pass arrays of one shape."
+            f"mill_heights needs x and y of broadcastable shapes, got {np.shape(x)} and {np.shape(y)}; pass arrays of one shape."
         ) from exc
     shape = xb.shape
     xf = xb.ravel()
@@ -253,13 +250,9 @@ def mill_dsm(cell_m: float = 0.25, margin_m: float = 60.0) -> tuple[np.ndarray, 
         If ``cell_m`` or ``margin_m`` is not a usable number or the grid would be too large.
     """
     if not (_is_real(cell_m) and math.isfinite(cell_m) and cell_m > 0.0):
-        raise SiteError(
-            f"mill_dsm needs a positive cell size, got cell_m={cell_m!r}; use e.g. 0.25."
-        )
+        raise SiteError(f"mill_dsm needs a positive cell size, got cell_m={cell_m!r}; use e.g. 0.25.")
     if not (_is_real(margin_m) and math.isfinite(margin_m) and margin_m >= 0.0):
-        raise SiteError(
-            f"mill_dsm needs a margin of zero or more metres, got margin_m={margin_m!r}."
-        )
+        raise SiteError(f"mill_dsm needs a margin of zero or more metres, got margin_m={margin_m!r}.")
     cell_m = float(cell_m)
     margin_m = float(margin_m)
     minx, miny, maxx, maxy = mill_aoi_utm().bounds
@@ -271,8 +264,7 @@ def mill_dsm(cell_m: float = 0.25, margin_m: float = 60.0) -> tuple[np.ndarray, 
     ny = int(round((north - south) / cell_m))
     if nx * ny > _MAX_CELLS:
         raise SiteError(
-            f"mill_dsm at cell_m={cell_m} would need {nx * ny:,} cells (limit {_MAX_CELLS:,}); "
-            "use a larger cell size or a smaller margin."
+            f"mill_dsm at cell_m={cell_m} would need {nx * ny:,} cells (limit {_MAX_CELLS:,}); use a larger cell size or a smaller margin."
         )
     xc = west + (np.arange(nx, dtype=np.float64) + 0.5) * cell_m
     yc = north - (np.arange(ny, dtype=np.float64) + 0.5) * cell_m
@@ -456,7 +448,7 @@ def _features() -> tuple[dict, ...]:
                     "wall": _WALL_THICK_M,
                     "stem-wall": _STEM_THICK_M,
                 }[kind],
-                "angle_deg": 0.0 if is_tank else _bearing(bearing),
+                "angle_deg": 0.0 if is_tank or bearing is None else _bearing(bearing),
                 "base_m": base,
                 "top_m": base + height,
                 "fill_m": fill,
@@ -480,9 +472,7 @@ def _draw_feature(feat: dict, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> No
         half_e = abs(de) * half_l + abs(dn) * t / 2.0
         half_n = abs(dn) * half_l + abs(de) * t / 2.0
     # Only the points in the feature's bounding box are tested; a cheap cull on large grids.
-    idx = np.flatnonzero(
-        (x >= cx - half_e) & (x <= cx + half_e) & (y >= cy - half_n) & (y <= cy + half_n)
-    )
+    idx = np.flatnonzero((x >= cx - half_e) & (x <= cx + half_e) & (y >= cy - half_n) & (y <= cy + half_n))
     if idx.size == 0:
         return
     dx = x[idx] - cx

@@ -16,7 +16,16 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
-from voar.site.surface import StepSurface, face_crossings, face_normals_xy, pixel_centroids, pixel_height, step_face_normals, step_surface, wall_step_m
+from voar.site.surface import (
+    StepSurface,
+    face_crossings,
+    face_normals_xy,
+    pixel_centroids,
+    pixel_height,
+    step_face_normals,
+    step_surface,
+    wall_step_m,
+)
 from voar.site.terrain import TerrainGrid
 
 KIND_GROUND = 0

@@ -64,7 +64,9 @@ def step_surface(heights: np.ndarray, cell_m: float, wall_slope_deg: float = 50.
     top = z.copy()
     rows, cols = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
     for di, dj in ((0, 0), (0, 1), (1, 1), (1, 0)):
-        corner_z = z + grad_col * (corner_col[di : di + ny, dj : dj + nx] - cols) + grad_row * (corner_row[di : di + ny, dj : dj + nx] - rows)
+        corner_z = (
+            z + grad_col * (corner_col[di : di + ny, dj : dj + nx] - cols) + grad_row * (corner_row[di : di + ny, dj : dj + nx] - rows)
+        )
         top = np.maximum(top, corner_z)
     return StepSurface(
         grad_col=np.ascontiguousarray(grad_col),

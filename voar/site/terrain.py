@@ -185,8 +185,7 @@ def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str
         label = _label(source, ds)
         if ds.crs is None:
             raise SiteError(
-                f"Terrain '{label}' has no coordinate reference system: assign one "
-                "(e.g. gdal_edit.py -a_srs EPSG:XXXX) and try again."
+                f"Terrain '{label}' has no coordinate reference system: assign one (e.g. gdal_edit.py -a_srs EPSG:XXXX) and try again."
             )
         footprint = _footprint_local(ds, request.frame)
         _check_coverage(footprint, request, label)
@@ -272,7 +271,7 @@ def _grid_within(request: TerrainRequest, footprint, label: str, notes: list[str
             "west": beyond[r0 : r1 + 1, c0].sum() if c0 < keep_c0 else 0,
             "east": beyond[r0 : r1 + 1, c1].sum() if c1 > keep_c1 else 0,
         }
-        side = max(sides, key=sides.get)
+        side = max(sides, key=lambda k: sides[k])
         if sides[side] == 0:
             break
         if side == "north":
@@ -284,13 +283,16 @@ def _grid_within(request: TerrainRequest, footprint, label: str, notes: list[str
         else:
             c1 -= 1
     kept = {
-        "west": xmin - xs[c0], "south": ymin - ys[r1], "east": xs[c1] - xmax, "north": ys[r0] - ymax,
+        "west": xmin - xs[c0],
+        "south": ymin - ys[r1],
+        "east": xs[c1] - xmax,
+        "north": ys[r0] - ymax,
     }
     cut = {side: max(m, 0.0) for side, m in kept.items() if m < request.margin_m - c / 2}
     if cut:
-        sides = ", ".join(f"{m:.0f} m on the {side}" for side, m in cut.items())
+        shrunk = ", ".join(f"{m:.0f} m on the {side}" for side, m in cut.items())
         notes.append(
-            f"site.margin_m = {request.margin_m:g} m shrunk to {sides}: the terrain '{label}' ends there, "
+            f"site.margin_m = {request.margin_m:g} m shrunk to {shrunk}: the terrain '{label}' ends there, "
             "and VOAR plans nothing over terrain it does not know"
         )
     cropped = transform * Affine.translation(c0, r0)
@@ -310,14 +312,10 @@ def _check_coverage(footprint, request: TerrainRequest, label: str) -> None:
     aoi = request.aoi_local
     share = footprint.intersection(aoi).area / aoi.area
     if share <= 0.0:
-        raise SiteError(
-            f"Terrain '{label}' does not overlap the AOI at all: check that the DEM and the AOI "
-            "are of the same place."
-        )
+        raise SiteError(f"Terrain '{label}' does not overlap the AOI at all: check that the DEM and the AOI are of the same place.")
     if share < 1.0 - 1e-6:
         raise SiteError(
-            f"Terrain '{label}' covers only {100 * share:.1f}% of the AOI: use a DEM that covers "
-            "the whole area or shrink the AOI."
+            f"Terrain '{label}' covers only {100 * share:.1f}% of the AOI: use a DEM that covers the whole area or shrink the AOI."
         )
 
 
@@ -394,8 +392,9 @@ def _read_window(ds, request: TerrainRequest, dst_transform: Affine, shape) -> t
     return values, ds.window_transform(window)
 
 
-def _fill_nodata(heights: np.ndarray, beyond: np.ndarray, request: TerrainRequest, transform: Affine, label: str,
-                 notes: list[str]) -> tuple[np.ndarray, np.ndarray]:
+def _fill_nodata(
+    heights: np.ndarray, beyond: np.ndarray, request: TerrainRequest, transform: Affine, label: str, notes: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate small holes; leave wide ones to ``request.nodata``; mark what stays unknown.
 
     Returns the heights with no NaN left and the per-node state.  Unknown nodes (beyond the
@@ -409,14 +408,9 @@ def _fill_nodata(heights: np.ndarray, beyond: np.ndarray, request: TerrainReques
         return heights, state
     inside = _aoi_mask(request.aoi_local, transform, request.cell_m, heights.shape)
     if missing[inside].all() or missing.all():
-        raise SiteError(
-            f"Terrain '{label}' has only nodata cells over the AOI: check the DEM's nodata value "
-            "or use another DEM."
-        )
+        raise SiteError(f"Terrain '{label}' has only nodata cells over the AOI: check the DEM's nodata value or use another DEM.")
     search_cells = max(request.max_fill_m / request.cell_m, 1.0)
-    filled = rasterio.fill.fillnodata(
-        heights.copy(), mask=(~missing).astype(np.uint8), max_search_distance=search_cells
-    )
+    filled = rasterio.fill.fillnodata(heights.copy(), mask=(~missing).astype(np.uint8), max_search_distance=search_cells)
     filled[~np.isfinite(filled) | beyond] = np.nan
     # A hole is filled whole or not at all: the rim of a lake interpolated from its shore is
     # no more known than its middle.

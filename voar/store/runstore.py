@@ -67,7 +67,7 @@ import json
 import numbers
 import os
 import re
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pyarrow as pa
@@ -117,10 +117,14 @@ class RunStore:
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root)
         if self.root.exists() and not self.root.is_dir():
-            raise StoreError(f"The run store path '{self.root}' is a file, not a folder: set store.path to a folder (it is created if missing).")
+            raise StoreError(
+                f"The run store path '{self.root}' is a file, not a folder: set store.path to a folder (it is created if missing)."
+            )
         tables = self.root / _TABLES_DIR
         if tables.exists() and not tables.is_dir():
-            raise StoreError(f"'{tables}' is a file, so '{self.root}' is not a run store: move that file away or choose another store.path.")
+            raise StoreError(
+                f"'{tables}' is a file, so '{self.root}' is not a run store: move that file away or choose another store.path."
+            )
 
     def __repr__(self) -> str:
         return f"RunStore({str(self.root)!r})"
@@ -157,7 +161,9 @@ class RunStore:
             with atomic_path(path) as staged:
                 pq.write_table(table, staged)
         except OSError as exc:
-            raise StoreError(f"Cannot update run '{run_id}' in the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable.") from exc
+            raise StoreError(
+                f"Cannot update run '{run_id}' in the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable."
+            ) from exc
 
     def add_table(self, run_id: str, name: str, data) -> None:
         """Add (or replace) one detail table of a recorded run, e.g. ``simulate`` after the plan."""
@@ -167,7 +173,9 @@ class RunStore:
             with atomic_path(self._file(name, run_id)) as staged:
                 pq.write_table(table, staged)
         except OSError as exc:
-            raise StoreError(f"Cannot write table '{name}' of run '{run_id}' to the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable and the disk has room.") from exc
+            raise StoreError(
+                f"Cannot write table '{name}' of run '{run_id}' to the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable and the disk has room."
+            ) from exc
 
     def _write(self, run_id: str, runs_row: pa.Table, detail: dict[str, pa.Table]) -> None:
         runs_file = self._file("runs", run_id)
@@ -184,7 +192,9 @@ class RunStore:
         except OSError as exc:
             if isinstance(exc, StoreError):
                 raise
-            raise StoreError(f"Cannot write run '{run_id}' to the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable and the disk has room.") from exc
+            raise StoreError(
+                f"Cannot write run '{run_id}' to the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable and the disk has room."
+            ) from exc
 
     def _retire(self, run_id: str, keep: set[str]) -> None:
         """Hide an earlier record of ``run_id`` (its runs row first), and drop its stale tables."""
@@ -212,7 +222,9 @@ class RunStore:
             raise self._unknown_run(run_id)
         rows = self._read(path).to_pylist()
         if len(rows) != 1:
-            raise StoreError(f"The run store file '{path}' holds {len(rows)} rows instead of one: delete it and record run '{run_id}' again.")
+            raise StoreError(
+                f"The run store file '{path}' holds {len(rows)} rows instead of one: delete it and record run '{run_id}' again."
+            )
         row = rows[0]
         for key in JSON_COLUMNS:
             if row.get(key) is not None:
@@ -302,7 +314,9 @@ class RunStore:
         except FileNotFoundError:
             return []
         except OSError as exc:
-            raise StoreError(f"Cannot read the run store folder '{path}' ({exc.strerror or exc}): check that it is a readable folder.") from exc
+            raise StoreError(
+                f"Cannot read the run store folder '{path}' ({exc.strerror or exc}): check that it is a readable folder."
+            ) from exc
 
     def _table_dirs(self) -> list[str]:
         return sorted(e.name for e in self._listdir(self.root / _TABLES_DIR) if e.is_dir() and _TABLE_NAME.fullmatch(e.name))
@@ -326,7 +340,9 @@ class RunStore:
         try:
             return pq.read_table(path, columns=columns)
         except (pa.ArrowException, OSError) as exc:
-            raise StoreError(f"The run store file '{path}' is unreadable or corrupt ({_first_line(exc)}): delete it and record that run again.") from exc
+            raise StoreError(
+                f"The run store file '{path}' is unreadable or corrupt ({_first_line(exc)}): delete it and record that run again."
+            ) from exc
 
     def _empty(self, name: str) -> pa.Table:
         """An empty table with the unified schema of ``name`` across runs (or just ``run_id``)."""
@@ -335,13 +351,17 @@ class RunStore:
             try:
                 schemas.append(pq.read_schema(path))
             except (pa.ArrowException, OSError) as exc:
-                raise StoreError(f"The run store file '{path}' is unreadable or corrupt ({_first_line(exc)}): delete it and record that run again.") from exc
+                raise StoreError(
+                    f"The run store file '{path}' is unreadable or corrupt ({_first_line(exc)}): delete it and record that run again."
+                ) from exc
         if not schemas:
             return pa.schema([("run_id", pa.string())]).empty_table()
         try:
             return pa.unify_schemas(schemas, promote_options="permissive").empty_table()
         except (pa.ArrowException, TypeError, ValueError) as exc:
-            raise StoreError(f"Table '{name}' has columns whose types differ between runs and cannot be merged ({_first_line(exc)}): re-record the odd runs with matching types.") from exc
+            raise StoreError(
+                f"Table '{name}' has columns whose types differ between runs and cannot be merged ({_first_line(exc)}): re-record the odd runs with matching types."
+            ) from exc
 
     def _known(self, run_id: str) -> str:
         if run_id not in self._run_files():
@@ -384,7 +404,7 @@ def _runs_row(run: dict) -> tuple[str, pa.Table]:
         "job_name": _opt_str(run.get("job_name")),
         "seed": None if run.get("seed") is None else int(run["seed"]),
         "started": _timestamp("started", run.get("started")),
-        "finished": _timestamp("finished", run.get("finished", datetime.now(timezone.utc))),
+        "finished": _timestamp("finished", run.get("finished", datetime.now(UTC))),
         "host": _opt_str(run.get("host")),
         "overrides": _overrides(run.get("overrides")),
         "versions": _json_text("versions", run.get("versions")),
@@ -413,20 +433,26 @@ def _with_run_id(name: str, data, run_id: str) -> pa.Table:
     if "run_id" in table.column_names:
         given = set(table.column("run_id").to_pylist())
         if given - {run_id}:
-            raise ValueError(f"Table '{name}' has a run_id column with {sorted(map(str, given - {run_id}))[:3]} for run '{run_id}': drop the column; the store adds it.")
+            raise ValueError(
+                f"Table '{name}' has a run_id column with {sorted(map(str, given - {run_id}))[:3]} for run '{run_id}': drop the column; the store adds it."
+            )
         table = table.drop_columns(["run_id"])
     return table.add_column(0, pa.field("run_id", pa.string(), nullable=False), pa.array([run_id] * table.num_rows, pa.string()))
 
 
 def _check_run_id(run_id, error=StoreError) -> str:
     if not isinstance(run_id, str) or not _RUN_ID.fullmatch(run_id) or run_id == _TABLES_DIR:
-        raise error(f"Run id {run_id!r} is not usable as a file name: use letters, digits, '.', '-' and '_', starting with a letter or digit (and not '{_TABLES_DIR}').")
+        raise error(
+            f"Run id {run_id!r} is not usable as a file name: use letters, digits, '.', '-' and '_', starting with a letter or digit (and not '{_TABLES_DIR}')."
+        )
     return run_id
 
 
 def _check_table_name(name) -> str:
     if not isinstance(name, str) or not _TABLE_NAME.fullmatch(name) or name == "runs":
-        raise ValueError(f"Table name {name!r} is not allowed: use lower-case letters, digits and '_' (e.g. {', '.join(STANDARD_TABLES)}); 'runs' is built from the run dict.")
+        raise ValueError(
+            f"Table name {name!r} is not allowed: use lower-case letters, digits and '_' (e.g. {', '.join(STANDARD_TABLES)}); 'runs' is built from the run dict."
+        )
     return name
 
 
@@ -445,8 +471,8 @@ def _timestamp(key: str, value) -> datetime | None:
     if not isinstance(value, datetime):
         raise TypeError(f"Run field '{key}' must be a datetime or ISO 8601 text, not {type(value).__name__}.")
     if value.tzinfo is None:
-        value = value.replace(tzinfo=timezone.utc)
-    return value.astimezone(timezone.utc)
+        value = value.replace(tzinfo=UTC)
+    return value.astimezone(UTC)
 
 
 def _overrides(value) -> list[str]:
@@ -499,7 +525,9 @@ def _concat(name: str, tables: list[pa.Table]) -> pa.Table:
     try:
         return pa.concat_tables(tables, promote_options="permissive")
     except (pa.ArrowException, TypeError, ValueError) as exc:
-        raise StoreError(f"Table '{name}' has columns whose types differ between runs and cannot be merged ({_first_line(exc)}): re-record the odd runs with matching types.") from exc
+        raise StoreError(
+            f"Table '{name}' has columns whose types differ between runs and cannot be merged ({_first_line(exc)}): re-record the odd runs with matching types."
+        ) from exc
 
 
 def _sql_text(text: str) -> str:
@@ -509,4 +537,3 @@ def _sql_text(text: str) -> str:
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
-
