@@ -116,7 +116,11 @@ def test_the_layers_point_one_way():
     graph = import_graph()
     for module, targets in graph.items():
         if module.startswith(("voar.kernels", "voar.site")):
-            assert not {t for t in targets if t.startswith(("voar.optimize", "voar.route", "voar.mission", "voar.privacy", "voar.pipeline", "voar.jobs"))}, module
+            assert not {
+                t
+                for t in targets
+                if t.startswith(("voar.optimize", "voar.route", "voar.mission", "voar.privacy", "voar.pipeline", "voar.jobs"))
+            }, module
         if module not in ("voar.cli",):
             assert "voar.cli" not in targets and "voar.jobs.cli" not in targets or module == "voar.cli", module
         if not module.startswith(("voar.cli", "voar.jobs", "voar.simulate")):

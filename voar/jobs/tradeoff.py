@@ -58,7 +58,9 @@ def tradeoff_sweep(job_path: Path, points: int, photos: list[int] | None = None,
         key = text.split("=", 1)[0].strip()
         if key in vary:
             how = "--points" if key == "fitness.flight_weight" else "--photos"
-            raise SweepError(f"{key} is what the trade-off varies, so --set {key} would be overridden: leave it out (the trade-off's {how} chooses it).")
+            raise SweepError(
+                f"{key} is what the trade-off varies, so --set {key} would be overridden: leave it out (the trade-off's {how} chooses it)."
+            )
     digest = hashlib.sha256(json.dumps([job_path.stem, vary], sort_keys=True).encode()).hexdigest()[:6]
     name = f"tradeoff-{job_path.stem}-{digest}"
     text = f'[sweep]\nname = "{name}"\njob = "{job_path.name}"\nmode = "grid"\n[vary]\n' + "".join(
@@ -69,7 +71,9 @@ def tradeoff_sweep(job_path: Path, points: int, photos: list[int] | None = None,
     root = Path(sweep.store_path).expanduser()
     if not root.is_absolute():
         absolute = (Path(cwd or Path.cwd()) / root).resolve()
-        sweep = sweep_from_text(text, f"{name}.toml", job_text, job_path.name, base, (*overrides, f"store.path={json.dumps(str(absolute))}"))
+        sweep = sweep_from_text(
+            text, f"{name}.toml", job_text, job_path.name, base, (*overrides, f"store.path={json.dumps(str(absolute))}")
+        )
     return sweep
 
 
@@ -82,26 +86,31 @@ def points_of(store, sweep) -> list[dict]:
         if row is None:
             continue
         values = dict(run.values)
-        out.append({
-            "run_id": run.run_id,
-            "flight_weight": float(values.get("fitness.flight_weight", 0.0)),
-            "photos": int(row["photos"]),
-            "functional_coverage": float(row["functional_coverage"]),
-            "flight_min": float(row["route_flight_time_s"]) / 60.0,
-            "sorties": int(row["route_sorties"]),
-            "grid_functional_coverage": float(row["grid_functional_coverage"]),
-            "grid_flight_min": float(row["grid_route_flight_time_s"]) / 60.0,
-            "grid_photos": int(row["grid_photos"]),
-        })
+        out.append(
+            {
+                "run_id": run.run_id,
+                "flight_weight": float(values.get("fitness.flight_weight", 0.0)),
+                "photos": int(row["photos"]),
+                "functional_coverage": float(row["functional_coverage"]),
+                "flight_min": float(row["route_flight_time_s"]) / 60.0,
+                "sorties": int(row["route_sorties"]),
+                "grid_functional_coverage": float(row["grid_functional_coverage"]),
+                "grid_flight_min": float(row["grid_route_flight_time_s"]) / 60.0,
+                "grid_photos": int(row["grid_photos"]),
+            }
+        )
     return out
 
 
 def front(points: list[dict]) -> list[dict]:
     """The points no other point dominates (at least as much coverage, no longer flight, no more
     photos, and better in one), by flight time."""
+
     def dominates(a, b) -> bool:
-        at_least = (a["functional_coverage"] >= b["functional_coverage"] and a["flight_min"] <= b["flight_min"] and a["photos"] <= b["photos"])
-        better = (a["functional_coverage"] > b["functional_coverage"] or a["flight_min"] < b["flight_min"] or a["photos"] < b["photos"])
+        at_least = (
+            a["functional_coverage"] >= b["functional_coverage"] and a["flight_min"] <= b["flight_min"] and a["photos"] <= b["photos"]
+        )
+        better = a["functional_coverage"] > b["functional_coverage"] or a["flight_min"] < b["flight_min"] or a["photos"] < b["photos"]
         return at_least and better
 
     kept = [p for p in points if not any(dominates(q, p) for q in points if q is not p)]
@@ -116,8 +125,18 @@ def write_tradeoff(out_dir: Path, sweep, points: list[dict], title: str) -> dict
     on_front = {p["run_id"] for p in best}
     with atomic_path(out_dir / "tradeoff.csv") as tmp:
         with open(tmp, "w", newline="", encoding="utf-8") as fh:
-            fields = ["run_id", "on_front", "flight_weight", "photos", "functional_coverage", "flight_min", "sorties",
-                      "grid_functional_coverage", "grid_flight_min", "grid_photos"]
+            fields = [
+                "run_id",
+                "on_front",
+                "flight_weight",
+                "photos",
+                "functional_coverage",
+                "flight_min",
+                "sorties",
+                "grid_functional_coverage",
+                "grid_flight_min",
+                "grid_photos",
+            ]
             writer = csv.DictWriter(fh, fieldnames=fields)
             writer.writeheader()
             for p in sorted(points, key=lambda p: (p["photos"], p["flight_weight"])):
@@ -134,25 +153,55 @@ def write_tradeoff(out_dir: Path, sweep, points: list[dict], title: str) -> dict
 
 def _grids(points: list[dict]) -> list[dict]:
     """The standard grid of each photo count (the same for every flight weight)."""
-    grids = {}
+    grids: dict[int, dict] = {}
     for p in points:
-        grids.setdefault(p["photos"], {"photos": p["grid_photos"], "functional_coverage": p["grid_functional_coverage"], "flight_min": p["grid_flight_min"]})
+        grids.setdefault(
+            p["photos"],
+            {"photos": p["grid_photos"], "functional_coverage": p["grid_functional_coverage"], "flight_min": p["grid_flight_min"]},
+        )
     return [grids[k] for k in sorted(grids)]
 
 
 def _write_page(path: Path, summary: dict, points: list[dict], png: bytes, title: str) -> None:
     from voar.report.page import Page, paragraph, picture, table
 
-    page = Page(title=f"{title}: coverage against flight time", subtitle=[f"sweep {summary['sweep_id']}, {summary['points']} runs, store {summary['store']}"],
-                known=(("front", "Non-dominated plans"), ("all", "Every run")))
-    rows = [[f"{p['flight_min']:.2f}", f"{100 * p['functional_coverage']:.1f} %", p["photos"], p["sorties"], f"{p['flight_weight']:g}", p["run_id"]]
-            for p in summary["front"]]
+    page = Page(
+        title=f"{title}: coverage against flight time",
+        subtitle=[f"sweep {summary['sweep_id']}, {summary['points']} runs, store {summary['store']}"],
+        known=(("front", "Non-dominated plans"), ("all", "Every run")),
+    )
+    rows = [
+        [
+            f"{p['flight_min']:.2f}",
+            f"{100 * p['functional_coverage']:.1f} %",
+            p["photos"],
+            p["sorties"],
+            f"{p['flight_weight']:g}",
+            p["run_id"],
+        ]
+        for p in summary["front"]
+    ]
     header = ["flight (min)", "functional coverage", "photos", "sorties", "fitness.flight_weight", "run (voar report RUN_ID)"]
-    grids = "; ".join(f"{g['photos']} photos: {100 * g['functional_coverage']:.1f} % in {g['flight_min']:.2f} min" for g in summary["grids"])
-    page.add("front", picture(png, "functional coverage against flight time") + table(header, rows, {0, 2, 3, 4})
-             + paragraph(f"Standard grid: {grids}.", "note"))
-    everything = [[f"{p['flight_min']:.2f}", f"{100 * p['functional_coverage']:.1f} %", p["photos"], p["sorties"], f"{p['flight_weight']:g}", p["run_id"]]
-                  for p in sorted(points, key=lambda p: p["flight_min"])]
+    grids = "; ".join(
+        f"{g['photos']} photos: {100 * g['functional_coverage']:.1f} % in {g['flight_min']:.2f} min" for g in summary["grids"]
+    )
+    page.add(
+        "front",
+        picture(png, "functional coverage against flight time")
+        + table(header, rows, {0, 2, 3, 4})
+        + paragraph(f"Standard grid: {grids}.", "note"),
+    )
+    everything = [
+        [
+            f"{p['flight_min']:.2f}",
+            f"{100 * p['functional_coverage']:.1f} %",
+            p["photos"],
+            p["sorties"],
+            f"{p['flight_weight']:g}",
+            p["run_id"],
+        ]
+        for p in sorted(points, key=lambda p: p["flight_min"])
+    ]
     page.add("all", table(header, everything, {0, 2, 3, 4}))
     with atomic_path(path) as tmp:
         tmp.write_text(page.html(), encoding="utf-8")
