@@ -51,9 +51,7 @@ def estimate_errors(store: Path) -> dict:
         job = load_job(DEMO, base)
         site, camera = site_for(job), camera_for(job)
         estimate = flight_estimate_for(site, job.spec.route)
-        problem = problem_for(
-            site, camera, job.spec.network, job.spec.fitness.objective
-        )
+        problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
         rng = np.random.default_rng(0)
         networks = {}
         n = job.spec.network.photos
@@ -87,16 +85,12 @@ def demo_front(store: Path, points: int, photos: list[int]) -> dict:
     from voar.jobs.tradeoff import points_of, tradeoff_sweep, write_tradeoff
     from voar.store import RunStore
 
-    sweep = tradeoff_sweep(
-        DEMO, points, photos, (f'store.path="{store}"', 'optimizer.backend="threads"')
-    )
+    sweep = tradeoff_sweep(DEMO, points, photos, (f'store.path="{store}"', 'optimizer.backend="threads"'))
     t0 = time.perf_counter()
     run_sweep(
         sweep,
         on_ray=False,
-        say=lambda line: (
-            print("  " + line, flush=True) if line.startswith("[") else None
-        ),
+        say=lambda line: print("  " + line, flush=True) if line.startswith("[") else None,
     )
     found = points_of(RunStore(store), sweep)
     summary = write_tradeoff(store / sweep.sweep_id, sweep, found, "tintic-mill")
@@ -127,9 +121,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=6)
     ap.add_argument("--photos", default="60,80,100")
-    ap.add_argument(
-        "--skip", nargs="*", default=[], choices=["estimate", "front", "cap"]
-    )
+    ap.add_argument("--skip", nargs="*", default=[], choices=["estimate", "front", "cap"])
     args = ap.parse_args()
     photos = [int(p) for p in args.photos.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
@@ -137,14 +129,10 @@ def main() -> None:
         if "estimate" not in args.skip:
             print_errors(estimate_errors(store / "estimate"))
         if "front" not in args.skip:
-            print_front(
-                demo_front(store / "front", args.points, photos), args.points, photos
-            )
+            print_front(demo_front(store / "front", args.points, photos), args.points, photos)
         if "cap" not in args.skip:
             print_cap(cap_runs(store / "cap"))
-    print(
-        f"\nestimate of one 80-photo network: {estimate_time_us():.0f} us (mean of 40, this machine)"
-    )
+    print(f"\nestimate of one 80-photo network: {estimate_time_us():.0f} us (mean of 40, this machine)")
 
 
 def estimate_time_us() -> float:
@@ -175,40 +163,27 @@ def print_errors(errors: dict) -> None:
             f"max {100 * np.abs(every).max():.1f} %; median signed {100 * np.median(every):+.1f} %"
         )
         for site, errs in errors.items():
-            print(
-                f"  {site:<16} "
-                + ", ".join(f"{k} {100 * v:+.1f}%" for k, v in errs.items())
-            )
+            print(f"  {site:<16} " + ", ".join(f"{k} {100 * v:+.1f}%" for k, v in errs.items()))
 
 
 def print_front(front: dict, points: int, photos: list[int]) -> None:
     if front is not None:
-        grid = (
-            next(g for g in front["grids"] if g["photos"] == 80)
-            if any(g["photos"] == 80 for g in front["grids"])
-            else front["grids"][0]
-        )
+        grid = next(g for g in front["grids"] if g["photos"] == 80) if any(g["photos"] == 80 for g in front["grids"]) else front["grids"][0]
         best = front["front"]
         times = [p["flight_min"] / grid["flight_min"] for p in best]
         within = [p for p in best if p["flight_min"] <= grid["flight_min"]]
-        fc_at_grid = max(
-            (p["functional_coverage"] for p in within), default=float("nan")
-        )
+        fc_at_grid = max((p["functional_coverage"] for p in within), default=float("nan"))
         print()
         print(
             f"Demo front ({front['points']} runs: {points} flight weights x photos {photos}; grid of {grid['photos']} photos: "
             f"{100 * grid['functional_coverage']:.1f} % in {grid['flight_min']:.2f} min)"
         )
-        print(
-            f"  non-dominated plans: {len(best)}, spanning {min(times):.2f}x-{max(times):.2f}x the grid's flight time"
-        )
+        print(f"  non-dominated plans: {len(best)}, spanning {min(times):.2f}x-{max(times):.2f}x the grid's flight time")
         print(
             f"  best functional coverage within the grid's flight time: {100 * fc_at_grid:.1f} % "
             f"({100 * (fc_at_grid - grid['functional_coverage']):+.1f} pp against the grid)"
         )
-        print(
-            f"  {'flight min':>10} {'x grid':>7} {'func. cov.':>10} {'photos':>6} {'sorties':>7} {'weight':>7}"
-        )
+        print(f"  {'flight min':>10} {'x grid':>7} {'func. cov.':>10} {'photos':>6} {'sorties':>7} {'weight':>7}")
         for p in best:
             print(
                 f"  {p['flight_min']:>10.2f} {p['flight_min'] / grid['flight_min']:>7.2f} {100 * p['functional_coverage']:>9.1f}% {p['photos']:>6d} "
@@ -221,13 +196,9 @@ def print_cap(cap: dict) -> None:
     if cap is not None:
         print()
         print("One battery (demo, 80 photos)")
-        print(
-            f"  {'':<28} {'sorties':>7} {'flight min':>10} {'estimate':>9} {'func. cov.':>10} {'wall s':>7}"
-        )
+        print(f"  {'':<28} {'sorties':>7} {'flight min':>10} {'estimate':>9} {'func. cov.':>10} {'wall s':>7}")
         for label, r in cap.items():
-            print(
-                f"  {label:<28} {r['sorties']:>7d} {r['flight']:>10.2f} {r['estimate']:>9.2f} {100 * r['fc']:>9.1f}% {r['wall']:>7.0f}"
-            )
+            print(f"  {label:<28} {r['sorties']:>7d} {r['flight']:>10.2f} {r['estimate']:>9.2f} {100 * r['fc']:>9.1f}% {r['wall']:>7.0f}")
 
 
 if __name__ == "__main__":
