@@ -173,7 +173,7 @@ def plan_route(
     if route_spec.max_flight_min is not None and len(orders) > 1:
         notes.append(
             f"the photos need {len(orders)} sorties of at most route.max_flight_min = {route_spec.max_flight_min:g} min: "
-            "the search's flight estimate fell short of the route (lower route.max_flight_min a little to leave room)"
+            "the search did not fit them into one (give it more generations, or lower the cap a little to leave room for the route's lifts)"
         )
     detoured = [(i, j) for order in orders for i, j in zip([0, *order], [*order, 0]) if (i, j) in via]
     if detoured:
