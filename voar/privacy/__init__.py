@@ -58,6 +58,9 @@ class Privacy:
     #: ``scene_for``'s privacy arguments (private, privacy, overflight); empty in audit mode.
     scene_args: dict
     spec: Any  # PrivacySpec
+    #: The privacy samples' scene under privacy's rules (``audit.privacy_scene``), built once
+    #: for the optimiser, the repair, the stowing and the audit; None without private zones.
+    scene: Any = None
 
     @property
     def active(self) -> bool:
@@ -80,8 +83,12 @@ class Privacy:
 
     def private_local(self):
         """The union of the private zones in the site's frame (None without any)."""
-        private = [z.local for z in self.zones if z.kind == "private"]
-        return shapely.union_all(private) if private else None
+        return _private_union(self.zones)
+
+
+def _private_union(zones):
+    private = [z.local for z in zones if z.kind == "private"]
+    return shapely.union_all(private) if private else None
 
 
 def privacy_setup(job, site, camera) -> Privacy:
@@ -89,6 +96,7 @@ def privacy_setup(job, site, camera) -> Privacy:
     zones = load_zones(job, site)
     samples = private_samples(site, zones, spec.sector_m, job.spec.site.wall_slope_deg)
     weights = sample_weights(site, zones, spec.roi_sigma_m)
+    scene = privacy_scene(site, camera, job.spec, samples) if samples.n else None
     scene_args = {}
     if samples.n and spec.mode != "audit":
         area = site.samples.area_m2
@@ -102,7 +110,7 @@ def privacy_setup(job, site, camera) -> Privacy:
         xyz, normal = samples.xyz, samples.normal
         overflight = None
         if spec.mode == "forbid" and not spec.allow_overflight:
-            overflight = shapely.union_all([z.local for z in zones if z.kind == "private"])
+            overflight = _private_union(zones)
             shapely.prepare(overflight)
             # The overflight sample: seen by every pose over a zone, it rules the pose out.
             xyz = np.vstack([xyz, xyz.mean(axis=0)])
@@ -110,10 +118,10 @@ def privacy_setup(job, site, camera) -> Privacy:
             weight = np.append(weight, -forbid)
         scene_args = {
             "private": ScenePrivacy(xyz=xyz, normal=normal, weight=weight),
-            "privacy": privacy_scene(site, camera, job.spec, samples),
+            "privacy": scene,
             "overflight": overflight,
         }
-    return Privacy(mode=spec.mode, zones=zones, samples=samples, weights=weights, scene_args=scene_args, spec=spec)
+    return Privacy(mode=spec.mode, zones=zones, samples=samples, weights=weights, scene_args=scene_args, spec=spec, scene=scene)
 
 
 def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tuple[np.ndarray, list[str]]:
@@ -126,7 +134,7 @@ def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tu
     repaired photo; ``PrivacyError`` naming a photo no candidate can clear.
     """
     samples = privacy.samples
-    scene = privacy_scene(site, camera, spec, samples)
+    scene = privacy.scene
     keep_off = privacy.private_local() if privacy.keep_off else None
 
     def clear(pose) -> bool:
@@ -208,8 +216,8 @@ def guard_mission(site, camera, spec, mission, poses: np.ndarray, privacy: Priva
     if not privacy.samples.n:
         return mission, None
     if privacy.mode == "forbid":
-        mission = stow_transit(site, camera, spec, mission, privacy.samples)
-    audit = audit_mission(site, camera, spec, mission, poses, privacy.samples, privacy.zones)
+        mission = stow_transit(site, camera, spec, mission, privacy.samples, privacy.scene)
+    audit = audit_mission(site, camera, spec, mission, poses, privacy.samples, privacy.zones, privacy.scene)
     if privacy.mode == "forbid":
         if audit.n_seen:
             raise PrivacyError(

@@ -186,10 +186,11 @@ def transit_positions(points: np.ndarray, model: FlightModel, step_s: float) -> 
     return np.vstack(out)
 
 
-def audit_mission(site, camera, spec, mission, poses: np.ndarray, samples, zones=()) -> Audit:
+def audit_mission(site, camera, spec, mission, poses: np.ndarray, samples, zones=(), scene=None) -> Audit:
     """Audit every photo of ``poses`` and every hop of ``mission`` against the privacy ``samples``;
-    ``zones`` (the job's) give the overflight figures."""
-    scene = privacy_scene(site, camera, spec, samples)
+    ``zones`` (the job's) give the overflight figures; ``scene``, the samples' ``privacy_scene``
+    if the caller holds it."""
+    scene = scene if scene is not None else privacy_scene(site, camera, spec, samples)
     model = FlightModel.from_spec(spec.route)
     nearest = np.full(samples.n, np.inf)
     by_photo = {}
@@ -230,13 +231,13 @@ def _metres_over(points: np.ndarray, private: list) -> float:
     return float(sum(shapely.intersection(line, zone).length for zone in private))
 
 
-def stow_transit(site, camera, spec, mission, samples):
+def stow_transit(site, camera, spec, mission, samples, scene=None):
     """The mission with transit poses that see no privacy sample (forbid mode).
 
     Raises ``PrivacyError`` naming the hop when no stowed heading keeps the camera off every
-    private point.
+    private point.  ``scene``: the samples' ``privacy_scene``, if the caller holds it.
     """
-    scene = privacy_scene(site, camera, spec, samples)
+    scene = scene if scene is not None else privacy_scene(site, camera, spec, samples)
     model = FlightModel.from_spec(spec.route)
     pitch = camera.gimbal_pitch_max_deg
     chosen = {}

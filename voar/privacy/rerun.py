@@ -41,7 +41,7 @@ def audit_run(store, run_id: str):
     privacy = privacy_setup(job, site, camera)
     mission = Mission.load(mission_path)
     poses = read_poses(run_dir / "network.parquet", site.frame)
-    audit = audit_mission(site, camera, job.spec, mission, poses, privacy.samples, privacy.zones)
+    audit = audit_mission(site, camera, job.spec, mission, poses, privacy.samples, privacy.zones, privacy.scene)
     paths = sortie_paths(mission, site.frame)
     target = run_dir / "privacy"
     tmp = temp_dir(".privacy.", run_dir)
