@@ -17,20 +17,34 @@ the terms of the samples a changed camera sees: it does not depend on how it was
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels._jit import jit
 
+if TYPE_CHECKING:
+    from voar.kernels.scene import Scene
+
 
 @jit
-def copy_state(views, sector_counts, occupied):
+def copy_state(
+    views: npt.NDArray[np.int32], sector_counts: npt.NDArray[np.int16], occupied: npt.NDArray[np.int8]
+) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int16], npt.NDArray[np.int8]]:
     """Copies of a network's count arrays, made without holding the GIL."""
     return views.copy(), sector_counts.copy(), occupied.copy()
 
 
 @jit
-def add_views(index, sector, sign, views, sector_counts, occupied):
+def add_views(
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    sign: int,
+    views: npt.NDArray[np.int32],
+    sector_counts: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+) -> None:
     """Add (sign = 1) or remove (sign = -1) one camera's views.
 
     views[i] and sector_counts[i, s] change by ``sign`` for every seen (i, s); occupied[i],
@@ -56,7 +70,7 @@ OBJECTIVES = {"thesis": OBJECTIVE_THESIS, "coverage": OBJECTIVE_COVERAGE, "recon
 
 
 @jit
-def sample_score(w, v, occupied, min_views, views_cap, objective, n_sectors):
+def sample_score(w: float, v: int, occupied: int, min_views: int, views_cap: int, objective: int, n_sectors: int) -> float:
     """One sample's term of ``score``: weight ``w``, ``v`` views, ``occupied`` sectors."""
     if w > 0.0:
         if objective == OBJECTIVE_COVERAGE:
@@ -82,12 +96,20 @@ SCORE_SCALE = float(1 << 28)
 
 
 @jit
-def fixed_term(value):
+def fixed_term(value: float) -> np.int64:
     return np.int64(math.floor(value * SCORE_SCALE + 0.5))
 
 
 @jit
-def score_fixed(views, occupied, weight, min_views, views_cap, objective, n_sectors):
+def score_fixed(
+    views: npt.NDArray[np.int32],
+    occupied: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+) -> np.int64:
     """``score`` times SCORE_SCALE, as the exact integer sum of the rounded sample terms."""
     total = np.int64(0)
     for i in range(views.shape[0]):
@@ -96,7 +118,15 @@ def score_fixed(views, occupied, weight, min_views, views_cap, objective, n_sect
 
 
 @jit
-def score(views, occupied, weight, min_views, views_cap, objective, n_sectors):
+def score(
+    views: npt.NDArray[np.int32],
+    occupied: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+) -> float:
     """The network's fitness: the sum over all samples of ``sample_score``, each rounded to a
     multiple of 1 / SCORE_SCALE.
 
@@ -110,27 +140,27 @@ def score(views, occupied, weight, min_views, views_cap, objective, n_sectors):
 
 @jit
 def delta_score(
-    views,
-    sectors,
-    occupied,
-    redundant,
-    index,
-    sector,
-    ptr,
-    signs,
-    weight,
-    min_views,
-    views_cap,
-    objective,
-    n_sectors,
-    stamp,
-    mark,
-    slot,
-    touched,
-    new_views,
-    new_sectors,
-    new_occupied,
-):
+    views: npt.NDArray[np.int32],
+    sectors: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    redundant: npt.NDArray[np.int32],
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    ptr: npt.NDArray[np.int64],
+    signs: npt.NDArray[np.int64],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+    stamp: npt.NDArray[np.int64],
+    mark: int,
+    slot: npt.NDArray[np.int32],
+    touched: npt.NDArray[np.int32],
+    new_views: npt.NDArray[np.int32],
+    new_sectors: npt.NDArray[np.int16],
+    new_occupied: npt.NDArray[np.int8],
+) -> np.int64:
     """Change of ``score_fixed`` when cameras are added (sign 1) or removed (-1) from the
     network whose counts are given, without copying them: camera k's samples are
     index[ptr[k]:ptr[k + 1]] and their sectors.  The samples it touches get their new counts
@@ -170,7 +200,15 @@ def delta_score(
 
 
 @jit
-def apply_changes(views0, sectors0, occupied0, index, sector, ptr, signs):
+def apply_changes(
+    views0: npt.NDArray[np.int32],
+    sectors0: npt.NDArray[np.int16],
+    occupied0: npt.NDArray[np.int8],
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    ptr: npt.NDArray[np.int64],
+    signs: npt.NDArray[np.int64],
+) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int16], npt.NDArray[np.int8]]:
     """Copies of a network's counts with the cameras of ``delta_score``'s arguments added or removed."""
     views, sectors, occupied = views0.copy(), sectors0.copy(), occupied0.copy()
     for k in range(signs.shape[0]):
@@ -179,7 +217,13 @@ def apply_changes(views0, sectors0, occupied0, index, sector, ptr, signs):
 
 
 @jit
-def coverage(views, area, weight, min_views, out):
+def coverage(
+    views: npt.NDArray[np.int32],
+    area: npt.NDArray[np.float64],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    out: npt.NDArray[np.float64],
+) -> None:
     """out = [seen area, functional area, total area, seen count, functional count, total count].
 
     Only samples with positive weight are part of the surface to reconstruct.
@@ -200,7 +244,7 @@ def coverage(views, area, weight, min_views, out):
                 out[4] += 1.0
 
 
-def coverage_metrics(views: np.ndarray, scene) -> dict:
+def coverage_metrics(views: npt.NDArray[np.int32], scene: Scene) -> dict[str, float]:
     """Coverage and functional coverage, area-weighted and by count, as plain floats."""
     out = np.zeros(6)
     coverage(views, scene.area_m2, scene.weight, scene.min_views, out)

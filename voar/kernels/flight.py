@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels._jit import jit
 
@@ -26,7 +27,9 @@ MAX_PASSES = 50
 
 
 @jit
-def leg_costs(pos, yaw, home, params):
+def leg_costs(
+    pos: npt.NDArray[np.float64], yaw: npt.NDArray[np.float64], home: npt.NDArray[np.float64], params: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
     """(n + 1, n + 1) seconds of flying from node i to node j and, for a photo j, the work there.
 
     Node 0 is home at take-off height, nodes 1..n the photos.  ``params``: speed, climb rate,
@@ -65,7 +68,7 @@ def leg_costs(pos, yaw, home, params):
 
 
 @jit
-def nearest_neighbour(cost):
+def nearest_neighbour(cost: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
     """Tour (closed, from node 0) that always flies to the cheapest unvisited node next."""
     m = cost.shape[0]
     tour = np.empty(m, np.int64)
@@ -84,7 +87,7 @@ def nearest_neighbour(cost):
 
 
 @jit
-def two_opt(tour, cost):
+def two_opt(tour: npt.NDArray[np.int64], cost: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
     """Improve a closed tour in place by reversing segments, judged on the symmetric part of
     ``cost`` (a reversed segment is flown backwards), until a pass finds no gain."""
     m = tour.shape[0]
@@ -112,7 +115,7 @@ def two_opt(tour, cost):
 
 
 @jit
-def tour_time(tour, cost):
+def tour_time(tour: npt.NDArray[np.int64], cost: npt.NDArray[np.float64]) -> float:
     """Seconds of the closed tour flown in its order, and in the reverse order: the shorter."""
     m = tour.shape[0]
     forward = 0.0
@@ -125,7 +128,13 @@ def tour_time(tour, cost):
 
 
 @jit
-def flight_estimate_s(pos, yaw, home, params, fixed_s):
+def flight_estimate_s(
+    pos: npt.NDArray[np.float64],
+    yaw: npt.NDArray[np.float64],
+    home: npt.NDArray[np.float64],
+    params: npt.NDArray[np.float64],
+    fixed_s: float,
+) -> float:
     """Estimated flight time of photos at ``pos`` (n, 3) with headings ``yaw`` (n,), from and
     to ``home`` (3,), seconds; ``fixed_s`` is the take-off and the landing."""
     if pos.shape[0] == 0:
@@ -136,7 +145,9 @@ def flight_estimate_s(pos, yaw, home, params, fixed_s):
 
 
 @jit
-def flight_estimates_s(poses, home, params, fixed_s):
+def flight_estimates_s(
+    poses: npt.NDArray[np.float64], home: npt.NDArray[np.float64], params: npt.NDArray[np.float64], fixed_s: float
+) -> npt.NDArray[np.float64]:
     """``flight_estimate_s`` of each network of ``poses`` (k, n, 5)."""
     out = np.empty(poses.shape[0])
     for k in range(poses.shape[0]):

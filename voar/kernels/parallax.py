@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels._jit import jit
 
@@ -31,7 +32,7 @@ def pair_radius_m(far_m: float, min_parallax_deg: float) -> float:
 
 
 @jit
-def _closer(positions, a, b, r2):
+def _closer(positions: npt.NDArray[np.float64], a: int, b: int, r2: float) -> bool:
     dx = positions[a, 0] - positions[b, 0]
     dy = positions[a, 1] - positions[b, 1]
     dz = positions[a, 2] - positions[b, 2]
@@ -39,7 +40,7 @@ def _closer(positions, a, b, r2):
 
 
 @jit
-def close_pairs(positions, radius):
+def close_pairs(positions: npt.NDArray[np.float64], radius: float) -> npt.NDArray[np.int64]:
     """(k, 2) camera index pairs a < b whose centres are less than ``radius`` apart."""
     n = positions.shape[0]
     r2 = radius * radius
@@ -58,7 +59,7 @@ def close_pairs(positions, radius):
 
 
 @jit
-def _alike(xyz, i, pa, pb, cos_min):
+def _alike(xyz: npt.NDArray[np.float64], i: int, pa: npt.NDArray[np.float64], pb: npt.NDArray[np.float64], cos_min: float) -> bool:
     """Whether the rays from sample i to camera centres pa and pb are closer than the threshold."""
     ax, ay, az = pa[0] - xyz[i, 0], pa[1] - xyz[i, 1], pa[2] - xyz[i, 2]
     bx, by, bz = pb[0] - xyz[i, 0], pb[1] - xyz[i, 1], pb[2] - xyz[i, 2]
@@ -70,7 +71,18 @@ def _alike(xyz, i, pa, pb, cos_min):
 
 
 @jit
-def _pair_edges(p, pairs, positions, index, ptr, xyz, cos_min, stamp, e, edges):
+def _pair_edges(
+    p: int,
+    pairs: npt.NDArray[np.int64],
+    positions: npt.NDArray[np.float64],
+    index: npt.NDArray[np.int32],
+    ptr: npt.NDArray[np.int64],
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    stamp: npt.NDArray[np.int64],
+    e: int,
+    edges: npt.NDArray[np.int64] | None,
+) -> int:
     """Samples where close pair p's views are alike: written as (sample, a, b) rows of
     ``edges`` from row e on (None: only counted); returns e plus their number."""
     a, b = pairs[p, 0], pairs[p, 1]
@@ -88,7 +100,16 @@ def _pair_edges(p, pairs, positions, index, ptr, xyz, cos_min, stamp, e, edges):
 
 
 @jit
-def redundant_views(positions, pairs, index, ptr, xyz, cos_min, stamp, redundant):
+def redundant_views(
+    positions: npt.NDArray[np.float64],
+    pairs: npt.NDArray[np.int64],
+    index: npt.NDArray[np.int32],
+    ptr: npt.NDArray[np.int64],
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    stamp: npt.NDArray[np.int64],
+    redundant: npt.NDArray[np.int32],
+) -> int:
     """Add to ``redundant`` (n_samples,) each sample's views minus its classes of alike views.
 
     Camera k's samples are index[ptr[k]:ptr[k + 1]]; ``pairs`` are ``close_pairs``;
@@ -135,7 +156,7 @@ def redundant_views(positions, pairs, index, ptr, xyz, cos_min, stamp, redundant
 
 
 @jit
-def any_close(points, positions, skip, radius):
+def any_close(points: npt.NDArray[np.float64], positions: npt.NDArray[np.float64], skip: npt.NDArray[np.int64], radius: float) -> bool:
     """Whether any of ``points`` (k, 3) is closer than ``radius`` to one of ``positions``
     (n, 3) other than the one ``skip[k]`` names (-1: none)."""
     r2 = radius * radius
@@ -152,7 +173,7 @@ def any_close(points, positions, skip, radius):
 
 
 @jit
-def component_of(start, positions, radius):
+def component_of(start: int, positions: npt.NDArray[np.float64], radius: float) -> npt.NDArray[np.int64]:
     """Indices of the cameras linked to ``positions[start]`` by steps shorter than ``radius``
     (itself first): the only cameras whose views a change of camera ``start`` can join."""
     n = positions.shape[0]
@@ -179,7 +200,7 @@ def component_of(start, positions, radius):
 
 
 @jit
-def slot_changes_close(poses, slots, old, radius):
+def slot_changes_close(poses: npt.NDArray[np.float64], slots: npt.NDArray[np.int64], old: npt.NDArray[np.float64], radius: float) -> bool:
     """Whether a camera changed in one of ``slots`` (its pose before: ``old``) lies closer than
     ``radius`` to another camera, after the change (its new pose among ``poses``) or before it
     (its old pose among the parent's cameras: ``poses`` with ``old`` in ``slots``)."""

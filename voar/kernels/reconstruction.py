@@ -37,11 +37,17 @@ own pairs, whose gates depend on the two cameras alone).  ``voar.kernels.referen
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels._jit import jit
 from voar.kernels.visibility import _bilinear, camera_axes
+
+if TYPE_CHECKING:
+    from voar.kernels.scene import Scene
+    from voar.kernels.visibility import CameraViews
 
 ALPHA1 = math.pi / 16.0
 K1 = 32.0
@@ -87,7 +93,7 @@ SKY_RAYS = 5
 
 
 @jit
-def in_plane_rotation(a_axes, b_axes):
+def in_plane_rotation(a_axes: npt.NDArray[np.float64], b_axes: npt.NDArray[np.float64]) -> float:
     """Rotation (rad, [0, pi/2]) of image b's rows about image a's optical axis: the angle
     between a's right axis and b's right axis projected on a's image plane, folded so that a
     half turn counts as none (it maps image rows onto rows, which rectification undoes
@@ -103,7 +109,7 @@ def in_plane_rotation(a_axes, b_axes):
 
 
 @jit
-def ramp(deg, free, zero, floor):
+def ramp(deg: float, free: float, zero: float, floor: float) -> float:
     """1 up to ``free`` degrees, falling linearly to ``floor`` at ``zero`` and beyond."""
     if deg <= free:
         return 1.0
@@ -113,20 +119,27 @@ def ramp(deg, free, zero, floor):
 
 
 @jit
-def rotation_weight(kappa):
+def rotation_weight(kappa: float) -> float:
     """1 up to ROT_FREE_DEG, falling linearly to ROT_FLOOR at ROT_ZERO_DEG and beyond."""
     return ramp(math.degrees(kappa), ROT_FREE_DEG, ROT_ZERO_DEG, ROT_FLOOR)
 
 
 @jit
-def pair_rotation_weight(a_axes, b_axes):
+def pair_rotation_weight(a_axes: npt.NDArray[np.float64], b_axes: npt.NDArray[np.float64]) -> float:
     """``rotation_weight`` of the in-plane rotation between two images, the same both ways round."""
     kappa = 0.5 * (in_plane_rotation(a_axes, b_axes) + in_plane_rotation(b_axes, a_axes))
     return rotation_weight(kappa)
 
 
 @jit
-def _stereo_from(r_pos, r_axes, r_views, r_depth, o_pos, shared):
+def _stereo_from(
+    r_pos: npt.NDArray[np.float64],
+    r_axes: npt.NDArray[np.float64],
+    r_views: int,
+    r_depth: float,
+    o_pos: npt.NDArray[np.float64],
+    shared: int,
+) -> bool:
     """Whether photo r (position, axes, samples seen, mean depth), as the stereo step's
     reference, can take the photo at ``o_pos`` as a partner, sharing ``shared`` samples."""
     if r_views == 0 or shared < STEREO_OVERLAP * r_views:
@@ -140,7 +153,17 @@ def _stereo_from(r_pos, r_axes, r_views, r_depth, o_pos, shared):
 
 
 @jit
-def stereo_pair_of(a_pos, a_axes, a_views, a_depth, b_pos, b_axes, b_views, b_depth, shared):
+def stereo_pair_of(
+    a_pos: npt.NDArray[np.float64],
+    a_axes: npt.NDArray[np.float64],
+    a_views: int,
+    a_depth: float,
+    b_pos: npt.NDArray[np.float64],
+    b_axes: npt.NDArray[np.float64],
+    b_views: int,
+    b_depth: float,
+    shared: int,
+) -> bool:
     """Whether two photos sharing ``shared`` samples make a stereo pair the dense step can use
     (see STEREO_AXES_DEG)."""
     if a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2] < math.cos(math.radians(STEREO_AXES_DEG)):
@@ -149,7 +172,15 @@ def stereo_pair_of(a_pos, a_axes, a_views, a_depth, b_pos, b_axes, b_views, b_de
 
 
 @jit
-def stereo_pair(a, b, shared_ab, n_views, depth, cam_pos, cam_axes):
+def stereo_pair(
+    a: int,
+    b: int,
+    shared_ab: int,
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+) -> bool:
     """``stereo_pair_of`` cameras a and b of the per-camera tables."""
     return stereo_pair_of(cam_pos[a], cam_axes[a], n_views[a], depth[a], cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_ab)
 
@@ -172,7 +203,7 @@ PARALLAX = parallax_table()
 
 
 @jit
-def parallax_weight(cos_alpha, table):
+def parallax_weight(cos_alpha: float, table: npt.NDArray[np.float64]) -> float:
     """w1 w3 of the parallax angle, from the table."""
     t = math.sqrt(0.5 * (1.0 - min(max(cos_alpha, -1.0), 1.0))) * PARALLAX_TABLE_SIZE
     k = min(int(math.floor(t)), PARALLAX_TABLE_SIZE - 1)
@@ -181,7 +212,19 @@ def parallax_weight(cos_alpha, table):
 
 
 @jit
-def pair_credit(px, py, pz, nx, ny, nz, a_pos, b_pos, rot_w, far, table):
+def pair_credit(
+    px: float,
+    py: float,
+    pz: float,
+    nx: float,
+    ny: float,
+    nz: float,
+    a_pos: npt.NDArray[np.float64],
+    b_pos: npt.NDArray[np.float64],
+    rot_w: float,
+    far: float,
+    table: npt.NDArray[np.float64],
+) -> int:
     """q of one pair of cameras for one sample (see the module docstring), as a fixed-point int;
     ``rot_w`` is the pair's ``pair_rotation_weight``, ``table`` the ``PARALLAX`` table."""
     ax, ay, az = a_pos[0] - px, a_pos[1] - py, a_pos[2] - pz
@@ -202,7 +245,24 @@ def pair_credit(px, py, pz, nx, ny, nz, a_pos, b_pos, rot_w, far, table):
 
 
 @jit
-def add_pairs(index, handle, sign, views, slots, pair_q, shared, n_views, depth, xyz, normal, weight, cam_pos, cam_axes, far, table):
+def add_pairs(
+    index: npt.NDArray[np.int32],
+    handle: int,
+    sign: int,
+    views: npt.NDArray[np.int32],
+    slots: npt.NDArray[np.int16],
+    pair_q: npt.NDArray[np.int64],
+    shared: npt.NDArray[np.int32],
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    weight: npt.NDArray[np.float64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+    far: float,
+    table: npt.NDArray[np.float64],
+) -> None:
     """Add (sign 1) or remove (sign -1) camera ``handle``'s pairs on the samples it sees.
 
     ``slots[i, :views[i]]`` are the handles of the cameras seeing sample i, ``views`` counted
@@ -251,13 +311,13 @@ def add_pairs(index, handle, sign, views, slots, pair_q, shared, n_views, depth,
 
 
 @jit
-def sample_value(h):
+def sample_value(h: float) -> float:
     """A sample's credit in [0, 1) for its reconstructability ``h`` (see H_FIRST)."""
     return FIRST_SHARE * (1.0 - math.exp(-h / H_FIRST)) + (1.0 - FIRST_SHARE) * (1.0 - math.exp(-h / H_REDUNDANT))
 
 
 @jit
-def sample_values(pair_q):
+def sample_values(pair_q: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
     """``sample_value`` of every sample's fixed-point pair sum (0 where it has no pair)."""
     out = np.zeros(pair_q.shape[0])
     for i in range(pair_q.shape[0]):
@@ -267,7 +327,7 @@ def sample_values(pair_q):
 
 
 @jit
-def sample_credit(views, pair_q, weight):
+def sample_credit(views: npt.NDArray[np.int32], pair_q: npt.NDArray[np.int64], weight: npt.NDArray[np.float64]) -> float:
     """Sum over samples in scene order: w ``sample_value(h)`` for the surface, and the
     privacy samples' (negative) weight where any camera sees them."""
     total = 0.0
@@ -282,7 +342,15 @@ def sample_credit(views, pair_q, weight):
 
 
 @jit
-def is_partner(a_pos, a_axes, a_views, a_depth, b_pos, b_axes, shared):
+def is_partner(
+    a_pos: npt.NDArray[np.float64],
+    a_axes: npt.NDArray[np.float64],
+    a_views: int,
+    a_depth: float,
+    b_pos: npt.NDArray[np.float64],
+    b_axes: npt.NDArray[np.float64],
+    shared: int,
+) -> bool:
     """Whether the photo at ``b_pos`` is a stereo partner of photo a (module docstring), the
     two sharing ``shared`` samples."""
     if a_views == 0 or shared < PARTNER_OVERLAP * a_views:
@@ -298,7 +366,15 @@ def is_partner(a_pos, a_axes, a_views, a_depth, b_pos, b_axes, shared):
 
 
 @jit
-def partner_counts(active, shared, n_views, depth, cam_pos, cam_axes, out):
+def partner_counts(
+    active: npt.NDArray[np.bool_],
+    shared: npt.NDArray[np.int32],
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+    out: npt.NDArray[np.int64],
+) -> None:
     """out[h] = stereo partners of camera h (capped at 2; see the module docstring)."""
     n = active.shape[0]
     for a in range(n):
@@ -317,7 +393,9 @@ def partner_counts(active, shared, n_views, depth, cam_pos, cam_axes, out):
 
 
 @jit
-def overlap_rotations(active, shared, n_views, cam_axes):
+def overlap_rotations(
+    active: npt.NDArray[np.bool_], shared: npt.NDArray[np.int32], n_views: npt.NDArray[np.int64], cam_axes: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
     """In-plane rotation (deg) of every pair of active cameras sharing at least PARTNER_OVERLAP
     of the smaller one's samples (the report's ``overlap_rotation_deg``)."""
     n = active.shape[0]
@@ -338,7 +416,17 @@ def overlap_rotations(active, shared, n_views, cam_axes):
 
 
 @jit
-def sky_rays(pose, heights, gx0, gy0, cell, tan_h, tan_v, reach, step):
+def sky_rays(
+    pose: npt.NDArray[np.float64],
+    heights: npt.NDArray[np.float64],
+    gx0: float,
+    gy0: float,
+    cell: float,
+    tan_h: float,
+    tan_v: float,
+    reach: float,
+    step: float,
+) -> int:
     """How many of a SKY_RAYS x SKY_RAYS grid of image rays meet no terrain within ``reach``."""
     f = camera_axes(pose[3], pose[4])
     ny, nx = heights.shape
@@ -378,7 +466,7 @@ class PairState:
 
     SLOT_STEP = 8
 
-    def __init__(self, n_samples: int, n_handles: int):
+    def __init__(self, n_samples: int, n_handles: int) -> None:
         self.slots = np.full((n_samples, self.SLOT_STEP), -1, np.int16)
         self.pair_q = np.zeros(n_samples, np.int64)
         self.shared = np.zeros((n_handles, n_handles), np.int32)
@@ -410,7 +498,7 @@ class PairState:
             setattr(self, name, np.pad(getattr(self, name), (0, grow)))
         return n
 
-    def add(self, key: bytes, pose: np.ndarray, cam, views: np.ndarray, scene) -> None:
+    def add(self, key: bytes, pose: npt.NDArray[np.float64], cam: CameraViews, views: npt.NDArray[np.int32], scene: Scene) -> None:
         """Add one camera (its ``CameraViews`` ``cam``) before its views are counted in ``views``."""
         h = self._free_handle()
         if h >= np.iinfo(np.int16).max:
@@ -448,7 +536,7 @@ class PairState:
         )
         self.handles.setdefault(key, []).append(h)
 
-    def remove(self, key: bytes, cam, views: np.ndarray, scene) -> None:
+    def remove(self, key: bytes, cam: CameraViews, views: npt.NDArray[np.int32], scene: Scene) -> None:
         """Remove one camera holding pose ``key``, before its views leave ``views``."""
         h = self.handles[key].pop()
         if not self.handles[key]:
@@ -482,7 +570,7 @@ class PairState:
         return out
 
 
-def total_weight(scene) -> float:
+def total_weight(scene: Scene) -> float:
     """Sum of the surface samples' (positive) weights, the scale of the photo terms."""
     cached = scene.__dict__.get("_total_weight")
     if cached is None:
@@ -491,7 +579,7 @@ def total_weight(scene) -> float:
     return cached
 
 
-def network_score(views: np.ndarray, pairs: PairState, scene, n_cam: int) -> float:
+def network_score(views: npt.NDArray[np.int32], pairs: PairState, scene: Scene, n_cam: int) -> float:
     """Samples' reconstructability, plus the photos' partners, minus their sky."""
     value = sample_credit(views, pairs.pair_q, scene.weight)
     if n_cam:
@@ -501,7 +589,7 @@ def network_score(views: np.ndarray, pairs: PairState, scene, n_cam: int) -> flo
     return value
 
 
-def camera_sky(scene, pose: np.ndarray) -> int:
+def camera_sky(scene: Scene, pose: npt.NDArray[np.float64]) -> int:
     """Rays of the SKY_RAYS x SKY_RAYS grid from ``pose`` that see nothing of the site."""
     return int(
         sky_rays(

@@ -9,14 +9,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
+import shapely
 
 from voar.errors import CameraError
 from voar.kernels.fitness import OBJECTIVES
 from voar.kernels.parallax import pair_radius_m
 from voar.site.surface import StepSurface, step_surface
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import CameraSpec, FitnessSpec
+    from voar.kernels.visibility import SurfaceArrays
+    from voar.privacy import ScenePrivacy
+    from voar.privacy.zones import PrivateSamples
+    from voar.site import Site
+    from voar.site.samples import SurfaceSamples
+    from voar.site.terrain import TerrainGrid
 
 #: Terrain blocks (in cells) whose maximum height lets a line of sight skip a whole block.
 BLOCK_CELLS = 16
@@ -102,7 +114,7 @@ class Scene:
         return int(self.xyz.shape[0])
 
     @property
-    def surface_arrays(self) -> tuple:
+    def surface_arrays(self) -> SurfaceArrays:
         """The step surface as the kernel reads it: grad_col, grad_row, corner_col, corner_row, step_cell."""
         sf = self.surface
         return (sf.grad_col, sf.grad_row, sf.corner_col, sf.corner_row, sf.step_cell)
@@ -144,7 +156,7 @@ class Scene:
         return cached
 
 
-def far_limit_m(camera, far_m: float, target_gsd_m: float | None) -> float:
+def far_limit_m(camera: Camera, far_m: float, target_gsd_m: float | None) -> float:
     """The far plane: the job's limit, or the distance giving the target GSD if nearer (eq. 3.1)."""
     if target_gsd_m is None:
         return float(far_m)
@@ -152,9 +164,9 @@ def far_limit_m(camera, far_m: float, target_gsd_m: float | None) -> float:
 
 
 def build_scene(
-    samples,
-    terrain,
-    camera,
+    samples: SurfaceSamples | PrivateSamples,
+    terrain: TerrainGrid,
+    camera: Camera,
     *,
     near_m: float = 2.0,
     far_m: float = 45.0,
@@ -167,11 +179,11 @@ def build_scene(
     occlusion: bool = True,
     march_step: float = 1.0,
     min_parallax_deg: float = 0.0,
-    weights: np.ndarray | None = None,
-    private=None,
+    weights: npt.ArrayLike | None = None,
+    private: ScenePrivacy | None = None,
     surface: StepSurface | None = None,
     privacy: Scene | None = None,
-    overflight=None,
+    overflight: shapely.Geometry | None = None,
 ) -> Scene:
     """Pack samples, terrain and camera constants into a ``Scene``.
 
@@ -283,7 +295,16 @@ def block_maxima(heights: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-def scene_for(site, camera, camera_spec, fitness_spec, weights=None, private=None, privacy=None, overflight=None) -> Scene:
+def scene_for(
+    site: Site,
+    camera: Camera,
+    camera_spec: CameraSpec,
+    fitness_spec: FitnessSpec,
+    weights: npt.ArrayLike | None = None,
+    private: ScenePrivacy | None = None,
+    privacy: Scene | None = None,
+    overflight: shapely.Geometry | None = None,
+) -> Scene:
     """The scene of a job: its site's samples and terrain with the job's camera and fitness."""
     return build_scene(
         site.samples,

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import SimulateError
 from voar.kernels._jit import jit
@@ -59,7 +60,7 @@ GRADIENTS = np.array(
 
 
 @jit
-def _hash32(x):
+def _hash32(x: int | np.int64) -> int | np.int64:
     """A bijective 32-bit integer mix (two xorshift-multiply rounds) of 0 <= x < 2^32."""
     x = (((x >> 16) ^ x) * _MIX) & _M32
     x = (((x >> 16) ^ x) * _MIX) & _M32
@@ -67,7 +68,7 @@ def _hash32(x):
 
 
 @jit
-def _octave_fade(wavelength_m, footprint_m):
+def _octave_fade(wavelength_m: float, footprint_m: float) -> float:
     """Weight in [0, 1] of an octave: 1 for wavelength >= 4 footprints, 0 at <= 2, smoothstep between.
 
     Non-decreasing in the wavelength and non-increasing in the footprint.
@@ -81,18 +82,18 @@ def _octave_fade(wavelength_m, footprint_m):
 
 
 @jit
-def _quintic(t):
+def _quintic(t: float) -> float:
     return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
 
 
 @jit
-def _corner(h, fx, fy, fz):
+def _corner(h: int | np.int64, fx: float, fy: float, fz: float) -> float:
     g = h & 15
     return GRADIENTS[g, 0] * fx + GRADIENTS[g, 1] * fy + GRADIENTS[g, 2] * fz
 
 
 @jit
-def _gradient_noise(u, v, w, salt):
+def _gradient_noise(u: float, v: float, w: float, salt: int | np.int64) -> float:
     """Improved gradient noise of one octave at lattice coordinates (u, v, w)."""
     ix = math.floor(u)
     iy = math.floor(v)
@@ -133,7 +134,9 @@ def _gradient_noise(u, v, w, salt):
 
 
 @jit
-def _octave_tables(seed, base_wavelength_m, octaves):
+def _octave_tables(
+    seed: int | np.int64, base_wavelength_m: float, octaves: int
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
     """Per-octave wavelength, frequency, amplitude, hash salt and lattice offsets (octaves, 3)."""
     s = _hash32(seed & _M32)
     s = _hash32(s ^ ((seed >> 32) & _M32))
@@ -158,7 +161,14 @@ def _octave_tables(seed, base_wavelength_m, octaves):
 
 
 @jit
-def _solid_noise(points, footprint_m, seed, base_wavelength_m, octaves, out):
+def _solid_noise(
+    points: npt.NDArray[np.float64],
+    footprint_m: npt.NDArray[np.float64],
+    seed: int | np.int64,
+    base_wavelength_m: float,
+    octaves: int,
+    out: npt.NDArray[np.float64],
+) -> None:
     """out[i] = band-limited fractal gradient noise at points[i] (see the module docstring).
 
     points : (n, 3) float64, footprint_m : (n,) float64 >= 0, out : (n,) float64.

@@ -25,15 +25,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 
 from voar.errors import VoarError
 from voar.kernels._jit import jit
 
+if TYPE_CHECKING:
+    from voar.kernels.scene import Scene
+
 STATUS_OK = 0
 STATUS_BAD_POSE = -1
+
+#: ``Scene.surface_arrays``: a step surface's grad_col, grad_row, corner_col, corner_row and step_cell.
+SurfaceArrays = tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.uint8]
+]
 
 
 @dataclass(frozen=True)
@@ -64,7 +74,7 @@ class CameraViews:
 
 
 @jit
-def camera_axes(yaw_deg, pitch_deg):
+def camera_axes(yaw_deg: float, pitch_deg: float) -> tuple[float, float, float, float, float, float, float, float, float]:
     """(f, r, u) unit axes of a camera as 9 floats: forward, right, up."""
     yaw = math.radians(yaw_deg)
     pitch = math.radians(pitch_deg)
@@ -79,7 +89,7 @@ def camera_axes(yaw_deg, pitch_deg):
 
 
 @jit
-def _bilinear(heights, gx0, gy0, cell, x, y):
+def _bilinear(heights: npt.NDArray[np.float64], gx0: float, gy0: float, cell: float, x: float, y: float) -> float:
     ny, nx = heights.shape
     col = (x - gx0) / cell
     row = (gy0 - y) / cell
@@ -95,7 +105,19 @@ def _bilinear(heights, gx0, gy0, cell, x, y):
 
 
 @jit
-def _point_march(px, py, pz, qx, qy, qz, heights, gx0, gy0, cell, step):
+def _point_march(
+    px: float,
+    py: float,
+    pz: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    heights: npt.NDArray[np.float64],
+    gx0: float,
+    gy0: float,
+    cell: float,
+    step: float,
+) -> bool:
     """Plain march: every point at t = k / n, n = ceil(horizontal length / step), on or above
     the bilinear DSM (clamped at the grid edge).  Used for rays that leave the grid."""
     dx, dy, dz = qx - px, qy - py, qz - pz
@@ -110,7 +132,9 @@ def _point_march(px, py, pz, qx, qy, qz, heights, gx0, gy0, cell, step):
 
 
 @jit
-def _segment_clear(heights, c0, r0, u0, v0, dc, dr, z0, dz, length):
+def _segment_clear(
+    heights: npt.NDArray[np.float64], c0: int, r0: int, u0: float, v0: float, dc: float, dr: float, z0: float, dz: float, length: float
+) -> bool:
     """Whether the ray stays on or above the bilinear patch of cell (r0, c0) over a segment.
 
     Along the segment (s in [0, length], in units of the ray parameter) the patch height is a
@@ -141,7 +165,7 @@ def _segment_clear(heights, c0, r0, u0, v0, dc, dr, z0, dz, length):
 
 
 @jit
-def _boundary_hit(pc, pr, dc, dr, length, vc, vr, ec, er):
+def _boundary_hit(pc: float, pr: float, dc: float, dr: float, length: float, vc: float, vr: float, ec: float, er: float) -> float:
     """Ray parameter in (0, length) where the piece from (pc, pr) along (dc, dr) crosses the
     segment from the corner (vc, vr) to the edge point (ec, er); -1 where it does not."""
     wc = ec - vc
@@ -159,7 +183,7 @@ def _boundary_hit(pc, pr, dc, dr, length, vc, vr, ec, er):
 
 
 @jit
-def _edge_point(ac, ar, bc, br, on_col, value):
+def _edge_point(ac: float, ar: float, bc: float, br: float, on_col: bool, value: float) -> tuple[float, float]:
     """Where the segment from corner a to corner b meets the grid line col = value (on_col) or
     row = value: the point a pixel edge crosses the line between two nodes."""
     if on_col:
@@ -170,7 +194,22 @@ def _edge_point(ac, ar, bc, br, on_col, value):
 
 
 @jit
-def _step_cell_clear(heights, grad_col, grad_row, corner_col, corner_row, r0, c0, pc, pr, dc, dr, z0, dz, length):
+def _step_cell_clear(
+    heights: npt.NDArray[np.float64],
+    grad_col: npt.NDArray[np.float64],
+    grad_row: npt.NDArray[np.float64],
+    corner_col: npt.NDArray[np.float64],
+    corner_row: npt.NDArray[np.float64],
+    r0: int,
+    c0: int,
+    pc: float,
+    pr: float,
+    dc: float,
+    dr: float,
+    z0: float,
+    dz: float,
+    length: float,
+) -> bool:
     """Whether the ray stays on or above the step surface in cell (r0, c0) over a piece.
 
     The cell holds a step, so its four nodes' pixels meet at the fitted corner V with walls
@@ -228,7 +267,24 @@ def _step_cell_clear(heights, grad_col, grad_row, corner_col, corner_row, r0, c0
 
 
 @jit
-def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_max, block, cell_max, zmax, step):
+def _line_of_sight(
+    px: float,
+    py: float,
+    pz: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    heights: npt.NDArray[np.float64],
+    surf: SurfaceArrays,
+    gx0: float,
+    gy0: float,
+    cell: float,
+    block_max: npt.NDArray[np.float64],
+    block: int,
+    cell_max: npt.NDArray[np.float64],
+    zmax: float,
+    step: float,
+) -> bool:
     """True when the segment from p to the camera q never passes below the DSM's surface.
 
     Exact: the ray is split where it crosses grid lines and each piece is tested against its
@@ -319,7 +375,7 @@ def _line_of_sight(px, py, pz, qx, qy, qz, heights, surf, gx0, gy0, cell, block_
 
 
 @jit
-def _cone_reach(cos_axis, half_angle):
+def _cone_reach(cos_axis: float, half_angle: float) -> float:
     """Largest component along a unit direction e of unit vectors within ``half_angle`` of the
     axis f, given cos(angle(f, e)); never below 0 since the apex itself is in the cone."""
     theta = math.acos(min(max(cos_axis, -1.0), 1.0))
@@ -329,7 +385,21 @@ def _cone_reach(cos_axis, half_angle):
 
 
 @jit
-def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, cell_max, fparams, iparams, out_index, out_sector, out_dist):
+def _camera_views(
+    pose: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    bin_start: npt.NDArray[np.int64],
+    heights: npt.NDArray[np.float64],
+    surf: SurfaceArrays,
+    block_max: npt.NDArray[np.float64],
+    cell_max: npt.NDArray[np.float64],
+    fparams: npt.NDArray[np.float64],
+    iparams: npt.NDArray[np.int64],
+    out_index: npt.NDArray[np.int32],
+    out_sector: npt.NDArray[np.int8],
+    out_dist: npt.NDArray[np.float64],
+) -> int:
     """Fill the outputs with the samples seen from ``pose``; return their count or a status < 0.
 
     Scalars come packed (see ``Scene.fparams`` / ``Scene.iparams``) to keep the call cheap.
@@ -401,8 +471,21 @@ def _camera_views(pose, xyz, normal, bin_start, heights, surf, block_max, cell_m
 
 @jit
 def _shared_centre_views(
-    poses, xyz, normal, bin_start, heights, surf, block_max, cell_max, fparams, iparams, out_index, out_sector, out_dist, counts
-):
+    poses: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    bin_start: npt.NDArray[np.int64],
+    heights: npt.NDArray[np.float64],
+    surf: SurfaceArrays,
+    block_max: npt.NDArray[np.float64],
+    cell_max: npt.NDArray[np.float64],
+    fparams: npt.NDArray[np.float64],
+    iparams: npt.NDArray[np.int64],
+    out_index: npt.NDArray[np.int32],
+    out_sector: npt.NDArray[np.int8],
+    out_dist: npt.NDArray[np.float64],
+    counts: npt.NDArray[np.int64],
+) -> int:
     """``_camera_views`` of several poses with one camera centre (headings and pitches of one
     spot), each line of sight walked once for all of them: counts[p] samples of pose p go to
     out_index[p], out_sector[p], out_dist[p].  The same sets as one pose at a time, since
@@ -493,7 +576,7 @@ def _shared_centre_views(
     return STATUS_OK
 
 
-def shared_centre_views(scene, poses) -> list[CameraViews]:
+def shared_centre_views(scene: Scene, poses: npt.NDArray[np.float64]) -> list[CameraViews]:
     """``camera_views`` of poses (g, 5) that share one camera centre, in one pass.
 
     Raises
@@ -531,7 +614,7 @@ def shared_centre_views(scene, poses) -> list[CameraViews]:
     return views
 
 
-def camera_views(scene, pose) -> CameraViews:
+def camera_views(scene: Scene, pose: npt.NDArray[np.float64]) -> CameraViews:
     """The samples ``scene`` shows to a camera at ``pose`` (x, y, z, yaw_deg, pitch_deg).
 
     Raises
@@ -565,10 +648,11 @@ def camera_views(scene, pose) -> CameraViews:
     return views if scene.privacy is None else with_privacy(scene, pose, views)
 
 
-def with_privacy(scene, pose: np.ndarray, views: CameraViews) -> CameraViews:
+def with_privacy(scene: Scene, pose: npt.NDArray[np.float64], views: CameraViews) -> CameraViews:
     """``views`` with the privacy samples the camera sees under privacy's own rules (the
     privacy scene's far limit and incidence), and the overflight sample if the pose stands
     over a zone photos must keep off."""
+    assert scene.privacy is not None
     private = camera_views(scene.privacy, pose)
     index = scene.n_surface + scene.privacy.order[private.index]
     dist = private.dist_m
