@@ -15,10 +15,12 @@ from __future__ import annotations
 import dataclasses
 import threading
 from collections import Counter, OrderedDict
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels.fitness import (
     OBJECTIVE_RECONSTRUCTION,
@@ -33,6 +35,14 @@ from voar.kernels.fitness import (
 from voar.kernels.parallax import any_close, close_pairs, redundant_views, slot_changes_close
 from voar.kernels.reconstruction import PairState, camera_sky, network_score
 from voar.kernels.visibility import CameraViews, camera_views
+
+if TYPE_CHECKING:
+    from voar.kernels.scene import Scene
+
+#: A network's count arrays: views (n,) int32, sector_counts (n, sectors) int16, occupied (n,) int8.
+Counts = tuple[npt.NDArray[np.int32], npt.NDArray[np.int16], npt.NDArray[np.int8]]
+#: ``apply_changes``' camera arguments: index, sector, ptr and signs.
+Changes = tuple[npt.NDArray[np.int32], npt.NDArray[np.int8], npt.NDArray[np.int64], npt.NDArray[np.int64]]
 
 
 class NetworkState:
@@ -67,13 +77,25 @@ class NetworkState:
 
     __slots__ = ("keys", "score", "fixed", "pairs", "redundant", "_counts", "_base", "_changes", "_views")
 
-    def __init__(self, keys, views, sector_counts, occupied, score, pairs=None, fixed=None, redundant=None):
+    def __init__(
+        self,
+        keys: tuple[bytes, ...],
+        views: npt.NDArray[np.int32],
+        sector_counts: npt.NDArray[np.int16],
+        occupied: npt.NDArray[np.int8],
+        score: float,
+        pairs: PairState | None = None,
+        fixed: int | None = None,
+        redundant: npt.NDArray[np.int32] | None = None,
+    ) -> None:
         self.keys, self.score, self.fixed, self.pairs, self.redundant = keys, score, fixed, pairs, redundant
-        self._counts = (views, sector_counts, occupied)
-        self._base = self._changes = self._views = None
+        self._counts: Counts | None = (views, sector_counts, occupied)
+        self._base: NetworkState | None = None
+        self._changes: Changes | None = None
+        self._views: npt.NDArray[np.int32] | None = None
 
     @classmethod
-    def derived(cls, keys, fixed: int, base: NetworkState, changes: tuple) -> NetworkState:
+    def derived(cls, keys: tuple[bytes, ...], fixed: int, base: NetworkState, changes: Changes) -> NetworkState:
         """The state of ``base`` changed by ``changes`` (``apply_changes``' camera arguments)."""
         state = cls.__new__(cls)
         state.keys, state.fixed, state.score, state.pairs = keys, fixed, fixed / SCORE_SCALE, None
@@ -81,13 +103,14 @@ class NetworkState:
         state._counts, state._base, state._changes, state._views = None, base, changes, None
         return state
 
-    def _built(self):
+    def _built(self) -> Counts:
         counts = self._counts
         if counts is None:
             base, changes = self._base, self._changes
             if base is None:  # another thread built them meanwhile
+                assert self._counts is not None
                 return self._counts
-            counts = apply_changes(base.raw_views, base.sector_counts, base.occupied, *changes)
+            counts = apply_changes(base.raw_views, base.sector_counts, base.occupied, *cast(Changes, changes))
             self._counts = counts
             self._base = self._changes = None
         return counts
@@ -153,7 +176,7 @@ class Evaluator:
         Upper bound on cached (sample, camera) pairs; least recently used cameras go first.
     """
 
-    def __init__(self, scene, cache_views: int = 20_000_000):
+    def __init__(self, scene: Scene, cache_views: int = 20_000_000) -> None:
         self.scene = scene
         self.cache_views = int(cache_views)
         self._cache: OrderedDict[bytes, CameraViews] = OrderedDict()
@@ -170,11 +193,13 @@ class Evaluator:
         self._local = threading.local()
 
     # -- camera visibility -------------------------------------------------------------------
-    def camera(self, pose) -> CameraViews:
+    def camera(self, pose: npt.ArrayLike) -> CameraViews:
         """Visibility of one camera, from the cache when this exact pose was seen before."""
         return self.cameras(np.asarray(pose, dtype=np.float64)[None, :])[0]
 
-    def cameras(self, poses: np.ndarray, keys=None, map_fn=map) -> list[CameraViews]:
+    def cameras(
+        self, poses: np.ndarray, keys: Sequence[bytes] | None = None, map_fn: Callable[..., Iterable[CameraViews]] = map
+    ) -> list[CameraViews]:
         """Visibility of several cameras: one cache look-up pass, misses computed unlocked
         (by ``map_fn``: a thread pool's ``map`` computes them in parallel)."""
         keys = keys if keys is not None else [pose_key(p) for p in poses]
@@ -239,7 +264,14 @@ class Evaluator:
             return None
         return redundant
 
-    def _changes_parallax(self, parent, poses, removed, added, changed) -> bool:
+    def _changes_parallax(
+        self,
+        parent: NetworkState,
+        poses: npt.NDArray[np.float64],
+        removed: Mapping[bytes, int],
+        added: Mapping[bytes, int],
+        changed: Sequence[int] | npt.NDArray[np.integer] | None,
+    ) -> bool:
         """Whether a changed camera, in the parent or the child, has a camera close enough
         to share views without parallax (then the child's redundancy is counted afresh)."""
         radius = self.scene.parallax_radius_m
@@ -259,7 +291,9 @@ class Evaluator:
         gone = [i for i in range(len(parent.keys)) if parent.keys[i] in removed]
         return bool(any_close(before[gone], before, np.array(gone, np.int64), radius))
 
-    def derive(self, parent: NetworkState, poses: np.ndarray, changed=None) -> NetworkState:
+    def derive(
+        self, parent: NetworkState, poses: npt.NDArray[np.float64], changed: Sequence[int] | npt.NDArray[np.integer] | None = None
+    ) -> NetworkState:
         """Evaluate ``poses`` starting from a related network's state.
 
         Cameras are an unordered multiset: only poses not in the parent are added and only
@@ -308,7 +342,15 @@ class Evaluator:
                 add_views(cam.index, cam.sector, 1, views, sectors, occupied)
         return self._finish(keys, views, sectors, occupied, pairs)
 
-    def _derive_counts(self, parent, keys, poses, changed, removed, added) -> NetworkState:
+    def _derive_counts(
+        self,
+        parent: NetworkState,
+        keys: tuple[bytes, ...],
+        poses: npt.NDArray[np.float64],
+        changed: Sequence[int] | npt.NDArray[np.integer] | None,
+        removed: Mapping[bytes, int],
+        added: Mapping[bytes, int],
+    ) -> NetworkState:
         """``derive`` under a count-based objective: the score changed by the samples the
         changed cameras see, the counts left to build when they are read."""
         position = {keys[i]: i for i in (changed if changed is not None else range(len(keys))) if keys[i] in added}
@@ -344,6 +386,7 @@ class Evaluator:
         )
         with self._lock:
             self.evaluations += 1
+        assert parent.fixed is not None
         return NetworkState.derived(keys, parent.fixed + int(delta), parent, (index, sector, ptr, signs))
 
     def _scratch_arrays(self) -> list:
@@ -363,7 +406,15 @@ class Evaluator:
             self._local.scratch = scratch
         return scratch
 
-    def _finish(self, keys, views, sectors, occupied, pairs=None, redundant=None) -> NetworkState:
+    def _finish(
+        self,
+        keys: tuple[bytes, ...],
+        views: npt.NDArray[np.int32],
+        sectors: npt.NDArray[np.int16],
+        occupied: npt.NDArray[np.int8],
+        pairs: PairState | None = None,
+        redundant: npt.NDArray[np.int32] | None = None,
+    ) -> NetworkState:
         s = self.scene
         fixed = None
         if pairs is not None:
@@ -385,7 +436,9 @@ class Evaluator:
             redundant=redundant,
         )
 
-    def evaluate_population(self, population, parents=None, threads: int = 1) -> list[NetworkState]:
+    def evaluate_population(
+        self, population: npt.NDArray[np.float64], parents: Sequence[NetworkState | None] | None = None, threads: int = 1
+    ) -> list[NetworkState]:
         """States of every candidate network in ``population`` (P, n_cam, 5).
 
         ``parents``, if given, holds for each candidate a related state to start from (or None).

@@ -8,9 +8,16 @@ the kernels so that, without fastmath, the two agree exactly rather than to a to
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+import numpy.typing as npt
 import shapely
+
+if TYPE_CHECKING:
+    from voar.kernels.scene import Scene
+    from voar.site.surface import StepSurface
 
 
 def camera_axes(yaw_deg: float, pitch_deg: float) -> np.ndarray:
@@ -23,7 +30,7 @@ def camera_axes(yaw_deg: float, pitch_deg: float) -> np.ndarray:
     return np.stack([f, r, u])
 
 
-def bilinear(heights: np.ndarray, gx0: float, gy0: float, cell: float, x, y) -> np.ndarray:
+def bilinear(heights: np.ndarray, gx0: float, gy0: float, cell: float, x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
     """Bilinear DSM height at points (clamped to the grid)."""
     ny, nx = heights.shape
     col = np.clip((np.asarray(x) - gx0) / cell, 0.0, nx - 1.0)
@@ -36,7 +43,9 @@ def bilinear(heights: np.ndarray, gx0: float, gy0: float, cell: float, x, y) -> 
     return top * (1.0 - fr) + bottom * fr
 
 
-def surface_height(heights: np.ndarray, surface, gx0: float, gy0: float, cell: float, x, y) -> np.ndarray:
+def surface_height(
+    heights: np.ndarray, surface: StepSurface | None, gx0: float, gy0: float, cell: float, x: npt.ArrayLike, y: npt.ArrayLike
+) -> np.ndarray:
     """Height of the DSM's surface at points (clamped to the grid): bilinear, except in cells
     holding a step, where the point takes the pixel plane of the node whose sector around the
     cell's fitted corner holds it (the surface the kernels' line of sight walks)."""
@@ -55,10 +64,22 @@ def surface_height(heights: np.ndarray, surface, gx0: float, gy0: float, cell: f
     cc, cr = surface.corner_col, surface.corner_row
     vc, vr = cc[r0 + 1, c0 + 1], cr[r0 + 1, c0 + 1]
 
-    def on_row(ac, ar, bc, br, value):
+    def on_row(
+        ac: npt.NDArray[np.float64],
+        ar: npt.NDArray[np.float64],
+        bc: npt.NDArray[np.float64],
+        br: npt.NDArray[np.float64],
+        value: npt.NDArray[np.float64],
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         return ac + (value - ar) / (br - ar) * (bc - ac), value
 
-    def on_col(ac, ar, bc, br, value):
+    def on_col(
+        ac: npt.NDArray[np.float64],
+        ar: npt.NDArray[np.float64],
+        bc: npt.NDArray[np.float64],
+        br: npt.NDArray[np.float64],
+        value: npt.NDArray[np.float64],
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         return value, ar + (value - ac) / (bc - ac) * (br - ar)
 
     ends = [
@@ -82,7 +103,16 @@ def surface_height(heights: np.ndarray, surface, gx0: float, gy0: float, cell: f
     return out
 
 
-def point_march(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, cell, step, surface=None) -> np.ndarray:
+def point_march(
+    start: np.ndarray,
+    camera_xyz: np.ndarray,
+    heights: npt.NDArray[np.float64],
+    gx0: float,
+    gy0: float,
+    cell: float,
+    step: float,
+    surface: StepSurface | None = None,
+) -> np.ndarray:
     """(k,) bool: every interior point at t = j / n (n = ceil(horizontal length / step)) is on
     or above the (clamped) DSM's surface (``surface_height``; bilinear without ``surface``),
     for rays from ``start`` (k, 3) to the camera."""
@@ -98,7 +128,16 @@ def point_march(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, ce
     return out
 
 
-def line_of_sight(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, cell, step, surface=None) -> np.ndarray:
+def line_of_sight(
+    start: np.ndarray,
+    camera_xyz: np.ndarray,
+    heights: npt.NDArray[np.float64],
+    gx0: float,
+    gy0: float,
+    cell: float,
+    step: float,
+    surface: StepSurface | None = None,
+) -> np.ndarray:
     """(k,) bool: the segment from each start to the camera never passes below the DSM's surface.
 
     Cut every ray where it crosses grid lines; on each piece the patch height is quadratic in
@@ -162,14 +201,26 @@ def line_of_sight(start: np.ndarray, camera_xyz: np.ndarray, heights, gx0, gy0, 
     return out
 
 
-def step_cell_clear(heights, surface, r0, c0, pc, pr, dc, dr, z0, dz, length) -> bool:
+def step_cell_clear(
+    heights: npt.NDArray[np.float64],
+    surface: StepSurface,
+    r0: int,
+    c0: int,
+    pc: float,
+    pr: float,
+    dc: float,
+    dr: float,
+    z0: float,
+    dz: float,
+    length: float,
+) -> bool:
     """Whether a ray piece in a step cell stays on or above its pixels (see the kernel's
     ``_step_cell_clear``): cut the piece at every pixel edge leaving the fitted corner, find
     each part's node by its midpoint's angle around the corner, compare both ends."""
     cc, cr = surface.corner_col, surface.corner_row
     vc, vr = cc[r0 + 1, c0 + 1], cr[r0 + 1, c0 + 1]
 
-    def edge_point(ac, ar, bc, br, on_col, value):
+    def edge_point(ac: float, ar: float, bc: float, br: float, on_col: bool, value: float) -> tuple[float, float]:
         if on_col:
             w = (value - ac) / (bc - ac)
             return value, ar + w * (br - ar)
@@ -215,7 +266,9 @@ def step_cell_clear(heights, surface, r0, c0, pc, pr, dc, dr, z0, dz, length) ->
     return True
 
 
-def camera_views(scene, pose, step_m: float | None = None):
+def camera_views(
+    scene: Scene, pose: Sequence[float] | npt.NDArray[np.float64], step_m: float | None = None
+) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int8], npt.NDArray[np.float64]]:
     """(index, sector, dist_m) of the samples seen from ``pose``, index sorted ascending.
 
     With ``step_m`` the line of sight is the plain point march at that step instead of the
@@ -260,18 +313,21 @@ def camera_views(scene, pose, step_m: float | None = None):
             azimuth += 2.0 * math.pi
         sector[k] = min(int(azimuth / width), scene.sectors - 1)
     index, dist = index.astype(np.int32), dist[index]
-    if getattr(scene, "privacy", None) is not None:
-        p_index, _, p_dist = camera_views(scene.privacy, pose, step_m)
-        p_index = scene.n_surface + scene.privacy.order[p_index]
+    privacy = getattr(scene, "privacy", None)
+    if privacy is not None:
+        p_index, _, p_dist = camera_views(privacy, pose, step_m)
+        p_index = scene.n_surface + privacy.order[p_index]
         if scene.overflight is not None and scene.overflight.intersects(shapely.Point(cx, cy)):
             p_index, p_dist = np.append(p_index, scene.overflight_index), np.append(p_dist, 0.0)
         index = np.concatenate([index, p_index.astype(np.int32)])
         sector = np.concatenate([sector, np.zeros(p_index.size, np.int8)])
         dist = np.concatenate([dist, p_dist])
-    return index, sector, dist
+    return cast("npt.NDArray[np.int32]", index), sector, dist
 
 
-def network_counts(scene, poses):
+def network_counts(
+    scene: Scene, poses: Sequence[Sequence[float]] | npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """(views (n,), sector_counts (n, sectors)) for a whole network; under the count-based
     objectives views are effective views (``parallax_redundancy`` taken off)."""
     views = np.zeros(scene.n, np.int64)
@@ -285,7 +341,7 @@ def network_counts(scene, poses):
     return views, sectors
 
 
-def parallax_redundancy(scene, poses) -> np.ndarray:
+def parallax_redundancy(scene: Scene, poses: npt.ArrayLike) -> np.ndarray:
     """Per sample, its views less its classes of alike views: two views are alike when their
     cameras are closer than ``scene.parallax_radius_m`` and the rays from the sample to them
     are less than the threshold apart; classes are the connected groups of alike views."""
@@ -296,7 +352,7 @@ def parallax_redundancy(scene, poses) -> np.ndarray:
         cams = [k for k in range(len(poses)) if i in seen[k]]
         group = {k: k for k in cams}
 
-        def root(k, group=group):
+        def root(k: int, group: dict[int, int] = group) -> int:
             while group[k] != k:
                 k = group[k]
             return k
@@ -313,7 +369,11 @@ def parallax_redundancy(scene, poses) -> np.ndarray:
     return out
 
 
-def score(scene, poses, counts=None) -> float:
+def score(
+    scene: Scene,
+    poses: Sequence[Sequence[float]] | npt.NDArray[np.float64],
+    counts: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]] | None = None,
+) -> float:
     """The fitness of ``fitness.score`` (thesis eq. 3.2 or the coverage objective), summed in
     scene order; ``counts`` the network's ``network_counts`` if already known."""
     views, sectors = counts if counts is not None else network_counts(scene, poses)
@@ -331,7 +391,11 @@ def score(scene, poses, counts=None) -> float:
     return total / scale
 
 
-def coverage(scene, poses, counts=None) -> dict:
+def coverage(
+    scene: Scene,
+    poses: Sequence[Sequence[float]] | npt.NDArray[np.float64],
+    counts: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]] | None = None,
+) -> dict:
     views, _ = counts if counts is not None else network_counts(scene, poses)
     positive = scene.weight > 0
     area = scene.area_m2[positive]
@@ -345,7 +409,9 @@ def coverage(scene, poses, counts=None) -> dict:
     }
 
 
-def solid_noise_reference(points, footprint_m, seed, base_wavelength_m, octaves) -> np.ndarray:
+def solid_noise_reference(
+    points: npt.ArrayLike, footprint_m: npt.ArrayLike, seed: int, base_wavelength_m: float, octaves: int
+) -> np.ndarray:
     """(n,) band-limited fractal gradient noise of ``texture.solid_noise``, vectorised over points.
 
     Every octave is computed for every point (faded octaves with weight 0); the hash uses the
@@ -358,24 +424,28 @@ def solid_noise_reference(points, footprint_m, seed, base_wavelength_m, octaves)
         dtype=np.float64,
     )  # fmt: skip
 
-    def hash32(x):
+    def hash32(x: int | npt.NDArray[np.int64]) -> int | npt.NDArray[np.int64]:
         x = (((x >> 16) ^ x) * mix) & m32
         x = (((x >> 16) ^ x) * mix) & m32
         return (x >> 16) ^ x
 
-    def quintic(t):
+    def quintic(t: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
 
-    def corner(h, fx, fy, fz):
+    def corner(
+        h: int | npt.NDArray[np.int64], fx: npt.NDArray[np.float64], fy: npt.NDArray[np.float64], fz: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.float64]:
         g = gradients[h & 15]
         return g[:, 0] * fx + g[:, 1] * fy + g[:, 2] * fz
 
-    def gradient_noise(u, v, w, salt):
+    def gradient_noise(
+        u: npt.NDArray[np.float64], v: npt.NDArray[np.float64], w: npt.NDArray[np.float64], salt: int | npt.NDArray[np.int64]
+    ) -> npt.NDArray[np.float64]:
         i = [np.floor(c).astype(np.int64) for c in (u, v, w)]
         fx, fy, fz = u - i[0], v - i[1], w - i[2]
         lo = [c & m32 for c in i]
         hi = [(c + 1) & m32 for c in i]
-        n = {}
+        n: dict[tuple[int, int, int], npt.NDArray[np.float64]] = {}
         for a, (xa, dx) in enumerate(((lo[0], 0.0), (hi[0], 1.0))):
             hx = hash32(salt ^ xa)
             for b, (yb, dy) in enumerate(((lo[1], 0.0), (hi[1], 1.0))):
@@ -416,7 +486,7 @@ def solid_noise_reference(points, footprint_m, seed, base_wavelength_m, octaves)
     return total / np.maximum(weight_sum, 1.0)
 
 
-def reconstruction_score(scene, poses) -> float:
+def reconstruction_score(scene: Scene, poses: npt.ArrayLike) -> float:
     """The reconstruction objective (``voar.kernels.reconstruction``) from scratch: every pair
     of cameras seeing each sample, every pair of photos for partners, every sky ray marched."""
     from voar.kernels import reconstruction as rc
@@ -479,7 +549,7 @@ def reconstruction_score(scene, poses) -> float:
     return total
 
 
-def _stereo_pair(a, b, poses, axes, sets, depths) -> bool:
+def _stereo_pair(a: int, b: int, poses: npt.NDArray[np.float64], axes: list[np.ndarray], sets: list[set[int]], depths: list[float]) -> bool:
     """Whether photos a and b make a pair the dense step can use (``reconstruction.stereo_pair``)."""
     from voar.kernels import reconstruction as rc
 
@@ -497,7 +567,7 @@ def _stereo_pair(a, b, poses, axes, sets, depths) -> bool:
     return False
 
 
-def _in_plane_rotation(a, b) -> float:
+def _in_plane_rotation(a: np.ndarray, b: np.ndarray) -> float:
     """Angle between a's right axis and b's right axis projected on a's image plane, a half turn
     counting as none."""
     p = b[1] - (b[1] @ a[0]) * a[0]
@@ -514,7 +584,15 @@ def _sample_value(h: float) -> float:
     return rc.FIRST_SHARE * first + (1.0 - rc.FIRST_SHARE) * redundant
 
 
-def _pair_q(point, normal, a, a_axes, b, b_axes, far) -> float:
+def _pair_q(
+    point: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    a: npt.NDArray[np.float64],
+    a_axes: npt.NDArray[np.float64],
+    b: npt.NDArray[np.float64],
+    b_axes: npt.NDArray[np.float64],
+    far: float,
+) -> float:
     from voar.kernels import reconstruction as rc
 
     va, vb = a - point, b - point
@@ -534,14 +612,14 @@ def _pair_q(point, normal, a, a_axes, b, b_axes, far) -> float:
     return w13 * w2 * cos_t * rot
 
 
-def _ramp(deg, free, zero, floor) -> float:
+def _ramp(deg: float, free: float, zero: float, floor: float) -> float:
     """1 up to ``free``, linear down to ``floor`` at ``zero`` and beyond."""
     if deg <= free:
         return 1.0
     return floor if deg >= zero else 1.0 - (1.0 - floor) * (deg - free) / (zero - free)
 
 
-def _sky_misses(scene, pose) -> int:
+def _sky_misses(scene: Scene, pose: npt.NDArray[np.float64]) -> int:
     """Rays of the sky grid that meet no terrain within twice the far limit, marched at the cell."""
     from voar.kernels import reconstruction as rc
 
@@ -569,7 +647,13 @@ def _sky_misses(scene, pose) -> int:
     return misses
 
 
-def flight_estimate_s(pos, yaw, home, params, fixed_s) -> float:
+def flight_estimate_s(
+    pos: npt.NDArray[np.float64],
+    yaw: npt.NDArray[np.float64],
+    home: npt.NDArray[np.float64],
+    params: npt.NDArray[np.float64],
+    fixed_s: float,
+) -> float:
     """``voar.kernels.flight.flight_estimate_s`` in NumPy: the leg costs as whole arrays, the
     nearest-neighbour tour and the 2-opt passes written out plainly."""
     pos, yaw = np.asarray(pos, float), np.asarray(yaw, float)
