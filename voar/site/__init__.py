@@ -6,7 +6,7 @@ import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
@@ -15,6 +15,9 @@ from voar.site.crs import LocalFrame
 from voar.site.samples import SurfaceSamples, make_samples
 from voar.site.surface import StepSurface, step_surface
 from voar.site.terrain import TerrainGrid, TerrainRequest, load_terrain
+
+if TYPE_CHECKING:
+    from voar.config import SiteSpec
 
 __all__ = ["Site", "build_site", "LocalFrame", "SurfaceSamples", "TerrainGrid"]
 
@@ -83,7 +86,7 @@ class Site:
         }
 
 
-def build_site(spec, resolve: Callable[[str], str] = str) -> Site:
+def build_site(spec: SiteSpec, resolve: Callable[[str], str] = str) -> Site:
     """Build a site from a ``SiteSpec`` (``resolve`` makes relative paths absolute)."""
     from voar.site.aoi import load_aoi
     from voar.site.demo import builtin_aoi, builtin_site
@@ -99,6 +102,7 @@ def build_site(spec, resolve: Callable[[str], str] = str) -> Site:
         cell_m = spec.cell_m or builtin.cell_m
         margin_m = builtin.margin_m if spec.margin_m is None else spec.margin_m
     else:
+        assert spec.aoi is not None and spec.dem is not None  # SiteSpec asks for both without a demo
         aoi = load_aoi(resolve(spec.aoi), name=spec.aoi_name)
         dem_path = resolve(spec.dem)
         dem_context = contextlib.nullcontext(dem_path)
@@ -144,5 +148,5 @@ def build_site(spec, resolve: Callable[[str], str] = str) -> Site:
     )
 
 
-def _stack(xy) -> np.ndarray:
+def _stack(xy: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     return np.column_stack(xy)

@@ -44,6 +44,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyogrio
@@ -161,7 +162,7 @@ def aoi_from_geojson(obj: dict, source: str = "inline", name: str | None = None)
     return _choose(candidates, "geometry" if bare else "feature", doc, source, name, hint, notes)
 
 
-def validate_polygon(geom, source: str) -> Polygon | MultiPolygon:
+def validate_polygon(geom: shapely.Geometry, source: str) -> Polygon | MultiPolygon:
     """Check that a WGS84 geometry (x = longitude, y = latitude) can serve as an area of interest.
 
     ``geom`` is a shapely Polygon, MultiPolygon or GeometryCollection of them; ``source`` says what it is, for
@@ -188,7 +189,9 @@ class _Candidate:
     label: str = ""  # "'North field'" or "#2 (unnamed)", given by `_choose` unless set before
 
 
-def _read_features(data, doc: str, kind: str, crs=None, fail=_UNREADABLE) -> tuple[list[_Candidate], list[str]]:
+def _read_features(
+    data: str | bytes, doc: str, kind: str, crs: tuple[pyproj.Transformer | None, str] | None = None, fail: tuple[str, str] = _UNREADABLE
+) -> tuple[list[_Candidate], list[str]]:
     """The features of the layers in ``data`` (a path or bytes) that may hold polygons, and notes on the reading."""
     # ``crs``, a (transformer, label) pair, overrides the layers' CRS; ``fail`` is what to say if GDAL fails.
     layers = _gdal(pyogrio.list_layers, data, doc, fail)
@@ -206,7 +209,7 @@ def _read_features(data, doc: str, kind: str, crs=None, fail=_UNREADABLE) -> tup
     return candidates, notes
 
 
-def _gdal(read: Callable, data, doc: str, fail: tuple[str, str], **kwargs):
+def _gdal(read: Callable[..., Any], data: str | bytes, doc: str, fail: tuple[str, str], **kwargs: Any) -> Any:
     """Call a pyogrio reader, turning GDAL's errors into one-sentence SiteErrors."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", "Non closed ring", RuntimeWarning)  # `_shapes` closes them, the note says so
@@ -225,7 +228,7 @@ def _may_hold_polygons(geometry_type: str) -> bool:
     return "polygon" in t or "surface" in t or not any(w in t for w in ("point", "line", "string", "curve"))
 
 
-def _feature_names(fields, values, count: int) -> list[str | None]:
+def _feature_names(fields: Sequence[str] | np.ndarray, values: Sequence[np.ndarray], count: int) -> list[str | None]:
     """Each feature's name: its first non-blank ``name`` field (spelled so first, then in any case), else ``id``."""
     fields = [str(f) for f in fields]
     columns = sorted(
@@ -236,15 +239,16 @@ def _feature_names(fields, values, count: int) -> list[str | None]:
     return [next((str(v).strip() for v in row if not _blank(v)), None) for row in rows]
 
 
-def _blank(value) -> bool:
+def _blank(value: object) -> bool:
     return value is None or (isinstance(value, float) and np.isnan(value)) or not str(value).strip()
 
 
-def _shapes(wkb, transformer) -> tuple[list[Polygon], list[str], int]:
+def _shapes(wkb: bytes | None, transformer: pyproj.Transformer | None) -> tuple[list[Polygon], list[str], int]:
     """A feature's polygons in WGS84, the types of its other geometries, and how many open rings were closed."""
     geom = shapely.from_wkb(wkb, on_invalid="fix") if wkb is not None else None  # "fix" closes open rings
     if geom is None:  # no geometry, or one GEOS cannot build (a line of a single point)
         return [], ["no geometry" if wkb is None else "unreadable geometry"], 0
+    assert wkb is not None
     closings = max(0, (len(shapely.to_wkb(geom)) - len(wkb)) // 16)  # each closing added a 2D point, 16 bytes
     parts = list(_flatten(geom))
     polygons = [p for p in parts if isinstance(p, Polygon)]
@@ -266,7 +270,7 @@ def _snap_tiny_gap(poly: Polygon) -> tuple[Polygon, int]:
     return Polygon(rings[0], rings[1:]), snapped
 
 
-def _to_wgs84(crs, doc: str, label: str | None = None) -> tuple[pyproj.Transformer | None, str]:
+def _to_wgs84(crs: str | None, doc: str, label: str | None = None) -> tuple[pyproj.Transformer | None, str]:
     """A transformer from ``crs`` to WGS84 longitude/latitude (None when none is needed), and the CRS's label."""
     if crs is None:
         raise SiteError(
@@ -336,7 +340,7 @@ def _check_kml(kml: bytes, doc: str) -> tuple[bytes, dict[str | None, int]]:
     return etree.tostring(root.getroottree(), xml_declaration=True, encoding="UTF-8"), order
 
 
-def _parse_json(raw: bytes, doc: str):
+def _parse_json(raw: bytes, doc: str) -> Any:
     if not raw.strip():
         raise _empty(doc)
     try:
@@ -359,7 +363,7 @@ def _geojson_crs_name(obj: dict) -> str | None:
 # Choosing among placemarks / features, and validation
 
 
-def _choose(candidates: list[_Candidate], unit: str, doc: str, source: str, name, hint: str, notes: list[str]) -> Aoi:
+def _choose(candidates: list[_Candidate], unit: str, doc: str, source: str, name: str | None, hint: str, notes: list[str]) -> Aoi:
     """Pick the named candidates or merge all of them, validate, and build the `Aoi`."""
     name = name if name and name.strip() else None
     for i, c in enumerate(candidates, start=1):
@@ -403,7 +407,7 @@ def _choose(candidates: list[_Candidate], unit: str, doc: str, source: str, name
     return Aoi(polygon=polygon, name=aoi_name, source=source, note="; ".join([what, *notes]))
 
 
-def _validate(geom, subject: str) -> Polygon | MultiPolygon:
+def _validate(geom: shapely.Geometry, subject: str) -> Polygon | MultiPolygon:
     """Implementation of `validate_polygon`, with ``subject`` already phrased for messages."""
     what = _cap(subject)
     if not isinstance(geom, shapely.Geometry):
@@ -482,7 +486,7 @@ def _check_range(xy: np.ndarray, what: str) -> None:
     )
 
 
-def _flatten(geom) -> Iterator:
+def _flatten(geom: shapely.Geometry) -> Iterator:
     """Leaf geometries of a (possibly nested) collection; MultiPolygons split into Polygons."""
     if hasattr(geom, "geoms"):
         for g in geom.geoms:

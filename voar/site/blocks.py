@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 from affine import Affine
 
@@ -32,7 +33,7 @@ def blocks_aoi_utm() -> shapely.Polygon:
     return shapely.box(x0, y0, x0 + SIZE[0], y0 + SIZE[1])
 
 
-def blocks_ground(x, y) -> np.ndarray:
+def blocks_ground(x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
     """Height of the bare hills at UTM points."""
     u = (np.asarray(x, np.float64) - ORIGIN[0]) / SIZE[0]
     v = (np.asarray(y, np.float64) - ORIGIN[1]) / SIZE[1]
@@ -53,7 +54,7 @@ def blocks_features() -> list[dict]:
     return out
 
 
-def blocks_heights(x, y) -> np.ndarray:
+def blocks_heights(x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
     """The DSM surface: the hills, or a structure's top where one stands."""
     x = np.asarray(x, np.float64)
     y = np.asarray(y, np.float64)

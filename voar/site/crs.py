@@ -6,10 +6,13 @@ distortion a few kilometres past the border is far below a drone survey's tolera
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from pyproj import CRS, Transformer
 
 WGS84 = CRS.from_epsg(4326)
@@ -66,19 +69,19 @@ class LocalFrame:
             self._cache[key] = Transformer.from_crs(src, dst, always_xy=True)
         return self._cache[key]
 
-    def to_local(self, lon_deg, lat_deg) -> tuple[np.ndarray, np.ndarray]:
+    def to_local(self, lon_deg: npt.ArrayLike, lat_deg: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """WGS84 lon/lat (degrees) -> local x, y (metres)."""
         x, y = self._transformer(True).transform(np.asarray(lon_deg, float), np.asarray(lat_deg, float))
         return np.asarray(x), np.asarray(y)
 
-    def to_lonlat(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
+    def to_lonlat(self, x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Local x, y (metres) -> WGS84 lon/lat (degrees)."""
         lon, lat = self._transformer(False).transform(np.asarray(x_m, float), np.asarray(y_m, float))
         return np.asarray(lon), np.asarray(lat)
 
-    def __getstate__(self):
+    def __getstate__(self) -> dict[str, int]:
         return {"epsg": self.epsg}
 
-    def __setstate__(self, state):
+    def __setstate__(self, state: Mapping[str, Any]) -> None:
         object.__setattr__(self, "epsg", state["epsg"])
         object.__setattr__(self, "_cache", {})

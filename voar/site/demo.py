@@ -9,15 +9,20 @@ from __future__ import annotations
 
 import contextlib
 import difflib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import resources
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
+from affine import Affine
 from rasterio.io import MemoryFile
 
 from voar.errors import SiteError
+
+if TYPE_CHECKING:
+    from voar.site.aoi import Aoi
 
 _DATA = resources.files("voar.site") / "data"
 
@@ -40,12 +45,12 @@ def _data_file(name: str) -> str:
 
 
 @contextlib.contextmanager
-def _vendored(name: str):
+def _vendored(name: str) -> Iterator[str]:
     yield _data_file(name)
 
 
 @contextlib.contextmanager
-def _memory_dem(heights, transform, crs):
+def _memory_dem(heights: np.ndarray, transform: Affine, crs: str) -> Iterator[Any]:
     """A DSM generated in code, as an open in-memory GeoTIFF for the ordinary loader."""
     ny, nx = heights.shape
     profile = dict(driver="GTiff", width=nx, height=ny, count=1, dtype="float32", crs=crs, transform=transform)
@@ -57,7 +62,7 @@ def _memory_dem(heights, transform, crs):
 
 
 @contextlib.contextmanager
-def _mill_dem():
+def _mill_dem() -> Iterator[Any]:
     from voar.site.mill import mill_dsm
 
     with _memory_dem(*mill_dsm(cell_m=0.25)) as ds:
@@ -65,7 +70,7 @@ def _mill_dem():
 
 
 @contextlib.contextmanager
-def _blocks_dem():
+def _blocks_dem() -> Iterator[Any]:
     from voar.site.blocks import blocks_dsm
 
     with _memory_dem(*blocks_dsm(cell_m=0.25)) as ds:
@@ -154,7 +159,7 @@ def builtin_site(name: str) -> BuiltinSite:
         raise SiteError(f"There is no built-in site '{name}': {hint}") from None
 
 
-def builtin_aoi(site: BuiltinSite):
+def builtin_aoi(site: BuiltinSite) -> Aoi:
     """The built-in site's AOI as an ``Aoi``."""
     from voar.site.aoi import Aoi, load_aoi
 

@@ -41,6 +41,7 @@ import functools
 import math
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 from affine import Affine
 
@@ -306,12 +307,12 @@ def mill_ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return _ground(x.ravel(), y.ravel()).reshape(x.shape)
 
 
-def mill_to_slope_frame(x, y) -> tuple[np.ndarray, np.ndarray]:
+def mill_to_slope_frame(x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """UTM (x, y) to the slope frame (s uphill at azimuth 70 degrees, u across), metres."""
     return _to_local(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
 
 
-def mill_from_slope_frame(s, u) -> tuple[np.ndarray, np.ndarray]:
+def mill_from_slope_frame(s: npt.ArrayLike, u: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Slope-frame (s, u) back to UTM (x, y), metres."""
     s = np.asarray(s, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)

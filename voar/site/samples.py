@@ -108,7 +108,9 @@ def make_samples(
     )
 
 
-def _node_samples(grid, aoi_local, surface, roof_min_m, roof_window_m):
+def _node_samples(
+    grid: TerrainGrid, aoi_local: shapely.Geometry, surface: StepSurface, roof_min_m: float, roof_window_m: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One sample per node inside the AOI, at its pixel's centre; normals from the pixel's slope.
 
     Away from steps the pixel's centre is the node.  Beside a step the pixel ends at the
@@ -140,7 +142,7 @@ def _node_samples(grid, aoi_local, surface, roof_min_m, roof_window_m):
     return xyz[inside], normal[inside], (c * c * share * stretch)[inside], kind[inside]
 
 
-def _cell_share_inside(aoi_local, gx_m, gy_m, c) -> np.ndarray:
+def _cell_share_inside(aoi_local: shapely.Geometry, gx_m: np.ndarray, gy_m: np.ndarray, c: float) -> np.ndarray:
     """Share of each node's cell (the square of side c around it) that lies inside the AOI.
 
     Summed over nodes this gives the AOI's area exactly, so area-weighted coverage is a share
@@ -155,7 +157,9 @@ def _cell_share_inside(aoi_local, gx_m, gy_m, c) -> np.ndarray:
     return share
 
 
-def _wall_samples(grid, aoi_local, step, axis: int, surface: StepSurface):
+def _wall_samples(
+    grid: TerrainGrid, aoi_local: shapely.Geometry, step: float, axis: int, surface: StepSurface
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Samples up the faces between neighbouring nodes that step by more than ``step``.
 
     ``axis=1`` handles faces between columns, ``axis=0`` between rows.  Each crossing's face

@@ -83,7 +83,7 @@ def face_inset(max_coarsened: bool) -> float:
     return MAX_COARSENED_INSET if max_coarsened else 0.0
 
 
-def face_crossings(surface: StepSurface, rows: np.ndarray, cols: np.ndarray, axis: int):
+def face_crossings(surface: StepSurface, rows: np.ndarray, cols: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where each crossing's face meets the line between its nodes, and the face's length.
 
     Crossing k is between node (rows[k], cols[k]) and the next node along ``axis``; its face
@@ -107,7 +107,7 @@ def face_crossings(surface: StepSurface, rows: np.ndarray, cols: np.ndarray, axi
     return col, row, np.hypot(bc - ac, br - ar)
 
 
-def face_normals_xy(surface: StepSurface, rows, cols, axis: int, outward_axis: np.ndarray) -> np.ndarray:
+def face_normals_xy(surface: StepSurface, rows: np.ndarray, cols: np.ndarray, axis: int, outward_axis: np.ndarray) -> np.ndarray:
     """(k, 2) unit normal (x east, y north) of each crossing's face, on ``outward_axis``'s side."""
     a = (rows, cols + 1) if axis == 1 else (rows + 1, cols)
     b = (rows + 1, cols + 1)
@@ -119,12 +119,14 @@ def face_normals_xy(surface: StepSurface, rows, cols, axis: int, outward_axis: n
     return np.where(((n * outward_axis).sum(axis=1) < 0)[:, None], -n, n)
 
 
-def pixel_height(surface: StepSurface, heights: np.ndarray, r: np.ndarray, c: np.ndarray, col, row) -> np.ndarray:
+def pixel_height(
+    surface: StepSurface, heights: np.ndarray, r: np.ndarray | np.integer, c: np.ndarray | np.integer, col: np.ndarray, row: np.ndarray
+) -> np.ndarray:
     """Height of node (r, c)'s pixel plane at grid position (col, row)."""
     return heights[r, c] + surface.grad_col[r, c] * (col - c) + surface.grad_row[r, c] * (row - r)
 
 
-def pixel_centroids(surface: StepSurface):
+def pixel_centroids(surface: StepSurface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centre and area of every node's pixel, the quadrilateral of its fitted corners.
 
     Returns (col, row, area) (ny, nx) in grid units.  Away from steps the pixel is the
@@ -158,7 +160,7 @@ CORNER_PULL = 0.05
 CORNER_REACH = 0.45
 
 
-def _crossing_points(rows, cols, t, axis):
+def _crossing_points(rows: np.ndarray, cols: np.ndarray, t: np.ndarray, axis: int) -> np.ndarray:
     """(k, 2) points a fraction t along each crossing's node pair from (rows, cols), as x = col
     and y = -row (a frame east and north, so the face normals apply unchanged)."""
     if axis == 1:
@@ -166,7 +168,7 @@ def _crossing_points(rows, cols, t, axis):
     return np.stack([cols.astype(np.float64), -(rows + t)], axis=-1)
 
 
-def _mid_level_crossing(z, smooth, r0, c0, r1, c1):
+def _mid_level_crossing(z: np.ndarray, smooth: np.ndarray, r0: np.ndarray, c0: np.ndarray, r1: np.ndarray, c1: np.ndarray) -> np.ndarray:
     """Where along node pair (r0, c0)-(r1, c1), from 0 to 1, the smoothed DSM passes mid step."""
     mid = 0.5 * (z[r0, c0] + z[r1, c1])
     s0, s1 = smooth[r0, c0], smooth[r1, c1]
@@ -175,7 +177,7 @@ def _mid_level_crossing(z, smooth, r0, c0, r1, c1):
     return np.clip(t, 0.1, 0.9)
 
 
-def fitted_corners(z, step, inset=0.0):
+def fitted_corners(z: np.ndarray, step: float, inset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(ny + 1, nx + 1) column and row of the pixel corners, each fitted to its cell's steps.
 
     The corner between nodes (i-1, j-1), (i-1, j), (i, j-1) and (i, j) minimises
@@ -316,7 +318,7 @@ GRADIENT_SIGMA_CELLS = 1.0
 TENSOR_SIGMA_CELLS = 2.0
 
 
-def _smoothed_gradient(z: np.ndarray):
+def _smoothed_gradient(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(d/dx, d/dy) of the DSM smoothed over ``GRADIENT_SIGMA_CELLS``, per cell (x east, y north)."""
     smooth = ndimage.gaussian_filter(np.asarray(z, np.float64), sigma=GRADIENT_SIGMA_CELLS, mode="nearest")
     d_rows, d_cols = np.gradient(smooth)

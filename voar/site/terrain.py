@@ -10,10 +10,13 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 import rasterio
 import rasterio.fill
 import shapely
@@ -26,6 +29,9 @@ from scipy import ndimage
 
 from voar.errors import SiteError, SiteFileError
 from voar.site.crs import LocalFrame
+
+#: What ``open_raster`` opens: a path, a URL (``http(s)://``, ``/vsi...``) or an open rasterio dataset.
+RasterSource: TypeAlias = str | os.PathLike[str] | rasterio.io.DatasetReaderBase
 
 #: Vertical units a user may name, as metres per unit.
 Z_UNITS = {"m": 1.0, "ft": 0.3048, "us-ft": 1200.0 / 3937.0}
@@ -110,24 +116,24 @@ class TerrainGrid:
             return known
         return ndimage.binary_erosion(known, structure=np.ones((3, 3), bool), border_value=1)
 
-    def nearest_node(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
+    def nearest_node(self, x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(row, col) of the node nearest each local point (clamped to the grid), any shape."""
         ny, nx = self.shape
         col = np.clip(np.rint((np.asarray(x_m, float) - self.x0_m) / self.cell_m), 0, nx - 1).astype(np.intp)
         row = np.clip(np.rint((self.y0_m - np.asarray(y_m, float)) / self.cell_m), 0, ny - 1).astype(np.intp)
         return row, col
 
-    def height_at(self, x_m, y_m) -> np.ndarray:
+    def height_at(self, x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> np.ndarray:
         """Bilinear height at local points (clamped to the grid edge), any shape."""
         return self._bilinear(self.heights_m, x_m, y_m)
 
-    def unknown_at(self, x_m, y_m) -> np.ndarray:
+    def unknown_at(self, x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> np.ndarray:
         """True where a point's height draws on an unknown node (``height_at``'s four), any shape."""
         if self.state is None:
             return np.zeros(np.broadcast(np.asarray(x_m), np.asarray(y_m)).shape, bool)
         return self._bilinear((self.state == UNKNOWN).astype(np.float64), x_m, y_m) > 0.0
 
-    def _bilinear(self, z: np.ndarray, x_m, y_m) -> np.ndarray:
+    def _bilinear(self, z: np.ndarray, x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> np.ndarray:
         ny, nx = z.shape
         col = np.clip((np.asarray(x_m, float) - self.x0_m) / self.cell_m, 0.0, nx - 1.0)
         row = np.clip((self.y0_m - np.asarray(y_m, float)) / self.cell_m, 0.0, ny - 1.0)
@@ -155,7 +161,7 @@ class TerrainRequest:
 
 
 @contextlib.contextmanager
-def open_raster(source):
+def open_raster(source: RasterSource) -> Iterator[Any]:
     """Open a path, URL or in-memory dataset, turning GDAL failures into ``SiteError``."""
     if isinstance(source, rasterio.io.DatasetReaderBase):
         yield source
@@ -173,7 +179,7 @@ def open_raster(source):
         yield ds
 
 
-def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str]]:
+def load_terrain(source: RasterSource, request: TerrainRequest) -> tuple[TerrainGrid, list[str]]:
     """Read a DEM/DSM and resample it onto the local grid covering the AOI bbox plus margin.
 
     The margin stops where the raster does (a note says how far it was shrunk); what remains
@@ -223,7 +229,7 @@ def load_terrain(source, request: TerrainRequest) -> tuple[TerrainGrid, list[str
     return grid, notes
 
 
-def _label(source, ds) -> str:
+def _label(source: RasterSource, ds: Any) -> str:
     if isinstance(source, rasterio.io.DatasetReaderBase):
         return ds.name
     return os.fspath(source)
@@ -241,7 +247,9 @@ def _grid_for(request: TerrainRequest) -> tuple[Affine, tuple[int, int]]:
     return Affine(c, 0.0, x_left - c / 2, 0.0, -c, y_top + c / 2), (ny, nx)
 
 
-def _grid_within(request: TerrainRequest, footprint, label: str, notes: list[str]):
+def _grid_within(
+    request: TerrainRequest, footprint: shapely.Geometry, label: str, notes: list[str]
+) -> tuple[Affine, tuple[int, int], np.ndarray]:
     """The grid of ``_grid_for`` with its margin cut back, side by side, to where the raster is.
 
     Sides are peeled one row or column at a time, the side with the most nodes beyond the raster
@@ -299,7 +307,7 @@ def _grid_within(request: TerrainRequest, footprint, label: str, notes: list[str
     return cropped, (r1 - r0 + 1, c1 - c0 + 1), beyond[r0 : r1 + 1, c0 : c1 + 1]
 
 
-def _footprint_local(ds, frame: LocalFrame) -> shapely.Geometry:
+def _footprint_local(ds: Any, frame: LocalFrame) -> shapely.Geometry:
     """The raster's extent as a polygon in the local frame (edges densified before projecting)."""
     box = shapely.box(*ds.bounds)
     step = max(ds.bounds.right - ds.bounds.left, ds.bounds.top - ds.bounds.bottom) / 64
@@ -308,7 +316,7 @@ def _footprint_local(ds, frame: LocalFrame) -> shapely.Geometry:
     return shapely.geometry.shape(geom)
 
 
-def _check_coverage(footprint, request: TerrainRequest, label: str) -> None:
+def _check_coverage(footprint: shapely.Geometry, request: TerrainRequest, label: str) -> None:
     aoi = request.aoi_local
     share = footprint.intersection(aoi).area / aoi.area
     if share <= 0.0:
@@ -319,7 +327,7 @@ def _check_coverage(footprint, request: TerrainRequest, label: str) -> None:
         )
 
 
-def _vertical_factor(ds, z_unit: str, label: str, notes: list[str]) -> float:
+def _vertical_factor(ds: Any, z_unit: str, label: str, notes: list[str]) -> float:
     """Metres per height unit: named by the user, or read from the CRS."""
     if z_unit != "auto":
         return Z_UNITS[z_unit]
@@ -343,7 +351,7 @@ def _vertical_factor(ds, z_unit: str, label: str, notes: list[str]) -> float:
     return 1.0
 
 
-def _source_cell_m(ds, frame: LocalFrame) -> float:
+def _source_cell_m(ds: Any, frame: LocalFrame) -> float:
     """Approximate source cell size in metres at the raster centre."""
     crs = CRS.from_wkt(ds.crs.to_wkt())
     res_x, res_y = ds.res
@@ -368,7 +376,7 @@ def _resampling(name: str, src_cell_m: float, dst_cell_m: float, notes: list[str
     return Resampling.bilinear
 
 
-def _read_window(ds, request: TerrainRequest, dst_transform: Affine, shape) -> tuple[np.ndarray, Affine]:
+def _read_window(ds: Any, request: TerrainRequest, dst_transform: Affine, shape: tuple[int, int]) -> tuple[np.ndarray, Affine]:
     """Read the part of band 1 that the local grid needs, nodata as NaN."""
     ny, nx = shape
     c = request.cell_m
@@ -462,7 +470,7 @@ def _stand_in_heights(heights: np.ndarray, unknown: np.ndarray) -> np.ndarray:
     return out
 
 
-def _aoi_mask(aoi_local, transform: Affine, cell_m: float, shape) -> np.ndarray:
+def _aoi_mask(aoi_local: shapely.Geometry, transform: Affine, cell_m: float, shape: tuple[int, int]) -> np.ndarray:
     """(ny, nx) bool: grid nodes inside the AOI."""
     ny, nx = shape
     xs = transform.c + cell_m * (np.arange(nx) + 0.5)
