@@ -29,8 +29,10 @@ import math
 import numbers
 import re
 from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import CameraError
 
@@ -239,7 +241,7 @@ class Camera:
         """Pixel size on the sensor, mm: the larger of sensor_w/image_w and sensor_h/image_h."""
         return max(self.sensor_w_mm / self.image_w_px, self.sensor_h_mm / self.image_h_px)
 
-    def gsd_m(self, distance_m):
+    def gsd_m(self, distance_m: npt.ArrayLike) -> float | np.ndarray:
         """Ground sample distance at a distance along the optical axis (thesis eq. 3.1).
 
         ``H = h d / f`` is the far-plane height at distance ``d``; one pixel of it is
@@ -265,7 +267,7 @@ class Camera:
         gsd = distances * (self.pixel_pitch_mm / self.focal_mm)
         return float(gsd) if gsd.ndim == 0 else gsd
 
-    def distance_for_gsd_m(self, gsd_m) -> float:
+    def distance_for_gsd_m(self, gsd_m: npt.ArrayLike) -> float:
         """Distance at which one pixel covers ``gsd_m`` metres: the inverse of :meth:`gsd_m`.
 
         This is the thesis' far plane: the farthest a camera may be from a surface and still
@@ -300,7 +302,7 @@ class Camera:
         distance = gsd * (self.focal_mm / self.pixel_pitch_mm)
         return float(distance) if distance.ndim == 0 else distance  # type: ignore[return-value]  # an array for an array
 
-    def footprint_m(self, distance_m) -> tuple[float, float]:
+    def footprint_m(self, distance_m: npt.ArrayLike) -> tuple[float, float]:
         """Size of the image on a plane perpendicular to the optical axis at a distance.
 
         Parameters
@@ -585,7 +587,7 @@ def get_camera(name: str) -> Camera:
 _REQUIRED_CUSTOM = ("sensor_w_mm", "sensor_h_mm", "focal_mm", "image_w_px", "image_h_px")
 
 
-def custom_camera(**fields_) -> Camera:
+def custom_camera(**fields_: Any) -> Camera:
     """Build a camera that is not in the catalog, checking every value.
 
     Parameters

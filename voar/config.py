@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import difflib
 import tomllib
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from voar.errors import ConfigError
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 
 class _Section(BaseModel):
@@ -374,7 +378,7 @@ class Job:
         return str(p if p.is_absolute() else (self.base_dir / p).resolve())
 
 
-def section_values(cls, section) -> dict:
+def section_values(cls: type[DataclassInstance], section: BaseModel) -> dict[str, Any]:
     """The fields of dataclass ``cls`` taken from a job section of the same field names."""
     return {name: getattr(section, name) for name in cls.__dataclass_fields__}
 
@@ -469,7 +473,7 @@ def _describe(err: dict, where: str) -> str:
     return f"{where}: {'.'.join(loc)} is invalid{shown}: {msg}."
 
 
-def _model_at(path: list[str]):
+def _model_at(path: list[str]) -> type[BaseModel] | None:
     model: type[BaseModel] = JobSpec
     for part in path:
         field = model.model_fields.get(part)
@@ -484,7 +488,7 @@ def _model_at(path: list[str]):
     return model
 
 
-def _suggest(word: str, choices) -> str:
+def _suggest(word: str, choices: Collection[str]) -> str:
     close = difflib.get_close_matches(word, list(choices), n=1)
     if close:
         return f"did you mean '{close[0]}'?"

@@ -3,16 +3,26 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.config import CameraSpec, FitnessSpec
 from voar.errors import ConfigError
 from voar.kernels import reconstruction as rc
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.scene import Scene, scene_for
+from voar.kernels.visibility import CameraViews
 from voar.site.samples import KIND_WALL
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import JobSpec
+    from voar.privacy import Privacy
+    from voar.site import Site
 
 
 @dataclass(frozen=True)
@@ -51,7 +61,7 @@ class Evaluation:
     camera_views: np.ndarray
 
 
-def check_poses(poses) -> np.ndarray:
+def check_poses(poses: npt.ArrayLike) -> np.ndarray:
     """(n_cam, 5) float64 or a ConfigError saying what is wrong."""
     arr = np.asarray(poses, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 5 or arr.shape[0] == 0:
@@ -63,7 +73,12 @@ def check_poses(poses) -> np.ndarray:
 
 
 def evaluate(
-    site, camera, poses, fitness: FitnessSpec | None = None, optics: CameraSpec | None = None, scene: Scene | None = None
+    site: Site,
+    camera: Camera,
+    poses: npt.ArrayLike,
+    fitness: FitnessSpec | None = None,
+    optics: CameraSpec | None = None,
+    scene: Scene | None = None,
 ) -> Evaluation:
     """Score a camera network on a site.
 
@@ -132,7 +147,7 @@ def evaluate(
     )
 
 
-def reconstruction_metrics(scene: Scene, poses: np.ndarray, site, pairs=None) -> dict:
+def reconstruction_metrics(scene: Scene, poses: np.ndarray, site: Site, pairs: rc.PairState | Sequence[CameraViews] | None = None) -> dict:
     """What the reconstruction objective sees in a network, whatever objective planned it.
 
     ``pairs`` is the network's ``PairState`` if its scene scores the reconstruction objective,
@@ -166,7 +181,7 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site, pairs=None) ->
     return out
 
 
-def _pair_state(scene: Scene, poses: np.ndarray, per_camera=None) -> rc.PairState:
+def _pair_state(scene: Scene, poses: np.ndarray, per_camera: Sequence[CameraViews] | None = None) -> rc.PairState:
     """The reconstruction objective's counts of a network scored under another objective."""
     if per_camera is None:
         per_camera = Evaluator(scene).cameras(poses)
@@ -191,7 +206,16 @@ class Plan:
     first_evaluation: Evaluation
 
 
-def evaluate_plan(site, camera, scene, spec, poses: np.ndarray, first_poses: np.ndarray, privacy, say=None) -> Plan:
+def evaluate_plan(
+    site: Site,
+    camera: Camera,
+    scene: Scene,
+    spec: JobSpec,
+    poses: np.ndarray,
+    first_poses: np.ndarray,
+    privacy: Privacy,
+    say: Callable[[str], object] | None = None,
+) -> Plan:
     """Repair and evaluate stage: drop exact repeats, move photos off private views in forbid
     mode (``voar.privacy.repair_photos``), and score the network and the search's start."""
     from voar.poses import distinct_poses

@@ -23,13 +23,20 @@ forward along each line.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
 
 from voar.errors import ConfigError
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import GridSpec, JobSpec, NetworkSpec
+    from voar.kernels.scene import Scene
+    from voar.site import Site
 
 __all__ = [
     "GridPlan",
@@ -96,7 +103,7 @@ class GridPlan:
         return int(self.line.max()) + 1 if self.line.size else 0
 
 
-def grid_altitude_for_gsd(camera, gsd_m) -> float:
+def grid_altitude_for_gsd(camera: Camera, gsd_m: float) -> float:
     """Flight height at which a nadir photo over flat ground has the given GSD.
 
     Parameters
@@ -119,7 +126,7 @@ def grid_altitude_for_gsd(camera, gsd_m) -> float:
     return float(camera.distance_for_gsd_m(gsd_m))
 
 
-def grid_spacing_m(camera, altitude_m: float, front_overlap: float, side_overlap: float) -> tuple[float, float]:
+def grid_spacing_m(camera: Camera, altitude_m: float, front_overlap: float, side_overlap: float) -> tuple[float, float]:
     """Photo and line spacing of a nadir grid with the camera's long side across the track.
 
     Parameters
@@ -140,7 +147,7 @@ def grid_spacing_m(camera, altitude_m: float, front_overlap: float, side_overlap
     return along_m * (1.0 - front_overlap), across_m * (1.0 - side_overlap)
 
 
-def longest_edge_angle_deg(aoi_local) -> float:
+def longest_edge_angle_deg(aoi_local: shapely.Geometry) -> float:
     """Direction of the longest edge of the AOI's exterior ring(s), degrees from north clockwise.
 
     Vertices on a straight edge (within 1 mm) do not split it.  For a MultiPolygon the longest
@@ -189,7 +196,7 @@ class _Pass:
     v_range: tuple[float, float]
 
     @classmethod
-    def build(cls, aoi_local, angle_deg: float, centre: tuple[float, float]) -> _Pass:
+    def build(cls, aoi_local: shapely.Geometry, angle_deg: float, centre: tuple[float, float]) -> _Pass:
         a = math.radians(angle_deg)
         s, c = math.sin(a), math.cos(a)
         cx, cy = centre
@@ -259,7 +266,7 @@ class _Pass:
         return owner[starts].astype(np.intp), u0[starts], seg_u1
 
 
-def _photos_per_segment(length_m: np.ndarray, photo_spacing_m) -> np.ndarray:
+def _photos_per_segment(length_m: np.ndarray, photo_spacing_m: float | np.ndarray) -> np.ndarray:
     """(m,) photos on each segment: both ends, at most ``photo_spacing_m`` apart; one on a sliver."""
     intervals = np.ceil(length_m / photo_spacing_m - _REL_TOL)
     n = np.maximum(intervals, 1.0) + 1.0
@@ -317,7 +324,7 @@ def _pass_photos(
 # --- the plan ------------------------------------------------------------------------------
 
 
-def _check_altitude(altitude_m: float, what: str, network) -> None:
+def _check_altitude(altitude_m: float, what: str, network: NetworkSpec) -> None:
     if not math.isfinite(altitude_m) or not (network.min_agl_m <= altitude_m <= network.ceiling_agl_m):
         raise ConfigError(
             f"The grid altitude from {what} is {altitude_m:.4g} m, outside "
@@ -326,7 +333,7 @@ def _check_altitude(altitude_m: float, what: str, network) -> None:
         )
 
 
-def _scan_altitudes_m(network, top_m: float | None = None) -> np.ndarray:
+def _scan_altitudes_m(network: NetworkSpec, top_m: float | None = None) -> np.ndarray:
     lo = float(network.min_agl_m)
     hi = float(network.ceiling_agl_m if top_m is None else top_m)
     k = np.arange(int(math.floor((hi - lo) / ALTITUDE_STEP_M + _REL_TOL)) + 1)
@@ -345,7 +352,14 @@ _MAX_FRONT_CHANGE = 0.10
 _EXACT_ALTITUDES = 12
 
 
-def _exact_count(photos: int, altitude_m: float, front: float, side: float, scan: np.ndarray, counts) -> tuple[float, float, str]:
+def _exact_count(
+    photos: int,
+    altitude_m: float,
+    front: float,
+    side: float,
+    scan: np.ndarray,
+    counts: Callable[[np.ndarray, float | np.ndarray, float], np.ndarray],
+) -> tuple[float, float, str]:
     """(altitude, front overlap, note): the grid of exactly ``photos`` photos nearest the chosen
     one.  The front overlap moves the photos along their lines, which changes the count a line
     or two at a time (not always upward: clipped lines round differently), so every step of
@@ -388,7 +402,7 @@ def _exact_count(photos: int, altitude_m: float, front: float, side: float, scan
     )
 
 
-def standard_grid(site, camera, spec, network) -> GridPlan:
+def standard_grid(site: Site, camera: Camera, spec: GridSpec, network: NetworkSpec) -> GridPlan:
     """Plan the standard lawn-mower photo survey of a site.
 
     Parameters
@@ -441,7 +455,7 @@ def standard_grid(site, camera, spec, network) -> GridPlan:
 
     front, side = float(spec.front_overlap), float(spec.side_overlap)
 
-    def counts(altitudes_m: np.ndarray, front=front, side: float = side) -> np.ndarray:
+    def counts(altitudes_m: np.ndarray, front: float | np.ndarray = front, side: float = side) -> np.ndarray:
         """Photo count at each altitude (and front overlap: a scalar, or one per altitude)."""
         altitudes_m, fronts = np.broadcast_arrays(np.asarray(altitudes_m, dtype=float), np.asarray(front, dtype=float))
         spacing = np.array([grid_spacing_m(camera, h, f, side) for h, f in zip(altitudes_m, fronts)])
@@ -572,7 +586,7 @@ class Baseline:
     evaluation: Any  # voar.evaluate.Evaluation
 
 
-def baseline(site, camera, scene, grid_spec, spec) -> Baseline:
+def baseline(site: Site, camera: Camera, scene: Scene, grid_spec: GridSpec, spec: JobSpec) -> Baseline:
     """Baseline stage: the standard grid of the job (``grid_spec``, photos defaulting to the
     network's) and how it scores on ``scene``."""
     from voar.evaluate import evaluate

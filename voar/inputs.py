@@ -8,12 +8,16 @@ read the job the same way.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from voar.camera import Camera, custom_camera, get_camera
 from voar.config import Job
 from voar.site import Site, build_site
+
+if TYPE_CHECKING:
+    from voar.config import GridSpec
 
 
 @dataclass(frozen=True)
@@ -28,7 +32,7 @@ class Inputs:
     problem: Any  # voar.optimize.problem.Problem
 
 
-def load_inputs(job: Job, say=None) -> Inputs:
+def load_inputs(job: Job, say: Callable[[str], object] | None = None) -> Inputs:
     """Load stage: read the site and camera, set up privacy, build the scene and the problem."""
     from voar.kernels.scene import scene_for
     from voar.optimize.flight import flight_term_for
@@ -60,7 +64,7 @@ def site_for(job: Job) -> Site:
     return build_site(job.spec.site, resolve=job.resolve)
 
 
-def grid_spec_for(job: Job):
+def grid_spec_for(job: Job) -> GridSpec:
     """The job's grid settings, with the photo count defaulting to the network's."""
     spec = job.spec.grid
     if spec.photos is None and spec.altitude_agl_m is None and spec.gsd_m is None:

@@ -15,12 +15,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
 
 from voar.grid import GridPlan, standard_grid
 from voar.site.samples import KIND_ROOF, KIND_WALL
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import GridSpec, NetworkSpec
+    from voar.site import Site
 
 OBLIQUE_PITCH_DEG = -45.0
 
@@ -33,7 +39,7 @@ class Structure:
     wall_area_m2: float
 
 
-def site_structures(site) -> list[Structure]:
+def site_structures(site: Site) -> list[Structure]:
     """The site's structures, largest wall area first."""
     s = site.samples
     t = site.terrain
@@ -66,7 +72,15 @@ def site_structures(site) -> list[Structure]:
     return sorted(out, key=lambda st: -st.wall_area_m2)
 
 
-def grid_with_obliques(site, camera, spec, network, per_structure: int = 8, max_share: float = 0.4, far_m: float | None = None) -> GridPlan:
+def grid_with_obliques(
+    site: Site,
+    camera: Camera,
+    spec: GridSpec,
+    network: NetworkSpec,
+    per_structure: int = 8,
+    max_share: float = 0.4,
+    far_m: float | None = None,
+) -> GridPlan:
     """A nadir grid plus oblique orbits about the largest structures, ``network.photos`` in all.
 
     ``spec`` is the job's grid section with ``photos`` set (the total); the grid is planned

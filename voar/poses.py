@@ -10,18 +10,23 @@ from __future__ import annotations
 import csv
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import ConfigError
 from voar.fileio import atomic_path
+
+if TYPE_CHECKING:
+    from voar.site.crs import LocalFrame
 
 LOCAL = ("x", "y", "z")
 GEO = ("lat", "lon", "alt")
 ANGLES = ("yaw_deg", "pitch_deg")
 
 
-def read_poses(path: str | os.PathLike, frame) -> np.ndarray:
+def read_poses(path: str | os.PathLike, frame: LocalFrame) -> np.ndarray:
     """(n, 5) local poses from a CSV or Parquet file."""
     path = Path(path)
     if not path.is_file():
@@ -51,7 +56,7 @@ def read_poses(path: str | os.PathLike, frame) -> np.ndarray:
     return poses
 
 
-def write_poses(path: str | os.PathLike, poses: np.ndarray, frame) -> Path:
+def write_poses(path: str | os.PathLike, poses: np.ndarray, frame: LocalFrame) -> Path:
     """Write poses with local and WGS84 columns; format from the suffix (.csv or .parquet)."""
     path = Path(path)
     lon, lat = frame.to_lonlat(poses[:, 0], poses[:, 1])
@@ -107,7 +112,7 @@ def _read_columns(path: Path) -> dict:
     return {name: [r[i] for r in body] for i, name in enumerate(header)}
 
 
-def _floats(values, name: str, path: Path) -> np.ndarray:
+def _floats(values: npt.ArrayLike, name: str, path: Path) -> np.ndarray:
     try:
         return np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as exc:
