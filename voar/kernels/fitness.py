@@ -17,15 +17,12 @@ the terms of the samples a changed camera sees: it does not depend on how it was
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 
 from voar.kernels._jit import jit
-
-if TYPE_CHECKING:
-    from voar.kernels.scene import Scene
 
 
 @jit
@@ -244,7 +241,20 @@ def coverage(
                 out[4] += 1.0
 
 
-def coverage_metrics(views: npt.NDArray[np.int32], scene: Scene) -> dict[str, float]:
+class CoverageScene(Protocol):
+    """What ``coverage_metrics`` reads of a scene (``voar.kernels.scene.Scene``)."""
+
+    @property
+    def area_m2(self) -> npt.NDArray[np.float64]: ...
+
+    @property
+    def weight(self) -> npt.NDArray[np.float64]: ...
+
+    @property
+    def min_views(self) -> int: ...
+
+
+def coverage_metrics(views: npt.NDArray[np.int32], scene: CoverageScene) -> dict[str, float]:
     """Coverage and functional coverage, area-weighted and by count, as plain floats."""
     out = np.zeros(6)
     coverage(views, scene.area_m2, scene.weight, scene.min_views, out)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -23,15 +23,44 @@ from voar.site.surface import StepSurface, step_surface
 if TYPE_CHECKING:
     from voar.camera import Camera
     from voar.config import CameraSpec, FitnessSpec
-    from voar.kernels.visibility import SurfaceArrays
-    from voar.privacy import ScenePrivacy
-    from voar.privacy.zones import PrivateSamples
     from voar.site import Site
-    from voar.site.samples import SurfaceSamples
     from voar.site.terrain import TerrainGrid
 
 #: Terrain blocks (in cells) whose maximum height lets a line of sight skip a whole block.
 BLOCK_CELLS = 16
+
+#: ``Scene.surface_arrays`` as the visibility kernels read it: grad_col, grad_row, corner_col, corner_row, step_cell.
+SurfaceArrays = tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.uint8]
+]
+
+
+class SceneSamples(Protocol):
+    """Samples a scene is built of (``voar.site.samples.SurfaceSamples``, or a privacy scene's
+    ``voar.privacy.zones.PrivateSamples``): (n, 3) positions and normals, (n,) areas."""
+
+    @property
+    def xyz(self) -> np.ndarray: ...
+
+    @property
+    def normal(self) -> np.ndarray: ...
+
+    @property
+    def area_m2(self) -> np.ndarray: ...
+
+
+class PrivateRows(Protocol):
+    """Privacy samples to append to a scene (``voar.privacy.ScenePrivacy``): (k, 3) positions and
+    normals, and (k,) weights, negative."""
+
+    @property
+    def xyz(self) -> np.ndarray: ...
+
+    @property
+    def normal(self) -> np.ndarray: ...
+
+    @property
+    def weight(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -164,7 +193,7 @@ def far_limit_m(camera: Camera, far_m: float, target_gsd_m: float | None) -> flo
 
 
 def build_scene(
-    samples: SurfaceSamples | PrivateSamples,
+    samples: SceneSamples,
     terrain: TerrainGrid,
     camera: Camera,
     *,
@@ -180,7 +209,7 @@ def build_scene(
     march_step: float = 1.0,
     min_parallax_deg: float = 0.0,
     weights: npt.ArrayLike | None = None,
-    private: ScenePrivacy | None = None,
+    private: PrivateRows | None = None,
     surface: StepSurface | None = None,
     privacy: Scene | None = None,
     overflight: shapely.Geometry | None = None,
@@ -301,7 +330,7 @@ def scene_for(
     camera_spec: CameraSpec,
     fitness_spec: FitnessSpec,
     weights: npt.ArrayLike | None = None,
-    private: ScenePrivacy | None = None,
+    private: PrivateRows | None = None,
     privacy: Scene | None = None,
     overflight: shapely.Geometry | None = None,
 ) -> Scene:

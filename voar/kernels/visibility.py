@@ -35,15 +35,10 @@ from voar.errors import VoarError
 from voar.kernels._jit import jit
 
 if TYPE_CHECKING:
-    from voar.kernels.scene import Scene
+    from voar.kernels.scene import Scene, SurfaceArrays
 
 STATUS_OK = 0
 STATUS_BAD_POSE = -1
-
-#: ``Scene.surface_arrays``: a step surface's grad_col, grad_row, corner_col, corner_row and step_cell.
-SurfaceArrays = tuple[
-    npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.uint8]
-]
 
 
 @dataclass(frozen=True)
