@@ -18,20 +18,33 @@ child whose changed camera is close to another is counted afresh, with the paral
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels._jit import jit
 from voar.kernels.fitness import SCORE_SCALE, add_views, delta_score, score_fixed
 from voar.kernels.parallax import close_pairs, redundant_views, slot_changes_close
 from voar.kernels.visibility import camera_views
 
+if TYPE_CHECKING:
+    from voar.kernels.evaluator import Evaluator, NetworkState
+    from voar.kernels.scene import Scene
+    from voar.kernels.visibility import CameraViews
+
+#: ``network_of`` of ``PopulationCounts.set_parents``: a genome's (state, poses, its cameras'
+#: visibility, whether it was evaluated).
+NetworkOf = Callable[[np.ndarray], tuple["NetworkState", npt.NDArray[np.float64], Sequence["CameraViews"], bool]]
+
 
 class CameraPool:
     """Visibility of cameras by id: camera k's samples are ``index[start[k]:start[k] + count[k]]``."""
 
-    def __init__(self, scene):
+    def __init__(self, scene: Scene) -> None:
         self.scene = scene
         self.ids: dict[bytes, int] = {}
         self.start = np.zeros(1024, np.int64)
@@ -41,7 +54,7 @@ class CameraPool:
         self.n_cams = 0
         self.n_views = 0
 
-    def id_of(self, pose: np.ndarray, views=None) -> int:
+    def id_of(self, pose: npt.NDArray[np.float64], views: CameraViews | None = None) -> int:
         """The id of the camera at ``pose`` (its visibility computed the first time, unless given)."""
         key = pose.tobytes()
         found = self.ids.get(key)
@@ -50,7 +63,7 @@ class CameraPool:
         cam = views if views is not None else camera_views(self.scene, pose)
         return self._add(key, cam.index, cam.sector)
 
-    def _add(self, key: bytes, index: np.ndarray, sector: np.ndarray) -> int:
+    def _add(self, key: bytes, index: npt.NDArray[np.int32], sector: npt.NDArray[np.int8]) -> int:
         k, n = self.n_cams, index.shape[0]
         if k == self.start.shape[0]:
             self.start = np.concatenate([self.start, np.zeros_like(self.start)])
@@ -67,7 +80,7 @@ class CameraPool:
         self.n_views += n
         return k
 
-    def compact(self, live: np.ndarray) -> np.ndarray:
+    def compact(self, live: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         """Keep only the cameras ``live`` (ids, any shape) names; returns them renumbered."""
         keep = np.unique(live)
         keys = {k: key for key, k in self.ids.items()}
@@ -86,7 +99,7 @@ class Rows:
     """Per-sample counts of networks, one per row: raw views, sector counts, occupied sectors,
     redundant views (``NetworkState``'s arrays), the fixed-point score, camera ids and poses."""
 
-    def __init__(self, scene, n_cam: int, rows: int):
+    def __init__(self, scene: Scene, n_cam: int, rows: int) -> None:
         n, sectors = scene.n, scene.sectors
         self.raw = np.zeros((rows, n), np.int32)
         self.sectors = np.zeros((rows, n, sectors), np.int16)
@@ -109,7 +122,7 @@ class Rows:
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.zeros((extra, *a.shape[1:]), a.dtype)]))
 
-    def store(self, row: int, state, ids: np.ndarray, poses: np.ndarray) -> None:
+    def store(self, row: int, state: NetworkState, ids: npt.NDArray[np.int64], poses: npt.NDArray[np.float64]) -> None:
         """Write a ``NetworkState`` (count-based) into ``row``."""
         self.raw[row] = state.raw_views
         self.sectors[row] = state.sector_counts
@@ -121,7 +134,13 @@ class Rows:
 
 
 @jit
-def _changes(mother_ids, child_ids, changed_row, ops, signs):
+def _changes(
+    mother_ids: npt.NDArray[np.int64],
+    child_ids: npt.NDArray[np.int64],
+    changed_row: npt.NDArray[np.bool_],
+    ops: npt.NDArray[np.int64],
+    signs: npt.NDArray[np.int64],
+) -> tuple[int, npt.NDArray[np.intp]]:
     """The cameras a child removes (sign -1) and adds (+1) against its mother: the multiset
     difference of the changed slots' ids.  Writes ``ops`` and ``signs``; returns their number
     and the changed slots."""
@@ -153,7 +172,15 @@ def _changes(mother_ids, child_ids, changed_row, ops, signs):
 
 
 @jit
-def _gather(ids, signs_in, m, start, count, pool_index, pool_sector):
+def _gather(
+    ids: npt.NDArray[np.int64],
+    signs_in: npt.NDArray[np.int64],
+    m: int,
+    start: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    pool_index: npt.NDArray[np.int32],
+    pool_sector: npt.NDArray[np.int8],
+) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int8], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """(index, sector, ptr, signs) of ``m`` pool cameras, end to end."""
     ptr = np.zeros(m + 1, np.int64)
     for t in range(m):
@@ -172,7 +199,18 @@ def _gather(ids, signs_in, m, start, count, pool_index, pool_sector):
 
 
 @jit
-def _redundancy(child_ids, positions, start, count, pool_index, xyz, cos_min, radius, pair_stamp, out_redundant):
+def _redundancy(
+    child_ids: npt.NDArray[np.int64],
+    positions: npt.NDArray[np.float64],
+    start: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    pool_index: npt.NDArray[np.int32],
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    radius: float,
+    pair_stamp: npt.NDArray[np.int64],
+    out_redundant: npt.NDArray[np.int32],
+) -> None:
     """A network's redundant views from zero (``redundant_views``), over the samples of its
     cameras that have a close neighbour only: the others take no part."""
     out_redundant[:] = 0
@@ -199,28 +237,28 @@ def _redundancy(child_ids, positions, start, count, pool_index, xyz, cos_min, ra
 
 @jit
 def _changed_counts(
-    r,
-    ops,
-    signs,
-    m,
-    child_ids,
-    positions,
-    raw,
-    sectors,
-    occupied,
-    start,
-    count,
-    pool_index,
-    pool_sector,
-    xyz,
-    cos_min,
-    radius,
-    pair_stamp,
-    out_raw,
-    out_sectors,
-    out_occupied,
-    out_redundant,
-):
+    r: int,
+    ops: npt.NDArray[np.int64],
+    signs: npt.NDArray[np.int64],
+    m: int,
+    child_ids: npt.NDArray[np.int64],
+    positions: npt.NDArray[np.float64],
+    raw: npt.NDArray[np.int32],
+    sectors: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    start: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    pool_index: npt.NDArray[np.int32],
+    pool_sector: npt.NDArray[np.int8],
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    radius: float,
+    pair_stamp: npt.NDArray[np.int64],
+    out_raw: npt.NDArray[np.int32],
+    out_sectors: npt.NDArray[np.int16],
+    out_occupied: npt.NDArray[np.int8],
+    out_redundant: npt.NDArray[np.int32],
+) -> None:
     """Counts of a child counted afresh: row ``r`` (its mother's) with the ``m`` cameras of
     ``ops`` removed or added, and its redundant views from its own close pairs."""
     out_raw[:] = raw[r]
@@ -234,47 +272,47 @@ def _changed_counts(
 
 @jit
 def score_children(
-    first,
-    last,
-    mothers,
-    parent_rows,
-    changed,
-    child_ids,
-    child_poses,
-    raw,
-    sectors,
-    occupied,
-    redundant,
-    fixed,
-    row_ids,
-    row_poses,
-    start,
-    count,
-    pool_index,
-    pool_sector,
-    weight,
-    min_views,
-    views_cap,
-    objective,
-    n_sectors,
-    xyz,
-    cos_min,
-    radius,
-    stamp,
-    mark,
-    pair_stamp,
-    slot,
-    touched,
-    new_views,
-    new_sectors,
-    new_occupied,
-    full_raw,
-    full_sectors,
-    full_occupied,
-    full_redundant,
-    out_fixed,
-    out_full,
-):
+    first: int,
+    last: int,
+    mothers: npt.NDArray[np.int64],
+    parent_rows: npt.NDArray[np.int64],
+    changed: npt.NDArray[np.bool_],
+    child_ids: npt.NDArray[np.int64],
+    child_poses: npt.NDArray[np.float64],
+    raw: npt.NDArray[np.int32],
+    sectors: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    redundant: npt.NDArray[np.int32],
+    fixed: npt.NDArray[np.int64],
+    row_ids: npt.NDArray[np.int64],
+    row_poses: npt.NDArray[np.float64],
+    start: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    pool_index: npt.NDArray[np.int32],
+    pool_sector: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    radius: float,
+    stamp: npt.NDArray[np.int64],
+    mark: int,
+    pair_stamp: npt.NDArray[np.int64],
+    slot: npt.NDArray[np.int32],
+    touched: npt.NDArray[np.int32],
+    new_views: npt.NDArray[np.int32],
+    new_sectors: npt.NDArray[np.int16],
+    new_occupied: npt.NDArray[np.int8],
+    full_raw: npt.NDArray[np.int32],
+    full_sectors: npt.NDArray[np.int16],
+    full_occupied: npt.NDArray[np.int8],
+    full_redundant: npt.NDArray[np.int32],
+    out_fixed: npt.NDArray[np.int64],
+    out_full: npt.NDArray[np.bool_],
+) -> int:
     """Fixed-point scores of children ``first:last``: each from its mother's row changed by the
     cameras it removes and adds; when as many cameras change as it has or a changed camera is
     close to another (``out_full``), the counts changed in scratch and the score and redundant
@@ -349,31 +387,31 @@ def score_children(
 
 @jit
 def build_rows(
-    kept,
-    targets,
-    mothers,
-    parent_rows,
-    changed,
-    child_ids,
-    child_poses,
-    child_fixed,
-    child_full,
-    raw,
-    sectors,
-    occupied,
-    redundant,
-    fixed,
-    row_ids,
-    row_poses,
-    start,
-    count,
-    pool_index,
-    pool_sector,
-    xyz,
-    cos_min,
-    radius,
-    pair_stamp,
-):
+    kept: npt.NDArray[np.int64],
+    targets: npt.NDArray[np.int64],
+    mothers: npt.NDArray[np.int64],
+    parent_rows: npt.NDArray[np.int64],
+    changed: npt.NDArray[np.bool_],
+    child_ids: npt.NDArray[np.int64],
+    child_poses: npt.NDArray[np.float64],
+    child_fixed: npt.NDArray[np.int64],
+    child_full: npt.NDArray[np.bool_],
+    raw: npt.NDArray[np.int32],
+    sectors: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    redundant: npt.NDArray[np.int32],
+    fixed: npt.NDArray[np.int64],
+    row_ids: npt.NDArray[np.int64],
+    row_poses: npt.NDArray[np.float64],
+    start: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    pool_index: npt.NDArray[np.int32],
+    pool_sector: npt.NDArray[np.int8],
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    radius: float,
+    pair_stamp: npt.NDArray[np.int64],
+) -> None:
     """Rows ``targets`` of the kept children ``kept`` (free rows: no parent's), from their
     mothers' rows changed as ``score_children`` scored them (their redundancy counted afresh
     where it did)."""
@@ -426,41 +464,41 @@ def build_rows(
 
 @jit
 def removal_scores(
-    r,
-    slots,
-    raw,
-    sectors,
-    occupied,
-    redundant,
-    fixed,
-    row_ids,
-    row_poses,
-    start,
-    count,
-    pool_index,
-    pool_sector,
-    weight,
-    min_views,
-    views_cap,
-    objective,
-    n_sectors,
-    xyz,
-    cos_min,
-    radius,
-    stamp,
-    mark,
-    pair_stamp,
-    slot,
-    touched,
-    new_views,
-    new_sectors,
-    new_occupied,
-    full_raw,
-    full_sectors,
-    full_occupied,
-    full_redundant,
-    out_fixed,
-):
+    r: int,
+    slots: npt.NDArray[np.int64],
+    raw: npt.NDArray[np.int32],
+    sectors: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    redundant: npt.NDArray[np.int32],
+    fixed: npt.NDArray[np.int64],
+    row_ids: npt.NDArray[np.int64],
+    row_poses: npt.NDArray[np.float64],
+    start: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    pool_index: npt.NDArray[np.int32],
+    pool_sector: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    radius: float,
+    stamp: npt.NDArray[np.int64],
+    mark: int,
+    pair_stamp: npt.NDArray[np.int64],
+    slot: npt.NDArray[np.int32],
+    touched: npt.NDArray[np.int32],
+    new_views: npt.NDArray[np.int32],
+    new_sectors: npt.NDArray[np.int16],
+    new_occupied: npt.NDArray[np.int8],
+    full_raw: npt.NDArray[np.int32],
+    full_sectors: npt.NDArray[np.int16],
+    full_occupied: npt.NDArray[np.int8],
+    full_redundant: npt.NDArray[np.int32],
+    out_fixed: npt.NDArray[np.int64],
+) -> int:
     """Fixed-point scores of row ``r``'s network without the camera in each of ``slots``:
     from the row less that camera's views, or counted afresh (``removed_counts``) when it has
     a close neighbour, whose redundancy its removal changes.  Returns ``mark`` advanced."""
@@ -521,7 +559,7 @@ def removal_scores(
 
 
 @jit
-def _has_close(poses, j, radius):
+def _has_close(poses: npt.NDArray[np.float64], j: int, radius: float) -> bool:
     r2 = radius * radius
     for k in range(poses.shape[0]):
         if k != j:
@@ -533,26 +571,26 @@ def _has_close(poses, j, radius):
 
 @jit
 def removed_counts(
-    r,
-    j,
-    raw,
-    sectors,
-    occupied,
-    row_ids,
-    row_poses,
-    start,
-    count,
-    pool_index,
-    pool_sector,
-    xyz,
-    cos_min,
-    radius,
-    pair_stamp,
-    out_raw,
-    out_sectors,
-    out_occupied,
-    out_redundant,
-):
+    r: int,
+    j: int,
+    raw: npt.NDArray[np.int32],
+    sectors: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    row_ids: npt.NDArray[np.int64],
+    row_poses: npt.NDArray[np.float64],
+    start: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    pool_index: npt.NDArray[np.int32],
+    pool_sector: npt.NDArray[np.int8],
+    xyz: npt.NDArray[np.float64],
+    cos_min: float,
+    radius: float,
+    pair_stamp: npt.NDArray[np.int64],
+    out_raw: npt.NDArray[np.int32],
+    out_sectors: npt.NDArray[np.int16],
+    out_occupied: npt.NDArray[np.int8],
+    out_redundant: npt.NDArray[np.int32],
+) -> None:
     """Counts of row ``r``'s network without the camera in slot ``j``, into the ``out_`` arrays."""
     n_cam = row_ids.shape[1]
     ids = np.empty(n_cam - 1, np.int64)
@@ -604,7 +642,7 @@ class PopulationCounts:
     POOL_SLACK = 4
     POOL_MIN_VIEWS = 1 << 22
 
-    def __init__(self, evaluator, n_cam: int, population: int):
+    def __init__(self, evaluator: Evaluator, n_cam: int, population: int) -> None:
         scene = evaluator.scene
         self.scene, self.evaluator = scene, evaluator
         self.pool = CameraPool(scene)
@@ -612,10 +650,10 @@ class PopulationCounts:
         self.parent_rows = np.zeros(0, np.int64)
         self.by_genome: dict[bytes, int] = {}
         self.radius = float(scene.parallax_radius_m)
-        self._scratch: list = []
+        self._scratch: list[list[Any]] = []
 
     # -- parents ---------------------------------------------------------------------------
-    def set_parents(self, genomes: np.ndarray, network_of) -> int:
+    def set_parents(self, genomes: npt.NDArray[np.float64], network_of: NetworkOf) -> int:
         """Rows for ``genomes``: the remembered ones kept (equal genomes share a row: rows are
         only read once held), the others written from ``network_of(genome) -> (NetworkState,
         poses, the cameras' CameraViews, whether it was evaluated)``; returns how many were."""
@@ -636,14 +674,14 @@ class PopulationCounts:
         self.by_genome = {}
         return evaluated
 
-    def remember(self, genomes: np.ndarray) -> None:
+    def remember(self, genomes: npt.NDArray[np.float64]) -> None:
         self.by_genome = {g.tobytes(): int(r) for g, r in zip(genomes, self.parent_rows)}
         live = self.rows.ids[self.parent_rows]
         live_views = int(self.pool.count[np.unique(live)].sum())
         if self.pool.n_views > max(self.POOL_SLACK * live_views, self.POOL_MIN_VIEWS):
             self.rows.ids[self.parent_rows] = self.pool.compact(live)
 
-    def _free_rows(self, k: int) -> np.ndarray:
+    def _free_rows(self, k: int) -> npt.NDArray[np.intp]:
         taken = np.zeros(self.rows.n, np.bool_)
         taken[self.parent_rows[self.parent_rows >= 0]] = True
         free = np.flatnonzero(~taken)
@@ -652,21 +690,21 @@ class PopulationCounts:
             return self._free_rows(k)
         return free[:k]
 
-    def scores(self) -> np.ndarray:
+    def scores(self) -> npt.NDArray[np.float64]:
         return self.rows.fixed[self.parent_rows] / SCORE_SCALE
 
-    def parent_ids(self) -> np.ndarray:
+    def parent_ids(self) -> npt.NDArray[np.int64]:
         return self.rows.ids[self.parent_rows]
 
-    def parent_poses(self) -> np.ndarray:
+    def parent_poses(self) -> npt.NDArray[np.float64]:
         return self.rows.poses[self.parent_rows]
 
-    def effective_views(self, i: int) -> np.ndarray:
+    def effective_views(self, i: int) -> npt.NDArray[np.int32]:
         r = self.parent_rows[i]
         return self.rows.raw[r] - self.rows.redundant[r]
 
     # -- the local-search move -------------------------------------------------------------
-    def weakest(self, slots: np.ndarray):
+    def weakest(self, slots: npt.NDArray[np.integer]) -> tuple[int, SimpleNamespace]:
         """(slot, its network's counts without it) of the one of ``slots`` whose camera parent 0
         loses least by; the counts as ``NetworkState`` names them (views, sector_counts,
         occupied)."""
@@ -738,7 +776,14 @@ class PopulationCounts:
         )
         return j, SimpleNamespace(views=raw - redundant, sector_counts=sectors, occupied=occupied)
 
-    def best_replacement(self, slot: int, poses: np.ndarray, pool_threads=None, threads: int = 1, penalty=None):
+    def best_replacement(
+        self,
+        slot: int,
+        poses: npt.NDArray[np.float64],
+        pool_threads: ThreadPoolExecutor | None = None,
+        threads: int = 1,
+        penalty: Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]] | None = None,
+    ) -> int | None:
         """Parent 0 with the camera in ``slot`` replaced by the one of ``poses`` (k, 5) that
         scores highest, if that beats parent 0 (the first such on ties): which one, or None.
         ``penalty`` (networks (k, n, 5) -> scores lost, e.g. to flight time) is subtracted
@@ -773,7 +818,15 @@ class PopulationCounts:
         return best
 
     # -- children --------------------------------------------------------------------------
-    def score(self, child_poses, changed, mothers, child_ids, pool_threads=None, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    def score(
+        self,
+        child_poses: npt.NDArray[np.float64],
+        changed: npt.NDArray[np.bool_],
+        mothers: npt.NDArray[np.int64],
+        child_ids: npt.NDArray[np.int64],
+        pool_threads: ThreadPoolExecutor | None = None,
+        threads: int = 1,
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
         """(fixed-point scores, counted-afresh flags) of a generation's children; ``child_ids``
         (-1 for a camera the breeding made) are completed in place."""
         self._new_cameras(child_poses, child_ids, pool_threads)
@@ -798,7 +851,9 @@ class PopulationCounts:
             list(pool_threads.map(run, range(chunks)))
         return out_fixed, out_full
 
-    def _new_cameras(self, child_poses, child_ids, pool_threads) -> None:
+    def _new_cameras(
+        self, child_poses: npt.NDArray[np.float64], child_ids: npt.NDArray[np.int64], pool_threads: ThreadPoolExecutor | None
+    ) -> None:
         """Fill the -1 ids: poses already pooled by look-up, the others' visibility from the
         evaluator's cache or computed (on ``pool_threads``, if given) and pooled."""
         where = list(zip(*np.nonzero(child_ids < 0)))
@@ -815,7 +870,18 @@ class PopulationCounts:
         for c, i in where:
             child_ids[c, i] = self.pool.ids[child_poses[c, i].tobytes()]
 
-    def _score_range(self, first, last, child_poses, changed, mothers, child_ids, scratch, out_fixed, out_full) -> int:
+    def _score_range(
+        self,
+        first: int,
+        last: int,
+        child_poses: npt.NDArray[np.float64],
+        changed: npt.NDArray[np.bool_],
+        mothers: npt.NDArray[np.int64],
+        child_ids: npt.NDArray[np.int64],
+        scratch: list[Any],
+        out_fixed: npt.NDArray[np.int64],
+        out_full: npt.NDArray[np.bool_],
+    ) -> int:
         s, rows, pool = self.scene, self.rows, self.pool
         stamp, mark, pair_stamp, slot, touched, new_views, new_sectors, new_occupied, f_raw, f_sectors, f_occupied, f_redundant = scratch
         return score_children(
@@ -861,7 +927,7 @@ class PopulationCounts:
             out_full,
         )
 
-    def _new_scratch(self) -> list:
+    def _new_scratch(self) -> list[Any]:
         n, sectors = self.scene.n, self.scene.sectors
         return [
             np.full(n, -1, np.int64),
@@ -878,7 +944,16 @@ class PopulationCounts:
             np.zeros(n, np.int32),
         ]
 
-    def advance(self, keep: np.ndarray, child_poses, changed, mothers, child_ids, child_fixed, child_full) -> None:
+    def advance(
+        self,
+        keep: npt.NDArray[np.integer],
+        child_poses: npt.NDArray[np.float64],
+        changed: npt.NDArray[np.bool_],
+        mothers: npt.NDArray[np.int64],
+        child_ids: npt.NDArray[np.int64],
+        child_fixed: npt.NDArray[np.int64],
+        child_full: npt.NDArray[np.bool_],
+    ) -> None:
         """The survivors ``keep`` (indices into parents then children) become the parents."""
         n_parents = self.parent_rows.shape[0]
         kept = keep[keep >= n_parents] - n_parents
