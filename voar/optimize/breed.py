@@ -17,11 +17,16 @@ visibility is found again; only mutated cameras are decoded, with the arithmetic
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels._jit import jit
 from voar.optimize.problem import NEAR_NADIR_DEG, Problem
+
+if TYPE_CHECKING:
+    from voar.optimize.island import GASettings
 
 GENES = 5
 
@@ -33,7 +38,7 @@ def uniforms_per_child(n_cam: int, k: int, cameras: int) -> int:
 
 
 @jit
-def _tournament(scores, u, at, k):
+def _tournament(scores: npt.NDArray[np.float64], u: npt.NDArray[np.float64], at: int, k: int) -> int:
     """Best of k drawn with replacement (ties: first drawn)."""
     n = scores.shape[0]
     best = -1
@@ -45,14 +50,14 @@ def _tournament(scores, u, at, k):
 
 
 @jit
-def _smallest_keys(keys, members, m):
+def _smallest_keys(keys: npt.NDArray[np.float64], members: npt.NDArray[np.intp], m: int) -> npt.NDArray[np.intp]:
     """The ``m`` members with the smallest keys, in increasing member order."""
     order = np.argsort(keys[members], kind="mergesort")
     return np.sort(members[order[:m]])
 
 
 @jit
-def _height_at(z, x0, y0, cell, x, y):
+def _height_at(z: npt.NDArray[np.float64], x0: float, y0: float, cell: float, x: float, y: float) -> float:
     """``TerrainGrid.height_at`` for one point, operation for operation."""
     ny, nx = z.shape
     col = min(max((x - x0) / cell, 0.0), nx - 1.0)
@@ -66,7 +71,9 @@ def _height_at(z, x0, y0, cell, x, y):
 
 
 @jit
-def _snap(snap_row, snap_col, x0, y0, cell, child):
+def _snap(
+    snap_row: npt.NDArray[np.int64], snap_col: npt.NDArray[np.int64], x0: float, y0: float, cell: float, child: npt.NDArray[np.float64]
+) -> None:
     """``Problem.clip``'s move of a camera over unknown terrain onto the nearest known node."""
     ny, nx = snap_row.shape
     col = int(min(max(np.rint((child[0] - x0) / cell), 0.0), nx - 1.0))
@@ -79,32 +86,32 @@ def _snap(snap_row, snap_col, x0, y0, cell, child):
 
 @jit
 def breed(
-    genomes,
-    poses,
-    ids,
-    scores,
-    u,
-    lower,
-    upper,
-    free,
-    k,
-    p_crossover,
-    p_mutation,
-    a,
-    cameras,
-    z,
-    x0,
-    y0,
-    cell,
-    heading,
-    snap_row,
-    snap_col,
-    children,
-    child_poses,
-    changed,
-    mothers,
-    child_ids,
-):
+    genomes: npt.NDArray[np.float64],
+    poses: npt.NDArray[np.float64],
+    ids: npt.NDArray[np.int64],
+    scores: npt.NDArray[np.float64],
+    u: npt.NDArray[np.float64],
+    lower: npt.NDArray[np.float64],
+    upper: npt.NDArray[np.float64],
+    free: npt.NDArray[np.bool_],
+    k: int,
+    p_crossover: float,
+    p_mutation: float,
+    a: float,
+    cameras: int,
+    z: npt.NDArray[np.float64],
+    x0: float,
+    y0: float,
+    cell: float,
+    heading: float,
+    snap_row: npt.NDArray[np.int64],
+    snap_col: npt.NDArray[np.int64],
+    children: npt.NDArray[np.float64],
+    child_poses: npt.NDArray[np.float64],
+    changed: npt.NDArray[np.bool_],
+    mothers: npt.NDArray[np.int64],
+    child_ids: npt.NDArray[np.int64],
+) -> None:
     """Fill ``children`` (P, n_cam, 5), their decoded ``child_poses``, ``changed`` (P, n_cam)
     (slots whose camera differs from the mother's) and ``mothers`` (P,) from the parents'
     ``genomes``, ``poses`` and ``scores``; ``u`` (P, uniforms_per_child) the random numbers,
@@ -197,10 +204,10 @@ def breed_children(
     poses: np.ndarray,
     scores: np.ndarray,
     problem: Problem,
-    settings,
+    settings: GASettings,
     generation: int,
-    ids=None,
-):
+    ids: npt.NDArray[np.int64] | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """(children, child_poses, changed, mothers, child_ids) of one generation (module
     docstring; ``ids`` the parents' camera ids, or none)."""
     n_children, n_cam = settings.population, genomes.shape[1]
