@@ -24,11 +24,13 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.grid import longest_edge_angle_deg
 from voar.kernels import reconstruction as rc
@@ -40,6 +42,16 @@ from voar.kernels.reconstruction import camera_sky
 from voar.kernels.visibility import camera_axes, camera_views, shared_centre_views
 from voar.optimize.problem import AGL, PITCH, YAW, Problem, X, Y
 from voar.site.samples import KIND_WALL
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.kernels.evaluator import NetworkState
+    from voar.kernels.scene import Scene
+    from voar.kernels.visibility import CameraViews
+    from voar.site import Site
+
+#: A queue entry of ``greedy``: (-gain, -coverage gain, candidate, round scored, version).
+_Entry = tuple[float, float, int, int, np.int64]
 
 #: Height levels from the ceiling down, each this factor lower, while within the bounds.
 LEVEL_RATIO = 1.5
@@ -95,7 +107,7 @@ class Candidates:
         return sum(a.nbytes for a in (self.genomes, self.poses, self.indptr, self.index, self.sector, self.dist_m, self.sky))
 
 
-def height_levels(problem: Problem) -> np.ndarray:
+def height_levels(problem: Problem) -> npt.NDArray[np.float64]:
     """Heights above ground from the ceiling down, LEVEL_RATIO apart, within the bounds."""
     lo, hi = float(problem.lower[AGL]), float(problem.upper[AGL])
     levels = [hi]
@@ -106,7 +118,7 @@ def height_levels(problem: Problem) -> np.ndarray:
     return np.array(levels)
 
 
-def candidate_lattice(site, camera, problem: Problem, max_candidates: int = MAX_CANDIDATES) -> np.ndarray:
+def candidate_lattice(site: Site, camera: Camera, problem: Problem, max_candidates: int = MAX_CANDIDATES) -> npt.NDArray[np.float64]:
     """(m, 5) candidate genomes: the lattice of the module docstring, inside the bounds.
 
     On a site too large for the lattice's spacing (jacksboro-srtm's 8 km square would take 11
@@ -152,13 +164,13 @@ def candidate_lattice(site, camera, problem: Problem, max_candidates: int = MAX_
     return np.ascontiguousarray(genomes[inside])
 
 
-def _axis(lo: float, hi: float, step: float) -> np.ndarray:
+def _axis(lo: float, hi: float, step: float) -> npt.NDArray[np.float64]:
     """Positions from lo to hi about ``step`` apart, centred."""
     n = max(int(math.floor((hi - lo) / step)) + 1, 1)
     return np.linspace(lo, hi, n + 1)[:-1] + (hi - lo) / (2 * n) if n > 1 else np.array([(lo + hi) / 2.0])
 
 
-def _wall_candidates(site, problem: Problem, pitch: float) -> np.ndarray:
+def _wall_candidates(site: Site, problem: Problem, pitch: float) -> npt.NDArray[np.float64]:
     """Photos facing wall samples along their normals, from each height level that frames them."""
     s = site.samples
     wall = np.flatnonzero(s.kind == KIND_WALL)
@@ -187,7 +199,7 @@ def _wall_candidates(site, problem: Problem, pitch: float) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 5))
 
 
-def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int = 1) -> Candidates:
+def candidate_views(scene: Scene, problem: Problem, genomes: npt.NDArray[np.float64], threads: int = 1) -> Candidates:
     """Every candidate's visibility, computed once (threads: the kernel releases the GIL).
 
     Genomes that decode to one pose (a nadir photo's yaw where the job fixes the heading) are
@@ -204,7 +216,7 @@ def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int =
     spot = spot.ravel()
     members = np.split(np.argsort(spot, kind="stable"), np.cumsum(per_spot)[:-1]) if len(poses) else []
 
-    def one_spot(ks: np.ndarray):
+    def one_spot(ks: npt.NDArray[np.intp]) -> list[tuple[CameraViews, int]]:
         cams = shared_centre_views(scene, poses[ks]) if len(ks) > 1 else [camera_views(scene, poses[ks[0]])]
         return [(cam, camera_sky(scene, poses[k]) if pairs else 0) for k, cam in zip(ks, cams)]
 
@@ -234,7 +246,19 @@ def candidate_views(scene, problem: Problem, genomes: np.ndarray, threads: int =
 
 
 @jit
-def _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+def _gain_fixed(
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    more_redundant: npt.NDArray[np.int32],
+    views: npt.NDArray[np.int32],
+    sector_counts: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+) -> np.int64:
     """Change of ``score_fixed`` if one camera seeing ``index`` were added; where
     ``more_redundant`` is non-empty its view of sample i adds 1 - more_redundant[i] effective
     views (0, or less where it joins two groups of alike views), else 1."""
@@ -255,7 +279,18 @@ def _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, w
 
 
 @jit
-def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+def view_gain(
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    views: npt.NDArray[np.int32],
+    sector_counts: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+) -> float:
     """Exact change of a count-based objective (``fitness.score``, its rounded terms) if one camera were added."""
     every_view_counts = np.zeros(0, np.int32)
     return (
@@ -265,7 +300,19 @@ def view_gain(index, sector, views, sector_counts, occupied, weight, min_views, 
 
 
 @jit
-def view_gain_adding(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors):
+def view_gain_adding(
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    more_redundant: npt.NDArray[np.int32],
+    views: npt.NDArray[np.int32],
+    sector_counts: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+) -> float:
     """``view_gain`` of a camera some of whose views add no parallax (``_gain_fixed``)."""
     return (
         _gain_fixed(index, sector, more_redundant, views, sector_counts, occupied, weight, min_views, views_cap, objective, n_sectors)
@@ -275,25 +322,25 @@ def view_gain_adding(index, sector, more_redundant, views, sector_counts, occupi
 
 @jit
 def view_gains(
-    ks,
-    indptr,
-    index,
-    sector,
-    views,
-    sector_counts,
-    occupied,
-    weight,
-    min_views,
-    views_cap,
-    objective,
-    n_sectors,
-    cand_pos,
-    chosen_pos,
-    radius,
-    gain,
-    cover,
-    near,
-):
+    ks: npt.NDArray[np.integer],
+    indptr: npt.NDArray[np.int64],
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    views: npt.NDArray[np.int32],
+    sector_counts: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    weight: npt.NDArray[np.float64],
+    min_views: int,
+    views_cap: int,
+    objective: int,
+    n_sectors: int,
+    cand_pos: npt.NDArray[np.float64],
+    chosen_pos: npt.NDArray[np.float64],
+    radius: float,
+    gain: npt.NDArray[np.float64],
+    cover: npt.NDArray[np.float64],
+    near: npt.NDArray[np.int8],
+) -> None:
     """``view_gain`` of candidates ``ks`` under the objective and the coverage objective, into
     gain[t] and cover[t]; near[t] = 1 (gains left unset) where a candidate lies closer than
     ``radius`` to a chosen photo (``chosen_pos``), whose views it may repeat."""
@@ -341,30 +388,30 @@ def view_gains(
 
 @jit
 def pair_gain(
-    index,
-    dist,
-    sky_c,
-    c_pos,
-    c_axes,
-    views,
-    slots,
-    pair_q,
-    n_views,
-    depth,
-    active,
-    partners,
-    cam_pos,
-    cam_axes,
-    xyz,
-    normal,
-    weight,
-    far,
-    table,
-    total_w,
-    n_cam,
-    partner_sum,
-    sky_sum,
-):
+    index: npt.NDArray[np.int32],
+    dist: npt.NDArray[np.float64],
+    sky_c: int,
+    c_pos: npt.NDArray[np.float64],
+    c_axes: npt.NDArray[np.float64],
+    views: npt.NDArray[np.int32],
+    slots: npt.NDArray[np.int16],
+    pair_q: npt.NDArray[np.int64],
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    active: npt.NDArray[np.bool_],
+    partners: npt.NDArray[np.int64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    weight: npt.NDArray[np.float64],
+    far: float,
+    table: npt.NDArray[np.float64],
+    total_w: float,
+    n_cam: int,
+    partner_sum: int,
+    sky_sum: int,
+) -> float:
     """Exact change of the reconstruction objective (``reconstruction.network_score``) if a
     camera at ``c_pos`` seeing ``index`` (distances ``dist``, ``sky_c`` sky rays) were added:
     its pairs' credit on its samples, its own partners and those it gives others, its sky, and
@@ -421,7 +468,9 @@ def pair_gain(
 
 
 @jit
-def touching(index, inv_ptr, inv_cand, mark, stamp):
+def touching(
+    index: npt.NDArray[np.int32], inv_ptr: npt.NDArray[np.int64], inv_cand: npt.NDArray[np.int32], mark: npt.NDArray[np.int64], stamp: int
+) -> None:
     """mark[k] = stamp for every candidate k sharing a sample with ``index``."""
     for t in range(index.shape[0]):
         i = index[t]
@@ -448,7 +497,7 @@ class Gains:
     """Exact marginal gains of candidates on one network state (the job's objective, and the
     coverage objective's beside it to break ties where the objective's is zero)."""
 
-    def __init__(self, scene, cands: Candidates):
+    def __init__(self, scene: Scene, cands: Candidates) -> None:
         self.scene = scene
         self.cands = cands
         self.pairs = scene.objective == OBJECTIVE_RECONSTRUCTION
@@ -462,7 +511,7 @@ class Gains:
         self.evaluator = Evaluator(scene) if scene.parallax_radius_m > 0.0 and not self.pairs else None
         self.cand_xyz = np.ascontiguousarray(cands.poses[:, :3])
 
-    def on(self, state) -> None:
+    def on(self, state: NetworkState) -> None:
         """Score gains against ``state`` from now on."""
         self.state = state
         if self.evaluator is not None:
@@ -516,7 +565,7 @@ class Gains:
             )
         return gain, cover
 
-    def many(self, ks: np.ndarray, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    def many(self, ks: npt.NDArray[np.integer], threads: int = 1) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """(objective gains, coverage-objective gains) of candidates ``ks``: under the
         count-based objectives in compiled batches (on ``threads``), else one by one."""
         if self.pairs:
@@ -563,7 +612,7 @@ class Gains:
             gain[t], cover[t] = self._near_gain(k, cands.index[lo:hi], cands.sector[lo:hi])
         return gain, cover
 
-    def _cover(self, index, sector) -> float:
+    def _cover(self, index: npt.NDArray[np.int32], sector: npt.NDArray[np.int8]) -> float:
         s, st = self.scene, self.state
         return view_gain(
             index, sector, st.views, st.sector_counts, st.occupied, s.weight, s.min_views, s.views_cap, OBJECTIVE_COVERAGE, s.sectors
@@ -581,7 +630,7 @@ class Gains:
             )
         )
 
-    def _near_gain(self, c: int, index, sector) -> tuple[float, float]:
+    def _near_gain(self, c: int, index: npt.NDArray[np.int32], sector: npt.NDArray[np.int8]) -> tuple[float, float]:
         """Gains of a candidate close to a chosen photo, exact under the parallax rule.
 
         Only samples the candidate sees change, and there only through the chosen photos
@@ -637,14 +686,14 @@ class Gains:
 
 
 def greedy(
-    scene,
+    scene: Scene,
     problem: Problem,
-    site,
-    camera,
+    site: Site,
+    camera: Camera,
     n_photos: int | None = None,
     threads: int = 1,
     target_fc: float | None = None,
-    say=lambda msg: None,
+    say: Callable[[str], object] = lambda msg: None,
     candidates: Candidates | None = None,
 ) -> GreedyResult:
     """Lazy greedy network of up to ``n_photos`` (default ``problem.n_cam``) distinct candidates.
@@ -672,12 +721,12 @@ def greedy(
     # again pushes a new entry and retires the old one (its version no longer the candidate's).
     version = np.zeros(cands.m, np.int64)
 
-    def entry(k: int):
+    def entry(k: int) -> _Entry:
         g, cover = gains.of(k)
         version[k] += 1
         return (-g, -cover, k, len(chosen), version[k])
 
-    def entries(ks: np.ndarray) -> list:
+    def entries(ks: npt.NDArray[np.integer]) -> list[_Entry]:
         g, cover = gains.many(ks, threads)
         version[ks] += 1
         return [(-a, -b, int(k), len(chosen), version[k]) for a, b, k in zip(g.tolist(), cover.tolist(), ks)]
@@ -730,14 +779,14 @@ def greedy(
     )
 
 
-def candidate_inverse(cands: Candidates, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+def candidate_inverse(cands: Candidates, n_samples: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
     """(inv_ptr, inv_cand): the candidates seeing sample i are inv_cand[inv_ptr[i]:inv_ptr[i + 1]]."""
     inv_ptr = np.concatenate([[0], np.cumsum(np.bincount(cands.index, minlength=n_samples))]).astype(np.int64)
     return inv_ptr, _fill_inverse(cands.indptr, cands.index, inv_ptr)
 
 
 @jit
-def _fill_inverse(indptr, index, inv_ptr):
+def _fill_inverse(indptr: npt.NDArray[np.int64], index: npt.NDArray[np.int32], inv_ptr: npt.NDArray[np.int64]) -> npt.NDArray[np.int32]:
     """The candidates of each sample, in candidate order (a counting sort)."""
     out = np.empty(index.shape[0], np.int32)
     cursor = inv_ptr[:-1].copy()
