@@ -15,10 +15,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from voar.route.estimate import FlightEstimate, flight_estimate_for
+
+if TYPE_CHECKING:
+    from voar.config import JobSpec
+    from voar.kernels.scene import Scene
+    from voar.site import Site
 
 #: The search keeps the estimate within this share of route.max_flight_min: room for the
 #: route's lifts over terrain and its other home, which the estimate leaves out.
@@ -42,7 +48,7 @@ class FlightTerm:
         return self.per_s * t + self.over_per_s * np.maximum(t - self.cap_s, 0.0)
 
 
-def flight_term_for(site, scene, spec) -> FlightTerm | None:
+def flight_term_for(site: Site, scene: Scene, spec: JobSpec) -> FlightTerm | None:
     """The job's flight term, or None when neither ``fitness.flight_weight`` nor
     ``route.max_flight_min`` asks for one (the search then scores coverage alone)."""
     weight, cap = spec.fitness.flight_weight, spec.route.max_flight_min

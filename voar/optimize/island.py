@@ -9,19 +9,36 @@ part (the scene's evaluator and its camera cache) and evolves a state by some ge
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
-from typing import Any
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.config import section_values
-from voar.kernels.evaluator import Evaluator
+from voar.kernels.evaluator import Evaluator, NetworkState
 from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics
 from voar.optimize.breed import breed_children
 from voar.optimize.generation import PopulationCounts
 from voar.optimize.greedy import candidate_inverse, view_gains
 from voar.optimize.operators import CROSSOVERS, nonuniform_mutation, survivors, tournament
 from voar.optimize.problem import AGL, PITCH, YAW, Problem, X, Y
+
+if TYPE_CHECKING:
+    from voar.config import OptimizerSpec
+    from voar.kernels.scene import Scene
+    from voar.kernels.visibility import CameraViews
+    from voar.optimize.greedy import Candidates
+
+#: A crossover of ``voar.optimize.operators``: (rng, mother, father, problem) -> (child, changed slots).
+Crossover = Callable[[np.random.Generator, np.ndarray, np.ndarray, Problem], tuple[np.ndarray, np.ndarray]]
+#: A parent of ``IslandRunner.evolve``: (genome key, state, poses).
+Parent = tuple[bytes, NetworkState, npt.NDArray[np.float64]]
+#: A child to score: (mother's state, its poses, the changed slots).
+Bred = tuple[NetworkState, npt.NDArray[np.float64], npt.NDArray[np.intp]]
 
 
 @dataclass(frozen=True)
@@ -41,7 +58,7 @@ class GASettings:
     island_variety: str = "none"
 
     @classmethod
-    def from_spec(cls, spec) -> GASettings:
+    def from_spec(cls, spec: OptimizerSpec) -> GASettings:
         return cls(**section_values(cls, spec))
 
     def for_island(self, index: int) -> GASettings:
@@ -108,7 +125,15 @@ LATTICE_SAMPLES = 4
 PERTURB_SHARE = 0.1
 
 
-def _history_row(index, generation, scores, best_views, scene, evaluations, wall_s) -> dict:
+def _history_row(
+    index: int,
+    generation: int,
+    scores: npt.NDArray[np.float64],
+    best_views: npt.NDArray[np.int32],
+    scene: Scene,
+    evaluations: int,
+    wall_s: float,
+) -> dict[str, Any]:
     return {
         "island": index,
         "generation": generation,
@@ -121,7 +146,12 @@ def _history_row(index, generation, scores, best_views, scene, evaluations, wall
 
 
 def new_island(
-    index: int, seed_sequence: np.random.SeedSequence, problem: Problem, settings: GASettings, seed_genomes=None, perturb: bool = False
+    index: int,
+    seed_sequence: np.random.SeedSequence,
+    problem: Problem,
+    settings: GASettings,
+    seed_genomes: Sequence[npt.NDArray[np.float64]] | None = None,
+    perturb: bool = False,
 ) -> IslandState:
     """A fresh island, unscored: random population, optionally starting with given genomes;
     with ``perturb``, the rest of the population are perturbations of the first seed (each
@@ -151,19 +181,19 @@ def new_island(
 class IslandRunner:
     """Evolves island states on one scene; reused across epochs so its camera cache stays warm."""
 
-    def __init__(self, scene, problem: Problem, settings: GASettings, lattice=None):
+    def __init__(self, scene: Scene, problem: Problem, settings: GASettings, lattice: Candidates | None = None) -> None:
         self.scene = scene
         self.problem = problem
         self.settings = settings
         #: The greedy's candidate lattice (``voar.optimize.greedy.Candidates``), for the
         #: local-search move's proposals; None: poses aimed at short samples instead.
         self.lattice = lattice
-        self._inverse = None
+        self._inverse: tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]] | None = None
         self.evaluator = Evaluator(scene)
         self._counts: PopulationCounts | None = None
         self._states: dict[bytes, tuple[Any, np.ndarray]] = {}
 
-    def _network(self, genome: np.ndarray):
+    def _network(self, genome: npt.NDArray[np.float64]) -> Parent:
         """(key, state, poses) of a genome: from the last generation if known, else evaluated."""
         key = genome.tobytes()
         known = self._states.get(key)
@@ -306,14 +336,22 @@ class IslandRunner:
             evaluations=evaluations,
         )
 
-    def _network_views(self, genome: np.ndarray):
+    def _network_views(self, genome: npt.NDArray[np.float64]) -> tuple[NetworkState, npt.NDArray[np.float64], list[CameraViews], bool]:
         """(state, poses, cameras' visibility, whether it was evaluated) of a genome: from the
         last generation if known."""
         fresh = genome.tobytes() not in self._states
         _, state, poses = self._network(genome)
         return state, poses, self.evaluator.cameras(np.asarray(poses, dtype=np.float64)), fresh
 
-    def _breed_python(self, rng, genomes, scores, parents, generation, crossover):
+    def _breed_python(
+        self,
+        rng: np.random.Generator,
+        genomes: npt.NDArray[np.float64],
+        scores: npt.NDArray[np.float64],
+        parents: Sequence[Parent],
+        generation: int,
+        crossover: Crossover,
+    ) -> tuple[npt.NDArray[np.float64], list[npt.NDArray[np.float64]], list[Bred]]:
         """(children, their poses, [(mother's state, poses, changed slots)]) of one generation,
         from the operators of ``voar.optimize.operators`` one child at a time."""
         s, problem = self.settings, self.problem
@@ -339,13 +377,20 @@ class IslandRunner:
             child_poses.append(poses)
         return children, child_poses, bred
 
-    def _derive(self, bred: list, threads: int) -> list:
+    def _derive(self, bred: Sequence[Bred], threads: int) -> list[NetworkState]:
         """States of the children (mother's state, poses, changed slots), in order."""
         if threads <= 1:
             return [self.evaluator.derive(*child) for child in bred]
         return list(self.evaluator._threads(threads).map(lambda child: self.evaluator.derive(*child), bred))
 
-    def _local_search(self, rng, genome, state, poses, generation):
+    def _local_search(
+        self,
+        rng: np.random.Generator,
+        genome: npt.NDArray[np.float64],
+        state: NetworkState,
+        poses: npt.NDArray[np.float64],
+        generation: int,
+    ) -> tuple[npt.NDArray[np.float64], NetworkState, npt.NDArray[np.float64]] | None:
         """(genome, state, poses) of the best network with one camera replaced by the best of
         ``local_search_proposals`` proposals, or None if none scores higher.
 
@@ -372,7 +417,15 @@ class IslandRunner:
                 best, best_score = (child, st, trial), score
         return best
 
-    def _local_search_rows(self, rng, counts, genome, generation, pool_threads, threads):
+    def _local_search_rows(
+        self,
+        rng: np.random.Generator,
+        counts: PopulationCounts,
+        genome: npt.NDArray[np.float64],
+        generation: int,
+        pool_threads: ThreadPoolExecutor | None,
+        threads: int,
+    ) -> npt.NDArray[np.float64] | None:
         """``_local_search`` on parent 0 of ``counts``, its proposals scored in one compiled
         call: the new genome (parent 0 replaced in ``counts``), or None."""
         n = genome.shape[0]
@@ -388,7 +441,15 @@ class IslandRunner:
         child[c] = proposals[best]
         return child
 
-    def _proposals(self, rng, genome, c, without, best_views, generation) -> list:
+    def _proposals(
+        self,
+        rng: np.random.Generator,
+        genome: npt.NDArray[np.float64],
+        c: int,
+        without: NetworkState | SimpleNamespace,
+        best_views: npt.NDArray[np.int32],
+        generation: int,
+    ) -> list[npt.NDArray[np.float64]]:
         """Genes to put in slot ``c`` (``_local_search``): lattice candidates for the network
         ``without`` it, or poses aimed at samples ``best_views`` leaves short; perturbations."""
         s, problem = self.settings, self.problem
@@ -405,7 +466,7 @@ class IslandRunner:
             proposals.append(problem.clip((genome[c] + np.where(problem.free, step, 0.0))[None])[0])
         return proposals
 
-    def _weakest(self, rng, state, poses):
+    def _weakest(self, rng: np.random.Generator, state: NetworkState, poses: npt.NDArray[np.float64]) -> tuple[int, NetworkState]:
         """(camera, state without it): of a few cameras drawn at random, the one whose
         removal lowers the score least."""
         n = poses.shape[0]
@@ -414,13 +475,16 @@ class IslandRunner:
         best = int(np.argmax([w.score for w in without]))
         return int(drawn[best]), without[best]
 
-    def _lattice_proposals(self, rng, without, k: int) -> list:
+    def _lattice_proposals(
+        self, rng: np.random.Generator, without: NetworkState | SimpleNamespace, k: int
+    ) -> list[npt.NDArray[np.float64]]:
         """Genes of the ``k`` lattice candidates adding most coverage to ``without``, among
         those that see one of ``LATTICE_SAMPLES`` samples it leaves short, drawn at random."""
         short = self._short_samples(without.views)
         if not short.size or k == 0:
             return []
         lattice, (inv_ptr, inv_cand) = self.lattice, self._lattice_inverse()
+        assert lattice is not None  # ``_proposals`` asks only when there is one
         picks = short[rng.integers(short.size, size=LATTICE_SAMPLES)]
         ks = np.unique(np.concatenate([inv_cand[inv_ptr[i] : inv_ptr[i + 1]] for i in picks])).astype(np.int64)
         if not ks.size:
@@ -449,17 +513,18 @@ class IslandRunner:
         )
         return [lattice.genomes[t].copy() for t in ks[np.argsort(-cover, kind="stable")[:k]]]
 
-    def _lattice_inverse(self):
+    def _lattice_inverse(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
         if self._inverse is None:
+            assert self.lattice is not None
             self._inverse = candidate_inverse(self.lattice, self.scene.n)
         return self._inverse
 
-    def _short_samples(self, views) -> np.ndarray:
+    def _short_samples(self, views: npt.NDArray[np.int32]) -> npt.NDArray[np.intp]:
         """Scene indices of the rewarded samples with fewer than ``min_views`` (effective) views."""
         scene = self.scene
         return np.flatnonzero((views < scene.min_views) & (scene.weight > 0))
 
-    def _aimed(self, rng, sample: int) -> np.ndarray:
+    def _aimed(self, rng: np.random.Generator, sample: int) -> npt.NDArray[np.float64]:
         """A camera gene looking at scene sample ``sample``: from along its normal (tilted at
         random, for a free gimbal) at a random distance within reach, or for a fixed pitch from
         above it at a random height, the sample within the central half of the footprint."""
@@ -485,7 +550,7 @@ class IslandRunner:
             gene[PITCH] = np.degrees(np.arctan2(look[2], np.hypot(look[0], look[1])))
         return problem.clip(gene[None])[0]
 
-    def _flight(self, poses) -> np.ndarray:
+    def _flight(self, poses: Sequence[npt.NDArray[np.float64]] | npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """What each network of ``poses`` loses to its estimated flight (``Problem.flight``)."""
         if self.problem.flight is None:
             return np.zeros(len(poses))

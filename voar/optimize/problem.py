@@ -9,13 +9,19 @@ near-nadir cameras the site heading where the job fixes one (``network.heading``
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import ndimage
 
 from voar.errors import ConfigError
 from voar.grid import longest_edge_angle_deg
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import NetworkSpec
+    from voar.site import Site
+    from voar.site.terrain import TerrainGrid
 
 X, Y, AGL, YAW, PITCH = range(5)
 #: Cameras pitched at or below this look down: their yaw only turns the image about its centre.
@@ -96,7 +102,7 @@ class Problem:
         return (self.snap_row[row, col] == row) & (self.snap_col[row, col] == col)
 
 
-def problem_for(site, camera, network, objective: str = "thesis") -> Problem:
+def problem_for(site: Site, camera: Camera, network: NetworkSpec, objective: str = "thesis") -> Problem:
     """Bounds from the job: AOI bbox plus the site margin, heights in [min_agl, max_agl] under
     the ceiling, yaw all round, pitch fixed (nadir) or within both the job's and the gimbal's range."""
     xmin, ymin, xmax, ymax = site.aoi_local.bounds
@@ -132,7 +138,7 @@ def problem_for(site, camera, network, objective: str = "thesis") -> Problem:
     )
 
 
-def _snap_to_standable(terrain, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _snap_to_standable(terrain: TerrainGrid, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per node, the row and column of the nearest node a camera may stand at (empty: all may).
 
     Only nodes within the position bounds count, so a snapped camera stays inside them.
@@ -148,7 +154,7 @@ def _snap_to_standable(terrain, lower: np.ndarray, upper: np.ndarray) -> tuple[n
     return np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(cols, np.int64)
 
 
-def _margin(site) -> float:
+def _margin(site: Site) -> float:
     """The margin the terrain grid was built with (cells beyond the AOI bbox)."""
     xmin, ymin, xmax, ymax = site.aoi_local.bounds
     gx0, gy1, gx1, gy0 = site.terrain.bounds_m
