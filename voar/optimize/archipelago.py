@@ -13,16 +13,27 @@ from __future__ import annotations
 import hashlib
 import pickle
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.config import section_values
 from voar.errors import ConfigError
 from voar.fileio import atomic_path
 from voar.optimize.island import GASettings, IslandState, new_island
 from voar.optimize.operators import survivors
+from voar.optimize.problem import Problem
+
+if TYPE_CHECKING:
+    from voar.config import OptimizerSpec
+    from voar.optimize.backends import Backend
+
+#: ``progress(done, total, islands, elapsed_s)``, called after every epoch.
+Progress = Callable[[int, int, list[IslandState], float], object]
 
 CHECKPOINT_VERSION = 1
 
@@ -38,7 +49,7 @@ class ArchipelagoSettings:
     time_budget_s: float = 0.0
 
     @classmethod
-    def from_spec(cls, spec) -> ArchipelagoSettings:
+    def from_spec(cls, spec: OptimizerSpec) -> ArchipelagoSettings:
         return cls(**section_values(cls, spec))
 
 
@@ -99,12 +110,19 @@ def migrate(islands: list[IslandState], topology: str, migrants: int) -> list[Is
     return out
 
 
-def spec_fingerprint(*parts) -> str:
+def spec_fingerprint(*parts: object) -> str:
     """A short hash of what determines the run, to refuse resuming a different job."""
     return hashlib.sha256(pickle.dumps(parts)).hexdigest()[:16]
 
 
-def save_checkpoint(path: Path, fingerprint: str, islands, first, migrations, stopped: str | None = None) -> None:
+def save_checkpoint(
+    path: Path,
+    fingerprint: str,
+    islands: Sequence[IslandState],
+    first: Sequence[IslandState],
+    migrations: Sequence[int],
+    stopped: str | None = None,
+) -> None:
     data = {
         "version": CHECKPOINT_VERSION,
         "fingerprint": fingerprint,
@@ -117,7 +135,7 @@ def save_checkpoint(path: Path, fingerprint: str, islands, first, migrations, st
         tmp.write_bytes(pickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL))
 
 
-def load_checkpoint(path: Path, fingerprint: str) -> dict:
+def load_checkpoint(path: Path, fingerprint: str) -> dict[str, Any]:
     try:
         data = pickle.loads(Path(path).read_bytes())
     except FileNotFoundError:
@@ -132,17 +150,17 @@ def load_checkpoint(path: Path, fingerprint: str) -> dict:
 
 
 def run_archipelago(
-    problem,
+    problem: Problem,
     settings: GASettings,
     arch: ArchipelagoSettings,
-    backend,
+    backend: Backend,
     *,
-    seed_genomes=None,
+    seed_genomes: Sequence[npt.NDArray[np.float64]] | None = None,
     perturb_seeds: bool = False,
     checkpoint: Path | None = None,
     fingerprint: str = "",
     resume: bool = False,
-    progress=None,
+    progress: Progress | None = None,
 ) -> ArchipelagoResult:
     """Evolve the archipelago to the end; ``progress(done, total, islands, elapsed_s)`` per epoch.
 

@@ -10,11 +10,17 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from voar.errors import BackendUnavailable, IslandFailed
-from voar.optimize.island import IslandRunner, IslandState
+from voar.optimize.island import GASettings, IslandRunner, IslandState
+from voar.optimize.problem import Problem
+
+if TYPE_CHECKING:
+    from voar.kernels.scene import Scene
+    from voar.optimize.greedy import Candidates
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +30,7 @@ class InProcessBackend:
 
     name = "inprocess"
 
-    def __init__(self, scene, problem, settings, lattice=None):
+    def __init__(self, scene: Scene, problem: Problem, settings: GASettings, lattice: Candidates | None = None) -> None:
         self.scene, self.problem, self.settings, self.lattice = scene, problem, settings, lattice
         self._runners: dict[int, IslandRunner] = {}
 
@@ -33,18 +39,18 @@ class InProcessBackend:
             self._runners[index] = IslandRunner(self.scene, self.problem, self.settings.for_island(index), self.lattice)
         return self._runners[index]
 
-    def _call(self, island: IslandState, method: str, *args) -> IslandState:
+    def _call(self, island: IslandState, method: str, *args: Any) -> IslandState:
         # An island's own error propagates unchanged, with its traceback: it is a bug, not input.
         return getattr(self._runner(island.index), method)(island, *args)
 
-    def set_lattice(self, lattice) -> None:
+    def set_lattice(self, lattice: Candidates | None) -> None:
         """Give islands built from now on the greedy's candidate lattice (``IslandRunner``)."""
         self.lattice = lattice
 
-    def score(self, islands):
+    def score(self, islands: Sequence[IslandState]) -> list[IslandState]:
         return [self._call(i, "score") for i in islands]
 
-    def evolve(self, islands, generations: int):
+    def evolve(self, islands: Sequence[IslandState], generations: int) -> list[IslandState]:
         return [self._call(i, "evolve", generations) for i in islands]
 
     def close(self) -> None:
@@ -59,19 +65,21 @@ class ThreadBackend(InProcessBackend):
 
     name = "threads"
 
-    def __init__(self, scene, problem, settings, lattice=None, threads: int | None = None):
+    def __init__(
+        self, scene: Scene, problem: Problem, settings: GASettings, lattice: Candidates | None = None, threads: int | None = None
+    ) -> None:
         super().__init__(scene, problem, settings, lattice)
         self.threads = threads or os.cpu_count() or 1
         self._pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="voar-island")
 
-    def _map(self, islands, method, *args):
+    def _map(self, islands: Sequence[IslandState], method: str, *args: Any) -> list[IslandState]:
         futures = [self._pool.submit(self._call, i, method, *args) for i in islands]
         return [f.result() for f in futures]
 
-    def score(self, islands):
+    def score(self, islands: Sequence[IslandState]) -> list[IslandState]:
         return self._map(islands, "score")
 
-    def evolve(self, islands, generations: int):
+    def evolve(self, islands: Sequence[IslandState], generations: int) -> list[IslandState]:
         return self._map(islands, "evolve", generations, max(1, self.threads // max(len(islands), 1)))
 
     def close(self) -> None:
@@ -82,13 +90,13 @@ class ThreadBackend(InProcessBackend):
 class _IslandActor:
     """Ray actor body: one island runner per actor, built once, its camera cache kept warm."""
 
-    def __init__(self, scene, problem, settings, lattice=None):
+    def __init__(self, scene: Scene, problem: Problem, settings: GASettings, lattice: Candidates | None = None) -> None:
         self.runner = IslandRunner(scene, problem, settings, lattice)
 
-    def score(self, island):
+    def score(self, island: IslandState) -> IslandState:
         return self.runner.score(island)
 
-    def evolve(self, island, generations):
+    def evolve(self, island: IslandState, generations: int) -> IslandState:
         return self.runner.evolve(island, generations)
 
     def pid(self) -> int:
@@ -114,8 +122,15 @@ class RayBackend:
     name = "ray"
 
     def __init__(
-        self, scene, problem, settings, lattice=None, address: str | None = None, num_cpus: int | None = None, max_restarts: int = 3
-    ):
+        self,
+        scene: Scene,
+        problem: Problem,
+        settings: GASettings,
+        lattice: Candidates | None = None,
+        address: str | None = None,
+        num_cpus: int | None = None,
+        max_restarts: int = 3,
+    ) -> None:
         if not (address or os.environ.get("RAY_ADDRESS")):
             # A Ray started here is this machine's alone: keep it on loopback (Ray 2.61 resolves
             # 127.0.0.1 to the outward interface otherwise).  Read when Ray is first imported.
@@ -148,7 +163,7 @@ class RayBackend:
         self._actors: dict[int, Any] = {}  # Ray actor handles
         self._cpus: float | None = None
 
-    def _actor(self, index: int, n_islands: int):
+    def _actor(self, index: int, n_islands: int) -> Any:
         if index not in self._actors:
             if self._cpus is None:
                 total = float(self._ray.cluster_resources().get("CPU", 1.0))
@@ -158,10 +173,10 @@ class RayBackend:
             )
         return self._actors[index]
 
-    def _submit(self, island, n_islands: int, method: str, args):
+    def _submit(self, island: IslandState, n_islands: int, method: str, args: tuple[Any, ...]) -> Any:
         return getattr(self._actor(island.index, n_islands), method).remote(island, *args)
 
-    def _gather(self, islands, method, *args):
+    def _gather(self, islands: Sequence[IslandState], method: str, *args: Any) -> list[IslandState]:
         refs = [self._submit(i, len(islands), method, args) for i in islands]
         try:
             return self._ray.get(refs)
@@ -171,7 +186,7 @@ class RayBackend:
             raise IslandFailed(f"A Ray island failed: {exc}") from exc
         return [self._recover(island, ref, len(islands), method, args) for island, ref in zip(islands, refs)]
 
-    def _recover(self, island, ref, n_islands: int, method: str, args):
+    def _recover(self, island: IslandState, ref: Any, n_islands: int, method: str, args: tuple[Any, ...]) -> IslandState:
         """The island's result; each time its actor has died, a fresh actor redoes the epoch."""
         ray = self._ray
         for attempt in range(1, self.max_restarts + 2):
@@ -197,14 +212,14 @@ class RayBackend:
                 raise IslandFailed(f"A Ray island failed: {exc}") from exc
         raise AssertionError("unreachable")
 
-    def set_lattice(self, lattice) -> None:
+    def set_lattice(self, lattice: Candidates | None) -> None:
         """Give actors built from now on the greedy's candidate lattice (``IslandRunner``)."""
         self._lattice_ref = self._ray.put(lattice)
 
-    def score(self, islands):
+    def score(self, islands: Sequence[IslandState]) -> list[IslandState]:
         return self._gather(islands, "score")
 
-    def evolve(self, islands, generations: int):
+    def evolve(self, islands: Sequence[IslandState], generations: int) -> list[IslandState]:
         return self._gather(islands, "evolve", generations)
 
     def pids(self) -> dict[int, int]:
@@ -219,10 +234,15 @@ class RayBackend:
             self._ray.shutdown()
 
 
-BACKENDS = {"inprocess": InProcessBackend, "threads": ThreadBackend, "ray": RayBackend}
+#: An island backend: threads and the in-process one share a class, Ray's is apart.
+Backend = InProcessBackend | RayBackend
+
+BACKENDS: dict[str, type[Backend]] = {"inprocess": InProcessBackend, "threads": ThreadBackend, "ray": RayBackend}
 
 
-def make_backend(name: str, scene, problem, settings, lattice=None, **options):
+def make_backend(
+    name: str, scene: Scene, problem: Problem, settings: GASettings, lattice: Candidates | None = None, **options: Any
+) -> Backend:
     """The backend named by ``optimizer.backend``; ``lattice``, the greedy's candidates, feeds
     the local-search move (``IslandRunner``)."""
     return BACKENDS[name](scene, problem, settings, lattice, **options)

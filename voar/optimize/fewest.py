@@ -18,16 +18,27 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import ConfigError
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.fitness import coverage_metrics
-from voar.optimize.archipelago import ArchipelagoResult, run_archipelago
-from voar.optimize.greedy import greedy
+from voar.optimize.archipelago import ArchipelagoResult, ArchipelagoSettings, Progress, run_archipelago
+from voar.optimize.greedy import Candidates, greedy
+from voar.optimize.island import GASettings
 from voar.optimize.problem import Problem
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import GridSpec, NetworkSpec
+    from voar.kernels.scene import Scene
+    from voar.optimize.backends import Backend
+    from voar.site import Site
 
 #: Re-optimisations after a removal run this share of ``optimizer.generations`` unless the job
 #: says, and at least MIN_STEP_GENERATIONS.
@@ -73,11 +84,11 @@ def step_generations(generations: int, given: int | None) -> int:
     return int(given) if given is not None else max(MIN_STEP_GENERATIONS, int(round(STEP_SHARE * generations)))
 
 
-def functional_coverage(ev: Evaluator, poses: np.ndarray) -> float:
+def functional_coverage(ev: Evaluator, poses: npt.NDArray[np.float64]) -> float:
     return coverage_metrics(ev.state(poses).views, ev.scene)["functional_coverage"]
 
 
-def cheapest_removal(ev: Evaluator, poses: np.ndarray) -> int:
+def cheapest_removal(ev: Evaluator, poses: npt.NDArray[np.float64]) -> int:
     """Index of the camera whose removal lowers the network's score least (the first on ties)."""
     state = ev.state(poses)
     scores = [ev.derive(state, np.delete(poses, j, axis=0)).score for j in range(len(poses))]
@@ -85,18 +96,18 @@ def cheapest_removal(ev: Evaluator, poses: np.ndarray) -> int:
 
 
 def fewest_photos(
-    scene,
+    scene: Scene,
     problem: Problem,
-    site,
-    camera,
-    settings,
-    arch,
-    new_backend,
+    site: Site,
+    camera: Camera,
+    settings: GASettings,
+    arch: ArchipelagoSettings,
+    new_backend: Callable[[Problem, GASettings, Candidates | None], Backend],
     target_fc: float,
     generations_per_step: int,
     threads: int = 1,
-    say=lambda msg: None,
-    progress=None,
+    say: Callable[[str], object] = lambda msg: None,
+    progress: Progress | None = None,
 ) -> FewestPhotos:
     """Search the fewest photos (module docstring); ``new_backend(problem, settings, lattice)``
     makes the islands' backend for each optimisation (its photo count and generations differ;
@@ -115,7 +126,7 @@ def fewest_photos(
         rng = np.random.default_rng(arch.seed)
         genome = np.concatenate([genome, problem.random(rng, problem.n_cam - len(genome))])
 
-    def optimise(start: np.ndarray, generations: int):
+    def optimise(start: npt.NDArray[np.float64], generations: int) -> tuple[Problem, ArchipelagoResult, float]:
         p = dataclasses.replace(problem, n_cam=len(start))
         s = dataclasses.replace(settings, generations=generations)
         backend = new_backend(p, s, found.lattice)
@@ -145,7 +156,9 @@ def fewest_photos(
     return FewestPhotos(result=r, problem=p, reached=fc >= target_fc, curve=curve, steps=steps)
 
 
-def grid_curve(site, camera, grid_spec, network, scene, target_fc: float, cap: int) -> tuple[int | None, list]:
+def grid_curve(
+    site: Site, camera: Camera, grid_spec: GridSpec, network: NetworkSpec, scene: Scene, target_fc: float, cap: int
+) -> tuple[int | None, list[dict[str, Any]]]:
     """(photos, curve): the fewest photos of a standard grid (the job's overlaps, its altitude
     chosen for the count) with ``target_fc`` functional coverage, None if no grid within the
     altitude bounds reaches it; and every grid scanned, as (photos, functional_coverage) rows."""
@@ -188,7 +201,7 @@ def grid_curve(site, camera, grid_spec, network, scene, target_fc: float, cap: i
     return fewest, curve
 
 
-def curve_rows(curve: list, grid: list) -> dict:
+def curve_rows(curve: list[dict[str, Any]], grid: list[dict[str, Any]]) -> dict[str, Any]:
     """The curve as the store's columns (photos, functional_coverage, score, source)."""
     rows = [*curve, *({**g, "score": math.nan, "source": "grid"} for g in grid)]
     return {

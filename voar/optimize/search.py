@@ -12,15 +12,26 @@ import contextlib
 import dataclasses
 import os
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
-from voar.optimize.archipelago import ArchipelagoResult, ArchipelagoSettings, run_archipelago
-from voar.optimize.backends import make_backend
+from voar.optimize.archipelago import ArchipelagoResult, ArchipelagoSettings, Progress, run_archipelago
+from voar.optimize.backends import Backend, make_backend
 from voar.optimize.island import GASettings, IslandState
 from voar.optimize.problem import Problem
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import GridSpec, Job
+    from voar.grid import GridPlan
+    from voar.kernels.scene import Scene
+    from voar.optimize.greedy import Candidates
+    from voar.site import Site
 
 
 @dataclass(frozen=True)
@@ -35,7 +46,7 @@ class Search:
 
 
 @contextlib.contextmanager
-def open_backend(job, scene, problem: Problem):
+def open_backend(job: Job, scene: Scene, problem: Problem) -> Iterator[Backend]:
     """The job's island backend, closed (its Ray actors or threads stopped) however the block ends."""
     backend = make_backend(job.spec.optimizer.backend, scene, problem, GASettings.from_spec(job.spec.optimizer))
     try:
@@ -45,19 +56,19 @@ def open_backend(job, scene, problem: Problem):
 
 
 def optimise(
-    job,
-    site,
-    camera,
-    scene,
+    job: Job,
+    site: Site,
+    camera: Camera,
+    scene: Scene,
     problem: Problem,
-    grid_plan,
-    grid_spec,
-    backend,
+    grid_plan: GridPlan,
+    grid_spec: GridSpec,
+    backend: Backend,
     work: Path,
     resuming: bool,
     fingerprint: str,
-    progress=None,
-    say=None,
+    progress: Progress | None = None,
+    say: Callable[[str], object] | None = None,
 ) -> Search:
     """Run the job's search on ``backend`` (``open_backend``), checkpointing in ``work``."""
     say = say or (lambda msg: None)
@@ -141,7 +152,16 @@ def optimise(
     return Search(result=result, problem=problem, photos=photos, timings=timings)
 
 
-def seed_genomes(job, problem: Problem, grid_plan, scene, site, camera, say, lattice_only: bool = False):
+def seed_genomes(
+    job: Job,
+    problem: Problem,
+    grid_plan: GridPlan,
+    scene: Scene,
+    site: Site,
+    camera: Camera,
+    say: Callable[[str], object],
+    lattice_only: bool = False,
+) -> tuple[list[npt.NDArray[np.float64]] | None, Candidates | None]:
     """(seeds, lattice): starting individuals — the grid network (optimizer.init = "grid") or
     the lazy greedy network over the candidate lattice ("greedy"), padded with random cameras
     or trimmed — and the lattice, which the islands' local search draws from (None unless
@@ -175,7 +195,7 @@ def seed_genomes(job, problem: Problem, grid_plan, scene, site, camera, say, lat
     return [np.concatenate([genome, problem.random(rng, n - genome.shape[0])])], lattice
 
 
-def greedy_result(genome, backend, wall_s: float) -> ArchipelagoResult:
+def greedy_result(genome: npt.NDArray[np.float64], backend: Backend, wall_s: float) -> ArchipelagoResult:
     """The greedy network as the run's result (``optimizer.method = "greedy"``): one scored
     population of one network, no generations."""
     start = IslandState(index=0, generation=0, genomes=genome[None], scores=np.full(1, np.nan), rng_state={})
@@ -192,12 +212,12 @@ def greedy_result(genome, backend, wall_s: float) -> ArchipelagoResult:
     )
 
 
-def first_generation_poses(search: Search) -> np.ndarray:
+def first_generation_poses(search: Search) -> npt.NDArray[np.float64]:
     """The best network of the first generation, decoded (what the search started from)."""
     first = max(search.result.first, key=lambda i: (float(i.scores[0]), -i.index))
     return search.problem.decode(first.genomes[0])
 
 
-def threads_for(job) -> int:
+def threads_for(job: Job) -> int:
     """Threads for work outside the islands: the cores, unless the job runs in one process."""
     return 1 if job.spec.optimizer.backend == "inprocess" else max(os.cpu_count() or 1, 1)
