@@ -17,8 +17,11 @@ Meshes are tessellated to at most ``max_edge_m`` so that nearest-face searches s
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 from scipy import ndimage
 
@@ -26,13 +29,19 @@ from voar.errors import SimulateError
 from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL, Element, TrueScene
 from voar.site.surface import step_surface, wall_step_m
 
+if TYPE_CHECKING:
+    from voar.site import Site
+
 __all__ = ["true_scene", "mill_scene", "raster_scene"]
+
+#: A mesh part: vertices (v, 3), triangles (f, 3), and the class of every face or one for all.
+_Part = tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], int | npt.NDArray[np.int8]]
 
 #: Segments around a tank: chord error 2.4 mm on the 8.88 m vessels.
 RING_SEGMENTS = 96
 
 
-def true_scene(site, *, wall_slope_deg: float = 50.0, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
+def true_scene(site: Site, *, wall_slope_deg: float = 50.0, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
     """The true scene of ``site``: the mill's geometry for ``tintic-mill``, else the DSM's step mesh."""
     if site.name == "tintic-mill" and site.dem_source.startswith("built-in"):
         return mill_scene(site, ground_cell_m=ground_cell_m, max_edge_m=max_edge_m)
@@ -44,7 +53,7 @@ def true_scene(site, *, wall_slope_deg: float = 50.0, ground_cell_m: float = 0.5
 # --- the synthetic blocks ---------------------------------------------------------------
 
 
-def blocks_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
+def blocks_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
     """Exact mesh of ``synthetic-blocks``: the hills as a fine heightfield, each building a
     box and the tank a closed cylinder, all from ``voar.site.blocks``' closed forms."""
     from voar.site.blocks import BLOCKS_CRS, blocks_features, blocks_ground
@@ -62,7 +71,7 @@ def blocks_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     # (x, y) ordering: d/dx x d/dy points up.
     ground = np.stack([gx, gy, blocks_ground(gx, gy)], axis=-1)
-    parts = [(*_grid_mesh(ground), CLASS_GROUND)]
+    parts: list[_Part] = [(*_grid_mesh(ground), CLASS_GROUND)]
     for feat in blocks_features():
         cx, cy = feat["centre"]
         bottom = feat["base_m"] - 3.0  # below the hills' swell under its footprint
@@ -82,7 +91,7 @@ def blocks_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -
 # --- the mill ----------------------------------------------------------------------------
 
 
-def mill_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
+def mill_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
     """Exact mesh of the synthetic mill over the site's terrain extent.
 
     The ground is smooth between risers (undulations of 8.5 m wavelength and more), so a
@@ -97,7 +106,7 @@ def mill_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> 
     t = site.terrain
     ny, nx = t.shape
     rect = (t.x0_m, t.y0_m - t.cell_m * (ny - 1), t.x0_m + t.cell_m * (nx - 1), t.y0_m)
-    parts = [_mill_ground(rect, ground_cell_m)]
+    parts: list[_Part] = [_mill_ground(rect, ground_cell_m)]
     elements = []
     for feat in mill_features():
         parts.extend(_feature_meshes(feat, max_edge_m))
@@ -106,7 +115,9 @@ def mill_scene(site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> 
     return _assemble(parts, site.aoi_local, elements, "tintic-mill geometry (voar.site.mill)")
 
 
-def _mill_ground(rect, cell_m):
+def _mill_ground(
+    rect: tuple[float, float, float, float], cell_m: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int8]]:
     from voar.site.mill import MILL_STEP_LINES_S, mill_from_slope_frame, mill_ground, mill_to_slope_frame
 
     x0, y0, x1, y1 = rect
@@ -132,7 +143,7 @@ def _mill_ground(rect, cell_m):
     return verts, faces, cls
 
 
-def _feature_meshes(feat, max_edge_m):
+def _feature_meshes(feat: dict[str, Any], max_edge_m: float) -> list[_Part]:
     """Solids of one ``mill_features`` entry: (verts, faces, classes) per surface kind."""
     cx, cy = feat["centre"]
     base = feat["base_m"]
@@ -150,7 +161,7 @@ def _feature_meshes(feat, max_edge_m):
     return list(_box(cx, cy, feat["angle_deg"], feat["length_m"], feat["thickness_m"], bottom, top, max_edge_m))
 
 
-def _element(feat) -> Element:
+def _element(feat: dict[str, Any]) -> Element:
     return Element(
         name=feat["name"],
         kind=feat["kind"],
@@ -164,7 +175,7 @@ def _element(feat) -> Element:
     )
 
 
-def _box(cx, cy, angle_deg, length, thickness, z0, z1, max_edge):
+def _box(cx: float, cy: float, angle_deg: float, length: float, thickness: float, z0: float, z1: float, max_edge: float) -> Iterator[_Part]:
     """An upright box: its top (roof) and four sides (walls), outward normals; no bottom."""
     b = math.radians(angle_deg)
     a = np.array([math.sin(b), math.cos(b), 0.0])  # along the long axis
@@ -185,14 +196,14 @@ def _box(cx, cy, angle_deg, length, thickness, z0, z1, max_edge):
         yield verts, faces, CLASS_WALL
 
 
-def _ring(cx, cy, r_in, r_out, z0, z1, max_edge):
+def _ring(cx: float, cy: float, r_in: float, r_out: float, z0: float, z1: float, max_edge: float) -> Iterator[_Part]:
     """A tank's ring wall: outer and inner faces (walls) and its top (roof)."""
     phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
     nz = max(1, math.ceil((z1 - z0) / max_edge))
     z = np.linspace(z0, z1, nz + 1)
     cos, sin = np.cos(phi), np.sin(phi)
 
-    def cylinder(r):
+    def cylinder(r: float) -> npt.NDArray[np.float64]:
         return np.stack(np.broadcast_arrays(cx + r * cos[:, None], cy + r * sin[:, None], z[None, :]), axis=-1)
 
     # (phi, z) ordering: d/dphi x d/dz points out of the axis; (z, phi) points into it.
@@ -203,7 +214,7 @@ def _ring(cx, cy, r_in, r_out, z0, z1, max_edge):
     yield (*_grid_mesh(annulus), CLASS_ROOF)
 
 
-def _disc(cx, cy, radius, z, max_edge):
+def _disc(cx: float, cy: float, radius: float, z: float, max_edge: float) -> _Part:
     """The debris (or floor) inside a tank, a flat disc in rings of at most ``max_edge``."""
     phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
     r = np.linspace(0.0, radius, max(1, math.ceil(radius / max_edge)) + 1)
@@ -213,7 +224,9 @@ def _disc(cx, cy, radius, z, max_edge):
     return (*_grid_mesh(pts), CLASS_GROUND)
 
 
-def _parallelogram(origin, e1, e2, max_edge):
+def _parallelogram(
+    origin: npt.NDArray[np.float64], e1: npt.NDArray[np.float64], e2: npt.NDArray[np.float64], max_edge: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """origin + a e1 + b e2 for a, b in [0, 1], tessellated; normals along e1 x e2."""
     n1 = max(1, math.ceil(np.linalg.norm(e1) / max_edge))
     n2 = max(1, math.ceil(np.linalg.norm(e2) / max_edge))
@@ -222,7 +235,7 @@ def _parallelogram(origin, e1, e2, max_edge):
     return _grid_mesh(origin + a * e1 + b * e2)
 
 
-def _grid_mesh(points: np.ndarray):
+def _grid_mesh(points: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Triangulate an (n1, n2, 3) grid of points; normals along d/di x d/dj."""
     n1, n2 = points.shape[:2]
     idx = np.arange(n1 * n2).reshape(n1, n2)
@@ -237,7 +250,7 @@ def _grid_mesh(points: np.ndarray):
 # --- raster sites ------------------------------------------------------------------------
 
 
-def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0, roof_window_m: float = 20.0) -> TrueScene:
+def raster_scene(site: Site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0, roof_window_m: float = 20.0) -> TrueScene:
     """Mesh of the site's DSM with vertical faces at the steps, following the walls' bearings.
 
     Every node becomes a tilted pixel (its step-free slope) and neighbouring pixels are joined
@@ -301,7 +314,13 @@ def raster_scene(site, *, wall_slope_deg: float = 50.0, roof_min_m: float = 2.0,
     )
 
 
-def _skirts(verts, edge_a, edge_b, drop, direction):
+def _skirts(
+    verts: npt.NDArray[np.float64],
+    edge_a: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]],
+    edge_b: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]],
+    drop: npt.NDArray[np.float64],
+    direction: npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
     """Vertical quads joining pixel edge (a1, a2) of node A to the same edge (b1, b2) of B.
 
     ``drop`` is A's height minus B's; the face's normal points from the higher node to the
@@ -322,13 +341,13 @@ def _skirts(verts, edge_a, edge_b, drop, direction):
 # --- assembly ----------------------------------------------------------------------------
 
 
-def _normals(verts, faces):
+def _normals(verts: npt.NDArray[np.float64], faces: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
     n = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
     length = np.linalg.norm(n, axis=1)
     return n / np.where(length > 0, length, 1.0)[:, None]
 
 
-def _assemble(parts, aoi_local, elements, source) -> TrueScene:
+def _assemble(parts: Iterable[_Part], aoi_local: shapely.Geometry, elements: Sequence[Element], source: str) -> TrueScene:
     """Concatenate (verts, faces, class) parts, drop degenerate faces, flag faces in the AOI."""
     verts, faces, classes = [], [], []
     offset = 0
