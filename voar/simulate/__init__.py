@@ -5,12 +5,15 @@ stereo (``dense``) -> error against the truth (``measure``), with the kernels' v
 checked against the truth on the way (``visibility``); ``run`` ties them to a recorded run.
 """
 
+from pathlib import Path
+from typing import Any
+
 from voar.simulate.profiles import PROFILES, Profile, get_profile
 
 __all__ = ["PROFILES", "Profile", "get_profile", "simulate_run"]
 
 
-def simulate_run(*args, **kwargs):
+def simulate_run(*args: Any, **kwargs: Any) -> tuple[dict[str, Any], Path | None]:
     """See ``voar.simulate.run.simulate_run`` (imported lazily: it pulls in the optional extras)."""
     from voar.simulate.run import simulate_run as run
 

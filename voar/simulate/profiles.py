@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 from voar.errors import SimulateError
 
@@ -93,7 +94,7 @@ PROFILES = {
 }
 
 
-def get_profile(name: str, **changes) -> Profile:
+def get_profile(name: str, **changes: Any) -> Profile:
     """The named profile, with any field replaced by ``changes`` (e.g. ``width_px=800``)."""
     if name not in PROFILES:
         raise SimulateError(f"Unknown simulation profile {name!r}: use one of {', '.join(PROFILES)}.")

@@ -13,11 +13,17 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import SimulateError
 from voar.kernels.reference import camera_axes
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.simulate.scene import TrueScene
 
 __all__ = ["Intrinsics", "RayCaster", "intrinsics_for", "pixel_rays", "render_photo", "world_to_camera"]
 
@@ -46,7 +52,7 @@ class Intrinsics:
         return [self.fx, self.fy, self.cx, self.cy]
 
 
-def intrinsics_for(camera, width_px: int) -> Intrinsics:
+def intrinsics_for(camera: Camera, width_px: int) -> Intrinsics:
     """The catalog camera's intrinsics at ``width_px`` (the height keeps the sensor's aspect)."""
     if width_px < 64:
         raise SimulateError(f"A render width of {width_px} px is too small for feature matching: use 64 px or more.")
@@ -57,13 +63,13 @@ def intrinsics_for(camera, width_px: int) -> Intrinsics:
     return Intrinsics(width=int(width_px), height=height, fx=fx, fy=fy, cx=width_px / 2.0, cy=height / 2.0)
 
 
-def world_to_camera(pose) -> tuple[np.ndarray, np.ndarray]:
+def world_to_camera(pose: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """(R, centre) of a pose: R maps world offsets to COLMAP camera axes (x right, y down, z forward)."""
     f, r, u = camera_axes(float(pose[3]), float(pose[4]))
     return np.stack([r, -u, f]), np.asarray(pose[:3], dtype=np.float64)
 
 
-def pixel_rays(pose, intr: Intrinsics) -> np.ndarray:
+def pixel_rays(pose: npt.NDArray[np.float64], intr: Intrinsics) -> npt.NDArray[np.float64]:
     """(h * w, 3) unit ray directions through the pixel centres, row by row."""
     rot, _ = world_to_camera(pose)
     return _camera_rays(intr) @ rot  # rows of rot are the camera axes in world terms
@@ -84,7 +90,7 @@ def _camera_rays(intr: Intrinsics) -> np.ndarray:
 class RayCaster:
     """First-hit ray casting against a ``TrueScene``."""
 
-    def __init__(self, scene):
+    def __init__(self, scene: TrueScene) -> None:
         try:
             from embreex import rtcore_scene
             from embreex.mesh_construction import TriangleMesh
@@ -98,7 +104,7 @@ class RayCaster:
         verts = np.ascontiguousarray(scene.vertices - self.origin, dtype=np.float32)
         TriangleMesh(self._embree, verts, np.ascontiguousarray(scene.faces, dtype=np.int32))
 
-    def cast(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
+    def cast(self, origins: npt.ArrayLike, directions: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
         """Distance along each unit direction to the first face (inf on a miss), and the face (-1).
 
         Parameters
@@ -124,7 +130,7 @@ class RayCaster:
         return dist, face
 
 
-def render_photo(caster: RayCaster, pose, intr: Intrinsics, seed: int = 0) -> np.ndarray:
+def render_photo(caster: RayCaster, pose: npt.NDArray[np.float64], intr: Intrinsics, seed: int = 0) -> npt.NDArray[np.uint8]:
     """(h, w) uint8 grey image of the scene from ``pose``: textured, sunlit, sky where rays miss."""
     from voar.simulate.texture import SKY_GREY, shade
 

@@ -18,13 +18,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.kernels.visibility import camera_views
 from voar.simulate.render import RayCaster
 from voar.simulate.scene import CLASS_WALL
 from voar.site.samples import KIND_ROOF, KIND_WALL
+
+if TYPE_CHECKING:
+    from voar.kernels.scene import Scene
+    from voar.simulate.scene import TrueScene
+    from voar.site.samples import SurfaceSamples
 
 __all__ = ["CLASSES", "true_points", "visibility_agreement"]
 
@@ -32,7 +40,9 @@ CLASSES = ("ground", "roof", "straight wall", "oblique wall")
 STRAIGHT_DEG = 10.0
 
 
-def true_points(scene, xyz: np.ndarray, normal: np.ndarray, reach_m: float):
+def true_points(
+    scene: TrueScene, xyz: npt.ArrayLike, normal: npt.ArrayLike, reach_m: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
     """The nearest point of the true surface that faces the same way as each sample.
 
     A sample claims a piece of surface facing along its normal, so its true point is sought
@@ -73,7 +83,9 @@ WALL_SECTORS = 16
 WALL_LEEWAY_DEG = 33.75
 
 
-def _facing_groups(sample_normal: np.ndarray, face_normal: np.ndarray, is_wall: np.ndarray):
+def _facing_groups(
+    sample_normal: npt.NDArray[np.float64], face_normal: npt.NDArray[np.float64], is_wall: npt.NDArray[np.bool_]
+) -> Iterator[tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]]:
     """(sample rows, candidate faces) pairs: up-facing samples, then one per wall sector."""
     up = sample_normal[:, 2] >= FACING_UP_MIN_Z
     yield np.nonzero(up)[0], np.nonzero(face_normal[:, 2] >= FACING_UP_MIN_Z)[0]
@@ -107,7 +119,9 @@ def _axis_aligned(normal: np.ndarray) -> np.ndarray:
     return (h > 0.5) & (off <= STRAIGHT_DEG)
 
 
-def visibility_agreement(kernel_scene, caster: RayCaster, samples, poses: np.ndarray, reach_m: float) -> dict:
+def visibility_agreement(
+    kernel_scene: Scene, caster: RayCaster, samples: SurfaceSamples, poses: np.ndarray, reach_m: float
+) -> dict[str, Any]:
     """Compare the kernels' seen/unseen verdicts with the truth for every camera and sample.
 
     Parameters
@@ -182,7 +196,7 @@ def visibility_agreement(kernel_scene, caster: RayCaster, samples, poses: np.nda
     }
 
 
-def _rates(row) -> dict:
+def _rates(row: npt.NDArray[np.int64]) -> dict[str, Any]:
     pairs, agree, fv, fh = (int(v) for v in row)
     if pairs == 0:
         return {"pairs": 0, "agreement": None, "false_visible": None, "false_hidden": None}
