@@ -13,10 +13,20 @@ dropped.  Poses are the reconstruction's own, never the plan's.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import SimulateError
+
+if TYPE_CHECKING:
+    from voar.simulate.profiles import Profile
+    from voar.simulate.render import Intrinsics
+    from voar.simulate.sfm import Sparse
 
 __all__ = ["dense_points", "patch_match_points", "use_patch_match"]
 
@@ -30,7 +40,9 @@ def use_patch_match() -> bool:
     return bool(getattr(pycolmap, "has_cuda", False))
 
 
-def patch_match_points(image_dir, colmap_dir, origin, say=lambda msg: None) -> np.ndarray:
+def patch_match_points(
+    image_dir: Path, colmap_dir: Path, origin: npt.NDArray[np.float64], say: Callable[[str], object] = lambda msg: None
+) -> npt.NDArray[np.float64]:
     """(k, 3) local points from COLMAP's own dense pipeline on the aligned model (CUDA only).
 
     Undistortion (a no-op for the pinhole renders), PatchMatch stereo with geometric
@@ -48,7 +60,7 @@ def patch_match_points(image_dir, colmap_dir, origin, say=lambda msg: None) -> n
     return points + origin
 
 
-def _cv2():
+def _cv2() -> ModuleType:
     try:
         import cv2
     except ImportError as exc:
@@ -56,7 +68,14 @@ def _cv2():
     return cv2
 
 
-def dense_points(images: list, sparse, intr, profile, say=lambda msg: None, progress=None) -> np.ndarray:
+def dense_points(
+    images: list[npt.NDArray[np.uint8]],
+    sparse: Sparse,
+    intr: Intrinsics,
+    profile: Profile,
+    say: Callable[[str], object] = lambda msg: None,
+    progress: Callable[[int, int], object] | None = None,
+) -> npt.NDArray[np.float64]:
     """(k, 3) dense points in the local frame from the registered photos (module docstring)."""
     cv2 = _cv2()
     cv2.setNumThreads(profile.threads if profile.threads > 0 else 0)
@@ -98,7 +117,9 @@ def dense_points(images: list, sparse, intr, profile, say=lambda msg: None, prog
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
-def _sparse_visibility(sparse, k, w, h) -> dict:
+def _sparse_visibility(
+    sparse: Sparse, k: npt.NDArray[np.float64], w: int, h: int
+) -> dict[int, tuple[npt.NDArray[np.intp], npt.NDArray[np.float64]]]:
     """Per registered photo: (indices of sparse points in view, their depths)."""
     out = {}
     pts = sparse.points
@@ -113,7 +134,13 @@ def _sparse_visibility(sparse, k, w, h) -> dict:
     return out
 
 
-def _partners(i: int, reg, sparse, visible, profile) -> list[int]:
+def _partners(
+    i: int,
+    reg: npt.NDArray[np.intp],
+    sparse: Sparse,
+    visible: Mapping[int, tuple[npt.NDArray[np.intp], npt.NDArray[np.float64]]],
+    profile: Profile,
+) -> list[int]:
     """Best partners of photo i for stereo, best first."""
     idx_i, z_i = visible[i]
     if idx_i.size < 20:
@@ -144,7 +171,18 @@ def _partners(i: int, reg, sparse, visible, profile) -> list[int]:
     return [j for _, j in scored]
 
 
-def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
+def _pair_depth(
+    cv2: ModuleType,
+    small: Mapping[int, npt.NDArray[np.uint8]],
+    i: int,
+    j: int,
+    sparse: Sparse,
+    k: npt.NDArray[np.float64],
+    w: int,
+    h: int,
+    vis_i: tuple[npt.NDArray[np.intp], npt.NDArray[np.float64]],
+    profile: Profile,
+) -> npt.NDArray[np.float64] | None:
     """Depth map (h, w) of reference i from its pair with j, NaN where unmatched; None if unusable."""
     # OpenCV puts pixel centres on integers, COLMAP (and the renderer) on halves.
     k_cv = k.copy()
@@ -160,13 +198,13 @@ def _pair_depth(cv2, small, i, j, sparse, k, w, h, vis_i, profile):
     f = 0.5 * (k[0, 0] + k[1, 1])
     corners = np.array([[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]])
     rays = corners @ np.linalg.inv(k_cv).T
-    pts = []
+    projected = []
     for rot in (r1, r2):
         q = rays @ rot.T
         if np.any(q[:, 2] <= 1e-6):
             return None
-        pts.append(f * q[:, :2] / q[:, 2:3])
-    pts = np.vstack(pts)
+        projected.append(f * q[:, :2] / q[:, 2:3])
+    pts = np.vstack(projected)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     cap = 2.0 * max(w, h)
     if np.any(hi - lo > cap):

@@ -11,12 +11,19 @@ COLMAP runs in a frame shifted to ``origin`` (the scene's), which keeps its numb
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from voar.errors import SimulateError
+
+if TYPE_CHECKING:
+    from voar.simulate.profiles import Profile
+    from voar.simulate.render import Intrinsics
 
 __all__ = ["Sparse", "image_pairs", "run_sfm"]
 
@@ -61,7 +68,7 @@ class Sparse:
         return int(self.registered.sum())
 
 
-def _pycolmap():
+def _pycolmap() -> ModuleType:
     try:
         import pycolmap
     except ImportError as exc:
@@ -95,15 +102,15 @@ def image_pairs(centres: np.ndarray, look_at: np.ndarray, footprint_m: float, ma
 def run_sfm(
     image_dir: Path,
     names: list[str],
-    intr,
+    intr: Intrinsics,
     planned_centres: np.ndarray,
     look_at: np.ndarray,
     footprint_m: float,
     origin: np.ndarray,
     work_dir: Path,
-    profile,
+    profile: Profile,
     seed: int,
-    say=lambda msg: None,
+    say: Callable[[str], object] = lambda msg: None,
 ) -> Sparse:
     """Extract, match, map and align (module docstring); ``planned_centres`` are local metres."""
     pycolmap = _pycolmap()
@@ -227,7 +234,7 @@ def run_sfm(
     return Sparse(names, registered, rotation, centre, points, errors, len(models), len(pairs), aligned, notes)
 
 
-def _log_to(pycolmap, path: Path) -> None:
+def _log_to(pycolmap: ModuleType, path: Path) -> None:
     """Send COLMAP's glog output to ``path`` (errors still reach stderr), not the terminal."""
     log = pycolmap.logging
     log.logtostderr = False
@@ -236,6 +243,6 @@ def _log_to(pycolmap, path: Path) -> None:
     log.set_log_destination(log.INFO, str(path) + ".")
 
 
-def footprint_diameter_m(intr, distance_m: float) -> float:
+def footprint_diameter_m(intr: Intrinsics, distance_m: float) -> float:
     """Ground width one photo covers at ``distance_m`` (the larger image side)."""
     return distance_m * max(intr.width, intr.height) / max(intr.fx, intr.fy)
