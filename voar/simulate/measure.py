@@ -46,13 +46,15 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from voar.errors import SimulateError
-from voar.simulate.scene import CLASS_NAMES, TrueScene
+from voar.simulate.scene import CLASS_NAMES, Element, TrueScene
 
 __all__ = [
     "Accuracy",
@@ -151,7 +153,7 @@ class FaceIndex:
         The face groups; ``R_g`` is the largest ``radius_m`` in the group.
     """
 
-    def __init__(self, scene: TrueScene):
+    def __init__(self, scene: TrueScene) -> None:
         faces = np.ascontiguousarray(scene.faces, dtype=np.intp)
         vertices = np.asarray(scene.vertices, dtype=np.float64)
         if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] == 0:
@@ -200,7 +202,9 @@ def face_index(scene: TrueScene) -> FaceIndex:
     return cached
 
 
-def point_to_mesh(scene: TrueScene, points: np.ndarray, index: FaceIndex | None = None):
+def point_to_mesh(
+    scene: TrueScene, points: npt.ArrayLike, index: FaceIndex | None = None
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Exact distance from each point to the nearest triangle of the scene.
 
     Parameters
@@ -300,7 +304,9 @@ def closest_point_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: n
     return a + s[:, None] * ab + t[:, None] * ac
 
 
-def _nearest_faces(index: FaceIndex, p: np.ndarray):
+def _nearest_faces(
+    index: FaceIndex, p: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Nearest face of each (shifted) point of one chunk: (dist, plane offset, face), each (m,)."""
     m = p.shape[0]
     best = _Best(m)
@@ -383,12 +389,14 @@ def _dense_lower_bounds(index: FaceIndex, p: np.ndarray, ids: np.ndarray) -> np.
 class _Best:
     """Running nearest face per point, with the tie rule of :func:`point_to_mesh`."""
 
-    def __init__(self, m: int):
+    def __init__(self, m: int) -> None:
         self.dist = np.full(m, np.inf)
         self.offset = np.zeros(m)
         self.face = np.full(m, -1, dtype=np.int64)
 
-    def offer(self, rows, fids, dist, offset) -> None:
+    def offer(
+        self, rows: npt.NDArray[np.intp], fids: npt.NDArray[np.intp], dist: npt.NDArray[np.float64], offset: npt.NDArray[np.float64]
+    ) -> None:
         """Offer candidates; ``rows`` may repeat (the best per row wins)."""
         if rows.shape[0] == 0:
             return
@@ -413,7 +421,7 @@ def _offer_pairs(index: FaceIndex, p: np.ndarray, best: _Best, rows: np.ndarray,
         best.offer(r, f, *_pair_distance(index, p[r], f))
 
 
-def _pair_distance(index: FaceIndex, p: np.ndarray, fids: np.ndarray):
+def _pair_distance(index: FaceIndex, p: np.ndarray, fids: np.ndarray) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Distance from p[i] to face fids[i], and p[i]'s offset from that face's plane; each (m,)."""
     tri = index.faces[fids]
     a, b, c = (index.vertices[tri[:, i]] for i in range(3))
@@ -455,7 +463,7 @@ def _morton_codes(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray
     return code
 
 
-def _segment_sqdist(p, a, b) -> np.ndarray:
+def _segment_sqdist(p: npt.NDArray[np.float64], a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     ab = b - a
     length2 = _sqnorm(ab)
     t = np.clip(_dot(p - a, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
@@ -484,7 +492,7 @@ def _face_groups(radius_m: np.ndarray) -> list[np.ndarray]:
 # --- surface sampling ---------------------------------------------------------------------------
 
 
-def sample_surface(scene: TrueScene, n: int, seed: int, in_aoi_only: bool = True):
+def sample_surface(scene: TrueScene, n: int, seed: int, in_aoi_only: bool = True) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Area-uniform random points on the scene's faces.
 
     Parameters
@@ -516,7 +524,9 @@ def sample_surface(scene: TrueScene, n: int, seed: int, in_aoi_only: bool = True
     return _sample_faces(scene, np.flatnonzero(mask), int(n), np.random.default_rng(seed))
 
 
-def _sample_faces(scene: TrueScene, ids: np.ndarray, n: int, rng: np.random.Generator):
+def _sample_faces(
+    scene: TrueScene, ids: npt.NDArray[np.intp], n: int, rng: np.random.Generator
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     areas = scene.face_areas()[ids] if ids.shape[0] else np.zeros(0)
     total = float(areas.sum())
     if not total > 0.0:
@@ -624,7 +634,7 @@ def _distance_stats(dist: np.ndarray, signed: np.ndarray) -> dict:
 def completeness(
     scene: TrueScene,
     points: np.ndarray,
-    thresholds_m=COMPLETENESS_THRESHOLDS_M,
+    thresholds_m: Sequence[float] = COMPLETENESS_THRESHOLDS_M,
     n_samples: int = 200_000,
     seed: int = 0,
     point_class: np.ndarray | None = None,
@@ -719,7 +729,7 @@ def _threshold_key(t_m: float) -> str:
 
 
 def element_lengths(
-    elements,
+    elements: Iterable[Element],
     points: np.ndarray,
     seed: int = 0,
     *,
@@ -822,7 +832,7 @@ def element_lengths(
     return rows
 
 
-def _check_element(element) -> None:
+def _check_element(element: Element) -> None:
     if element.kind not in STRAIGHT_KINDS + RING_KINDS:
         raise SimulateError(
             f"element {element.name!r} has kind {element.kind!r}: measurable kinds are {', '.join(STRAIGHT_KINDS + RING_KINDS)}."
@@ -834,13 +844,13 @@ def _check_element(element) -> None:
         )
 
 
-def _axes(element) -> tuple[np.ndarray, np.ndarray]:
+def _axes(element: Element) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors of a wall's long axis (bearing clockwise from north) and across it."""
     b = math.radians(element.angle_deg)
     return np.array([math.sin(b), math.cos(b)]), np.array([math.cos(b), -math.sin(b)])
 
 
-def _element_points(element, pts: np.ndarray, tree) -> np.ndarray:
+def _element_points(element: Element, pts: np.ndarray, tree: cKDTree | None) -> np.ndarray:
     """The points an element's field footprint and height band pick, (k, 3)."""
     if tree is None:
         return np.zeros((0, 3))
@@ -875,14 +885,14 @@ def _drop_isolated(p: np.ndarray, radius_m: float, min_neighbours: int) -> np.nd
     return p[np.isfinite(dist[:, -1])]
 
 
-def _measure_straight(element, p: np.ndarray) -> float:
+def _measure_straight(element: Element, p: np.ndarray) -> float:
     u, _ = _axes(element)
     along = (p[:, :2] - np.asarray(element.centre_xy)) @ u
     lo, hi = np.quantile(along, [WALL_END_QUANTILE, 1.0 - WALL_END_QUANTILE])
     return float(hi - lo)
 
 
-def _measure_ring(element, p: np.ndarray) -> float:
+def _measure_ring(element: Element, p: np.ndarray) -> float:
     centre = _kasa_centre(p[:, :2] - np.asarray(element.centre_xy))
     r = np.sqrt(_sqnorm(p[:, :2] - np.asarray(element.centre_xy) - centre))
     return float(2.0 * np.percentile(r, TANK_RADIUS_PERCENTILE))
@@ -902,7 +912,7 @@ def _pct(value: float, truth: float) -> float:
 # --- helpers ------------------------------------------------------------------------------------
 
 
-def _as_points(points, name: str) -> np.ndarray:
+def _as_points(points: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
     arr = np.asarray(points, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise SimulateError(f"{name} has shape {arr.shape}: pass (n, 3) x, y, z in local metres.")
