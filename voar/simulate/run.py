@@ -14,18 +14,40 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, SupportsFloat
 
 import numpy as np
 
 from voar.errors import SimulateError, StoreError
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from voar.camera import Camera
+    from voar.config import Job
+    from voar.kernels.scene import Scene
+    from voar.simulate.profiles import Profile
+    from voar.simulate.render import RayCaster
+    from voar.simulate.scene import TrueScene
+    from voar.site import Site
+    from voar.store import RunStore
 
 __all__ = ["simulate_run", "simulate_network", "NETWORKS"]
 
 #: The networks simulated side by side: the run's optimised network and its standard grid.
 NETWORKS = (("plan", "network.parquet"), ("grid", "grid.csv"))
 VERSIONED = ("pycolmap", "opencv-python-headless", "embreex", "numpy", "voar")
+
+
+class _Bar(Protocol):
+    """A progress bar in named stages (``voar.progress.StageProgress``)."""
+
+    def stage(self, name: str, total: int) -> None: ...
+
+    def update(self, done: int) -> None: ...
 
 
 def _check_optional() -> None:
@@ -42,7 +64,7 @@ def _check_optional() -> None:
         )
 
 
-def load_run(store, run_id: str):
+def load_run(store: RunStore, run_id: str) -> tuple[Job, Site, Camera, dict[str, np.ndarray]]:
     """(job, site, camera, {network: poses}) of a recorded, successful run."""
     from voar.config import job_from_text
     from voar.inputs import camera_for, site_for
@@ -68,7 +90,15 @@ def load_run(store, run_id: str):
     return job, site, camera, networks
 
 
-def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None, visibility_only: bool = False) -> tuple[dict, Path | None]:
+def simulate_run(
+    store: RunStore,
+    run_id: str,
+    profile: Profile,
+    *,
+    bar: _Bar | None = None,
+    say: Callable[[str], object] = lambda msg: None,
+    visibility_only: bool = False,
+) -> tuple[dict[str, Any], Path | None]:
     """Simulate a recorded run's network and grid; returns (simulate.json contents, folder).
 
     ``visibility_only`` runs just the visibility check and writes nothing (folder None).
@@ -150,22 +180,22 @@ def simulate_run(store, run_id: str, profile, *, bar=None, say=lambda msg: None,
 
 
 def simulate_network(
-    label,
-    poses,
+    label: str,
+    poses: np.ndarray,
     *,
-    site,
-    camera,
-    truth,
-    caster,
-    kernel_scene,
-    profile,
+    site: Site,
+    camera: Camera,
+    truth: TrueScene,
+    caster: RayCaster,
+    kernel_scene: Scene,
+    profile: Profile,
     out_dir: Path,
     seed: int,
-    bar=None,
-    say=lambda m: None,
-    visibility_only=False,
+    bar: _Bar | None = None,
+    say: Callable[[str], object] = lambda m: None,
+    visibility_only: bool = False,
     tagged_centres: np.ndarray | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Visibility check, renders, SfM, dense and measurement of one network; files in ``out_dir``.
 
     ``tagged_centres`` (n, 3) are the positions written into the photos' tags, which guide the
@@ -222,6 +252,11 @@ def simulate_network(
     _stage(bar, f"{label}: structure from motion (COLMAP)", 3)
     steps = iter(range(1, 4))
     tagged = poses[:, :3] if tagged_centres is None else np.asarray(tagged_centres, dtype=np.float64)
+
+    def sfm_say(m: str) -> None:
+        say(f"{label}: {m}")
+        _done(bar, next(steps, 3))
+
     sparse = run_sfm(
         images_dir,
         names,
@@ -233,7 +268,7 @@ def simulate_network(
         out_dir / "colmap",
         profile,
         seed,
-        say=lambda m: (say(f"{label}: {m}"), _done(bar, next(steps, 3))),
+        say=sfm_say,
     )
     _done(bar, 3)
     timings["sfm"] = time.perf_counter() - t
@@ -300,7 +335,7 @@ def simulate_network(
     return result
 
 
-def table_rows(report: dict):
+def table_rows(report: dict[str, Any]) -> pa.Table:
     """The ``simulate`` store table: model rows per (network, class) and element rows."""
     cols: dict[str, list] = {
         k: []
@@ -329,7 +364,7 @@ def table_rows(report: dict):
     }
     profile = report["profile"]["name"]
 
-    def add(**values):
+    def add(**values: Any) -> None:
         for key in cols:
             cols[key].append(values.get(key))
 
@@ -413,39 +448,39 @@ def _hidden(path: Path, root: Path) -> bool:
 class _LoggedBar:
     """The caller's progress bar (or none), with every stage also written to the log."""
 
-    def __init__(self, bar, log):
+    def __init__(self, bar: _Bar | None, log: Callable[[str], None]) -> None:
         self._bar = bar
         self._log = log
 
-    def stage(self, name, total):
+    def stage(self, name: str, total: int) -> None:
         self._log(f"start {name} ({total} steps)")
         if self._bar is not None:
             self._bar.stage(name, total)
 
-    def update(self, done):
+    def update(self, done: int) -> None:
         if self._bar is not None:
             self._bar.update(done)
 
 
-def _stage(bar, name, total):
+def _stage(bar: _Bar | None, name: str, total: int) -> None:
     if bar is not None:
         bar.stage(name, total)
 
 
-def _done(bar, done):
+def _done(bar: _Bar | None, done: int) -> None:
     if bar is not None:
         bar.update(done)
 
 
-def _pct(v) -> str:
+def _pct(v: float | None) -> str:
     return "-" if v is None else f"{100 * v:.1f}%"
 
 
-def _f(v) -> float:
+def _f(v: SupportsFloat) -> float:
     return float(v)
 
 
-def _json_default(o):
+def _json_default(o: object) -> object:
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
     if isinstance(o, np.ndarray):
