@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import textwrap
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import matplotlib
@@ -186,7 +187,7 @@ def island_colors(k: int) -> list:
     return [tab20(order[i]) for i in range(k)]
 
 
-def _check_history(history) -> dict[str, np.ndarray]:
+def _check_history(history: Iterable[Mapping[str, Any]] | None) -> dict[str, np.ndarray]:
     """Validate the rows and turn them into one array per key."""
     if history is None or isinstance(history, (str, bytes, dict)) or not hasattr(history, "__iter__"):
         raise ConfigError(f"history is {type(history).__name__}: pass the list of per-generation rows (dicts) of a run.")
@@ -237,7 +238,7 @@ def _check_history(history) -> dict[str, np.ndarray]:
     return table
 
 
-def _check_migrations(migrations) -> list[int]:
+def _check_migrations(migrations: Iterable[int] | None) -> list[int]:
     if migrations is None:
         return []
     try:
@@ -260,7 +261,7 @@ def _migrations_text(marks: list[int]) -> str:
     return text
 
 
-def _summary_line(table, islands, marks, decimated: bool) -> str:
+def _summary_line(table: Mapping[str, np.ndarray], islands: np.ndarray, marks: list[int], decimated: bool) -> str:
     best_row = int(np.argmax(table["best"]))
     k = len(islands)
     # Evaluations and wall time are cumulative per island: total the last of each island.

@@ -13,15 +13,20 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 from matplotlib.artist import Artist  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.colors import BoundaryNorm, LightSource, ListedColormap, to_rgba  # noqa: E402
+from matplotlib.colors import BoundaryNorm, Colormap, LightSource, ListedColormap, Normalize, to_rgba  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
@@ -29,6 +34,10 @@ from voar.errors import ConfigError  # noqa: E402
 from voar.fileio import atomic_path  # noqa: E402
 from voar.plots.site import draw_aoi, hillshade_axes, north_arrow, scale_bar  # noqa: E402
 from voar.site.samples import KIND_WALL  # noqa: E402
+
+if TYPE_CHECKING:
+    from voar.site import Site
+    from voar.site.terrain import TerrainGrid
 
 __all__ = ["plot_coverage", "views_colormap"]
 
@@ -49,7 +58,7 @@ NADIR_TOL_DEG = 1.0
 
 
 def plot_coverage(
-    site,
+    site: Site,
     views: np.ndarray,
     min_views: int,
     path: str | os.PathLike,
@@ -182,7 +191,9 @@ def views_colormap(min_views: int, cap: int) -> tuple[ListedColormap, BoundaryNo
     return cmap, norm
 
 
-def worst_on_grid(x_m, y_m, views, terrain, block: int = 1) -> np.ndarray:
+def worst_on_grid(
+    x_m: npt.ArrayLike, y_m: npt.ArrayLike, views: npt.ArrayLike, terrain: TerrainGrid, block: int = 1
+) -> npt.NDArray[np.float64]:
     """Minimum views per terrain node (or per ``block`` × ``block`` block of nodes).
 
     Parameters
@@ -204,14 +215,16 @@ def worst_on_grid(x_m, y_m, views, terrain, block: int = 1) -> np.ndarray:
     col = np.clip(np.rint((np.asarray(x_m) - terrain.x0_m) / terrain.cell_m), 0, nx - 1).astype(np.intp) // block
     row = np.clip(np.rint((terrain.y0_m - np.asarray(y_m)) / terrain.cell_m), 0, ny - 1).astype(np.intp) // block
     big = np.iinfo(np.int64).max
-    out = np.full(nby * nbx, big, np.int64)
-    np.minimum.at(out, row * nbx + col, np.asarray(views, np.int64))
-    out = out.astype(np.float64)
+    least = np.full(nby * nbx, big, np.int64)
+    np.minimum.at(least, row * nbx + col, np.asarray(views, np.int64))
+    out = least.astype(np.float64)
     out[out == float(big)] = np.nan
     return out.reshape(nby, nbx)
 
 
-def worst_per_location(xy_m: np.ndarray, views: np.ndarray, origin_m: tuple[float, float], bin_m: float):
+def worst_per_location(
+    xy_m: npt.NDArray[np.float64], views: npt.ArrayLike, origin_m: tuple[float, float], bin_m: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Group points by square plan bins and keep the worst views of each bin.
 
     Wall samples lie on the grid edges between two nodes (``voar.site.samples``); bins whose
@@ -252,7 +265,7 @@ def worst_per_location(xy_m: np.ndarray, views: np.ndarray, origin_m: tuple[floa
     return mean, worst
 
 
-def _check_views(views, n_samples: int) -> np.ndarray:
+def _check_views(views: npt.ArrayLike, n_samples: int) -> npt.NDArray[np.int64]:
     arr = np.asarray(views)
     if arr.ndim != 1 or arr.shape[0] != n_samples:
         raise ConfigError(
@@ -273,13 +286,13 @@ def _check_views(views, n_samples: int) -> np.ndarray:
     return arr.astype(np.int64)
 
 
-def _check_min_views(min_views) -> int:
+def _check_min_views(min_views: int | np.integer) -> int:
     if isinstance(min_views, bool) or not isinstance(min_views, (int, np.integer)) or min_views < 1:
         raise ConfigError(f"min_views is {min_views!r}: give a whole number of views of at least 1 (fitness.min_views).")
     return int(min_views)
 
 
-def _check_poses(poses) -> np.ndarray | None:
+def _check_poses(poses: npt.ArrayLike | None) -> npt.NDArray[np.float64] | None:
     if poses is None:
         return None
     arr = np.asarray(poses, dtype=np.float64)
@@ -290,7 +303,7 @@ def _check_poses(poses) -> np.ndarray | None:
     return arr
 
 
-def _block_extent(terrain, block: int, shape) -> tuple[float, float, float, float]:
+def _block_extent(terrain: TerrainGrid, block: int, shape: tuple[int, ...]) -> tuple[float, float, float, float]:
     """imshow extent of a block raster whose pixel (0, 0) starts at the north-west node."""
     c, half = terrain.cell_m, terrain.cell_m / 2
     nby, nbx = shape
@@ -298,7 +311,9 @@ def _block_extent(terrain, block: int, shape) -> tuple[float, float, float, floa
     return (left, left + nbx * block * c, top - nby * block * c, top)
 
 
-def _shaded_rgba(worst, terrain, block: int, cmap, norm) -> np.ndarray:
+def _shaded_rgba(
+    worst: npt.NDArray[np.float64], terrain: TerrainGrid, block: int, cmap: Colormap, norm: Normalize
+) -> npt.NDArray[np.float64]:
     """Colour the worst-views raster and give it the terrain's relief (soft light)."""
     rgba = cmap(norm(np.nan_to_num(worst, nan=0.0)))
     ls = LightSource(azdeg=315, altdeg=45)
@@ -311,7 +326,7 @@ def _shaded_rgba(worst, terrain, block: int, cmap, norm) -> np.ndarray:
     return rgba
 
 
-def _block_mean(a: np.ndarray, block: int) -> np.ndarray:
+def _block_mean(a: npt.NDArray[np.float64], block: int) -> npt.NDArray[np.float64]:
     if block == 1:
         return a
     ny, nx = a.shape
@@ -320,7 +335,16 @@ def _block_mean(a: np.ndarray, block: int) -> np.ndarray:
     return padded.reshape(nby, block, nbx, block).mean(axis=(1, 3))
 
 
-def _draw_walls(ax, xyz, views, terrain, block: int, pt_per_m: float, cmap, norm):
+def _draw_walls(
+    ax: Axes,
+    xyz: npt.NDArray[np.float64],
+    views: npt.NDArray[np.int64],
+    terrain: TerrainGrid,
+    block: int,
+    pt_per_m: float,
+    cmap: Colormap,
+    norm: Normalize,
+) -> None:
     """Wall locations as edged squares, worst views per location, worst drawn last (on top)."""
     min_bin_m = MIN_WALL_MARKER_PT / pt_per_m
     cells = max(block, math.ceil(min_bin_m / terrain.cell_m))
@@ -342,7 +366,7 @@ def _draw_walls(ax, xyz, views, terrain, block: int, pt_per_m: float, cmap, norm
     )
 
 
-def _draw_poses(ax, poses, width_m: float) -> None:
+def _draw_poses(ax: Axes, poses: npt.NDArray[np.float64], width_m: float) -> None:
     """Camera dots, plus a heading tick for oblique cameras (longer = more oblique)."""
     dot_pt = 4.0 if poses.shape[0] <= 400 else 2.5
     x, y, yaw, pitch = poses[:, 0], poses[:, 1], np.radians(poses[:, 3]), poses[:, 4]
@@ -358,11 +382,11 @@ def _draw_poses(ax, poses, width_m: float) -> None:
     ax.scatter(x, y, s=dot_pt**2, c="white", edgecolors="black", linewidths=0.7, zorder=7)
 
 
-def _is_oblique(pitch_deg: np.ndarray) -> np.ndarray:
+def _is_oblique(pitch_deg: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
     return np.abs(np.asarray(pitch_deg) + 90.0) > NADIR_TOL_DEG
 
 
-def _plan_legend(has_walls: bool, poses) -> list:
+def _plan_legend(has_walls: bool | np.bool_, poses: npt.NDArray[np.float64] | None) -> list[Line2D]:
     handles = [Line2D([], [], color="black", lw=1.6, label="AOI")]
     if has_walls:
         handles.append(
@@ -386,7 +410,7 @@ def _plan_legend(has_walls: bool, poses) -> list:
     return handles
 
 
-def _colorbar(fig, ax, cmap, norm, min_views: int, cap: int) -> None:
+def _colorbar(fig: Figure, ax: Axes, cmap: Colormap, norm: Normalize, min_views: int, cap: int) -> None:
     mappable = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     bar = fig.colorbar(mappable, ax=ax, shrink=0.92, pad=0.015, aspect=32)
     step = 1 if cap <= 20 else math.ceil(cap / 20)
@@ -404,7 +428,16 @@ def _bin_label(v: int, cap: int) -> str:
     return f"{v}+" if v == cap else str(v)
 
 
-def _histogram(hax, views, is_wall, area_m2, min_views: int, cap: int, cmap, norm) -> None:
+def _histogram(
+    hax: Axes,
+    views: npt.NDArray[np.int64],
+    is_wall: npt.NDArray[np.bool_],
+    area_m2: npt.NDArray[np.float64],
+    min_views: int,
+    cap: int,
+    cmap: Colormap,
+    norm: Normalize,
+) -> None:
     """Share of samples per view count, ground/roof and wall side by side."""
     bins = np.arange(cap + 1)
     colors = cmap(norm(bins))
@@ -452,7 +485,9 @@ def _histogram(hax, views, is_wall, area_m2, min_views: int, cap: int, cmap, nor
     )
 
 
-def _summary_line(views, min_views: int, poses, metrics) -> str:
+def _summary_line(
+    views: npt.NDArray[np.int64], min_views: int, poses: npt.NDArray[np.float64] | None, metrics: Mapping[str, object] | None
+) -> str:
     parts = []
     if poses is not None:
         parts.append(f"{poses.shape[0]:,} cameras")
@@ -468,7 +503,7 @@ def _summary_line(views, min_views: int, poses, metrics) -> str:
     return "\n".join(lines)
 
 
-def _format_metric(key: str, value) -> str:
+def _format_metric(key: str, value: object) -> str:
     if isinstance(value, (bool, np.bool_)):
         return "yes" if value else "no"
     if isinstance(value, (int, np.integer)):

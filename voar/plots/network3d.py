@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import math
 import os
-from typing import cast
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, cast
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 import shapely  # noqa: E402
 from matplotlib.colors import LightSource, Normalize  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
@@ -30,6 +32,10 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # noq
 
 from voar.errors import ConfigError  # noqa: E402
 from voar.fileio import atomic_path  # noqa: E402
+
+if TYPE_CHECKING:
+    from voar.site import Site
+    from voar.site.terrain import TerrainGrid
 
 __all__ = ["plot_network_3d", "forward_vectors", "view_line_ends", "vertical_exaggeration"]
 
@@ -49,7 +55,7 @@ DROP_LINES_UP_TO = 250
 
 
 def plot_network_3d(
-    site,
+    site: Site,
     first_poses: np.ndarray | None,
     last_poses: np.ndarray,
     path: str | os.PathLike,
@@ -180,7 +186,7 @@ def plot_network_3d(
         plt.close(fig)
 
 
-def forward_vectors(yaw_deg, pitch_deg) -> np.ndarray:
+def forward_vectors(yaw_deg: npt.ArrayLike, pitch_deg: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Unit viewing directions in the local frame (x east, y north, z up).
 
     ``f = (sin yaw cos pitch, cos yaw cos pitch, sin pitch)`` with yaw clockwise from north and
@@ -199,7 +205,7 @@ def forward_vectors(yaw_deg, pitch_deg) -> np.ndarray:
     return np.stack([np.sin(yaw) * np.cos(pitch), np.cos(yaw) * np.cos(pitch), np.sin(pitch)], axis=-1)
 
 
-def view_line_ends(poses: np.ndarray, agl_m: np.ndarray, length_m: float, exag: float) -> np.ndarray:
+def view_line_ends(poses: npt.NDArray[np.float64], agl_m: npt.NDArray[np.float64], length_m: float, exag: float) -> npt.NDArray[np.float64]:
     """Far ends of the viewing-direction lines, as drawn with heights exaggerated ``exag`` times.
 
     Each line runs along the forward vector (``forward_vectors``) and is scaled so that it is
@@ -229,7 +235,7 @@ def view_line_ends(poses: np.ndarray, agl_m: np.ndarray, length_m: float, exag: 
     return poses[:, :3] + scale[:, None] * f
 
 
-def vertical_exaggeration(extent_m) -> float:
+def vertical_exaggeration(extent_m: Iterable[float]) -> float:
     """Factor (1 or more, in half steps) that makes the drawn height at least ``MIN_VERTICAL_SHARE``
     of the larger horizontal side, capped at ``MAX_EXAGGERATION``.
 
@@ -245,7 +251,7 @@ def vertical_exaggeration(extent_m) -> float:
     return min(MAX_EXAGGERATION, math.ceil(need * 2.0) / 2.0)
 
 
-def _check_poses(poses, name: str) -> np.ndarray:
+def _check_poses(poses: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
     try:
         arr = np.asarray(poses, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -258,11 +264,11 @@ def _check_poses(poses, name: str) -> np.ndarray:
     return arr
 
 
-def _stride(terrain) -> int:
+def _stride(terrain: TerrainGrid) -> int:
     return max(1, math.ceil(max(terrain.shape) / MAX_SURFACE_NODES))
 
 
-def _surface_grid(terrain):
+def _surface_grid(terrain: TerrainGrid) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Node coordinates and heights strided to at most ``MAX_SURFACE_NODES`` a side.
 
     The last row and column are always kept so the surface reaches the grid's edges.
@@ -275,7 +281,14 @@ def _surface_grid(terrain):
     return xs, ys, terrain.heights_m[np.ix_(rows, cols)]
 
 
-def draw_terrain_surface(ax, xs, ys, zs, rgb, zorder: float = 1.0) -> None:
+def draw_terrain_surface(
+    ax: Axes3D,
+    xs: npt.NDArray[np.float64],
+    ys: npt.NDArray[np.float64],
+    zs: npt.NDArray[np.float64],
+    rgb: npt.ArrayLike,
+    zorder: float = 1.0,
+) -> None:
     """The terrain as one quad per grid cell, coloured by its north-west node's ``rgb``.
 
     What ``plot_surface(facecolors=rgb, rstride=1, cstride=1, shade=False)`` draws, built from
@@ -295,7 +308,7 @@ def draw_terrain_surface(ax, xs, ys, zs, rgb, zorder: float = 1.0) -> None:
     ax.auto_scale_xyz(xs, ys, zs, ax.has_data())
 
 
-def _surface_colors(zs, xs, ys) -> np.ndarray:
+def _surface_colors(zs: npt.NDArray[np.float64], xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64]) -> np.ndarray:
     """gist_earth colours by height with hillshade relief, one per surface node (RGBA)."""
     ls = LightSource(azdeg=315, altdeg=45)
     dx = abs(xs[0, 1] - xs[0, 0]) if xs.shape[1] > 1 else 1.0
@@ -307,7 +320,7 @@ def _surface_colors(zs, xs, ys) -> np.ndarray:
     return ls.shade_rgb(base[..., :3], zs, vert_exag=1.0, dx=dx, dy=dy, blend_mode="soft", fraction=0.8)
 
 
-def _draped_aoi(aoi_local, terrain, lift_m: float) -> list[np.ndarray]:
+def _draped_aoi(aoi_local: shapely.Geometry, terrain: TerrainGrid, lift_m: float) -> list[npt.NDArray[np.float64]]:
     """Every AOI ring, densified to the cell size, at terrain height plus ``lift_m``: (m, 3) arrays."""
     rings = []
     for poly in getattr(aoi_local, "geoms", [aoi_local]):
@@ -318,7 +331,7 @@ def _draped_aoi(aoi_local, terrain, lift_m: float) -> list[np.ndarray]:
     return rings
 
 
-def _panel_line(poses: np.ndarray, agl: np.ndarray) -> str:
+def _panel_line(poses: npt.NDArray[np.float64], agl: npt.NDArray[np.float64]) -> str:
     n = poses.shape[0]
     if n == 0:
         return "no cameras"
@@ -326,7 +339,15 @@ def _panel_line(poses: np.ndarray, agl: np.ndarray) -> str:
     return f"{n:,} camera{'s' if n != 1 else ''} ({nadir:,} nadir), {float(agl.min()):.0f}–{float(agl.max()):.0f} m above ground"
 
 
-def frame_axes(ax, lo, hi, origin, exag: float, xmin: float, ymin: float) -> None:
+def frame_axes(
+    ax: Axes3D,
+    lo: npt.NDArray[np.float64],
+    hi: npt.NDArray[np.float64],
+    origin: npt.NDArray[np.float64],
+    exag: float,
+    xmin: float,
+    ymin: float,
+) -> None:
     """Limits, aspect (with the vertical exaggeration), view and labels of a site's 3D axes."""
     ax.set_xlim(lo[0] - origin[0], hi[0] - origin[0])
     ax.set_ylim(lo[1] - origin[1], hi[1] - origin[1])

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
@@ -17,8 +21,19 @@ from voar.fileio import atomic_path  # noqa: E402
 from voar.plots.route import sortie_colors  # noqa: E402
 from voar.plots.site import draw_aoi, hillshade_axes, north_arrow, scale_bar  # noqa: E402
 
+if TYPE_CHECKING:
+    from voar.privacy.audit import Audit
+    from voar.site import Site
 
-def plot_privacy(site, audit, paths, footprints, path: str | os.PathLike, title: str = "") -> None:
+
+def plot_privacy(
+    site: Site,
+    audit: Audit,
+    paths: Sequence[npt.NDArray[np.float64]],
+    footprints: Sequence[npt.NDArray[np.float64]],
+    path: str | os.PathLike,
+    title: str = "",
+) -> None:
     """Write the privacy map (PNG) atomically.
 
     ``paths`` are the sorties' flown polylines (local (k, 3)); ``footprints`` the photos'

@@ -16,17 +16,22 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 from matplotlib import patheffects  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.typing import ColorType  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
@@ -42,6 +47,10 @@ from voar.plots.network3d import (  # noqa: E402
     vertical_exaggeration,
 )
 from voar.plots.site import draw_aoi, hillshade_axes, north_arrow, scale_bar  # noqa: E402
+
+if TYPE_CHECKING:
+    from voar.site import Site
+    from voar.site.terrain import TerrainGrid
 
 __all__ = [
     "plot_route_3d",
@@ -79,7 +88,14 @@ class _Profile:
     starts_m: np.ndarray  # (n_sorties + 1,) distance at which each sortie starts, then the total
 
 
-def plot_route_3d(site, sorties, photos, home, path: str | os.PathLike, title: str = "") -> None:
+def plot_route_3d(
+    site: Site,
+    sorties: Sequence[npt.NDArray[np.float64]],
+    photos: Sequence[npt.NDArray[np.float64]],
+    home: npt.NDArray[np.float64],
+    path: str | os.PathLike,
+    title: str = "",
+) -> None:
     """Write the route in 3D over the terrain surface (PNG) atomically; thesis fig. 5.7.
 
     Parameters
@@ -176,7 +192,15 @@ def plot_route_3d(site, sorties, photos, home, path: str | os.PathLike, title: s
         plt.close(fig)
 
 
-def plot_route_plan(site, sorties, photos, home, path: str | os.PathLike, title: str = "", footprints=None) -> None:
+def plot_route_plan(
+    site: Site,
+    sorties: Sequence[npt.NDArray[np.float64]],
+    photos: Sequence[npt.NDArray[np.float64]],
+    home: npt.NDArray[np.float64],
+    path: str | os.PathLike,
+    title: str = "",
+    footprints: Sequence[npt.NDArray[np.float64]] | None = None,
+) -> None:
     """Write the route in plan over the hillshade (PNG) atomically.
 
     Sorties are drawn in their colours with arrows in the direction of flight, photos are
@@ -224,8 +248,8 @@ def plot_route_plan(site, sorties, photos, home, path: str | os.PathLike, title:
             for p, d in _arrow_points(line, ARROW_SPACING_SHARE * size_m):
                 ax.annotate(
                     "",
-                    xy=p + d * 1e-3 * size_m,
-                    xytext=p - d * 1e-3 * size_m,
+                    xy=p + d * 1e-3 * size_m,  # type: ignore[arg-type]
+                    xytext=p - d * 1e-3 * size_m,  # type: ignore[arg-type]
                     zorder=5,
                     arrowprops=dict(arrowstyle="-|>", mutation_scale=14, color=colors[k], ec="black", lw=0.6, shrinkA=0, shrinkB=0),
                 )
@@ -282,7 +306,9 @@ def plot_route_plan(site, sorties, photos, home, path: str | os.PathLike, title:
         plt.close(fig)
 
 
-def plot_profile(site, sorties, path: str | os.PathLike, min_clearance_m: float, title: str = "") -> None:
+def plot_profile(
+    site: Site, sorties: Sequence[npt.NDArray[np.float64]], path: str | os.PathLike, min_clearance_m: float, title: str = ""
+) -> None:
     """Write the altitude and clearance profile along the flight (PNG) atomically.
 
     The horizontal axis is the horizontal distance flown, all sorties back to back.  Top panel:
@@ -410,7 +436,9 @@ def plot_profile(site, sorties, path: str | os.PathLike, min_clearance_m: float,
         plt.close(fig)
 
 
-def profile_samples(site, sorties) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def profile_samples(
+    site: Site, sorties: Sequence[npt.ArrayLike]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """The flight sampled along its track, at most one terrain cell apart horizontally.
 
     Each leg (straight segment between consecutive vertices) is cut into
@@ -435,7 +463,7 @@ def profile_samples(site, sorties) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return prof.distance_m, prof.altitude_m, prof.ground_m
 
 
-def minimum_clearance(site, sorties, en_route: bool = True) -> tuple[float, float]:
+def minimum_clearance(site: Site, sorties: Sequence[npt.ArrayLike], en_route: bool = True) -> tuple[float, float]:
     """Lowest clearance along the sampled flight and the distance flown where it occurs.
 
     With ``en_route`` the first and last leg of every sortie (take-off and landing) are left out,
@@ -457,7 +485,7 @@ def sortie_colors(n: int) -> list:
     return [plt.get_cmap("turbo")(v) for v in np.linspace(0.05, 0.95, n)]
 
 
-def _profile(terrain, sorties: list[np.ndarray]) -> _Profile:
+def _profile(terrain: TerrainGrid, sorties: list[np.ndarray]) -> _Profile:
     cell = float(terrain.cell_m)
     parts = []
     offset = 0.0
@@ -501,7 +529,7 @@ def _lowest(prof: _Profile, en_route: bool) -> int:
     return int(np.argmin(clear))
 
 
-def _shade_legs(ax, d: np.ndarray, prof: _Profile) -> None:
+def _shade_legs(ax: Axes, d: npt.NDArray[np.float64], prof: _Profile) -> None:
     """Grey bands over the take-off and landing legs (runs of samples not en route)."""
     off = ~prof.en_route
     edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))
@@ -512,7 +540,7 @@ def _shade_legs(ax, d: np.ndarray, prof: _Profile) -> None:
             ax.axvspan(lo, hi, color="0.5", alpha=0.18, lw=0, zorder=0)
 
 
-def _arrow_points(line: np.ndarray, spacing_m: float):
+def _arrow_points(line: npt.NDArray[np.float64], spacing_m: float) -> list[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
     """Points along the plan polyline ``spacing_m`` apart (first at half a spacing), with unit directions."""
     seg = np.diff(line[:, :2], axis=0)
     hlen = np.hypot(seg[:, 0], seg[:, 1])
@@ -535,7 +563,7 @@ def _arrow_points(line: np.ndarray, spacing_m: float):
     return out
 
 
-def _sortie_handle(k: int, line: np.ndarray, shot: np.ndarray, color) -> Line2D:
+def _sortie_handle(k: int, line: npt.NDArray[np.float64], shot: npt.NDArray[np.float64], color: ColorType) -> Line2D:
     seg = np.diff(line, axis=0)
     km = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) / 1000.0
     n = shot.shape[0]
@@ -555,7 +583,7 @@ def _home_handle() -> Line2D:
     return Line2D([], [], ls="", marker="*", markersize=14, markerfacecolor=HOME_STYLE["color"], markeredgecolor="black", label="home")
 
 
-def _summary_line(sorties, photos) -> str:
+def _summary_line(sorties: Sequence[npt.NDArray[np.float64]], photos: Sequence[npt.NDArray[np.float64]] | None) -> str:
     km = sum(float(np.hypot(*np.diff(s[:, :2], axis=0).T).sum()) for s in sorties) / 1000.0
     n = len(sorties)
     text = f"{n} sortie{'s' if n != 1 else ''}, {km:.2f} km flown horizontally"
@@ -565,19 +593,19 @@ def _summary_line(sorties, photos) -> str:
     return text
 
 
-def _save(fig, path) -> None:
+def _save(fig: Figure, path: str | os.PathLike) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
 
 
-def _as_array(value, what: str, want: str) -> np.ndarray:
+def _as_array(value: object, what: str, want: str) -> npt.NDArray[np.float64]:
     try:
         return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{what} is not a numeric array: pass {want}.") from exc
 
 
-def _check_sorties(sorties) -> list[np.ndarray]:
+def _check_sorties(sorties: Sequence[npt.ArrayLike]) -> list[npt.NDArray[np.float64]]:
     if isinstance(sorties, (str, bytes)) or not hasattr(sorties, "__len__") or len(sorties) == 0:
         raise ConfigError("sorties is empty: pass a list with one (k, 3) polyline of x, y, z metres per sortie.")
     out = []
@@ -590,7 +618,9 @@ def _check_sorties(sorties) -> list[np.ndarray]:
     return out
 
 
-def _check_route(sorties, photos, home):
+def _check_route(
+    sorties: Sequence[npt.ArrayLike], photos: Sequence[npt.ArrayLike], home: npt.ArrayLike
+) -> tuple[list[npt.NDArray[np.float64]], list[npt.NDArray[np.float64]], npt.NDArray[np.float64]]:
     lines = _check_sorties(sorties)
     if isinstance(photos, (str, bytes)) or not hasattr(photos, "__len__") or len(photos) != len(lines):
         got = len(photos) if hasattr(photos, "__len__") else type(photos).__name__
@@ -611,7 +641,7 @@ def _check_route(sorties, photos, home):
     return lines, shots, h
 
 
-def _check_footprints(footprints) -> np.ndarray:
+def _check_footprints(footprints: npt.ArrayLike) -> npt.NDArray[np.float64]:
     arr = _as_array(footprints, "footprints", "a list of (4, 2) ground polygons in metres")
     if arr.size == 0:
         return arr.reshape(0, 4, 2)
@@ -627,7 +657,7 @@ def _check_finite(arr: np.ndarray, what: str) -> None:
         raise ConfigError(f"{what} row {int(np.argmax(bad))} holds NaN or infinite values: every point must be finite.")
 
 
-def _check_limit(min_clearance_m) -> float:
+def _check_limit(min_clearance_m: float) -> float:
     if isinstance(min_clearance_m, bool) or not isinstance(min_clearance_m, (int, float, np.integer, np.floating)):
         raise ConfigError(f"min_clearance_m is {min_clearance_m!r}: pass a number of metres.")
     value = float(min_clearance_m)

@@ -10,17 +10,24 @@ computed over every point, not over the subset.
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from voar.errors import SimulateError  # noqa: E402
 from voar.fileio import atomic_path  # noqa: E402
 from voar.plots.site import draw_aoi  # noqa: E402
+
+if TYPE_CHECKING:
+    import shapely
 
 __all__ = ["plot_error_map"]
 
@@ -31,9 +38,9 @@ ERROR_CMAP = "viridis"
 
 
 def plot_error_map(
-    points_xyz: np.ndarray,
-    dist_m: np.ndarray,
-    aoi_local,
+    points_xyz: npt.ArrayLike,
+    dist_m: npt.ArrayLike,
+    aoi_local: shapely.Geometry | None,
     path: str | os.PathLike,
     title: str = "",
     vmax_m: float = 0.2,
@@ -123,7 +130,7 @@ def plot_error_map(
         plt.close(fig)
 
 
-def _marker_size_pt2(ax, fig, xy: np.ndarray) -> float:
+def _marker_size_pt2(ax: Axes, fig: Figure, xy: npt.NDArray[np.float64]) -> float:
     """Square marker area (pt^2) at which the points' bounding box is about covered twice."""
     if xy.shape[0] == 0:
         return 1.0
@@ -135,7 +142,7 @@ def _marker_size_pt2(ax, fig, xy: np.ndarray) -> float:
     return float(np.clip(2.0 * area_pt2 / xy.shape[0], 0.25, 36.0))
 
 
-def _extent(xy: np.ndarray, aoi_local) -> tuple[np.ndarray, np.ndarray]:
+def _extent(xy: npt.NDArray[np.float64], aoi_local: shapely.Geometry | None) -> tuple[np.ndarray, np.ndarray]:
     """Plan bounds of the points and the AOI, with a small margin."""
     boxes = []
     if xy.shape[0]:

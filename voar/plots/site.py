@@ -4,19 +4,28 @@ from __future__ import annotations
 
 import math
 import os
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.colors import LightSource  # noqa: E402
+from matplotlib.image import AxesImage  # noqa: E402
 
 from voar.fileio import atomic_path  # noqa: E402
 from voar.site.samples import KIND_ROOF, KIND_WALL  # noqa: E402
 
+if TYPE_CHECKING:
+    import shapely
 
-def hillshade_axes(ax, terrain, alpha: float = 1.0):
+    from voar.site import Site
+    from voar.site.terrain import TerrainGrid
+
+
+def hillshade_axes(ax: Axes, terrain: TerrainGrid, alpha: float = 1.0) -> AxesImage:
     """Draw the terrain as a coloured hillshade in local metres; returns the image."""
     z = terrain.heights_m
     ls = LightSource(azdeg=315, altdeg=45)
@@ -28,7 +37,7 @@ def hillshade_axes(ax, terrain, alpha: float = 1.0):
     return image
 
 
-def hatch_unknown(ax, terrain, zorder: float = 3.0) -> None:
+def hatch_unknown(ax: Axes, terrain: TerrainGrid, zorder: float = 3.0) -> None:
     """Hatch the nodes whose height the raster does not give (beyond it, or a hole left out)."""
     if terrain.state is None or terrain.known.all():
         return
@@ -38,15 +47,16 @@ def hatch_unknown(ax, terrain, zorder: float = 3.0) -> None:
     ax.fill([], [], facecolor="none", edgecolor="black", hatch="////", label="terrain not known")
 
 
-def draw_aoi(ax, aoi_local, **style):
+def draw_aoi(ax: Axes, aoi_local: shapely.Geometry, **style: Any) -> None:
     geoms = getattr(aoi_local, "geoms", [aoi_local])
+    line: dict[str, Any] = {"color": "black", "lw": 1.6} | style
     for poly in geoms:
         for ring in [poly.exterior, *poly.interiors]:
             x, y = ring.xy
-            ax.plot(x, y, **({"color": "black", "lw": 1.6} | style))
+            ax.plot(x, y, **line)
 
 
-def scale_bar(ax, terrain):
+def scale_bar(ax: Axes, terrain: TerrainGrid) -> None:
     """A round-number scale bar in the lower left, about a fifth of the width."""
     xmin, ymin, xmax, ymax = terrain.bounds_m
     width = xmax - xmin
@@ -60,7 +70,7 @@ def scale_bar(ax, terrain):
     ax.text(x0 + length / 2, y0 + 0.02 * (ymax - ymin), label, ha="center", va="bottom", fontsize=9, weight="bold")
 
 
-def north_arrow(ax, terrain):
+def north_arrow(ax: Axes, terrain: TerrainGrid) -> None:
     xmin, ymin, xmax, ymax = terrain.bounds_m
     x = xmax - 0.07 * (xmax - xmin)
     y0, y1 = ymax - 0.16 * (ymax - ymin), ymax - 0.05 * (ymax - ymin)
@@ -68,7 +78,7 @@ def north_arrow(ax, terrain):
     ax.text(x, y1, "N", ha="center", va="bottom", fontsize=12, weight="bold")
 
 
-def plot_site(site, path: str | os.PathLike, max_points: int = 60_000) -> None:
+def plot_site(site: Site, path: str | os.PathLike, max_points: int = 60_000) -> None:
     """Write the site picture (PNG) atomically."""
     fig, ax = plt.subplots(figsize=(9, 8), dpi=110)
     hillshade_axes(ax, site.terrain)

@@ -3,6 +3,7 @@ the standard grid of each photo count and the thesis' reference marked."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import matplotlib
@@ -14,7 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from voar.fileio import atomic_path  # noqa: E402
 
 
-def plot_tradeoff(points: list[dict], front: list[dict], grids: list[dict], thesis: dict, path, title: str = "") -> bytes:
+def plot_tradeoff(
+    points: list[dict], front: list[dict], grids: list[dict], thesis: dict, path: str | os.PathLike, title: str = ""
+) -> bytes:
     """Write the plot to ``path`` (PNG, atomically) and return its bytes (for the page)."""
     fig, ax = plt.subplots(figsize=(9, 6), dpi=110)
     counts = sorted({p["photos"] for p in points})
