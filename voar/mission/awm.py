@@ -34,12 +34,16 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lxml import etree
 from pyproj import Geod
 
 from voar.errors import MissionError
-from voar.mission.model import Mission, SortieMission, check_no_transit_poses, check_photo_pitch, sortie_stem
+from voar.mission.model import Mission, MissionItem, SortieMission, check_no_transit_poses, check_photo_pitch, sortie_stem
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
 
 MISSION_TIME_LIMIT_S = 65535
 IS_PATROL = "Start_To_End"
@@ -53,7 +57,7 @@ PITCH_TOLERANCE_DEG = 0.05
 _GEOD = Geod(ellps="WGS84")
 
 
-def write_awm(mission: Mission, spec, out_dir: Path) -> list[Path]:
+def write_awm(mission: Mission, spec: MissionSpec, out_dir: Path) -> list[Path]:
     """Write ``<stem>-batchNN.awm`` files, ``spec.batch_size`` waypoints each; return the paths.
 
     Raises
@@ -122,7 +126,7 @@ def _batch(mission: Mission, sortie: SortieMission, start: int, stop: int) -> et
     return root
 
 
-def _leg_s(mission: Mission, previous, item) -> float:
+def _leg_s(mission: Mission, previous: MissionItem | None, item: MissionItem) -> float:
     """Flight time of the straight leg into ``item``, from ``previous`` or from home at take-off height."""
     if previous is None:
         lon0, lat0, z0 = mission.home_lon, mission.home_lat, mission.takeoff_rel_m

@@ -17,10 +17,16 @@ from __future__ import annotations
 import importlib
 import os
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from voar.errors import MissionError
 from voar.fileio import temp_dir
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
+    from voar.mission.model import Mission
 
 #: Format -> (module, function).  The keys are ``mission.formats``' values.
 SUFFIXES = {
@@ -47,7 +53,9 @@ MISSION_JSON = "mission.json"
 SKIPPED_TXT = "SKIPPED.txt"
 
 
-def write_formats(mission, spec, out_dir: Path, formats=None) -> tuple[list[Path], dict[str, str]]:
+def write_formats(
+    mission: Mission, spec: MissionSpec, out_dir: Path, formats: Sequence[str] | None = None
+) -> tuple[list[Path], dict[str, str]]:
     """Write the formats into ``out_dir``; return the files written and ``{skipped format: reason}``.
 
     ``formats`` overrides ``spec.formats``; when both are None every format is tried and those
@@ -79,7 +87,9 @@ def write_formats(mission, spec, out_dir: Path, formats=None) -> tuple[list[Path
     return written, skipped
 
 
-def export_mission(mission, spec, missions_dir: Path, formats=None) -> tuple[list[Path], dict[str, str]]:
+def export_mission(
+    mission: Mission, spec: MissionSpec, missions_dir: Path, formats: Sequence[str] | None = None
+) -> tuple[list[Path], dict[str, str]]:
     """Replace ``missions_dir`` with ``mission.json`` plus the formats, atomically.
 
     With ``formats`` given, the files of the other formats already there are kept.  Returns the

@@ -19,13 +19,18 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import shapely
 from lxml import etree
 from shapely.geometry.polygon import orient
 
-from voar.mission.model import Mission, SortieMission, file_stem
+from voar.mission.model import Mission, MissionItem, SortieMission, file_stem
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 
@@ -40,7 +45,9 @@ STYLES = {
 }
 
 
-def write_kml(mission: Mission, spec, out_dir: Path, private_zones=None) -> list[Path]:
+def write_kml(
+    mission: Mission, spec: MissionSpec, out_dir: Path, private_zones: Sequence[Sequence[Sequence[float]]] | None = None
+) -> list[Path]:
     """Write ``<name>.kml`` with a folder per sortie, the site and private zones; return its path.
 
     ``private_zones`` defaults to the mission's own.
@@ -79,7 +86,9 @@ def write_kml(mission: Mission, spec, out_dir: Path, private_zones=None) -> list
     return [path]
 
 
-def write_geojson(mission: Mission, spec, out_dir: Path, private_zones=None) -> list[Path]:
+def write_geojson(
+    mission: Mission, spec: MissionSpec, out_dir: Path, private_zones: Sequence[Sequence[Sequence[float]]] | None = None
+) -> list[Path]:
     """Write ``<name>.geojson``, a FeatureCollection in WGS84 lon/lat; return its path.
 
     Every feature has ``kind`` (``route``, ``photo``, ``footprint``, ``aoi``, ``fence`` or
@@ -140,7 +149,7 @@ def write_geojson(mission: Mission, spec, out_dir: Path, private_zones=None) -> 
 # --- Shared content -------------------------------------------------------------------------------
 
 
-def _route(mission: Mission, sortie: SortieMission):
+def _route(mission: Mission, sortie: SortieMission) -> tuple[list[tuple[float, float]], list[float], list[float]]:
     """(lon, lat) points and their heights above sea level and above home: ground to ground."""
     take_off = mission.home_ground_amsl_m + mission.takeoff_rel_m
     home = (mission.home_lon, mission.home_lat)
@@ -150,7 +159,7 @@ def _route(mission: Mission, sortie: SortieMission):
     return lonlat, alt_amsl, alt_rel
 
 
-def _pose(item) -> dict:
+def _pose(item: MissionItem) -> dict[str, float]:
     return {
         "photo": item.photo,
         "yaw_deg": item.yaw_deg,
@@ -179,20 +188,20 @@ def _k(tag: str) -> str:
     return f"{{{KML_NS}}}{tag}"
 
 
-def _sub(parent, tag: str, text=None):
+def _sub(parent: etree._Element, tag: str, text: object = None) -> etree._Element:
     element = etree.SubElement(parent, _k(tag))
     if text is not None:
         element.text = str(text)
     return element
 
 
-def _folder(parent, name: str):
+def _folder(parent: etree._Element, name: str) -> etree._Element:
     folder = _sub(parent, "Folder")
     _sub(folder, "name", name)
     return folder
 
 
-def _style(doc, name: str, line: str, width: float, fill) -> None:
+def _style(doc: etree._Element, name: str, line: str, width: float, fill: str | None) -> None:
     # KML 2.2 orders a style's parts: IconStyle, LabelStyle, LineStyle, PolyStyle.
     style = _sub(doc, "Style")
     style.set("id", name)
@@ -206,12 +215,12 @@ def _style(doc, name: str, line: str, width: float, fill) -> None:
         _sub(_sub(style, "PolyStyle"), "color", fill)
 
 
-def _coords(points) -> str:
+def _coords(points: Sequence[Sequence[float]]) -> str:
     # Nine decimals of a degree are about 0.1 mm; heights to the millimetre.
     return " ".join(f"{p[0]:.9f},{p[1]:.9f}" + (f",{p[2]:.3f}" if len(p) > 2 else "") for p in points)
 
 
-def _route_placemark(folder, mission: Mission, sortie: SortieMission) -> None:
+def _route_placemark(folder: etree._Element, mission: Mission, sortie: SortieMission) -> None:
     lonlat, alt_amsl, _ = _route(mission, sortie)
     placemark = _sub(folder, "Placemark")
     _sub(placemark, "name", f"Route {sortie.index}")
@@ -221,7 +230,7 @@ def _route_placemark(folder, mission: Mission, sortie: SortieMission) -> None:
     _sub(line, "coordinates", _coords([(lon, lat, z) for (lon, lat), z in zip(lonlat, alt_amsl)]))
 
 
-def _photo_placemark(folder, item) -> None:
+def _photo_placemark(folder: etree._Element, item: MissionItem) -> None:
     pose = _pose(item)
     placemark = _sub(folder, "Placemark")
     _sub(placemark, "name", f"Photo {item.photo}")
@@ -246,7 +255,9 @@ def _photo_placemark(folder, item) -> None:
     _sub(point, "coordinates", _coords([(item.lon, item.lat, item.alt_amsl_m)]))
 
 
-def _polygon_placemark(folder, name: str, style: str, ring, description=None) -> None:
+def _polygon_placemark(
+    folder: etree._Element, name: str, style: str, ring: Sequence[Sequence[float]], description: str | None = None
+) -> None:
     placemark = _sub(folder, "Placemark")
     _sub(placemark, "name", name)
     if description:
@@ -261,18 +272,18 @@ def _polygon_placemark(folder, name: str, style: str, ring, description=None) ->
 # --- GeoJSON --------------------------------------------------------------------------------------
 
 
-def _feature(geometry: dict, **properties) -> dict:
+def _feature(geometry: dict, **properties: object) -> dict:
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in properties.items()}
     return {"type": "Feature", "geometry": geometry, "properties": clean}
 
 
-def _polygon(ring) -> dict:
+def _polygon(ring: Sequence[Sequence[float]]) -> dict:
     """A GeoJSON Polygon, exterior ring counterclockwise as RFC 7946 asks."""
     polygon = orient(shapely.Polygon(_closed(ring)), sign=1.0)
     return {"type": "Polygon", "coordinates": [[list(p) for p in polygon.exterior.coords]]}
 
 
-def _closed(ring) -> list:
+def _closed(ring: Sequence[Sequence[float]]) -> list[tuple[float, ...]]:
     points = [tuple(float(v) for v in p) for p in ring]
     if points and points[0] != points[-1]:
         points.append(points[0])

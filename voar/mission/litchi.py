@@ -27,10 +27,12 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from voar.errors import MissionError
 from voar.mission.model import (
     Mission,
+    MissionItem,
     SortieMission,
     carried_poses,
     check_no_transit_poses,
@@ -38,6 +40,9 @@ from voar.mission.model import (
     sortie_stem,
     turns_clockwise,
 )
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
 
 HEADER = (
     ["latitude", "longitude", "altitude(m)", "heading(deg)", "curvesize(m)", "rotationdir", "gimbalmode", "gimbalpitchangle"]
@@ -68,7 +73,7 @@ ROTATE_CLOCKWISE, ROTATE_COUNTERCLOCKWISE = 0, 1
 ALTITUDE_MODES = {"relative": 0, "terrain": 1}
 
 
-def write_litchi(mission: Mission, spec, out_dir: Path) -> list[Path]:
+def write_litchi(mission: Mission, spec: MissionSpec, out_dir: Path) -> list[Path]:
     """Write ``<stem>.csv`` per sortie into ``out_dir``; return the paths.
 
     Raises
@@ -140,7 +145,7 @@ def _rows(mission: Mission, sortie: SortieMission, frame: str) -> list[list]:
     return rows
 
 
-def _actions(item, sortie: SortieMission) -> list[tuple]:
+def _actions(item: MissionItem, sortie: SortieMission) -> list[tuple]:
     """Rotate, tilt, stay, photo: the (type, param) pairs of one photo waypoint."""
     actions: list[tuple] = [(ACTION_ROTATE, _num(item.yaw_deg % 360.0)), (ACTION_TILT, _num(item.pitch_deg))]
     stay_ms = int(math.ceil((item.turn_s + item.hold_s) * 1000.0 - 1e-6))

@@ -84,12 +84,16 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_mission_item_int_message as MissionItemInt
 
 from voar.errors import MissionError
-from voar.mission.model import Mission, SortieMission, carried_poses, check_photo_pitch, sortie_stem
+from voar.mission.model import Mission, MissionItem, SortieMission, carried_poses, check_photo_pitch, sortie_stem
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
 
 #: Altitude frame and the ``MissionItem`` altitude it takes, per ``mission.frame``.
 FRAMES = {
@@ -106,7 +110,7 @@ PLAIN_FRAME = {
 WAYPOINTS_HEADER = "QGC WPL 110"
 
 
-def mission_items(mission: Mission, sortie: SortieMission, spec) -> list[MissionItemInt]:
+def mission_items(mission: Mission, sortie: SortieMission, spec: MissionSpec) -> list[MissionItemInt]:
     """The MISSION_ITEM_INT messages of one sortie, seq 0 = home (see the module docstring).
 
     Parameters
@@ -166,7 +170,7 @@ def mission_items(mission: Mission, sortie: SortieMission, spec) -> list[Mission
     return items
 
 
-def write_waypoints(mission: Mission, spec, out_dir: Path) -> list[Path]:
+def write_waypoints(mission: Mission, spec: MissionSpec, out_dir: Path) -> list[Path]:
     """One ``QGC WPL 110`` file per sortie, ``<sortie stem>.waypoints``; returns their paths."""
     check_spec(spec)
     check_photo_pitch(mission)
@@ -207,7 +211,7 @@ def waypoints_text(items: list[MissionItemInt]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def check_spec(spec) -> None:
+def check_spec(spec: MissionSpec) -> None:
     """Refuse a ``[mission]`` combination no autopilot can fly."""
     if spec.autopilot == "px4" and spec.frame == "terrain":
         raise MissionError(
@@ -216,12 +220,12 @@ def check_spec(spec) -> None:
         )
 
 
-def has_position(msg) -> bool:
+def has_position(msg: MissionItemInt) -> bool:
     """True when the item's x, y are latitude and longitude * 1e7."""
     return msg.frame != mavlink2.MAV_FRAME_MISSION
 
 
-def file_xy(msg) -> tuple[float, float]:
+def file_xy(msg: MissionItemInt) -> tuple[float, float]:
     """x and y as files write them: degrees for a position, the raw numbers otherwise."""
     if has_position(msg):
         return msg.x / 1e7, msg.y / 1e7
@@ -234,7 +238,7 @@ def command_name(command: int) -> str:
     return entry.name if entry is not None else str(command)
 
 
-def _photo_items(item, shot: int, yaw_rate_dps: float, spec) -> list[MissionItemInt]:
+def _photo_items(item: MissionItem, shot: int, yaw_rate_dps: float, spec: MissionSpec) -> list[MissionItemInt]:
     """Point, wait, shoot, hold: the items after a photo's NAV_WAYPOINT."""
     px4 = spec.autopilot == "px4"
     items = [_gimbal_item(item, spec)]
@@ -252,7 +256,7 @@ def _photo_items(item, shot: int, yaw_rate_dps: float, spec) -> list[MissionItem
     return items
 
 
-def _gimbal_item(item, spec) -> MissionItemInt:
+def _gimbal_item(item: MissionItem, spec: MissionSpec) -> MissionItemInt:
     return _gimbal(item.pitch_deg, item.yaw_deg, spec)
 
 
@@ -261,7 +265,7 @@ def _yaw(yaw_deg: float, yaw_rate_dps: float) -> MissionItemInt:
     return _item(mavlink2.MAV_CMD_CONDITION_YAW, p1=_angle(yaw_deg) % 360.0, p2=yaw_rate_dps)
 
 
-def _gimbal(pitch_deg: float, yaw_deg: float, spec) -> MissionItemInt:
+def _gimbal(pitch_deg: float, yaw_deg: float, spec: MissionSpec) -> MissionItemInt:
     pitch = _angle(pitch_deg)
     if spec.gimbal_command == "gimbal-manager":
         # Yaw locked to the earth frame: absolute to north, in [-180, 180) as the command wants.

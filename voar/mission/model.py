@@ -32,13 +32,22 @@ import math
 import re
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 
 from voar.errors import MissionError
 from voar.kernels.reference import camera_axes
 from voar.route.flight import turn_deg
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import MissionSpec, RouteSpec
+    from voar.route.plan import Route
+    from voar.site import Site
+    from voar.site.crs import LocalFrame
 
 #: Version of ``mission.json``; raised when a field changes meaning.
 MISSION_VERSION = 1
@@ -171,7 +180,16 @@ class Mission:
         raise MissionError(f"Run {self.run_id} has no sortie {index}: its sorties are {', '.join(str(s.index) for s in self.sorties)}.")
 
 
-def build_mission(site, camera, poses: np.ndarray, route, route_spec, mission_spec, run_id: str, name: str) -> Mission:
+def build_mission(
+    site: Site,
+    camera: Camera,
+    poses: npt.NDArray[np.float64],
+    route: Route,
+    route_spec: RouteSpec,
+    mission_spec: MissionSpec,
+    run_id: str,
+    name: str,
+) -> Mission:
     """The mission for ``route`` over ``site``: lat/lon and altitudes of every waypoint.
 
     Raises ``MissionError`` when a photo's gimbal pitch lies outside the camera's gimbal limits.
@@ -274,7 +292,19 @@ def with_photo_turns(
     return dataclasses.replace(sortie, items=tuple(items), time_s=time_s)
 
 
-def _item(lat, lon, z, home_ground, ground, photo, yaw, pitch, turn_s, hold_s, arrival_s) -> MissionItem:
+def _item(
+    lat: float,
+    lon: float,
+    z: float,
+    home_ground: float,
+    ground: float,
+    photo: int,
+    yaw: float,
+    pitch: float,
+    turn_s: float,
+    hold_s: float,
+    arrival_s: float,
+) -> MissionItem:
     return MissionItem(
         lat=float(lat),
         lon=float(lon),
@@ -290,7 +320,7 @@ def _item(lat, lon, z, home_ground, ground, photo, yaw, pitch, turn_s, hold_s, a
     )
 
 
-def _lonlat_ring(frame, geometry) -> tuple[tuple[float, float], ...]:
+def _lonlat_ring(frame: LocalFrame, geometry: shapely.Geometry) -> tuple[tuple[float, float], ...]:
     """Exterior ring of ``geometry`` (the largest part of a multipolygon) in lon/lat, closed."""
     if isinstance(geometry, shapely.MultiPolygon):
         geometry = max(geometry.geoms, key=lambda g: g.area)
@@ -299,7 +329,7 @@ def _lonlat_ring(frame, geometry) -> tuple[tuple[float, float], ...]:
     return tuple((float(a), float(b)) for a, b in zip(lon, lat))
 
 
-def _footprints(site, camera, poses: np.ndarray) -> dict:
+def _footprints(site: Site, camera: Camera, poses: npt.NDArray[np.float64]) -> dict[int, tuple[tuple[float, float], ...]]:
     """Where each image's corners meet a level ground plane at the height below the camera.
 
     Corner rays that point above the horizon, or meet the ground further than
@@ -326,7 +356,7 @@ def _footprints(site, camera, poses: np.ndarray) -> dict:
     return out
 
 
-def local_footprints(mission: Mission, frame) -> list[np.ndarray]:
+def local_footprints(mission: Mission, frame: LocalFrame) -> list[npt.NDArray[np.float64]]:
     """The photos' ground footprints as (4, 2) corner arrays in ``frame``'s local metres."""
     out = []
     for ring in mission.footprints.values():
@@ -336,7 +366,7 @@ def local_footprints(mission: Mission, frame) -> list[np.ndarray]:
     return out
 
 
-def sortie_paths(mission: Mission, frame) -> list[np.ndarray]:
+def sortie_paths(mission: Mission, frame: LocalFrame) -> list[npt.NDArray[np.float64]]:
     """One local (k, 3) polyline per sortie as flown: up from home, every waypoint, back, down."""
     hx, hy = (float(v) for v in frame.to_local(mission.home_lon, mission.home_lat))
     ground, top = mission.home_ground_amsl_m, mission.home_ground_amsl_m + mission.takeoff_rel_m

@@ -17,13 +17,18 @@ and MAVSDK send params 5 and 6 as they are instead of as degrees * 1e7.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from voar.errors import MissionError
-from voar.mission.mavlink import check_spec, file_xy, has_position, mission_items
+from voar.mission.mavlink import MissionItemInt, check_spec, file_xy, has_position, mission_items
 from voar.mission.model import Mission, check_photo_pitch, sortie_stem
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
 
 #: ``mission.firmwareType``: the MAV_AUTOPILOT of each ``mission.autopilot``.
 FIRMWARE_TYPE = {"ardupilot": mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": mavlink2.MAV_AUTOPILOT_PX4}
@@ -35,7 +40,9 @@ ALTITUDE_MODE = {
 }
 
 
-def write_plan(mission: Mission, spec, out_dir: Path, exclusion_zones=None) -> list[Path]:
+def write_plan(
+    mission: Mission, spec: MissionSpec, out_dir: Path, exclusion_zones: Sequence[Sequence[Sequence[float]]] | None = None
+) -> list[Path]:
     """One ``<sortie stem>.plan`` per sortie; returns their paths.
 
     Parameters
@@ -60,7 +67,7 @@ def write_plan(mission: Mission, spec, out_dir: Path, exclusion_zones=None) -> l
     return paths
 
 
-def plan_document(mission: Mission, spec, items, fence_polygons: list[dict]) -> dict:
+def plan_document(mission: Mission, spec: MissionSpec, items: Sequence[MissionItemInt], fence_polygons: list[dict]) -> dict:
     """The ``.plan`` JSON object of one sortie's ``items`` (seq 0 = home)."""
     home = items[0]
     lat, lon = file_xy(home)
@@ -82,7 +89,7 @@ def plan_document(mission: Mission, spec, items, fence_polygons: list[dict]) -> 
     }
 
 
-def _simple_item(msg) -> dict:
+def _simple_item(msg: MissionItemInt) -> dict:
     x, y = file_xy(msg)
     item = {
         "autoContinue": bool(msg.autocontinue),
@@ -102,7 +109,7 @@ def _simple_item(msg) -> dict:
     return item
 
 
-def _fence(mission: Mission, exclusion_zones) -> list[dict]:
+def _fence(mission: Mission, exclusion_zones: Sequence[Sequence[Sequence[float]]]) -> list[dict]:
     """Inclusion polygon of the AOI fence, then one exclusion polygon per zone."""
     polygons = []
     if mission.fence:
@@ -112,7 +119,7 @@ def _fence(mission: Mission, exclusion_zones) -> list[dict]:
     return polygons
 
 
-def _polygon(ring, inclusion: bool, what: str) -> dict:
+def _polygon(ring: Sequence[Sequence[float]], inclusion: bool, what: str) -> dict:
     points = [(float(lon), float(lat)) for lon, lat in ring]
     if len(points) > 1 and points[0] == points[-1]:
         points = points[:-1]  # QGroundControl's polygons are open rings

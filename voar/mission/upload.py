@@ -28,13 +28,22 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from voar.errors import UploadError
 from voar.mission.mavlink import PLAIN_FRAME, MissionItemInt, command_name, has_position, mission_items
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
+    from voar.mission.model import Mission
+
+#: ``progress(phase, done, total)``, phase "upload" or "verify".
+Progress = Callable[[str, int, int], object]
 
 SOURCE_SYSTEM = 255
 SOURCE_COMPONENT = mavlink2.MAV_COMP_ID_MISSIONPLANNER
@@ -70,7 +79,14 @@ class UploadReport:
 
 
 def upload_sortie(
-    mission, spec, sortie_index: int, connect: str, timeout_s: float = 5.0, retries: int = 3, heartbeat_timeout_s: float = 30, progress=None
+    mission: Mission,
+    spec: MissionSpec,
+    sortie_index: int,
+    connect: str,
+    timeout_s: float = 5.0,
+    retries: int = 3,
+    heartbeat_timeout_s: float = 30,
+    progress: Progress | None = None,
 ) -> UploadReport:
     """Upload sortie ``sortie_index`` of ``mission`` to the vehicle at ``connect`` and verify it.
 
@@ -117,7 +133,7 @@ def upload_items(
     timeout_s: float = 5.0,
     retries: int = 3,
     heartbeat_timeout_s: float = 30,
-    progress=None,
+    progress: Progress | None = None,
 ) -> UploadReport:
     """Upload MISSION_ITEM_INT ``items`` (seq 0 = home, as ``mission_items`` builds them) and verify them.
 
@@ -177,7 +193,7 @@ class _Vehicle:
 class _Link:
     """A pymavlink connection to one vehicle: filtered receive, our heartbeat, errors as UploadError."""
 
-    def __init__(self, conn, address: str):
+    def __init__(self, conn: Any, address: str) -> None:
         self.conn = conn
         self.mav = conn.mav
         self.address = address
@@ -240,7 +256,7 @@ class _Link:
                 self.sysid, self.compid = sysid, compid
                 return _Vehicle(sysid, compid, AUTOPILOTS.get(msg.autopilot, "other"))
 
-    def recv(self, types: list[str], timeout_s: float):
+    def recv(self, types: list[str], timeout_s: float) -> Any:
         """The next message of ``types`` from the vehicle to us, or None after ``timeout_s``."""
         deadline = time.monotonic() + timeout_s
         while True:
@@ -255,7 +271,7 @@ class _Link:
             if msg is not None and self._for_us(msg):
                 return msg
 
-    def _for_us(self, msg) -> bool:
+    def _for_us(self, msg: Any) -> bool:
         if self.sysid is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != (self.sysid, self.compid):
             return False
         if getattr(msg, "target_system", 0) not in (0, SOURCE_SYSTEM):
@@ -290,7 +306,7 @@ class _Link:
         )
 
 
-def _send_mission(link: _Link, items: list[MissionItemInt], timeout_s: float, retries: int, progress) -> int:
+def _send_mission(link: _Link, items: list[MissionItemInt], timeout_s: float, retries: int, progress: Progress | None) -> int:
     """Clear, then upload ``items``; returns the number of resends."""
     resends = _clear(link, timeout_s, retries)
     count = len(items)
@@ -349,7 +365,9 @@ def _clear(link: _Link, timeout_s: float, retries: int) -> int:
     )
 
 
-def _verify_mission(link: _Link, items: list[MissionItemInt], home_in_slot0: bool, timeout_s: float, retries: int, progress) -> int:
+def _verify_mission(
+    link: _Link, items: list[MissionItemInt], home_in_slot0: bool, timeout_s: float, retries: int, progress: Progress | None
+) -> int:
     """Read the mission back and compare it with ``items``; returns the number of resends."""
     count_msg, resends = _ask(
         link,
@@ -387,7 +405,9 @@ def _verify_mission(link: _Link, items: list[MissionItemInt], home_in_slot0: boo
     return resends
 
 
-def _ask(link: _Link, send, answer: str, timeout_s: float, retries: int, what: str, seq: int | None = None):
+def _ask(
+    link: _Link, send: Callable[..., object], answer: str, timeout_s: float, retries: int, what: str, seq: int | None = None
+) -> tuple[Any, int]:
     """Send a request until its ``answer`` message comes; returns (message, resends)."""
     for attempt in range(retries + 1):
         send()
@@ -407,7 +427,7 @@ def _ask(link: _Link, send, answer: str, timeout_s: float, retries: int, what: s
     )
 
 
-def _difference(sent, got, compare_position: bool) -> str | None:
+def _difference(sent: MissionItemInt, got: MissionItemInt, compare_position: bool) -> str | None:
     """How ``got`` differs from ``sent`` beyond what storing it may change, or None."""
     if got.command != sent.command:
         return f"command {command_name(got.command)} instead of {command_name(sent.command)}"

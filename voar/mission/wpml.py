@@ -40,12 +40,14 @@ import re
 import zipfile
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lxml import etree
 
 from voar.errors import MissionError
 from voar.mission.model import (
     Mission,
+    MissionItem,
     SortieMission,
     carried_poses,
     check_no_transit_poses,
@@ -54,6 +56,9 @@ from voar.mission.model import (
     sortie_stem,
     turns_clockwise,
 )
+
+if TYPE_CHECKING:
+    from voar.config import MissionSpec
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 #: The WPML version of DJI's published samples; Pilot 2 reads older versions too.
@@ -83,7 +88,7 @@ def wpml_supported(camera_name: str) -> bool:
     return camera_name in WPML_AIRCRAFT
 
 
-def write_wpml(mission: Mission, spec, out_dir: Path) -> list[Path]:
+def write_wpml(mission: Mission, spec: MissionSpec, out_dir: Path) -> list[Path]:
     """Write ``<stem>.kmz`` per sortie into ``out_dir``; return the paths.
 
     Raises
@@ -111,7 +116,7 @@ def write_wpml(mission: Mission, spec, out_dir: Path) -> list[Path]:
 # --- Checks -------------------------------------------------------------------------------------
 
 
-def _check_request(mission: Mission, spec) -> None:
+def _check_request(mission: Mission, spec: MissionSpec) -> None:
     if not wpml_supported(mission.camera):
         supported = ", ".join(WPML_AIRCRAFT)
         raise MissionError(
@@ -153,17 +158,17 @@ def _w(tag: str) -> str:
     return f"{{{WPML_NS}}}{tag}"
 
 
-def _node(parent, tag: str) -> etree._Element:
+def _node(parent: etree._Element, tag: str) -> etree._Element:
     return etree.SubElement(parent, _w(tag))
 
 
-def _leaf(parent, tag: str, value) -> etree._Element:
+def _leaf(parent: etree._Element, tag: str, value: object) -> etree._Element:
     element = _node(parent, tag)
     element.text = _text(value)
     return element
 
 
-def _text(value) -> str:
+def _text(value: object) -> str:
     if isinstance(value, bool):
         return "1" if value else "0"
     if isinstance(value, float):
@@ -199,7 +204,7 @@ def _document(mission: Mission, sortie: SortieMission, executable: bool) -> etre
     return kml
 
 
-def _wayline_head(folder, mission: Mission, sortie: SortieMission) -> None:
+def _wayline_head(folder: etree._Element, mission: Mission, sortie: SortieMission) -> None:
     _leaf(folder, "templateId", 0)
     _leaf(folder, "executeHeightMode", "relativeToStartPoint")
     _leaf(folder, "waylineId", 0)
@@ -208,7 +213,7 @@ def _wayline_head(folder, mission: Mission, sortie: SortieMission) -> None:
     _leaf(folder, "autoFlightSpeed", float(mission.speed_mps))
 
 
-def _template_head(folder, mission: Mission) -> None:
+def _template_head(folder: etree._Element, mission: Mission) -> None:
     _leaf(folder, "templateType", "waypoint")
     _leaf(folder, "templateId", 0)
     sys_param = _node(folder, "waylineCoordinateSysParam")
@@ -228,7 +233,9 @@ def _template_head(folder, mission: Mission) -> None:
     _leaf(folder, "globalUseStraightLine", 1)
 
 
-def _placemark(folder, mission: Mission, index: int, item, pose, executable: bool) -> etree._Element:
+def _placemark(
+    folder: etree._Element, mission: Mission, index: int, item: MissionItem, pose: tuple[float, float], executable: bool
+) -> etree._Element:
     """One waypoint; the template also names which settings are its own, not the global ones."""
     yaw, pitch = pose
     placemark = etree.SubElement(folder, _k("Placemark"))
@@ -259,7 +266,7 @@ def _placemark(folder, mission: Mission, index: int, item, pose, executable: boo
     return placemark
 
 
-def _mission_config(doc, mission: Mission) -> None:
+def _mission_config(doc: etree._Element, mission: Mission) -> None:
     drone, drone_sub, payload, payload_sub, position = WPML_AIRCRAFT[mission.camera]
     config = _node(doc, "missionConfig")
     _leaf(config, "flyToWaylineMode", "safely")
@@ -278,7 +285,7 @@ def _mission_config(doc, mission: Mission) -> None:
     _leaf(payload_info, "payloadPositionIndex", position)
 
 
-def _waypoint_heading(placemark, yaw_deg: float) -> None:
+def _waypoint_heading(placemark: etree._Element, yaw_deg: float) -> None:
     heading = _node(placemark, "waypointHeadingParam")
     # The heading turns evenly along each leg to the next waypoint's: the aircraft arrives
     # facing the photo's yaw, so rotateYaw only corrects what the wind left.
@@ -287,7 +294,7 @@ def _waypoint_heading(placemark, yaw_deg: float) -> None:
     _leaf(heading, "waypointHeadingPathMode", "followBadArc")
 
 
-def _photo_actions(placemark, group_id: int, index: int, item, previous_heading) -> None:
+def _photo_actions(placemark: etree._Element, group_id: int, index: int, item: MissionItem, previous_heading: float | None) -> None:
     group = _node(placemark, "actionGroup")
     _leaf(group, "actionGroupId", group_id)
     _leaf(group, "actionGroupStartIndex", index)
@@ -334,7 +341,7 @@ def _photo_actions(placemark, group_id: int, index: int, item, previous_heading)
             _leaf(param_el, name, value)
 
 
-def _created_ms(run_id: str):
+def _created_ms(run_id: str) -> int | None:
     """Milliseconds since 1970 of the run's start (its id begins ``YYYYMMDDTHHMMSSZ``), or None.
 
     Taken from the run, not the clock, so exporting a stored run again gives the same bytes.
@@ -346,7 +353,7 @@ def _created_ms(run_id: str):
     return int(start.timestamp() * 1000)
 
 
-def _write_kmz(path: Path, template, waylines) -> None:
+def _write_kmz(path: Path, template: etree._Element, waylines: etree._Element) -> None:
     """Zip the two documents under ``wpmz/`` (plus the empty ``res`` folder the layout names)."""
     entries = [
         ("wpmz/res/", b""),
@@ -363,5 +370,5 @@ def _write_kmz(path: Path, template, waylines) -> None:
             archive.writestr(info, data)
 
 
-def _xml_bytes(root) -> bytes:
+def _xml_bytes(root: etree._Element) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
