@@ -14,15 +14,23 @@ costs the same.  The champion is then repaired (``repair_photos``) if it still s
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 
 from voar.errors import PrivacyError
 from voar.privacy.audit import Audit, audit_mission, privacy_scene, seen_samples, stow_transit
 from voar.privacy.zones import PrivateSamples, Zone, load_zones, private_samples, sample_weights
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import Job, JobSpec
+    from voar.mission.model import Mission
+    from voar.site import Site
 
 __all__ = [
     "Audit",
@@ -81,17 +89,17 @@ class Privacy:
             rings += [tuple((float(x), float(y)) for x, y in part.exterior.coords) for part in parts]
         return tuple(rings)
 
-    def private_local(self):
+    def private_local(self) -> shapely.Geometry | None:
         """The union of the private zones in the site's frame (None without any)."""
         return _private_union(self.zones)
 
 
-def _private_union(zones):
+def _private_union(zones: Iterable[Zone]) -> shapely.Geometry | None:
     private = [z.local for z in zones if z.kind == "private"]
     return shapely.union_all(private) if private else None
 
 
-def privacy_setup(job, site, camera) -> Privacy:
+def privacy_setup(job: Job, site: Site, camera: Camera) -> Privacy:
     spec = job.spec.privacy
     zones = load_zones(job, site)
     samples = private_samples(site, zones, spec.sector_m, job.spec.site.wall_slope_deg)
@@ -124,7 +132,9 @@ def privacy_setup(job, site, camera) -> Privacy:
     return Privacy(mode=spec.mode, zones=zones, samples=samples, weights=weights, scene_args=scene_args, spec=spec, scene=scene)
 
 
-def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tuple[np.ndarray, list[str]]:
+def repair_photos(
+    site: Site, camera: Camera, spec: JobSpec, poses: npt.NDArray[np.float64], privacy: Privacy
+) -> tuple[npt.NDArray[np.float64], list[str]]:
     """Forbid mode: move every photo that sees a private point (or stands over a zone) to a
     nearby pose that does neither.
 
@@ -137,7 +147,7 @@ def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tu
     scene = privacy.scene
     keep_off = privacy.private_local() if privacy.keep_off else None
 
-    def clear(pose) -> bool:
+    def clear(pose: npt.NDArray[np.float64]) -> bool:
         if keep_off is not None and shapely.intersects_xy(keep_off, float(pose[0]), float(pose[1])):
             return False
         return seen_samples(scene, pose).size == 0
@@ -171,7 +181,14 @@ def repair_photos(site, camera, spec, poses: np.ndarray, privacy: Privacy) -> tu
     return poses, notes
 
 
-def _candidates(site, spec, pose, private_xyz, pitch_lo: float, far_m: float):
+def _candidates(
+    site: Site,
+    spec: JobSpec,
+    pose: npt.NDArray[np.float64],
+    private_xyz: npt.NDArray[np.float64],
+    pitch_lo: float,
+    far_m: float,
+) -> Iterator[npt.NDArray[np.float64]]:
     x, y, z, yaw, pitch = pose
     ground = float(site.terrain.height_at(x, y))
     agl = z - ground
@@ -206,7 +223,9 @@ def route_args(privacy: Privacy) -> dict:
     return {}
 
 
-def guard_mission(site, camera, spec, mission, poses: np.ndarray, privacy: Privacy):
+def guard_mission(
+    site: Site, camera: Camera, spec: JobSpec, mission: Mission, poses: npt.NDArray[np.float64], privacy: Privacy
+) -> tuple[Mission, Audit | None]:
     """Privacy stage: the mission with its private zones (geofences), in forbid mode its camera
     stowed in transit, and its audit (None without private zones); forbid mode's promise is
     checked on what will be flown (``PrivacyError`` otherwise)."""

@@ -27,10 +27,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 from scipy.spatial import cKDTree
 
@@ -40,6 +42,14 @@ from voar.kernels.visibility import camera_views
 from voar.mission.model import with_photo_turns
 from voar.privacy.zones import over_zones
 from voar.route.flight import FlightModel
+
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import JobSpec, PrivacySpec
+    from voar.kernels.scene import Scene
+    from voar.mission.model import Mission
+    from voar.privacy.zones import PrivateSamples, Zone
+    from voar.site import Site
 
 #: Headings tried for a stowed camera, relative to "away from the nearest private point".
 STOW_HEADINGS_DEG = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
@@ -106,17 +116,17 @@ class Audit:
         }
 
 
-def _distinct(groups) -> int:
+def _distinct(groups: Iterable[np.ndarray]) -> int:
     groups = [g for g in groups if g.size]
     return int(np.unique(np.concatenate(groups)).size) if groups else 0
 
 
-def privacy_far_m(camera, privacy_spec) -> float:
+def privacy_far_m(camera: Camera, privacy_spec: PrivacySpec) -> float:
     """Where the camera's GSD reaches ``privacy.max_gsd_m``: beyond it a view is no intrusion."""
     return float(camera.distance_for_gsd_m(privacy_spec.max_gsd_m))
 
 
-def privacy_scene(site, camera, spec, samples):
+def privacy_scene(site: Site, camera: Camera, spec: JobSpec, samples: PrivateSamples) -> Scene:
     """A scene of the privacy samples alone, under privacy's rules (range from the GSD, any
     facing view within ``privacy.max_incidence_deg``), with the job's line of sight."""
     return build_scene(
@@ -133,12 +143,12 @@ def privacy_scene(site, camera, spec, samples):
     )
 
 
-def seen_samples(scene, pose) -> np.ndarray:
+def seen_samples(scene: Scene, pose: npt.ArrayLike) -> np.ndarray:
     """Sorted indices of the privacy samples a camera at ``pose`` sees."""
     return _seen(scene, pose)[0]
 
 
-def _seen(scene, pose) -> tuple[np.ndarray, np.ndarray]:
+def _seen(scene: Scene, pose: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     if scene.n == 0:
         return np.zeros(0, np.int64), np.zeros(0)
     views = camera_views(scene, np.asarray(pose, dtype=np.float64))
@@ -147,7 +157,7 @@ def _seen(scene, pose) -> tuple[np.ndarray, np.ndarray]:
     return index[order], views.dist_m[order]
 
 
-def mission_hops(site, mission) -> list[Hop]:
+def mission_hops(site: Site, mission: Mission) -> list[Hop]:
     """Every hop of every sortie, as flown, with the camera pose the mission holds on it."""
     hops = []
     home = _local(site, mission.home_lon, mission.home_lat)
@@ -186,7 +196,16 @@ def transit_positions(points: np.ndarray, model: FlightModel, step_s: float) -> 
     return np.vstack(out)
 
 
-def audit_mission(site, camera, spec, mission, poses: np.ndarray, samples, zones=(), scene=None) -> Audit:
+def audit_mission(
+    site: Site,
+    camera: Camera,
+    spec: JobSpec,
+    mission: Mission,
+    poses: npt.NDArray[np.float64],
+    samples: PrivateSamples,
+    zones: Sequence[Zone] = (),
+    scene: Scene | None = None,
+) -> Audit:
     """Audit every photo of ``poses`` and every hop of ``mission`` against the privacy ``samples``;
     ``zones`` (the job's) give the overflight figures; ``scene``, the samples' ``privacy_scene``
     if the caller holds it."""
@@ -231,7 +250,9 @@ def _metres_over(points: np.ndarray, private: list) -> float:
     return float(sum(shapely.intersection(line, zone).length for zone in private))
 
 
-def stow_transit(site, camera, spec, mission, samples, scene=None):
+def stow_transit(
+    site: Site, camera: Camera, spec: JobSpec, mission: Mission, samples: PrivateSamples, scene: Scene | None = None
+) -> Mission:
     """The mission with transit poses that see no privacy sample (forbid mode).
 
     Raises ``PrivacyError`` naming the hop when no stowed heading keeps the camera off every
@@ -270,7 +291,7 @@ def stow_transit(site, camera, spec, mission, samples, scene=None):
     return dataclasses.replace(mission, sorties=tuple(sorties))
 
 
-def _seen_along(scene, positions: np.ndarray, yaw: float, pitch: float) -> tuple[np.ndarray, np.ndarray]:
+def _seen_along(scene: Scene, positions: np.ndarray, yaw: float, pitch: float) -> tuple[np.ndarray, np.ndarray]:
     """(sorted sample indices, nearest range of each) seen from any of ``positions``."""
     found = [_seen(scene, (x, y, z, yaw, pitch)) for x, y, z in positions]
     if not found:
@@ -283,7 +304,7 @@ def _seen_along(scene, positions: np.ndarray, yaw: float, pitch: float) -> tuple
     return unique, nearest
 
 
-def _away_heading(positions: np.ndarray, samples) -> float:
+def _away_heading(positions: npt.NDArray[np.float64], samples: PrivateSamples) -> float:
     """Heading (deg from north, clockwise) pointing from the nearest private point to the hop."""
     if samples.n == 0:
         return 0.0
@@ -294,6 +315,6 @@ def _away_heading(positions: np.ndarray, samples) -> float:
     return math.degrees(math.atan2(dx, dy)) % 360.0
 
 
-def _local(site, lon, lat) -> np.ndarray:
+def _local(site: Site, lon: float, lat: float) -> npt.NDArray[np.float64]:
     x, y = site.frame.to_local(np.asarray(lon, float), np.asarray(lat, float))
     return np.array([float(x), float(y)])

@@ -4,18 +4,26 @@ and the per-point rows of the run store's ``privacy`` table."""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 from lxml import etree
 
 from voar.fileio import atomic_path
 
+if TYPE_CHECKING:
+    from voar.privacy.audit import Audit
+    from voar.privacy.zones import Zone
+    from voar.site import Site
+
 KML_NS = "http://www.opengis.net/kml/2.2"
 
 
-def privacy_rows(site, audit) -> dict:
+def privacy_rows(site: Site, audit: Audit) -> dict[str, np.ndarray]:
     """Columns of the store's ``privacy`` table: one row per privacy sample (private point)."""
     samples = audit.samples
     lon, lat = site.frame.to_lonlat(samples.xyz[:, 0], samples.xyz[:, 1])
@@ -44,7 +52,15 @@ def privacy_rows(site, audit) -> dict:
     }
 
 
-def write_audit(out_dir: Path, site, audit, zones, paths, footprints, title: str) -> list[Path]:
+def write_audit(
+    out_dir: Path,
+    site: Site,
+    audit: Audit,
+    zones: Sequence[Zone],
+    paths: Sequence[npt.NDArray[np.float64]],
+    footprints: Sequence[npt.NDArray[np.float64]],
+    title: str,
+) -> list[Path]:
     """Write the audit's three files into ``out_dir``; return their paths."""
     from voar.plots.privacy import plot_privacy
 
@@ -59,7 +75,7 @@ def write_audit(out_dir: Path, site, audit, zones, paths, footprints, title: str
     return files
 
 
-def write_violations_kml(site, audit, zones, path: Path) -> None:
+def write_violations_kml(site: Site, audit: Audit, zones: Sequence[Zone], path: Path) -> None:
     """Private zones and every sector, red when any of its points is seen (by whom, how
     close), green otherwise."""
     samples = audit.samples
@@ -112,7 +128,7 @@ def write_violations_kml(site, audit, zones, path: Path) -> None:
         tmp.write_bytes(etree.tostring(kml, xml_declaration=True, encoding="UTF-8", pretty_print=True))
 
 
-def _polygon(folder, name: str, style: str, coords):
+def _polygon(folder: etree._Element, name: str, style: str, coords: Sequence[Sequence[float]]) -> etree._Element:
     placemark = _sub(folder, "Placemark")
     _sub(placemark, "name", name)
     _sub(placemark, "styleUrl", style)
@@ -123,7 +139,7 @@ def _polygon(folder, name: str, style: str, coords):
     return placemark
 
 
-def _sub(parent, tag: str, text: str | None = None, **attrib):
+def _sub(parent: etree._Element, tag: str, text: str | None = None, **attrib: str) -> etree._Element:
     element = etree.SubElement(parent, f"{{{KML_NS}}}{tag}", **attrib)
     if text is not None:
         element.text = text

@@ -5,12 +5,16 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from voar.errors import PrivacyError, StoreError
 from voar.privacy import audit_mission, privacy_setup
 
+if TYPE_CHECKING:
+    from voar.store.runstore import RunStore
 
-def audit_run(store, run_id: str):
+
+def audit_run(store: RunStore, run_id: str) -> tuple[dict, Path]:
     """Audit a recorded run again from its job, network and mission; rewrite its privacy files.
 
     Returns (audit summary dict, privacy folder).  The zones are the run's own (its job text and

@@ -16,14 +16,21 @@ the survey: their coverage weight is 0.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 
 from voar.errors import PrivacyError, SiteError
 from voar.site.aoi import load_aoi, validate_polygon
 from voar.site.samples import make_samples
+
+if TYPE_CHECKING:
+    from voar.config import Job
+    from voar.site import Site
 
 #: A private area this close to the whole AOI (share of its area) leaves nothing to survey.
 MIN_SURVEYABLE_SHARE = 0.01
@@ -79,7 +86,7 @@ class PrivateSamples:
         return out
 
 
-def load_zones(job, site) -> list[Zone]:
+def load_zones(job: Job, site: Site) -> list[Zone]:
     """The job's ``[[privacy.zones]]`` as polygons in WGS84 and in the site's frame."""
     zones = []
     for k, spec in enumerate(job.spec.privacy.zones):
@@ -101,7 +108,7 @@ def load_zones(job, site) -> list[Zone]:
     return zones
 
 
-def private_samples(site, zones: list[Zone], sector_m: float, wall_slope_deg: float) -> PrivateSamples:
+def private_samples(site: Site, zones: list[Zone], sector_m: float, wall_slope_deg: float) -> PrivateSamples:
     """Every surface point of the private zones; ``PrivacyError`` for a zone past the terrain's edge.
 
     Ground the DSM does not know is sampled too (at its stand-in height): a neighbour's plot
@@ -155,7 +162,7 @@ def private_samples(site, zones: list[Zone], sector_m: float, wall_slope_deg: fl
     )
 
 
-def over_zones(zones: list[Zone], x, y) -> np.ndarray:
+def over_zones(zones: Sequence[Zone], x: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.bool_]:
     """Whether local points (x, y) lie over a private zone (its boundary included)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     out = np.zeros(np.broadcast(x, y).shape, bool)
@@ -165,7 +172,7 @@ def over_zones(zones: list[Zone], x, y) -> np.ndarray:
     return out
 
 
-def sample_weights(site, zones: list[Zone], sigma_m: float) -> np.ndarray | None:
+def sample_weights(site: Site, zones: list[Zone], sigma_m: float) -> np.ndarray | None:
     """Multipliers of the surface samples' weights: ROI reward maps, 0 inside private zones.
 
     None when there are no zones (the scene keeps its plain area weights).
@@ -185,7 +192,7 @@ def sample_weights(site, zones: list[Zone], sigma_m: float) -> np.ndarray | None
     return weights
 
 
-def _check_surveyable(site, private: list[Zone]) -> None:
+def _check_surveyable(site: Site, private: list[Zone]) -> None:
     if not private:
         return
     blocked = shapely.union_all([z.local for z in private])
