@@ -21,7 +21,7 @@ CORNER_MARGIN_M = 1.0
 class Detours:
     """Shortest horizontal paths around ``zones`` (a shapely geometry in local metres)."""
 
-    def __init__(self, zones, margin_m: float = CORNER_MARGIN_M):
+    def __init__(self, zones: shapely.Geometry, margin_m: float = CORNER_MARGIN_M) -> None:
         parts = getattr(zones, "geoms", [zones])
         self.core = shapely.union_all([shapely.Polygon(p.exterior) for p in parts])
         shapely.prepare(self.core)

@@ -11,11 +11,16 @@ estimate lands from it is measured in ``benchmarks/tradeoff.py``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from voar.kernels.flight import flight_estimates_s
 from voar.route.flight import FlightModel
+
+if TYPE_CHECKING:
+    from voar.config import RouteSpec
+    from voar.site import Site
 
 
 @dataclass(frozen=True)
@@ -33,7 +38,7 @@ class FlightEstimate:
         return flight_estimates_s(np.ascontiguousarray(poses, dtype=np.float64), self.home, self.params, self.fixed_s)
 
 
-def flight_estimate_for(site, route_spec) -> FlightEstimate:
+def flight_estimate_for(site: Site, route_spec: RouteSpec) -> FlightEstimate:
     """The estimate for a job's site and ``[route]``."""
     from voar.route.plan import choose_home
 

@@ -13,11 +13,18 @@ known, the longest turn there is.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.config import section_values
+
+if TYPE_CHECKING:
+    from voar.config import RouteSpec
+    from voar.site.terrain import TerrainGrid
 
 
 @dataclass(frozen=True)
@@ -30,7 +37,7 @@ class FlightModel:
     hold_s: float = 4.0
 
     @classmethod
-    def from_spec(cls, route) -> FlightModel:
+    def from_spec(cls, route: RouteSpec) -> FlightModel:
         return cls(**section_values(cls, route))
 
     def straight_s(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -45,19 +52,21 @@ class FlightModel:
         horizontal = np.hypot(b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]) / self.speed_mps
         return (z_safe - a[..., 2]) / self.climb_mps + horizontal + (z_safe - b[..., 2]) / self.descent_mps
 
-    def photo_s(self, yaw_from_deg, yaw_to_deg) -> np.ndarray:
+    def photo_s(self, yaw_from_deg: npt.ArrayLike, yaw_to_deg: npt.ArrayLike) -> np.ndarray:
         """Hold, gimbal settle and the yaw turn at a photo waypoint (``turn_deg``)."""
         return self.hold_s + self.settle_s + turn_deg(yaw_from_deg, yaw_to_deg) / self.yaw_rate_dps
 
 
-def turn_deg(yaw_from_deg, yaw_to_deg) -> np.ndarray:
+def turn_deg(yaw_from_deg: npt.ArrayLike, yaw_to_deg: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """The shorter turn between headings, degrees; from a heading not known (NaN), the longest
     one an aircraft may need: 180 degrees."""
     turn = np.abs((np.asarray(yaw_to_deg, float) - np.asarray(yaw_from_deg, float) + 180.0) % 360.0 - 180.0)
     return np.where(np.isnan(turn), 180.0, turn)
 
 
-def leg_clearance(terrain, a: np.ndarray, b: np.ndarray, step_m: float):
+def leg_clearance(
+    terrain: TerrainGrid, a: np.ndarray, b: np.ndarray, step_m: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Lowest clearance and highest ground under each straight leg a -> b, sampled every <= step_m.
 
     Returns (min clearance (m), max ground height (m), max height above ground (m)) per leg.
@@ -76,7 +85,9 @@ def leg_clearance(terrain, a: np.ndarray, b: np.ndarray, step_m: float):
     return min_clear, max_ground, max_agl
 
 
-def unknown_clearance(terrain, a: np.ndarray, b: np.ndarray, step_m: float):
+def unknown_clearance(
+    terrain: TerrainGrid, a: np.ndarray, b: np.ndarray, step_m: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Where legs a -> b cross terrain the DSM does not know (``TerrainGrid.unknown_at``).
 
     Returns per leg (lowest clearance over the unknown stretch, highest stand-in ground under
@@ -96,7 +107,7 @@ def unknown_clearance(terrain, a: np.ndarray, b: np.ndarray, step_m: float):
     return min_clear, top
 
 
-def _leg_samples(a: np.ndarray, b: np.ndarray, step_m: float):
+def _leg_samples(a: np.ndarray, b: np.ndarray, step_m: float) -> Iterator[tuple[npt.NDArray[np.intp], np.ndarray]]:
     """(leg indices, (k, count, 3) points) per group of legs sampled with the same count."""
     length = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
     n = np.maximum(np.ceil(length / step_m).astype(np.int64), 1) + 1

@@ -11,15 +11,22 @@ solve with a time dimension (battery) and a count dimension (waypoints), both wi
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 import shapely.ops
 
 from voar.errors import InfeasibleMission
 from voar.route.detour import Detours
 from voar.route.flight import FlightModel, leg_clearance, unknown_clearance
+
+if TYPE_CHECKING:
+    from voar.config import JobSpec, NetworkSpec, RouteSpec
+    from voar.site import Site
 
 
 @dataclass(frozen=True)
@@ -41,7 +48,7 @@ class Sortie:
 @dataclass(frozen=True)
 class Route:
     home: np.ndarray
-    sorties: list
+    sorties: list[Sortie]
     time_s: float
     distance_m: float
     min_clearance_m: float
@@ -50,13 +57,15 @@ class Route:
     notes: tuple = field(default_factory=tuple)
 
 
-def choose_home(site, poses: np.ndarray, route_spec, avoid=None) -> np.ndarray:
+def choose_home(
+    site: Site, poses: npt.NDArray[np.float64], route_spec: RouteSpec, avoid: shapely.Geometry | None = None
+) -> npt.NDArray[np.float64]:
     """Home (x, y, ground z): ``route.home`` if given, else the AOI edge point nearest the
     photos' centre (outside the zones ``avoid``, if given)."""
     if route_spec.home is not None:
         lat, lon = route_spec.home
-        x, y = site.frame.to_local(lon, lat)
-        x, y = float(x), float(y)
+        local_x, local_y = site.frame.to_local(lon, lat)
+        x, y = float(local_x), float(local_y)
         if avoid is not None and shapely.intersects_xy(avoid, x, y):
             raise InfeasibleMission(
                 f"route.home {route_spec.home} lies in a private zone the flight must keep off: "
@@ -85,7 +94,14 @@ def choose_home(site, poses: np.ndarray, route_spec, avoid=None) -> np.ndarray:
 
 
 def plan_route(
-    site, poses: np.ndarray, route_spec, network_spec, seed: int = 0, avoid=None, over=None, over_agl_m: float | None = None
+    site: Site,
+    poses: npt.NDArray[np.float64],
+    route_spec: RouteSpec,
+    network_spec: NetworkSpec,
+    seed: int = 0,
+    avoid: shapely.Geometry | None = None,
+    over: shapely.Geometry | None = None,
+    over_agl_m: float | None = None,
 ) -> Route:
     """Order the photos into sorties that fit the battery, lifted clear of the terrain.
 
@@ -196,7 +212,9 @@ def plan_route(
     )
 
 
-def _refuse_unknown_legs(site, orders, over_unknown: np.ndarray, nodes: np.ndarray) -> None:
+def _refuse_unknown_legs(
+    site: Site, orders: Sequence[Sequence[int]], over_unknown: npt.NDArray[np.bool_], nodes: npt.NDArray[np.float64]
+) -> None:
     """``route.unknown_terrain = "refuse"``: no flown leg may cross terrain the DSM does not know."""
     for k, order in enumerate(orders):
         for i, j in zip([0, *order], [*order, 0]):
@@ -209,7 +227,16 @@ def _refuse_unknown_legs(site, orders, over_unknown: np.ndarray, nodes: np.ndarr
                 )
 
 
-def _detour_legs(site, detours, nodes, travel, lift_z, model, clearance, route_spec) -> dict:
+def _detour_legs(
+    site: Site,
+    detours: Detours,
+    nodes: npt.NDArray[np.float64],
+    travel: npt.NDArray[np.float64],
+    lift_z: npt.NDArray[np.float64],
+    model: FlightModel,
+    clearance: float,
+    route_spec: RouteSpec,
+) -> dict[tuple[int, int], npt.NDArray[np.float64]]:
     """Legs over a zone to avoid, flown around it instead: (i, j) -> the corners' (k, 3) path
     at one safe height.  ``travel`` and ``lift_z`` are updated in place."""
     n = len(nodes)
@@ -246,7 +273,15 @@ def _detour_legs(site, detours, nodes, travel, lift_z, model, clearance, route_s
     return via
 
 
-def _sortie(order, nodes, home, cost, photo, lift_z, via=None) -> Sortie:
+def _sortie(
+    order: Sequence[int],
+    nodes: npt.NDArray[np.float64],
+    home: npt.NDArray[np.float64],
+    cost: npt.NDArray[np.float64],
+    photo: npt.NDArray[np.float64],
+    lift_z: npt.NDArray[np.float64],
+    via: Mapping[tuple[int, int], npt.NDArray[np.float64]] | None = None,
+) -> Sortie:
     """Expand a node order (photo nodes 1..n, depot implied) into the flown 3D path and timings."""
     seq = [0, *order, 0]
     points = [home, nodes[0]]
@@ -276,7 +311,7 @@ def _sortie(order, nodes, home, cost, photo, lift_z, via=None) -> Sortie:
     )
 
 
-def check_reachable(site, route_spec, network_spec, avoid=None) -> None:
+def check_reachable(site: Site, route_spec: RouteSpec, network_spec: NetworkSpec, avoid: shapely.Geometry | None = None) -> None:
     """Refuse, before any optimisation, a battery that cannot reach the far corners of the site,
     or a ``route.home`` inside the zones ``avoid``.
 
@@ -302,7 +337,9 @@ def check_reachable(site, route_spec, network_spec, avoid=None) -> None:
         )
 
 
-def plan_routes(site, poses: np.ndarray, grid_poses: np.ndarray, spec, privacy_args: dict) -> tuple[Route, Route]:
+def plan_routes(
+    site: Site, poses: npt.NDArray[np.float64], grid_poses: npt.NDArray[np.float64], spec: JobSpec, privacy_args: dict
+) -> tuple[Route, Route]:
     """Route stage: the network's route (around or over private zones as ``privacy_args``
     say) and the standard grid's, with the job's seed."""
     route = plan_route(site, poses, spec.route, spec.network, seed=spec.optimizer.seed, **privacy_args)

@@ -46,14 +46,14 @@ def _vrp(cost: np.ndarray, battery_s: float, limit: int) -> list[list[int]]:
     manager = pywrapcp.RoutingIndexManager(n + 1, vehicles, 0)
     routing = pywrapcp.RoutingModel(manager)
 
-    def transit(i, j):
+    def transit(i: int, j: int) -> int:
         return int(arc[manager.IndexToNode(i), manager.IndexToNode(j)])
 
     callback = routing.RegisterTransitCallback(transit)
     routing.SetArcCostEvaluatorOfAllVehicles(callback)
     routing.AddDimension(callback, 0, int(battery_s * scale), True, "time")
 
-    def one(i):
+    def one(i: int) -> int:
         return 0 if manager.IndexToNode(i) == 0 else 1
 
     count = routing.RegisterUnaryTransitCallback(one)

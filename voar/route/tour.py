@@ -46,8 +46,10 @@ from __future__ import annotations
 
 import math
 from numbers import Integral
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import BackendUnavailable, InfeasibleMission
 
@@ -80,7 +82,7 @@ ARC_SCALE = 1e9
 _NO_CLOCK_S = 365 * 24 * 3600
 
 
-def tour_cost(cost, order) -> float:
+def tour_cost(cost: npt.ArrayLike, order: npt.ArrayLike) -> float:
     """Cost of the closed tour ``order`` (closing arc to ``order[0]`` included).
 
     Parameters
@@ -102,7 +104,9 @@ def tour_cost(cost, order) -> float:
     return _closed_cost(cost, order)
 
 
-def solve_tour(cost, start: int = 0, solver: str = "auto", seed: int = 0, effort: int | None = None) -> tuple[np.ndarray, float]:
+def solve_tour(
+    cost: npt.ArrayLike, start: int = 0, solver: str = "auto", seed: int = 0, effort: int | None = None
+) -> tuple[np.ndarray, float]:
     """The best closed tour from ``start`` that ``solver`` finds within ``effort``.
 
     Parameters
@@ -173,7 +177,7 @@ def is_symmetric(cost: np.ndarray) -> bool:
     return bool(np.all(np.abs(cost - cost.T) <= SYMMETRY_RTOL * top))
 
 
-def held_karp(cost, start: int = 0) -> tuple[np.ndarray, float]:
+def held_karp(cost: npt.ArrayLike, start: int = 0) -> tuple[np.ndarray, float]:
     """The optimal closed tour, by Held-Karp dynamic programming over subsets.
 
     ``best[S, j]`` = cheapest path from ``start`` through exactly the non-start nodes in
@@ -232,7 +236,7 @@ def held_karp(cost, start: int = 0) -> tuple[np.ndarray, float]:
     return order, _closed_cost(cost, order)
 
 
-def thesis_ga_tour(cost, start: int = 0, seed: int = 0, generations: int | None = None) -> tuple[np.ndarray, float]:
+def thesis_ga_tour(cost: npt.ArrayLike, start: int = 0, seed: int = 0, generations: int | None = None) -> tuple[np.ndarray, float]:
     """The thesis' route GA (SEED-NOTES §7; the MATLAB appendix's "tsp_ga" loop).
 
     A population of ``GA_POPULATION`` random orders of the non-start nodes.  Each generation
@@ -274,7 +278,7 @@ def thesis_ga_tour(cost, start: int = 0, seed: int = 0, generations: int | None 
     to_start = cost[:, start]
     from_start = cost[start]
 
-    def lengths(p):
+    def lengths(p: npt.NDArray[np.int64]) -> np.ndarray:
         # cumsum adds strictly left to right: no pairwise or SIMD regrouping that could move
         # a last bit, and with it a tie-break, between machines.
         legs = np.column_stack([from_start[p[:, 0]], cost[p[:, :-1], p[:, 1:]], to_start[p[:, -1]]])
@@ -362,7 +366,7 @@ def _fast_tsp_tour(cost: np.ndarray, start: int, budget_s: float) -> tuple[np.nd
     return order, _closed_cost(cost, order)
 
 
-def limit_work(routing, effort: int):
+def limit_work(routing: Any, effort: int) -> Any:
     """Stop ``routing``'s search after ``effort`` search-limit checks past its first solution.
 
     Returns the limit, which the caller must keep alive until the solve returns.  The budget
@@ -387,7 +391,7 @@ def limit_work(routing, effort: int):
     return limit
 
 
-def work_bounded_parameters(solution_limit: int):
+def work_bounded_parameters(solution_limit: int) -> Any:
     """Routing parameters with every clock off: cheapest arc, then guided local search.
 
     ``solution_limit`` is a second deterministic cap, for small problems whose GLS would
@@ -411,7 +415,7 @@ def work_bounded_parameters(solution_limit: int):
     return params
 
 
-def _checked_cost(cost) -> np.ndarray:
+def _checked_cost(cost: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """A float64 copy of ``cost`` with a zero diagonal, or ``InfeasibleMission``."""
     try:
         matrix = np.array(cost, dtype=np.float64)
@@ -429,7 +433,7 @@ def _checked_cost(cost) -> np.ndarray:
     return matrix
 
 
-def _checked_start(start, n: int) -> int:
+def _checked_start(start: int, n: int) -> int:
     if isinstance(start, bool) or not isinstance(start, Integral) or not 0 <= int(start) < n:
         raise InfeasibleMission(f"The tour's start {start!r} is not a node: use an integer in 0..{n - 1}.")
     return int(start)
