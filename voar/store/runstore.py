@@ -67,8 +67,10 @@ import json
 import numbers
 import os
 import re
+from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -114,7 +116,7 @@ _TABLES_DIR = "tables"
 class RunStore:
     """The Parquet run store at ``root``; see the module docstring for the API and the layout."""
 
-    def __init__(self, root: str | os.PathLike):
+    def __init__(self, root: str | os.PathLike) -> None:
         self.root = Path(root)
         if self.root.exists() and not self.root.is_dir():
             raise StoreError(
@@ -165,7 +167,7 @@ class RunStore:
                 f"Cannot update run '{run_id}' in the run store '{self.root}' ({exc.strerror or exc}): check that the folder is writable."
             ) from exc
 
-    def add_table(self, run_id: str, name: str, data) -> None:
+    def add_table(self, run_id: str, name: str, data: pa.Table | Mapping[str, Any]) -> None:
         """Add (or replace) one detail table of a recorded run, e.g. ``simulate`` after the plan."""
         self._known(run_id)
         table = _with_run_id(_check_table_name(name), data, run_id)
@@ -424,7 +426,7 @@ def _runs_row(run: dict) -> tuple[str, pa.Table]:
     return run_id, pa.table(columns)
 
 
-def _with_run_id(name: str, data, run_id: str) -> pa.Table:
+def _with_run_id(name: str, data: pa.Table | Mapping[str, Any], run_id: str) -> pa.Table:
     """``data`` as an Arrow table with a leading string ``run_id`` column."""
     try:
         table = data if isinstance(data, pa.Table) else pa.table(data)
@@ -440,7 +442,7 @@ def _with_run_id(name: str, data, run_id: str) -> pa.Table:
     return table.add_column(0, pa.field("run_id", pa.string(), nullable=False), pa.array([run_id] * table.num_rows, pa.string()))
 
 
-def _check_run_id(run_id, error=StoreError) -> str:
+def _check_run_id(run_id: object, error: type[Exception] = StoreError) -> str:
     if not isinstance(run_id, str) or not _RUN_ID.fullmatch(run_id) or run_id == _TABLES_DIR:
         raise error(
             f"Run id {run_id!r} is not usable as a file name: use letters, digits, '.', '-' and '_', starting with a letter or digit (and not '{_TABLES_DIR}')."
@@ -448,7 +450,7 @@ def _check_run_id(run_id, error=StoreError) -> str:
     return run_id
 
 
-def _check_table_name(name) -> str:
+def _check_table_name(name: object) -> str:
     if not isinstance(name, str) or not _TABLE_NAME.fullmatch(name) or name == "runs":
         raise ValueError(
             f"Table name {name!r} is not allowed: use lower-case letters, digits and '_' (e.g. {', '.join(STANDARD_TABLES)}); 'runs' is built from the run dict."
@@ -456,11 +458,11 @@ def _check_table_name(name) -> str:
     return name
 
 
-def _opt_str(value) -> str | None:
+def _opt_str(value: object) -> str | None:
     return None if value is None else str(value)
 
 
-def _timestamp(key: str, value) -> datetime | None:
+def _timestamp(key: str, value: object) -> datetime | None:
     if value is None:
         return None
     if isinstance(value, str):
@@ -475,7 +477,7 @@ def _timestamp(key: str, value) -> datetime | None:
     return value.astimezone(UTC)
 
 
-def _overrides(value) -> list[str]:
+def _overrides(value: object) -> list[str]:
     if value is None:
         return []
     if isinstance(value, str):
@@ -488,7 +490,7 @@ def _overrides(value) -> list[str]:
     return [str(v) for v in value]
 
 
-def _json_text(key: str, value) -> str | None:
+def _json_text(key: str, value: object) -> str | None:
     if value is None:
         return None
     if isinstance(value, str):
@@ -500,7 +502,7 @@ def _json_text(key: str, value) -> str | None:
     return json.dumps(value, sort_keys=True, default=_json_default)
 
 
-def _json_default(value):
+def _json_default(value: object) -> str | int | float:
     if isinstance(value, os.PathLike):
         return os.fspath(value)
     if isinstance(value, numbers.Integral):
@@ -512,7 +514,7 @@ def _json_default(value):
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
-def _metric(name: str, value) -> float | None:
+def _metric(name: str, value: object) -> float | None:
     if value is None:
         return None
     if isinstance(value, numbers.Real):
