@@ -9,15 +9,26 @@ from __future__ import annotations
 
 import json
 import platform
+from collections.abc import Iterable
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from voar.versions import package_versions
 
+if TYPE_CHECKING:
+    from voar.config import Job
+    from voar.evaluate import Plan
+    from voar.grid import Baseline
+    from voar.inputs import Inputs
+    from voar.optimize.search import Search
+    from voar.pipeline import Flight
+    from voar.route.plan import Route
 
-def route_summary(route) -> dict:
+
+def route_summary(route: Route) -> dict:
     return {
         "sorties": len(route.sorties),
         "flight_time_s": route.time_s,
@@ -30,7 +41,9 @@ def route_summary(route) -> dict:
     }
 
 
-def run_summary(job, run_id: str, started: datetime, inputs, base, search, plan, flight, work: Path) -> dict:
+def run_summary(
+    job: Job, run_id: str, started: datetime, inputs: Inputs, base: Baseline, search: Search, plan: Plan, flight: Flight, work: Path
+) -> dict:
     """``summary.json``: what was asked, on what, what the search did, what the plan gives."""
     from voar.route.estimate import flight_estimate_for
 
@@ -85,7 +98,7 @@ def run_summary(job, run_id: str, started: datetime, inputs, base, search, plan,
     return summary
 
 
-def run_tables(inputs, search, plan, flight) -> dict:
+def run_tables(inputs: Inputs, search: Search, plan: Plan, flight: Flight) -> dict:
     """The run's detail tables for the store: cameras, waypoints, coverage, generations, and
     photos (a target search) and privacy (a job with private zones) when there are any."""
     site, poses, evaluation, route, result = inputs.site, plan.poses, plan.evaluation, flight.route, search.result
@@ -146,7 +159,7 @@ def run_tables(inputs, search, plan, flight) -> dict:
     return tables
 
 
-def write_run_files(work: Path, job, inputs, base, search, plan, flight) -> None:
+def write_run_files(work: Path, job: Job, inputs: Inputs, base: Baseline, search: Search, plan: Plan, flight: Flight) -> None:
     """The run's poses, history and pictures (site, coverage, convergence, 3D network, route,
     profile, photos curve, privacy audit) into ``work``."""
     import pyarrow as pa
@@ -217,7 +230,7 @@ def write_summary(work: Path, summary: dict) -> None:
     (work / "summary.json").write_text(json.dumps(summary, indent=2, default=float), encoding="utf-8")
 
 
-def run_metrics(summary: dict, search, flight) -> dict:
+def run_metrics(summary: dict, search: Search, flight: Flight) -> dict:
     """The numbers of the run's store row: the plan's metrics, its route's, the grid's and its
     route's, the target search's and the privacy audit's."""
     metrics = {k: v for k, v in summary["metrics"].items() if isinstance(v, (int, float))}
@@ -236,7 +249,15 @@ def run_metrics(summary: dict, search, flight) -> dict:
     return metrics
 
 
-def run_row(job, run_id: str, started: datetime, metrics: dict | None = None, timings: dict | None = None, files=(), sweep_id=None) -> dict:
+def run_row(
+    job: Job,
+    run_id: str,
+    started: datetime,
+    metrics: dict | None = None,
+    timings: dict | None = None,
+    files: Iterable[str] = (),
+    sweep_id: str | None = None,
+) -> dict:
     """The run's row of the store's ``runs`` table (``RunStore.record``)."""
     return {
         "run_id": run_id,

@@ -25,10 +25,11 @@ import os
 import secrets
 import shutil
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,6 +38,14 @@ from voar.config import Job
 from voar.errors import ConfigError, StoreError, VoarError
 from voar.site import Site
 from voar.versions import VERSIONED, package_versions  # noqa: F401  (re-exported: callers take them from here)
+
+if TYPE_CHECKING:
+    from contextlib import AbstractContextManager
+
+    from voar.evaluate import Plan
+    from voar.grid import Baseline
+    from voar.inputs import Inputs
+    from voar.optimize.island import IslandState
 
 PARTIAL_PREFIX = ".partial-"
 
@@ -71,9 +80,9 @@ class Flight:
 def run_job(
     job: Job,
     store_root: Path | None = None,
-    progress=None,
+    progress: Callable[[int, int, Sequence[IslandState], float], object] | None = None,
     resume_dir: Path | None = None,
-    say=None,
+    say: Callable[[str], object] | None = None,
     sweep_id: str | None = None,
     run_id: str | None = None,
 ) -> RunResult:
@@ -164,7 +173,15 @@ def run_job(
     )
 
 
-def _fly(job: Job, inputs, base, plan, run_id: str, work: Path, clock) -> Flight:
+def _fly(
+    job: Job,
+    inputs: Inputs,
+    base: Baseline,
+    plan: Plan,
+    run_id: str,
+    work: Path,
+    clock: Callable[[str], AbstractContextManager[None]],
+) -> Flight:
     """Route, mission (stowed and audited where there are private zones) and mission files."""
     from voar.mission.export import export_mission
     from voar.mission.model import build_mission
@@ -182,11 +199,11 @@ def _fly(job: Job, inputs, base, plan, run_id: str, work: Path, clock) -> Flight
     return Flight(route=route, grid_route=grid_route, mission=mission, audit=audit, files=files, skipped=skipped)
 
 
-def _stopwatch(timings: dict):
+def _stopwatch(timings: dict[str, float]) -> Callable[[str], AbstractContextManager[None]]:
     """``with clock(name):`` adds the block's wall time to ``timings[name]``."""
 
     @contextlib.contextmanager
-    def clock(name: str):
+    def clock(name: str) -> Iterator[None]:
         t = time.perf_counter()
         try:
             yield
@@ -196,7 +213,7 @@ def _stopwatch(timings: dict):
     return clock
 
 
-def _rounded(timings: dict) -> dict:
+def _rounded(timings: dict[str, float]) -> dict[str, float]:
     return {k: round(v, 3) for k, v in timings.items()}
 
 

@@ -13,15 +13,19 @@ import math
 import os
 import sys
 import time
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, TextIO
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from voar.errors import ConfigError
 
+if TYPE_CHECKING:
+    from voar.optimize.island import IslandState
 
-def progress_line(done: int, total: int, islands, elapsed_s: float) -> str:
+
+def progress_line(done: int, total: int, islands: Sequence[IslandState], elapsed_s: float) -> str:
     """``voar-progress: 120/500 generations, best functional coverage 93.1%, 1,234 eval/s, 12 s elapsed, 38 s left``."""
     coverage = best_coverage(islands)
     evaluations = sum(i.evaluations for i in islands)
@@ -36,7 +40,7 @@ def progress_line(done: int, total: int, islands, elapsed_s: float) -> str:
     return ", ".join(parts)
 
 
-def best_coverage(islands) -> float | None:
+def best_coverage(islands: Sequence[IslandState]) -> float | None:
     return max((i.history[-1]["best_functional_coverage"] for i in islands if i.history), default=None)
 
 
@@ -57,13 +61,15 @@ def progress_interval_s() -> float:
 class ProgressLines:
     """``progress`` callback printing ``progress_line`` at most every ``interval_s``, and the last."""
 
-    def __init__(self, say=None, interval_s: float | None = None, clock=time.monotonic):
+    def __init__(
+        self, say: Callable[[str], object] | None = None, interval_s: float | None = None, clock: Callable[[], float] = time.monotonic
+    ) -> None:
         self._say = say or (lambda line: print(line, file=sys.stderr, flush=True))
         self._interval_s = progress_interval_s() if interval_s is None else interval_s
         self._clock = clock
-        self._last = None
+        self._last: float | None = None
 
-    def update(self, done: int, total: int, islands, elapsed_s: float) -> None:
+    def update(self, done: int, total: int, islands: Sequence[IslandState], elapsed_s: float) -> None:
         now = self._clock()
         if done < total and self._last is not None and now - self._last < self._interval_s:
             return
@@ -77,7 +83,7 @@ class OptimizerProgress:
     A bar where stderr is a terminal, ``ProgressLines`` where it is not; nothing if not ``enabled``.
     """
 
-    def __init__(self, label: str = "optimising", enabled: bool = True, stream=None):
+    def __init__(self, label: str = "optimising", enabled: bool = True, stream: TextIO | None = None) -> None:
         self.enabled = enabled
         stream = sys.stderr if stream is None else stream
         self._lines = ProgressLines(lambda line: print(line, file=stream, flush=True)) if enabled and not stream.isatty() else None
@@ -101,10 +107,10 @@ class OptimizerProgress:
         self._task = self._progress.add_task(self._label, total=1, coverage="-", rate="-")
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: Any) -> None:
         self._progress.__exit__(*exc)
 
-    def update(self, done: int, total: int, islands, elapsed_s: float) -> None:
+    def update(self, done: int, total: int, islands: Sequence[IslandState], elapsed_s: float) -> None:
         if self._lines is not None:
             self._lines.update(done, total, islands, elapsed_s)
             return
@@ -122,7 +128,7 @@ class OptimizerProgress:
 class StageProgress:
     """A progress bar for work in named stages (``voar simulate``): one task line per stage."""
 
-    def __init__(self, enabled: bool = True):
+    def __init__(self, enabled: bool = True) -> None:
         self._progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -138,7 +144,7 @@ class StageProgress:
         self._progress.__enter__()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: Any) -> None:
         self._progress.__exit__(*exc)
 
     def stage(self, name: str, total: int = 1) -> None:
