@@ -10,15 +10,26 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from voar.cli_options import json_option, set_option
 from voar.errors import IslandFailed, UploadError, VoarError
 from voar.jobs.cli import COMMANDS as JOB_COMMANDS
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    from voar.config import Job, MissionSpec
+    from voar.evaluate import Evaluation
+    from voar.mission.model import Mission
+    from voar.site import Site
+    from voar.store.runstore import RunStore
 
 DEMO_JOB = resources.files("voar") / "data" / "demo-mill.toml"
 
@@ -27,11 +38,11 @@ def _err(msg: str) -> None:
     click.echo(msg, err=True)
 
 
-def _print_json(data) -> None:
+def _print_json(data: object) -> None:
     click.echo(json.dumps(data, indent=2, default=str))
 
 
-def _load(job_path, overrides):
+def _load(job_path: Path, overrides: tuple[str, ...]) -> Job:
     from voar.config import load_job
 
     return load_job(job_path, overrides)
@@ -123,7 +134,7 @@ def cameras(as_json: bool) -> None:
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), help="Write the site picture (PNG) here.")
 @set_option
 @json_option
-def site(job_path: Path, plot_path: Path | None, overrides, as_json: bool) -> None:
+def site(job_path: Path, plot_path: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Summarise a job's site: CRS, grid, heights, samples by kind."""
     from voar.inputs import site_for
 
@@ -178,7 +189,7 @@ def _print_site(summary: dict) -> None:
 )
 @set_option
 @json_option
-def plan(job_path: Path, resume_dir: Path | None, quiet: bool, method: str | None, overrides, as_json: bool) -> None:
+def plan(job_path: Path, resume_dir: Path | None, quiet: bool, method: str | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Plan a survey: optimise the camera network and write a run directory under store.path."""
     if method is not None:
         overrides = (*overrides, f'optimizer.method="{method}"')
@@ -189,7 +200,7 @@ def plan(job_path: Path, resume_dir: Path | None, quiet: bool, method: str | Non
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @set_option
 @json_option
-def demo(quiet: bool, overrides, as_json: bool) -> None:
+def demo(quiet: bool, overrides: tuple[str, ...], as_json: bool) -> None:
     """Plan the built-in demo job (the Tintic mill, jobs/demo-mill.toml)."""
     from voar.config import job_from_text
 
@@ -197,7 +208,7 @@ def demo(quiet: bool, overrides, as_json: bool) -> None:
     _plan(job, as_json, None, quiet)
 
 
-def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = False) -> None:
+def _plan(job: Job, as_json: bool, resume_dir: Path | None = None, quiet: bool = False) -> None:
     from voar.pipeline import run_job
     from voar.progress import OptimizerProgress
     from voar.report.tables import comparison_rows
@@ -264,7 +275,7 @@ def _plan(job, as_json: bool, resume_dir: Path | None = None, quiet: bool = Fals
 )
 @set_option
 @json_option
-def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides, as_json: bool) -> None:
+def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Score a camera network: coverage, functional coverage, eq. 3.2 score, coverage map."""
     from voar.evaluate import evaluate as run_evaluate
     from voar.inputs import camera_for, site_for
@@ -294,7 +305,7 @@ def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides
 )
 @set_option
 @json_option
-def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, obliques: int, overrides, as_json: bool) -> None:
+def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, obliques: int, overrides: tuple[str, ...], as_json: bool) -> None:
     """Plan and score the standard lawn-mower grid (photos from grid.photos, else network.photos)."""
     from voar.evaluate import evaluate as run_evaluate
     from voar.grid import standard_grid
@@ -383,7 +394,7 @@ def show(run_id: str, store_path: Path, as_json: bool) -> None:
         click.echo(f"{key:<28} {_cell(value)}")
 
 
-def _stored_mission(run_id: str, store_path: Path, overrides):
+def _stored_mission(run_id: str, store_path: Path, overrides: Sequence[str]) -> tuple[RunStore, Mission, MissionSpec]:
     """A recorded run's mission, and its ``[mission]`` settings with ``--set mission.*`` applied."""
     from voar.config import job_from_text
     from voar.errors import ConfigError, StoreError
@@ -421,7 +432,7 @@ def _stored_mission(run_id: str, store_path: Path, overrides):
 )
 @set_option
 @json_option
-def export(run_id: str, formats, store_path: Path, overrides, as_json: bool) -> None:
+def export(run_id: str, formats: tuple[str, ...], store_path: Path, overrides: tuple[str, ...], as_json: bool) -> None:
     """Rewrite a run's mission files into runs/RUN_ID/missions/ (e.g. with --set mission.autopilot="px4")."""
     from voar.mission.export import export_mission
 
@@ -464,7 +475,14 @@ def export(run_id: str, formats, store_path: Path, overrides, as_json: bool) -> 
 @set_option
 @json_option
 def upload(
-    run_id: str, sortie_index: int, connect: str, timeout_s: float, heartbeat_timeout_s: float, store_path: Path, overrides, as_json: bool
+    run_id: str,
+    sortie_index: int,
+    connect: str,
+    timeout_s: float,
+    heartbeat_timeout_s: float,
+    store_path: Path,
+    overrides: tuple[str, ...],
+    as_json: bool,
 ) -> None:
     """Send one sortie to a vehicle over the MAVLink mission protocol, then read it back to verify."""
     from dataclasses import asdict
@@ -567,13 +585,13 @@ def _print_simulation(report: dict) -> None:
     labels = list(nets)
     click.echo(f"{'':<30}" + "".join(f"{('optimised' if k == 'plan' else 'standard grid'):>16}" for k in labels))
 
-    def row(label, fn):
+    def row(label: str, fn: Callable[..., str]) -> None:
         click.echo(f"  {label:<28}" + "".join(f"{fn(nets[k]):>16}" for k in labels))
 
-    def pct(v):
+    def pct(v: float | None) -> str:
         return "-" if v is None else f"{100 * v:.1f}%"
 
-    def cm(v):
+    def cm(v: float | None) -> str:
         return "-" if v is None else f"{100 * v:.1f} cm"
 
     row("photos", lambda r: str(r["photos"]))
@@ -605,7 +623,7 @@ def _print_simulation(report: dict) -> None:
     elements = [e["name"] for e in nets[labels[0]].get("elements", [])]
     for name in elements:
 
-        def err(r, name=name):
+        def err(r: dict, name: str = name) -> str:
             e = next(x for x in r["elements"] if x["name"] == name)
             return "not seen" if e["measured_m"] is None else f"{e['error_pct']:+.1f}%"
 
@@ -635,7 +653,7 @@ def _print_audit(summary: dict) -> None:
         click.echo(f"  sortie {sortie} leg {hop:<4} sees {len(seen)} private points")
 
 
-def _cell(value) -> str:
+def _cell(value: object) -> str:
     if value is None:
         return ""
     if isinstance(value, float):
@@ -643,7 +661,7 @@ def _cell(value) -> str:
     return str(value)
 
 
-def _coverage_plot(site, result, job, poses, path, title) -> None:
+def _coverage_plot(site: Site, result: Evaluation, job: Job, poses: npt.NDArray[np.float64], path: Path, title: str) -> None:
     from voar.plots.coverage import plot_coverage
 
     shown = ("coverage", "functional_coverage", "wall_functional_coverage", "median_gsd_m")
@@ -678,7 +696,7 @@ def _report_metrics(metrics: dict, as_json: bool, extra: dict) -> None:
             click.echo(f"{key:<11} {extra[key]}")
 
 
-def main(argv=None) -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     """Console entry point: user errors become one line and exit 2."""
     try:
         code = cli.main(args=argv, prog_name="voar", standalone_mode=False)
