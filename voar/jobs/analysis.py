@@ -17,12 +17,19 @@ seen from ``notebooks/``).
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pyarrow as pa
 
 from voar.config import job_from_text
 from voar.errors import ConfigError
+
+if TYPE_CHECKING:
+    import duckdb
+
+    from voar.store import RunStore
 
 DEFAULT_STORE = "../runs"
 
@@ -32,7 +39,7 @@ def store_path(default: str = DEFAULT_STORE) -> Path:
     return Path(os.environ.get("VOAR_STORE") or default)
 
 
-def settings(store) -> pa.Table:
+def settings(store: RunStore | str | os.PathLike) -> pa.Table:
     """Every run's effective job settings, one column per ``section.key`` (as ``section_key``).
 
     The job text and overrides of each ``runs`` row are read back as the pipeline read them, so
@@ -78,7 +85,7 @@ def _column(values: list) -> pa.Array:
     return pa.array(values)
 
 
-def connect(store, tables=("runs", "generations")):
+def connect(store: RunStore | str | os.PathLike, tables: Iterable[str] = ("runs", "generations")) -> duckdb.DuckDBPyConnection:
     """An in-memory DuckDB connection holding ``tables`` of the store and its ``settings``.
 
     The tables are read once (``RunStore.table``) into Arrow, so queries do not reread Parquet.
@@ -95,7 +102,7 @@ def connect(store, tables=("runs", "generations")):
     return con
 
 
-def query(con, sql: str, params=None) -> pa.Table:
+def query(con: duckdb.DuckDBPyConnection, sql: str, params: object = None) -> pa.Table:
     """A query's result as an Arrow table (whichever of DuckDB's Arrow methods this version has)."""
     rel = con.sql(sql, params=params)
     fetch = getattr(rel, "to_arrow_table", None) or rel.arrow
@@ -111,10 +118,10 @@ def columns(table: pa.Table) -> dict[str, list]:
 class Shown:
     """A table that a notebook displays as HTML (and a terminal as text), without pandas."""
 
-    def __init__(self, table: pa.Table, digits: int = 4):
+    def __init__(self, table: pa.Table, digits: int = 4) -> None:
         self.table, self.digits = table, digits
 
-    def _cell(self, value) -> str:
+    def _cell(self, value: object) -> str:
         if value is None:
             return ""
         if isinstance(value, float):

@@ -12,10 +12,14 @@ import json
 import sys
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from voar.cli_options import json_option, set_option
+
+if TYPE_CHECKING:
+    from ray.job_submission import JobSubmissionClient
 
 address_option = click.option(
     "--address",
@@ -34,7 +38,7 @@ def _err(msg: str) -> None:
     click.echo(msg, err=True)
 
 
-def _print_json(data) -> None:
+def _print_json(data: object) -> None:
     click.echo(json.dumps(data, indent=2, default=str))
 
 
@@ -62,7 +66,7 @@ def submit(
     runtime_env_path: Path | None,
     working_dir: Path | None,
     resume_run: str | None,
-    overrides,
+    overrides: tuple[str, ...],
     as_json: bool,
 ) -> None:
     """Submit `voar plan JOB.toml` to a Ray cluster (islands as Ray actors); print the job id."""
@@ -158,7 +162,7 @@ def sweep(
     concurrency: int | None,
     detach: bool,
     in_process: bool,
-    overrides,
+    overrides: tuple[str, ...],
     as_json: bool,
 ) -> None:
     """Run a parameter sweep (a base job, settings to vary) as Ray tasks; skip runs already finished."""
@@ -190,7 +194,7 @@ def sweep(
     sys.exit(_report(client, row, as_json))
 
 
-def _report(client, row: dict, as_json: bool) -> int:
+def _report(client: JobSubmissionClient, row: dict, as_json: bool) -> int:
     """Print a finished job's result; its exit code (0 succeeded, 1 failed, stopped or unfinished)."""
     from voar.jobs import queue
 
@@ -268,7 +272,7 @@ def tradeoff(
     runtime_env_path: Path | None,
     concurrency: int | None,
     in_process: bool,
-    overrides,
+    overrides: tuple[str, ...],
     as_json: bool,
 ) -> None:
     """Coverage against flight time: sweep fitness.flight_weight (and the photo count), keep the non-dominated plans."""

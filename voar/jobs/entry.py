@@ -24,10 +24,15 @@ import logging
 import os
 import sys
 import traceback
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from voar.errors import ConfigError, IslandFailed, VoarError
 from voar.jobs.queue import RESULT
+
+if TYPE_CHECKING:
+    from voar.config import Job
 
 
 def _say(line: str) -> None:
@@ -43,7 +48,7 @@ def _env(name: str) -> str:
         ) from None
 
 
-def plan_job():
+def plan_job() -> Job:
     """The job the submitter shipped (see module docstring), validated."""
     from voar.config import job_from_text
 
@@ -89,7 +94,7 @@ def run_sweep_job() -> dict:
         ray.shutdown()
 
 
-def main(argv=None) -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     kind = argv[0] if argv else ""
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)

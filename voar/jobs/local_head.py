@@ -15,6 +15,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,7 +43,7 @@ def free_ports(n: int) -> list[int]:
 
 
 @contextlib.contextmanager
-def local_head(cpus: int = 2):
+def local_head(cpus: int = 2) -> Iterator[LocalHead]:
     """Start a head with ``cpus`` CPUs; yield a ``LocalHead``; stop it and remove its directory."""
     head_dir = Path(tempfile.mkdtemp(prefix="voar-ray-", dir="/tmp"))
     port, dashboard, client = free_ports(3)

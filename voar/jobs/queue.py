@@ -33,10 +33,17 @@ import re
 import secrets
 import time
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from voar.config import load_job
 from voar.errors import ClusterUnreachable, ConfigError, UnknownJob
+
+if TYPE_CHECKING:
+    from ray.job_submission import JobDetails, JobStatus, JobSubmissionClient
+
+    from voar.jobs.sweep import Sweep
 
 DEFAULT_ADDRESS = "http://127.0.0.1:8265"
 #: The only commands a VOAR job ever runs on the cluster.
@@ -62,7 +69,7 @@ def resolve_address(address: str | None = None) -> str:
     return address.rstrip("/")
 
 
-def connect(address: str | None = None):
+def connect(address: str | None = None) -> JobSubmissionClient:
     """A ``JobSubmissionClient`` for the cluster at ``address`` (see ``resolve_address``)."""
     from ray.job_submission import JobSubmissionClient
 
@@ -80,7 +87,7 @@ def connect(address: str | None = None):
 
 
 @contextlib.contextmanager
-def _without_env(*names):
+def _without_env(*names: str) -> Iterator[None]:
     saved = {n: os.environ.pop(n) for n in names if n in os.environ}
     try:
         yield
@@ -88,7 +95,7 @@ def _without_env(*names):
         os.environ.update(saved)
 
 
-def _call(client, method: str, *args, job_id: str | None = None, **kwargs):
+def _call(client: JobSubmissionClient, method: str, *args: Any, job_id: str | None = None, **kwargs: Any) -> Any:
     """Call the Jobs API; a lost connection or an unknown id becomes one plain error."""
     import requests
 
@@ -105,7 +112,7 @@ def _call(client, method: str, *args, job_id: str | None = None, **kwargs):
         raise
 
 
-def _unknown(client, job_id: str) -> UnknownJob:
+def _unknown(client: JobSubmissionClient, job_id: str) -> UnknownJob:
     ids = [j.submission_id for j in client.list_jobs() if j.submission_id]
     close = difflib.get_close_matches(job_id, ids, n=1, cutoff=0.5)
     hint = f"did you mean '{close[0]}'?" if close else "`voar jobs` lists the jobs it knows."
@@ -116,8 +123,8 @@ def _unknown(client, job_id: str) -> UnknownJob:
 
 
 def plan_request(
-    job_path,
-    overrides=(),
+    job_path: str | Path,
+    overrides: tuple[str, ...] | list[str] = (),
     *,
     working_dir: str | Path | None = None,
     runtime_env: dict | None = None,
@@ -165,7 +172,7 @@ def plan_request(
     return {"entrypoint": ENTRYPOINTS["plan"], "runtime_env": env, "metadata": metadata, "submission_id": _job_id("plan")}
 
 
-def sweep_request(sweep, *, runtime_env: dict | None = None, concurrency: int | None = None) -> dict:
+def sweep_request(sweep: Sweep, *, runtime_env: dict | None = None, concurrency: int | None = None) -> dict:
     """What to submit for a sweep (``voar.jobs.sweep.Sweep``, already expanded and validated)."""
     from voar.jobs.sweep import sweep_source_env
 
@@ -179,7 +186,7 @@ def sweep_request(sweep, *, runtime_env: dict | None = None, concurrency: int | 
     return {"entrypoint": ENTRYPOINTS["sweep"], "runtime_env": env, "metadata": metadata, "submission_id": _job_id("sweep")}
 
 
-def submit(client, request: dict) -> str:
+def submit(client: JobSubmissionClient, request: dict) -> str:
     """Submit a request made by ``plan_request`` or ``sweep_request``; return the job id."""
     return _call(client, "submit_job", **request)
 
@@ -235,11 +242,11 @@ def _job_id(kind: str) -> str:
 # ------------------------------------------------------------------------------ watching
 
 
-def job_row(client, details, with_progress: bool = True) -> dict:
+def job_row(client: JobSubmissionClient, details: JobDetails, with_progress: bool = True) -> dict:
     """One job as a plain dict: id, kind, status, run or sweep id, progress, times, message."""
     meta = details.metadata or {}
     status = _status(details.status)
-    row = {
+    row: dict[str, Any] = {
         "job_id": details.submission_id or details.job_id,
         "kind": meta.get("voar", "-"),
         "status": status,
@@ -259,11 +266,11 @@ def job_row(client, details, with_progress: bool = True) -> dict:
     return row
 
 
-def _status(status) -> str:
+def _status(status: JobStatus | str) -> str:
     return str(getattr(status, "value", status))
 
 
-def list_jobs(client) -> list[dict]:
+def list_jobs(client: JobSubmissionClient) -> list[dict]:
     """Every job the cluster knows, oldest first, with the progress of the running ones."""
     jobs = _call(client, "list_jobs")
     jobs = [j for j in jobs if j.submission_id]  # drivers that were not submitted as jobs
@@ -271,15 +278,15 @@ def list_jobs(client) -> list[dict]:
     return [job_row(client, j) for j in jobs]
 
 
-def job_info(client, job_id: str) -> dict:
+def job_info(client: JobSubmissionClient, job_id: str) -> dict:
     return job_row(client, _call(client, "get_job_info", job_id, job_id=job_id))
 
 
-def job_logs(client, job_id: str) -> str:
+def job_logs(client: JobSubmissionClient, job_id: str) -> str:
     return _call(client, "get_job_logs", job_id, job_id=job_id)
 
 
-def follow_logs(client, job_id: str, write) -> None:
+def follow_logs(client: JobSubmissionClient, job_id: str, write: Callable[[str], object]) -> None:
     """Stream the job's log to ``write(text)`` until the job ends."""
     _call(client, "get_job_info", job_id, job_id=job_id)  # an unknown id fails before streaming
 
@@ -300,7 +307,7 @@ def follow_logs(client, job_id: str, write) -> None:
         sdk_log.setLevel(level)
 
 
-def wait(client, job_id: str, timeout_s: float | None = None, poll_s: float = 0.5) -> dict:
+def wait(client: JobSubmissionClient, job_id: str, timeout_s: float | None = None, poll_s: float = 0.5) -> dict:
     """Block until the job ends (or ``timeout_s`` passes); return its row (``job_row``)."""
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
     while True:
@@ -310,7 +317,7 @@ def wait(client, job_id: str, timeout_s: float | None = None, poll_s: float = 0.
         time.sleep(poll_s)
 
 
-def cancel(client, job_id: str) -> bool:
+def cancel(client: JobSubmissionClient, job_id: str) -> bool:
     """Ask the cluster to stop the job; False if it had already ended."""
     return bool(_call(client, "stop_job", job_id, job_id=job_id))
 

@@ -41,13 +41,18 @@ import shutil
 import time
 import tomllib
 import traceback
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from voar.config import job_from_text
 from voar.errors import ConfigError, SweepError, VoarError
+
+if TYPE_CHECKING:
+    from voar.config import Job
+    from voar.store import RunStore
 
 SWEEP_KEYS = ("name", "job", "mode", "concurrency", "cpus_per_run", "set", "description")
 MODES = ("grid", "list")
@@ -134,7 +139,7 @@ def load_sweep(path: str | Path, overrides: tuple[str, ...] | list[str] = (), cw
     return sweep
 
 
-def sweep_from_text(text: str, name: str, job_text: str, job_name: str, base_dir: str, overrides=()) -> Sweep:
+def sweep_from_text(text: str, name: str, job_text: str, job_name: str, base_dir: str, overrides: Sequence[str] = ()) -> Sweep:
     """Expand a sweep from its file's text and its base job's text (module docstring).
 
     ``name`` is the sweep file's name (messages, default sweep id), ``job_name`` the base job's;
@@ -281,7 +286,7 @@ def _vary_section(raw: dict, where: Path) -> dict[str, list]:
     return out
 
 
-def _toml_value(value, key: str = "", where: Path | None = None) -> str:
+def _toml_value(value: object, key: str = "", where: Path | None = None) -> str:
     """A value as TOML text, for an override string (``network.photos=40``)."""
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -328,7 +333,7 @@ def run_one(job_text: str, job_name: str, base_dir: str, overrides: list[str], s
     return {"run_id": run_id, "status": "ok", "metrics": _metrics(store, run_id), "wall_s": time.perf_counter() - t0}
 
 
-def run_sweep(sweep: Sweep, *, on_ray: bool = True, concurrency: int | None = None, say=None) -> dict:
+def run_sweep(sweep: Sweep, *, on_ray: bool = True, concurrency: int | None = None, say: Callable[[str], object] | None = None) -> dict:
     """Run every run of ``sweep`` not yet finished in its store; return the sweep's report.
 
     ``on_ray`` runs them as Ray tasks (Ray must be initialised: the job entrypoint does it),
@@ -383,10 +388,10 @@ def run_sweep(sweep: Sweep, *, on_ray: bool = True, concurrency: int | None = No
     }
 
 
-_REMOTE_RUN_ONE = None
+_REMOTE_RUN_ONE: Any = None
 
 
-def _remote_run_one():
+def _remote_run_one() -> Any:
     """``run_one`` as a Ray remote function, made once per process (not once per call)."""
     global _REMOTE_RUN_ONE
     if _REMOTE_RUN_ONE is None:
@@ -402,7 +407,7 @@ def _cluster_slots(cpus_per_run: float) -> int:
     return max(1, int(ray.cluster_resources().get("CPU", 1) // cpus_per_run))
 
 
-def _run_on_ray(sweep: Sweep, todo: list[SweepRun], window: int, finished) -> None:
+def _run_on_ray(sweep: Sweep, todo: list[SweepRun], window: int, finished: Callable[[SweepRun, dict], None]) -> None:
     """At most ``window`` tasks in flight; a new one starts as soon as one ends (``ray.wait``)."""
     import ray
 
@@ -438,13 +443,13 @@ def _record_crash(sweep: Sweep, run: SweepRun, exc: BaseException) -> dict:
     return {"run_id": run.run_id, "status": "failed", "error": message, "metrics": {}, "wall_s": None}
 
 
-def _finished_ids(store) -> set[str]:
+def _finished_ids(store: RunStore) -> set[str]:
     """Ids of the runs recorded "ok": one pass over the store, not one listing per run."""
     rows = store.runs().select(["run_id", "status"]).to_pylist()
     return {r["run_id"] for r in rows if r["status"] == "ok"}
 
 
-def _recorded_since(store, run_id: str, since: datetime) -> bool:
+def _recorded_since(store: RunStore, run_id: str, since: datetime) -> bool:
     """Whether the store holds a row for ``run_id`` written at or after ``since``."""
     from voar.errors import StoreError
 
@@ -455,7 +460,7 @@ def _recorded_since(store, run_id: str, since: datetime) -> bool:
     return row.get("finished") is not None and row["finished"] >= since
 
 
-def _failure_row(job, run_id: str, sweep_id: str, started: datetime) -> dict:
+def _failure_row(job: Job, run_id: str, sweep_id: str, started: datetime) -> dict:
     from voar.versions import package_versions
 
     return {
@@ -471,7 +476,7 @@ def _failure_row(job, run_id: str, sweep_id: str, started: datetime) -> dict:
     }
 
 
-def _metrics(store, run_id: str) -> dict:
+def _metrics(store: RunStore, run_id: str) -> dict:
     try:
         return _metrics_of(store.run(run_id))
     except VoarError:
@@ -501,7 +506,7 @@ def sweep_source_env(sweep: Sweep) -> dict[str, str]:
     return {"VOAR_SWEEP": json.dumps(sweep.source)}
 
 
-def sweep_from_env(environ=None) -> Sweep:
+def sweep_from_env(environ: Mapping[str, str] | None = None) -> Sweep:
     """The sweep the submitter shipped in ``VOAR_SWEEP`` (see ``sweep_source_env``), expanded again."""
     environ = os.environ if environ is None else environ
     try:

@@ -16,12 +16,18 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from voar.errors import SweepError
 from voar.fileio import atomic_path
+
+if TYPE_CHECKING:
+    from voar.jobs.sweep import Sweep
+    from voar.store import RunStore
 
 #: The smallest and largest non-zero flight weight a trade-off sweep tries.
 WEIGHT_RANGE = (0.01, 1.0)
@@ -37,7 +43,9 @@ def flight_weights(points: int) -> list[float]:
     return [0.0, *(round(float(w), 6) for w in np.logspace(lo, hi, points - 1))]
 
 
-def tradeoff_sweep(job_path: Path, points: int, photos: list[int] | None = None, overrides=(), cwd: Path | None = None):
+def tradeoff_sweep(
+    job_path: Path, points: int, photos: list[int] | None = None, overrides: Sequence[str] = (), cwd: Path | None = None
+) -> Sweep:
     """The trade-off's sweep (``voar.jobs.sweep.Sweep``) over a job file."""
     from voar.jobs.sweep import sweep_from_text
 
@@ -77,7 +85,7 @@ def tradeoff_sweep(job_path: Path, points: int, photos: list[int] | None = None,
     return sweep
 
 
-def points_of(store, sweep) -> list[dict]:
+def points_of(store: RunStore, sweep: Sweep) -> list[dict]:
     """One point per finished run of ``sweep``: its coverage, flight, photos and its grid's."""
     rows = {r["run_id"]: r for r in store.runs().to_pylist() if r.get("status") == "ok"}
     out = []
@@ -106,7 +114,7 @@ def front(points: list[dict]) -> list[dict]:
     """The points no other point dominates (at least as much coverage, no longer flight, no more
     photos, and better in one), by flight time."""
 
-    def dominates(a, b) -> bool:
+    def dominates(a: dict, b: dict) -> bool:
         at_least = (
             a["functional_coverage"] >= b["functional_coverage"] and a["flight_min"] <= b["flight_min"] and a["photos"] <= b["photos"]
         )
@@ -117,7 +125,7 @@ def front(points: list[dict]) -> list[dict]:
     return sorted(kept, key=lambda p: (p["flight_min"], -p["functional_coverage"]))
 
 
-def write_tradeoff(out_dir: Path, sweep, points: list[dict], title: str) -> dict:
+def write_tradeoff(out_dir: Path, sweep: Sweep, points: list[dict], title: str) -> dict:
     """``tradeoff.png``, ``tradeoff.csv`` and ``tradeoff.html`` in ``out_dir``; returns the summary."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -141,7 +149,13 @@ def write_tradeoff(out_dir: Path, sweep, points: list[dict], title: str) -> dict
             writer.writeheader()
             for p in sorted(points, key=lambda p: (p["photos"], p["flight_weight"])):
                 writer.writerow({**{k: p[k] for k in fields if k in p}, "on_front": p["run_id"] in on_front})
-    summary = {"sweep_id": sweep.sweep_id, "store": sweep.store_path, "points": len(points), "front": best, "grids": _grids(points)}
+    summary: dict[str, Any] = {
+        "sweep_id": sweep.sweep_id,
+        "store": sweep.store_path,
+        "points": len(points),
+        "front": best,
+        "grids": _grids(points),
+    }
     from voar.plots.tradeoff import plot_tradeoff
 
     png = plot_tradeoff(points, best, summary["grids"], THESIS_REFERENCE, out_dir / "tradeoff.png", title)
