@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import json
 import shlex
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from voar.errors import StoreError
 from voar.fileio import atomic_path
@@ -20,12 +23,20 @@ from voar.report import figures
 from voar.report.page import AIRCRAFT_SETTINGS, Page, cards, figure, figure_png, paragraph, picture, preformatted, table
 from voar.report.tables import comparison_rows
 
+if TYPE_CHECKING:
+    from voar.camera import Camera
+    from voar.config import Job, JobSpec
+    from voar.evaluate import Evaluation
+    from voar.mission.model import Mission
+    from voar.site import Site
+    from voar.store import RunStore
+
 REPORT_HTML = "report.html"
 
 __all__ = ["REPORT_HTML", "report_run", "write_report"]
 
 
-def write_report(run_dir: Path, out: Path | None, summary: dict, site, camera, job, evaluation) -> Path:
+def write_report(run_dir: Path, out: Path | None, summary: dict, site: Site, camera: Camera, job: Job, evaluation: Evaluation) -> Path:
     """Write the report of the run in ``run_dir`` (its ``summary``) to ``out`` (default
     ``run_dir/report.html``) atomically."""
     run_dir = Path(run_dir)
@@ -36,7 +47,7 @@ def write_report(run_dir: Path, out: Path | None, summary: dict, site, camera, j
     return out
 
 
-def report_run(store, run_id: str, out: Path | None = None) -> Path:
+def report_run(store: RunStore, run_id: str, out: Path | None = None) -> Path:
     """``voar report``: rebuild a stored run's site and evaluation, and write its report."""
     from voar.config import job_from_text
     from voar.evaluate import evaluate
@@ -58,7 +69,7 @@ def report_run(store, run_id: str, out: Path | None = None) -> Path:
     return write_report(run_dir, out, summary, site, camera, job, evaluation)
 
 
-def build_report(run_dir: Path, summary: dict, site, camera, job, evaluation) -> str:
+def build_report(run_dir: Path, summary: dict, site: Site, camera: Camera, job: Job, evaluation: Evaluation) -> str:
     """The report's HTML text (``summary`` is the run's ``summary.json``)."""
     from voar.mission.export import MISSION_JSON
     from voar.mission.model import Mission, sortie_paths
@@ -107,7 +118,7 @@ def _summary(summary: dict) -> str:
     return cards(items) + "".join(paragraph(n, "note") for n in notes if n)
 
 
-def _site(site, run_dir: Path) -> str:
+def _site(site: Site, run_dir: Path) -> str:
     import matplotlib.pyplot as plt
 
     from voar.plots.site import draw_aoi, hillshade_axes, north_arrow, scale_bar
@@ -144,7 +155,7 @@ def _site(site, run_dir: Path) -> str:
     return f'<div class="two"><div>{picture(png, "site map")}</div><div>{facts}</div></div>'
 
 
-def _qa(site, evaluation, min_views: int, run_dir: Path) -> str:
+def _qa(site: Site, evaluation: Evaluation, min_views: int, run_dir: Path) -> str:
     views, gsd = evaluation.views, evaluation.best_gsd_m
     under = views < min_views
     area = site.samples.area_m2
@@ -166,7 +177,7 @@ def _qa(site, evaluation, min_views: int, run_dir: Path) -> str:
     )
 
 
-def _gsd_png(site, best_gsd_m: np.ndarray) -> bytes:
+def _gsd_png(site: Site, best_gsd_m: npt.NDArray[np.float64]) -> bytes:
     """The finest GSD of each ground and roof sample over the hillshade, unseen samples grey."""
     import matplotlib.pyplot as plt
 
@@ -194,7 +205,7 @@ def _gsd_png(site, best_gsd_m: np.ndarray) -> bytes:
         plt.close(fig)
 
 
-def _comparison(summary: dict, spec, run_dir: Path) -> str:
+def _comparison(summary: dict, spec: JobSpec, run_dir: Path) -> str:
     rows = comparison_rows(summary, spec.fitness.objective)
     out = table(["", "optimised", "standard grid"], [list(r) for r in rows], numeric={1, 2})
     out += paragraph(
@@ -212,7 +223,9 @@ def _comparison(summary: dict, spec, run_dir: Path) -> str:
     return out
 
 
-def _sorties(site, mission, paths, summary: dict, spec, run_dir: Path) -> str:
+def _sorties(
+    site: Site, mission: Mission | None, paths: Sequence[npt.NDArray[np.float64]], summary: dict, spec: JobSpec, run_dir: Path
+) -> str:
     from voar.route.flight import leg_clearance
 
     if mission is None:
@@ -255,7 +268,7 @@ def _privacy(privacy: dict, run_dir: Path) -> str:
     return table(["", ""], rows) + picture(_read(run_dir / "privacy" / "map.png"), "privacy audit map")
 
 
-def _missions(summary: dict, spec) -> str:
+def _missions(summary: dict, spec: JobSpec) -> str:
     files = [f for f in summary.get("missions", []) if not f.endswith(".json")]
     rows = [[Path(f).name, Path(f).suffix.lstrip(".")] for f in files]
     out = table(["file (in missions/)", "format"], rows)
@@ -267,7 +280,7 @@ def _missions(summary: dict, spec) -> str:
     return out
 
 
-def _reproduce(summary: dict, job) -> str:
+def _reproduce(summary: dict, job: Job) -> str:
     rows = [
         ["run", summary["run_id"]],
         ["seed", summary["seed"]],

@@ -9,12 +9,19 @@ laptop may have no GPU; the 3D scene is WebGL by nature.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import plotly.graph_objects as go
 
 from voar.kernels.reference import camera_axes
 from voar.site.samples import KIND_NAMES
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from voar.camera import Camera
+    from voar.site import Site
 
 #: The 3D terrain is strided to at most this many nodes a side (a 300 x 300 DSM is 90 k quads).
 SURFACE_NODES = 120
@@ -24,7 +31,9 @@ FRUSTUM_REACH = 0.35
 SPOT_M = 10.0
 
 
-def plan_3d(site, camera, poses: np.ndarray, paths: list[np.ndarray], home: np.ndarray, sortie_labels: list[str]) -> go.Figure:
+def plan_3d(
+    site: Site, camera: Camera, poses: np.ndarray, paths: list[np.ndarray], home: np.ndarray, sortie_labels: list[str]
+) -> go.Figure:
     """Terrain, camera frusta and markers, every sortie's route and home, to turn and zoom."""
     t = site.terrain
     origin = np.array([t.bounds_m[0], t.bounds_m[1], 0.0])
@@ -106,7 +115,7 @@ def plan_3d(site, camera, poses: np.ndarray, paths: list[np.ndarray], home: np.n
     return fig
 
 
-def _frusta(camera, poses: np.ndarray, agl: np.ndarray, origin: np.ndarray) -> go.Mesh3d:
+def _frusta(camera: Camera, poses: np.ndarray, agl: np.ndarray, origin: np.ndarray) -> go.Mesh3d:
     """Every photo's view as a see-through pyramid (apex at the camera), one mesh for all.
 
     A mesh starts faster than the same edges drawn as a line trace (0.6 s against 1.0 s for the
@@ -141,7 +150,7 @@ def _frusta(camera, poses: np.ndarray, agl: np.ndarray, origin: np.ndarray) -> g
     )
 
 
-def worst_spots(site, views: np.ndarray, min_views: int, count: int = 10) -> list[dict]:
+def worst_spots(site: Site, views: np.ndarray, min_views: int, count: int = 10) -> list[dict]:
     """The ``count`` squares of ``SPOT_M`` holding the most under-viewed surface area, worst first."""
     s = site.samples
     weak = np.nonzero(views < min_views)[0]
@@ -170,7 +179,7 @@ def worst_spots(site, views: np.ndarray, min_views: int, count: int = 10) -> lis
     return spots
 
 
-def convergence(history) -> go.Figure | None:
+def convergence(history: pa.Table | None) -> go.Figure | None:
     """Best functional coverage per generation of every island (``history.parquet``)."""
     if history is None or history.num_rows == 0:
         return None

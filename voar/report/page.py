@@ -17,6 +17,11 @@ import html
 import io
 from dataclasses import dataclass, field
 from importlib import resources
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import plotly.graph_objects as go
+    from matplotlib.figure import Figure
 
 #: (id, title) of every section, in page order; a run without privacy zones omits "privacy".
 SECTIONS = (
@@ -108,7 +113,7 @@ class Page:
         )
 
 
-def figure(fig, div_id: str, order: int = 0) -> str:
+def figure(fig: go.Figure | None, div_id: str, order: int = 0) -> str:
     """A plotly figure as an empty ``div`` and its JSON, drawn by ``DRAW_FIGURES`` in ``order``."""
     if fig is None:
         return ""
@@ -128,7 +133,7 @@ def picture(png: bytes | None, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">'
 
 
-def figure_png(fig) -> bytes:
+def figure_png(fig: Figure) -> bytes:
     """A matplotlib figure as PNG bytes."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
