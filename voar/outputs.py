@@ -10,9 +10,10 @@ from __future__ import annotations
 import json
 import platform
 from collections.abc import Iterable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,8 +25,20 @@ if TYPE_CHECKING:
     from voar.grid import Baseline
     from voar.inputs import Inputs
     from voar.optimize.search import Search
-    from voar.pipeline import Flight
     from voar.route.plan import Route
+
+
+@dataclass(frozen=True)
+class Flight:
+    """What will be flown: the routes of the network and of the grid, the mission (stowed and
+    audited where there are private zones), its audit, and the mission files written."""
+
+    route: Any
+    grid_route: Any
+    mission: Any
+    audit: Any
+    files: list
+    skipped: dict
 
 
 def route_summary(route: Route) -> dict:

@@ -36,6 +36,7 @@ import numpy as np
 from voar.camera import Camera
 from voar.config import Job
 from voar.errors import ConfigError, StoreError, VoarError
+from voar.outputs import Flight
 from voar.site import Site
 from voar.versions import VERSIONED, package_versions  # noqa: F401  (re-exported: callers take them from here)
 
@@ -62,19 +63,6 @@ class RunResult:
     poses: np.ndarray | None = None
     evaluation: Any = None
     timings_s: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Flight:
-    """What will be flown: the routes of the network and of the grid, the mission (stowed and
-    audited where there are private zones), its audit, and the mission files written."""
-
-    route: Any
-    grid_route: Any
-    mission: Any
-    audit: Any
-    files: list
-    skipped: dict
 
 
 def run_job(

@@ -17,11 +17,10 @@ import html
 import io
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING, Protocol
 
 if TYPE_CHECKING:
     import plotly.graph_objects as go
-    from matplotlib.figure import Figure
 
 #: (id, title) of every section, in page order; a run without privacy zones omits "privacy".
 SECTIONS = (
@@ -113,6 +112,12 @@ class Page:
         )
 
 
+class _Savable(Protocol):
+    """What ``figure_png`` needs of a matplotlib figure (this module does not import matplotlib)."""
+
+    def savefig(self, fname: IO[bytes], *, format: str) -> None: ...
+
+
 def figure(fig: go.Figure | None, div_id: str, order: int = 0) -> str:
     """A plotly figure as an empty ``div`` and its JSON, drawn by ``DRAW_FIGURES`` in ``order``."""
     if fig is None:
@@ -133,7 +138,7 @@ def picture(png: bytes | None, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">'
 
 
-def figure_png(fig: Figure) -> bytes:
+def figure_png(fig: _Savable) -> bytes:
     """A matplotlib figure as PNG bytes."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
