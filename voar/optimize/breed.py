@@ -17,7 +17,7 @@ visibility is found again; only mutated cameras are decoded, with the arithmetic
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -25,10 +25,33 @@ import numpy.typing as npt
 from voar.kernels._jit import jit
 from voar.optimize.problem import NEAR_NADIR_DEG, Problem
 
-if TYPE_CHECKING:
-    from voar.optimize.island import GASettings
-
 GENES = 5
+
+
+class BreedSettings(Protocol):
+    """The GA parameters a generation's breeding reads (``voar.optimize.island.GASettings``
+    has them; breed does not import it, which would close a circle)."""
+
+    @property
+    def population(self) -> int: ...
+
+    @property
+    def generations(self) -> int: ...
+
+    @property
+    def tournament(self) -> int: ...
+
+    @property
+    def p_crossover(self) -> float: ...
+
+    @property
+    def p_mutation(self) -> float: ...
+
+    @property
+    def mutation_b(self) -> float: ...
+
+    @property
+    def mutation_cameras(self) -> int: ...
 
 
 def uniforms_per_child(n_cam: int, k: int, cameras: int) -> int:
@@ -204,7 +227,7 @@ def breed_children(
     poses: np.ndarray,
     scores: np.ndarray,
     problem: Problem,
-    settings: GASettings,
+    settings: BreedSettings,
     generation: int,
     ids: npt.NDArray[np.int64] | None = None,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.int64], npt.NDArray[np.int64]]:

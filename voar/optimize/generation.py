@@ -128,6 +128,7 @@ class Rows:
         self.sectors[row] = state.sector_counts
         self.occupied[row] = state.occupied
         self.redundant[row] = 0 if state.redundant is None else state.redundant
+        assert state.fixed is not None, "count-based states carry their fixed-point score"
         self.fixed[row] = state.fixed
         self.ids[row] = ids
         self.poses[row] = poses

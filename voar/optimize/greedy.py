@@ -517,6 +517,7 @@ class Gains:
         if self.evaluator is not None:
             self.chosen_poses = np.array([np.frombuffer(k, np.float64) for k in state.keys]).reshape(len(state.keys), 5)
         if self.pairs:
+            assert state.pairs is not None, "the reconstruction objective's states carry their pairs"
             self.partners = state.pairs.partners()
             self.partner_sum = int(self.partners.sum())
             self.sky_sum = int(state.pairs.sky.sum())
