@@ -6,7 +6,7 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
 - per surface sample i, its *reconstructability* h_i: the sum over pairs of cameras (a, b)
   seeing it of
 
-      q = w1(alpha) w3(alpha) w2 min(cos theta_a, cos theta_b) w_rot(kappa)
+      q = w1(alpha) w3(alpha) w2 min(cos theta_a, cos theta_b) w_rot(kappa) w_axes(beta)
 
   (Smith et al. 2018, "Aerial path planning for urban scene reconstruction": alpha the
   parallax angle at the sample, w1 = 1 / (1 + exp(-k1 (alpha - alpha1))) rising through
@@ -18,7 +18,10 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   the heuristic finds equally good, the wider baseline wins: a network flown lower with short
   baselines measures the ground worse than the grid flown higher with long ones.  Last,
   ``rotation_weight`` of kappa, the in-plane rotation between the two images, which costs a
-  stereo matcher dearly once it passes 15 degrees.  Only a ``stereo_pair``, two photos a dense
+  stereo matcher dearly once it passes 15 degrees, and ``axes_weight`` of beta, the angle
+  between the optical axes: rectifying a converging pair shears its images, and the stereo
+  step matches less of them (on the demo, a weight without it ranked the coverage plan's walls
+  above the grid's, against the model).  Only a ``stereo_pair``, two photos a dense
   matcher would rectify and match (axes, baseline and overlap as the stereo step picks its
   partners), earns q at all.  A sample earns w_i ``sample_value(h_i)``, concave: the first
   good pair is worth most, the next few still count.
