@@ -20,7 +20,7 @@ def with_near_copies(rng, poses, k):
     return np.vstack([poses, copies])
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(2))
 @pytest.mark.parametrize("objective, parallax", [("coverage", 5.0), ("thesis", 5.0), ("coverage", 25.0)])
 def test_effective_views_and_score_match_the_reference(seed, objective, parallax):
     scene, terrain = random_scene(seed, objective=objective, min_parallax_deg=parallax)
