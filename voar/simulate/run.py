@@ -304,7 +304,8 @@ def simulate_network(
     if model.shape[0]:
         from voar.plots.simulate import plot_error_map
 
-        title = f"{'Optimised network' if label == 'plan' else 'Standard grid'}: {n} photos, {sparse.n_registered} registered, {'dense' if dense.shape[0] else 'sparse'} model"
+        name = {"plan": "Optimised network", "grid": "Standard grid"}.get(label, label)
+        title = f"{name}: {n} photos, {sparse.n_registered} registered, {'dense' if dense.shape[0] else 'sparse'} model"
         plot_error_map(model[acc.kept], acc.dist_m[acc.kept], site.aoi_local, out_dir / "error-map.png", title=title)
     _done(bar, 1)
     timings["measure"] = time.perf_counter() - t
