@@ -158,21 +158,6 @@ def test_pairs_whose_optical_axes_part_too_far_are_worth_nothing():
     assert near > 0 and opposite == 0.0
 
 
-def test_a_pair_converging_on_the_ground_is_worth_less_the_more_its_axes_part():
-    """Two photos 10 m apart, both looking at the point between them: the rectified images of a
-    pair whose optical axes part by 20 degrees are sheared, and the dense step matches less of
-    them than of a parallel pair (measured on the demo and the blocks: benchmarks/reconstruction.py)."""
-    scene = _flat_scene()
-    parallel = _pair_sum(scene, [[55, 60, 25, 90, -90], [65, 60, 25, 90, -90]])
-    # Pitches of -78.7 degrees tilt each axis 11.3 degrees towards the other: 22.6 degrees apart.
-    converging = _pair_sum(scene, [[55, 60, 25, 90, -78.69], [65, 60, 25, 270, -78.69]])
-    assert 0 < converging < 0.5 * parallel
-    axes = np.array([rc.camera_axes(90.0, -90.0), rc.camera_axes(90.0, -75.0), rc.camera_axes(90.0, -60.0)])
-    assert rc.axes_weight(axes[0], axes[0]) == 1.0
-    assert rc.axes_weight(axes[0], axes[1]) == pytest.approx(0.5)
-    assert rc.axes_weight(axes[0], axes[2]) == pytest.approx(0.0, abs=1e-9)
-
-
 @pytest.mark.parametrize(
     "case, pair",
     [

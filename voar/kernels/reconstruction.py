@@ -6,7 +6,7 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
 - per surface sample i, its *reconstructability* h_i: the sum over pairs of cameras (a, b)
   seeing it of
 
-      q = w1(alpha) w3(alpha) w2 min(cos theta_a, cos theta_b) w_rot(kappa) w_axes(beta)
+      q = w1(alpha) w3(alpha) w2 min(cos theta_a, cos theta_b) w_rot(kappa)
 
   (Smith et al. 2018, "Aerial path planning for urban scene reconstruction": alpha the
   parallax angle at the sample, w1 = 1 / (1 + exp(-k1 (alpha - alpha1))) rising through
@@ -18,10 +18,7 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   the heuristic finds equally good, the wider baseline wins: a network flown lower with short
   baselines measures the ground worse than the grid flown higher with long ones.  Last,
   ``rotation_weight`` of kappa, the in-plane rotation between the two images, which costs a
-  stereo matcher dearly once it passes 15 degrees, and ``axes_weight`` of beta, the angle
-  between the optical axes: rectifying a converging pair shears its images, and the stereo
-  step matches less of them (on the demo, a weight without it ranked the coverage plan's walls
-  above the grid's, against the model).  Only a ``stereo_pair``, two photos a dense
+  stereo matcher dearly once it passes 15 degrees.  Only a ``stereo_pair``, two photos a dense
   matcher would rectify and match (axes, baseline and overlap as the stereo step picks its
   partners), earns q at all.  A sample earns w_i ``sample_value(h_i)``, concave: the first
   good pair is worth most, the next few still count.
@@ -135,20 +132,6 @@ def pair_rotation_weight(a_axes: npt.NDArray[np.float64], b_axes: npt.NDArray[np
 
 
 @jit
-def axes_weight(a_axes: npt.NDArray[np.float64], b_axes: npt.NDArray[np.float64]) -> float:
-    """1 for parallel optical axes, falling linearly to 0 where they part by STEREO_AXES_DEG."""
-    c = min(max(a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2], -1.0), 1.0)
-    return ramp(math.degrees(math.acos(c)), 0.0, STEREO_AXES_DEG, 0.0)
-
-
-@jit
-def pair_weight(a_axes: npt.NDArray[np.float64], b_axes: npt.NDArray[np.float64]) -> float:
-    """What a stereo pair's geometry leaves of its credit: ``pair_rotation_weight`` times
-    ``axes_weight`` (see the module docstring)."""
-    return pair_rotation_weight(a_axes, b_axes) * axes_weight(a_axes, b_axes)
-
-
-@jit
 def _stereo_from(
     r_pos: npt.NDArray[np.float64],
     r_axes: npt.NDArray[np.float64],
@@ -243,7 +226,7 @@ def pair_credit(
     table: npt.NDArray[np.float64],
 ) -> int:
     """q of one pair of cameras for one sample (see the module docstring), as a fixed-point int;
-    ``rot_w`` is the pair's ``pair_weight``, ``table`` the ``PARALLAX`` table."""
+    ``rot_w`` is the pair's ``pair_rotation_weight``, ``table`` the ``PARALLAX`` table."""
     ax, ay, az = a_pos[0] - px, a_pos[1] - py, a_pos[2] - pz
     bx, by, bz = b_pos[0] - px, b_pos[1] - py, b_pos[2] - pz
     da = math.sqrt(ax * ax + ay * ay + az * az)
@@ -303,7 +286,7 @@ def add_pairs(
     rot_w = np.zeros(n)
     for b in range(n):
         if b != handle and shared[handle, b] > 0 and stereo_pair(handle, b, shared[handle, b], n_views, depth, cam_pos, cam_axes):
-            rot_w[b] = pair_weight(cam_axes[handle], cam_axes[b])
+            rot_w[b] = pair_rotation_weight(cam_axes[handle], cam_axes[b])
     for k in range(index.shape[0]):
         i = index[k]
         px, py, pz = xyz[i, 0], xyz[i, 1], xyz[i, 2]

@@ -609,8 +609,7 @@ def _pair_q(
     cos_t = max(min(float(normal @ va) / da, float(normal @ vb) / db), 0.0)
     kappa = math.degrees(0.5 * (_in_plane_rotation(a_axes, b_axes) + _in_plane_rotation(b_axes, a_axes)))
     rot = _ramp(kappa, rc.ROT_FREE_DEG, rc.ROT_ZERO_DEG, rc.ROT_FLOOR)
-    axes_deg = math.degrees(math.acos(min(max(float(a_axes[0] @ b_axes[0]), -1.0), 1.0)))
-    return w13 * w2 * cos_t * rot * _ramp(axes_deg, 0.0, rc.STEREO_AXES_DEG, 0.0)
+    return w13 * w2 * cos_t * rot
 
 
 def _ramp(deg: float, free: float, zero: float, floor: float) -> float:

@@ -433,7 +433,7 @@ def pair_gain(
         if shared_c[b] > 0 and rc.stereo_pair_of(
             c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_c[b]
         ):
-            rot_w[b] = rc.pair_weight(c_axes, cam_axes[b])
+            rot_w[b] = rc.pair_rotation_weight(c_axes, cam_axes[b])
     delta = 0.0
     for k in range(index.shape[0]):
         i = index[k]
