@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from voar.poses import pose_columns
 from voar.versions import package_versions
 
 if TYPE_CHECKING:
@@ -115,19 +116,7 @@ def run_tables(inputs: Inputs, search: Search, plan: Plan, flight: Flight) -> di
     """The run's detail tables for the store: cameras, waypoints, coverage, generations, and
     photos (a target search) and privacy (a job with private zones) when there are any."""
     site, poses, evaluation, route, result = inputs.site, plan.poses, plan.evaluation, flight.route, search.result
-    lon, lat = site.frame.to_lonlat(poses[:, 0], poses[:, 1])
-    cameras = {
-        "camera": np.arange(len(poses)),
-        "x": poses[:, 0],
-        "y": poses[:, 1],
-        "z": poses[:, 2],
-        "lat": lat,
-        "lon": lon,
-        "alt": poses[:, 2],
-        "yaw_deg": poses[:, 3],
-        "pitch_deg": poses[:, 4],
-        "samples_seen": evaluation.camera_views,
-    }
+    cameras = {**pose_columns(poses, site.frame), "samples_seen": evaluation.camera_views}
     rows = [(k, q, int(c)) for k, s in enumerate(route.sorties) for q, c in enumerate(s.photos)]
     arrival = np.concatenate([s.arrival_s for s in route.sorties]) if rows else np.zeros(0)
     cam = np.array([r[2] for r in rows], dtype=np.int64)

@@ -56,11 +56,10 @@ def read_poses(path: str | os.PathLike, frame: LocalFrame) -> np.ndarray:
     return poses
 
 
-def write_poses(path: str | os.PathLike, poses: np.ndarray, frame: LocalFrame) -> Path:
-    """Write poses with local and WGS84 columns; format from the suffix (.csv or .parquet)."""
-    path = Path(path)
+def pose_columns(poses: np.ndarray, frame: LocalFrame) -> dict[str, np.ndarray]:
+    """Columns of a poses table: camera number, local x/y/z, WGS84 lat/lon, alt, yaw and pitch."""
     lon, lat = frame.to_lonlat(poses[:, 0], poses[:, 1])
-    table = {
+    return {
         "camera": np.arange(len(poses)),
         "x": poses[:, 0],
         "y": poses[:, 1],
@@ -71,6 +70,12 @@ def write_poses(path: str | os.PathLike, poses: np.ndarray, frame: LocalFrame) -
         "yaw_deg": poses[:, 3],
         "pitch_deg": poses[:, 4],
     }
+
+
+def write_poses(path: str | os.PathLike, poses: np.ndarray, frame: LocalFrame) -> Path:
+    """Write poses with local and WGS84 columns; format from the suffix (.csv or .parquet)."""
+    path = Path(path)
+    table = pose_columns(poses, frame)
     with atomic_path(path) as tmp:
         if path.suffix.lower() == ".parquet":
             import pyarrow as pa

@@ -35,7 +35,6 @@ import hashlib
 import itertools
 import json
 import os
-import platform
 import re
 import shutil
 import time
@@ -49,9 +48,9 @@ from typing import TYPE_CHECKING, Any
 
 from voar.config import job_from_text
 from voar.errors import ConfigError, SweepError, VoarError
+from voar.outputs import run_row
 
 if TYPE_CHECKING:
-    from voar.config import Job
     from voar.store import RunStore
 
 SWEEP_KEYS = ("name", "job", "mode", "concurrency", "cpus_per_run", "set", "description")
@@ -328,7 +327,7 @@ def run_one(job_text: str, job_name: str, base_dir: str, overrides: list[str], s
         run_job(job, store_root=root, sweep_id=sweep_id, run_id=run_id)
     except VoarError as exc:
         if not _recorded_since(store, run_id, started):  # run_job records the failures it meets after optimising
-            store.record_failure(_failure_row(job, run_id, sweep_id, started), str(exc))
+            store.record_failure(run_row(job, run_id, started, sweep_id=sweep_id), str(exc))
         return {"run_id": run_id, "status": "failed", "error": str(exc), "metrics": {}, "wall_s": time.perf_counter() - t0}
     return {"run_id": run_id, "status": "ok", "metrics": _metrics(store, run_id), "wall_s": time.perf_counter() - t0}
 
@@ -439,7 +438,7 @@ def _record_crash(sweep: Sweep, run: SweepRun, exc: BaseException) -> dict:
 
     message = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
     job = job_from_text(sweep.job_text, path=Path(sweep.job_name), overrides=list(run.overrides), base_dir=Path(sweep.base_dir))
-    RunStore(sweep.store_path).record_failure(_failure_row(job, run.run_id, sweep.sweep_id, datetime.now(UTC)), message)
+    RunStore(sweep.store_path).record_failure(run_row(job, run.run_id, datetime.now(UTC), sweep_id=sweep.sweep_id), message)
     return {"run_id": run.run_id, "status": "failed", "error": message, "metrics": {}, "wall_s": None}
 
 
@@ -458,22 +457,6 @@ def _recorded_since(store: RunStore, run_id: str, since: datetime) -> bool:
     except StoreError:
         return False
     return row.get("finished") is not None and row["finished"] >= since
-
-
-def _failure_row(job: Job, run_id: str, sweep_id: str, started: datetime) -> dict:
-    from voar.versions import package_versions
-
-    return {
-        "run_id": run_id,
-        "sweep_id": sweep_id,
-        "job_name": job.spec.name,
-        "job_toml": job.text,
-        "overrides": list(job.overrides),
-        "seed": job.spec.optimizer.seed,
-        "versions": package_versions(),
-        "host": platform.node(),
-        "started": started,
-    }
 
 
 def _metrics(store: RunStore, run_id: str) -> dict:

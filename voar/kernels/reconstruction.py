@@ -516,10 +516,15 @@ class PairState:
             if need > self.slots.shape[1]:
                 extra = -(-(need - self.slots.shape[1]) // self.SLOT_STEP) * self.SLOT_STEP
                 self.slots = np.pad(self.slots, ((0, 0), (0, extra)), constant_values=-1)
+        self._pairs(cam, h, 1, views, scene)
+        self.handles.setdefault(key, []).append(h)
+
+    def _pairs(self, cam: CameraViews, h: int, sign: int, views: npt.NDArray[np.int32], scene: Scene) -> None:
+        """``add_pairs`` of camera handle ``h`` on this state's tables."""
         add_pairs(
             cam.index,
             h,
-            1,
+            sign,
             views,
             self.slots,
             self.pair_q,
@@ -534,31 +539,13 @@ class PairState:
             scene.far_m,
             PARALLAX,
         )
-        self.handles.setdefault(key, []).append(h)
 
     def remove(self, key: bytes, cam: CameraViews, views: npt.NDArray[np.int32], scene: Scene) -> None:
         """Remove one camera holding pose ``key``, before its views leave ``views``."""
         h = self.handles[key].pop()
         if not self.handles[key]:
             del self.handles[key]
-        add_pairs(
-            cam.index,
-            h,
-            -1,
-            views,
-            self.slots,
-            self.pair_q,
-            self.shared,
-            self.n_views,
-            self.depth,
-            scene.xyz,
-            scene.normal,
-            scene.weight,
-            self.cam_pos,
-            self.cam_axes,
-            scene.far_m,
-            PARALLAX,
-        )
+        self._pairs(cam, h, -1, views, scene)
         self.active[h] = False
         self.n_views[h] = 0
         self.sky[h] = 0
