@@ -9,7 +9,9 @@ island scaling on 2 cores, and the fewest photos for a target, in one run.
 - Island scaling: steady evaluations per second of two islands on threads and on Ray against
   one island alone on one core, beside two independent one-island processes at once (what the
   machine itself gives two workers that share nothing); for the thesis GA from random
-  networks and for the memetic islands as ``voar plan`` runs them.
+  networks and for the memetic islands as ``voar plan`` runs them. Each row also gives the
+  share of CPU time the host took from this VM meanwhile (steal): on a shared host the
+  ratios fall with it, and no measurement here can tell that from the code.
 - The demo job as ``voar plan`` runs it (its own pitch and generations): greedy, then islands.
 - Islands at equal evaluations on the demo: two islands of 20, two of different mutation rates,
   one of 40 (seeds 1-3).
@@ -181,6 +183,13 @@ def _process_rate(proc: subprocess.Popen) -> float:
     return json.loads(out.splitlines()[-1])["evals_per_s"]
 
 
+def cpu_ticks() -> tuple[int, int]:
+    """(steal, total) clock ticks of this machine so far (``/proc/stat``): the time the host
+    took from this VM's CPUs, which no measurement here can tell from the code's own."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    return fields[7], sum(fields[:8])
+
+
 def scaling_row(config: str, generations: int) -> dict:
     """One scaling job's ratios: the steady evaluations per second of two islands on threads
     and on Ray against one island alone on one core (best of three rounds of the three: this
@@ -188,6 +197,7 @@ def scaling_row(config: str, generations: int) -> dict:
     at once against one alone (what the machine itself gives two workers that share nothing)."""
     # Rounds of all three, so that a drift in the machine's speed falls on each alike.
     best = {"inprocess": 0.0, "threads": 0.0, "ray": 0.0}
+    steal0, total0 = cpu_ticks()
     for _ in range(3):
         for backend in best:
             best[backend] = max(best[backend], _scaling_islands(config, generations, 1 if backend == "inprocess" else 2, backend))
@@ -196,6 +206,8 @@ def scaling_row(config: str, generations: int) -> dict:
     single = _process_rate(_one_island_process(config, generations))
     together = sum(_process_rate(p) for p in [_one_island_process(config, generations) for _ in range(2)])
     row["processes"] = together / single
+    steal1, total1 = cpu_ticks()
+    row["steal"] = (steal1 - steal0) / max(total1 - total0, 1)
     return row
 
 
@@ -339,7 +351,7 @@ def main() -> None:
         for config, r in scale.items():
             print(
                 f"    {config:<10} threads {r['threads']:.2f}x, Ray {r['ray']:.2f}x; two one-island processes at once {r['processes']:.2f}x "
-                f"(the machine's own); one island {r['alone']:,.0f}/s"
+                f"(the machine's own); one island {r['alone']:,.0f}/s; the host took {100 * r['steal']:.1f} % of the CPU time (steal)"
             )
     if target:
         print(
