@@ -183,11 +183,26 @@ def _process_rate(proc: subprocess.Popen) -> float:
     return json.loads(out.splitlines()[-1])["evals_per_s"]
 
 
-def cpu_ticks() -> tuple[int, int]:
+def cpu_ticks() -> tuple[int, int] | None:
     """(steal, total) clock ticks of this machine so far (``/proc/stat``): the time the host
-    took from this VM's CPUs, which no measurement here can tell from the code's own."""
-    fields = [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    took from this VM's CPUs, which no measurement here can tell from the code's own.  None
+    where the system does not say (no /proc/stat: not Linux)."""
+    stat = Path("/proc/stat")
+    if not stat.exists():
+        return None
+    fields = [int(v) for v in stat.read_text().splitlines()[0].split()[1:]]
     return fields[7], sum(fields[:8])
+
+
+def steal_share(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:
+    """Share of the CPU time between two ``cpu_ticks`` that the host took (steal), or None."""
+    if before is None or after is None:
+        return None
+    return (after[0] - before[0]) / max(after[1] - before[1], 1)
+
+
+def _steal_text(share: float | None) -> str:
+    return "steal not measured (no /proc/stat)" if share is None else f"the host took {100 * share:.1f} % of the CPU time (steal)"
 
 
 def scaling_row(config: str, generations: int) -> dict:
@@ -197,7 +212,7 @@ def scaling_row(config: str, generations: int) -> dict:
     at once against one alone (what the machine itself gives two workers that share nothing)."""
     # Rounds of all three, so that a drift in the machine's speed falls on each alike.
     best = {"inprocess": 0.0, "threads": 0.0, "ray": 0.0}
-    steal0, total0 = cpu_ticks()
+    ticks = cpu_ticks()
     for _ in range(3):
         for backend in best:
             best[backend] = max(best[backend], _scaling_islands(config, generations, 1 if backend == "inprocess" else 2, backend))
@@ -206,8 +221,7 @@ def scaling_row(config: str, generations: int) -> dict:
     single = _process_rate(_one_island_process(config, generations))
     together = sum(_process_rate(p) for p in [_one_island_process(config, generations) for _ in range(2)])
     row["processes"] = together / single
-    steal1, total1 = cpu_ticks()
-    row["steal"] = (steal1 - steal0) / max(total1 - total0, 1)
+    row["steal"] = steal_share(ticks, cpu_ticks())
     return row
 
 
@@ -351,7 +365,7 @@ def main() -> None:
         for config, r in scale.items():
             print(
                 f"    {config:<10} threads {r['threads']:.2f}x, Ray {r['ray']:.2f}x; two one-island processes at once {r['processes']:.2f}x "
-                f"(the machine's own); one island {r['alone']:,.0f}/s; the host took {100 * r['steal']:.1f} % of the CPU time (steal)"
+                f"(the machine's own); one island {r['alone']:,.0f}/s; {_steal_text(r['steal'])}"
             )
     if target:
         print(
