@@ -158,6 +158,40 @@ def test_pairs_whose_optical_axes_part_too_far_are_worth_nothing():
     assert near > 0 and opposite == 0.0
 
 
+def test_a_pair_whose_baseline_leaves_the_image_plane_is_worth_less():
+    """Two nadir photos 10 m apart at one height, and the same with one photo 6 m higher: the
+    second pair's baseline leaves the image plane by 31 degrees, so both images must be turned
+    to rectify them, and the stereo step matches less (benchmarks/reconstruction.py)."""
+    scene = _flat_scene()
+    level = _pair_sum(scene, [[55, 60, 25, 90, -90], [65, 60, 25, 90, -90]])
+    stepped = _pair_sum(scene, [[55, 60, 25, 90, -90], [65, 60, 31, 90, -90]])
+    assert 0 < stepped < 0.5 * level
+    nadir = rc.camera_axes(90.0, -90.0)
+    at = np.array([0.0, 0.0, 0.0])
+    assert rc.baseline_weight(at, nadir, np.array([10.0, 0.0, 0.0]), nadir) == pytest.approx(1.0)
+    assert rc.baseline_weight(at, nadir, np.array([10.0, 0.0, 10.0 * np.tan(np.radians(20.0))]), nadir) == pytest.approx(0.5)
+    assert rc.baseline_weight(at, nadir, np.array([0.0, 0.0, 10.0]), nadir) == 0.0
+
+
+def test_converging_axes_cost_a_pair_its_credit_on_walls_only():
+    """The axes' angle is charged on wall samples (normal within WALL_NZ of the horizontal),
+    where converging obliques had scored walls the model does not reconstruct; the ground
+    and roofs keep a converging pair's full credit."""
+    a, b = np.array([-5.0, -20.0, 2.0]), np.array([5.0, -20.0, 2.0])
+    table = rc.PARALLAX
+
+    def q(normal, axes_w):
+        return rc.pair_credit(0.0, 0.0, 0.0, *normal, a, b, 1.0, axes_w, 45.0, table)
+
+    wall, slope = (0.0, -1.0, 0.0), (0.0, -0.97, 0.2431)
+    assert q(wall, 1.0) > 0 and q(wall, 0.5) == pytest.approx(0.5 * q(wall, 1.0), abs=1)
+    assert q(slope, 0.5) == q(slope, 1.0) > 0
+    axes = np.array([rc.camera_axes(90.0, -90.0), rc.camera_axes(90.0, -75.0), rc.camera_axes(90.0, -60.0)])
+    assert rc.axes_weight(axes[0], axes[0]) == 1.0
+    assert rc.axes_weight(axes[0], axes[1]) == pytest.approx(0.5)
+    assert rc.axes_weight(axes[0], axes[2]) == pytest.approx(0.0, abs=1e-9)
+
+
 @pytest.mark.parametrize(
     "case, pair",
     [

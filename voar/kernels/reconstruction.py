@@ -6,7 +6,7 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
 - per surface sample i, its *reconstructability* h_i: the sum over pairs of cameras (a, b)
   seeing it of
 
-      q = w1(alpha) w3(alpha) w2 min(cos theta_a, cos theta_b) w_rot(kappa)
+      q = w1(alpha) w3(alpha) w2 min(cos theta_a, cos theta_b) w_rot(kappa) w_base(epsilon) [w_axes(beta)]
 
   (Smith et al. 2018, "Aerial path planning for urban scene reconstruction": alpha the
   parallax angle at the sample, w1 = 1 / (1 + exp(-k1 (alpha - alpha1))) rising through
@@ -18,7 +18,16 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   the heuristic finds equally good, the wider baseline wins: a network flown lower with short
   baselines measures the ground worse than the grid flown higher with long ones.  Last,
   ``rotation_weight`` of kappa, the in-plane rotation between the two images, which costs a
-  stereo matcher dearly once it passes 15 degrees.  Only a ``stereo_pair``, two photos a dense
+  stereo matcher dearly once it passes 15 degrees, and ``baseline_weight`` of epsilon, the
+  angle by which the baseline leaves the image plane: photos taken at different heights must
+  be rectified by turning both towards the baseline, and the block matcher finds less in
+  the turned images (measured on synthetic-blocks against the kept models: where both photos
+  see a roof point, the stereo step failed on 2-4 % of such points for pairs within 5 degrees,
+  20-30 % at 15-25 degrees).  On walls, samples whose normal is within WALL_NZ of the
+  horizontal, a pair also takes ``axes_weight`` of beta, the angle between the optical axes:
+  a converging pair's rectified images are sheared and the stereo step matches less of a wall
+  in them (without it the coverage plans' walls, seen by converging obliques, scored above
+  networks whose walls the model reconstructs better).  Only a ``stereo_pair``, two photos a dense
   matcher would rectify and match (axes, baseline and overlap as the stereo step picks its
   partners), earns q at all.  A sample earns w_i ``sample_value(h_i)``, concave: the first
   good pair is worth most, the next few still count.
@@ -78,6 +87,11 @@ ROT_FLOOR = 0.25
 #: samples.  Two photos of a wall from opposite sides, or an orbit's neighbours 45 degrees
 #: round, triangulate on paper and give the matcher nothing.
 STEREO_AXES_DEG = 30.0
+#: ``baseline_weight`` falls from 1 for a baseline in the image plane to 0 where it leaves the
+#: plane by BASELINE_ZERO_DEG (the gate above stops at 44 degrees).
+BASELINE_ZERO_DEG = 40.0
+#: Samples whose normal's vertical component is below WALL_NZ are walls (``axes_weight``).
+WALL_NZ = 0.1
 STEREO_BASE_DEPTH = (0.05, 1.0)
 STEREO_ALONG_AXIS = 0.7
 STEREO_OVERLAP = 0.3
@@ -129,6 +143,37 @@ def pair_rotation_weight(a_axes: npt.NDArray[np.float64], b_axes: npt.NDArray[np
     """``rotation_weight`` of the in-plane rotation between two images, the same both ways round."""
     kappa = 0.5 * (in_plane_rotation(a_axes, b_axes) + in_plane_rotation(b_axes, a_axes))
     return rotation_weight(kappa)
+
+
+@jit
+def axes_weight(a_axes: npt.NDArray[np.float64], b_axes: npt.NDArray[np.float64]) -> float:
+    """1 for parallel optical axes, falling linearly to 0 where they part by STEREO_AXES_DEG."""
+    c = min(max(a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2], -1.0), 1.0)
+    return ramp(math.degrees(math.acos(c)), 0.0, STEREO_AXES_DEG, 0.0)
+
+
+@jit
+def baseline_weight(
+    a_pos: npt.NDArray[np.float64], a_axes: npt.NDArray[np.float64], b_pos: npt.NDArray[np.float64], b_axes: npt.NDArray[np.float64]
+) -> float:
+    """1 for a baseline in the two photos' mean image plane, falling linearly to 0 where it
+    leaves that plane by BASELINE_ZERO_DEG."""
+    fx, fy, fz = a_axes[0] + b_axes[0], a_axes[1] + b_axes[1], a_axes[2] + b_axes[2]
+    dx, dy, dz = b_pos[0] - a_pos[0], b_pos[1] - a_pos[1], b_pos[2] - a_pos[2]
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz) * math.sqrt(dx * dx + dy * dy + dz * dz)
+    if norm <= 0.0:
+        return 0.0
+    along = min(abs(dx * fx + dy * fy + dz * fz) / norm, 1.0)
+    return ramp(math.degrees(math.asin(along)), 0.0, BASELINE_ZERO_DEG, 0.0)
+
+
+@jit
+def pair_weight(
+    a_pos: npt.NDArray[np.float64], a_axes: npt.NDArray[np.float64], b_pos: npt.NDArray[np.float64], b_axes: npt.NDArray[np.float64]
+) -> float:
+    """What a stereo pair's geometry leaves of its credit on any sample: ``pair_rotation_weight``
+    times ``baseline_weight``."""
+    return pair_rotation_weight(a_axes, b_axes) * baseline_weight(a_pos, a_axes, b_pos, b_axes)
 
 
 @jit
@@ -221,12 +266,14 @@ def pair_credit(
     nz: float,
     a_pos: npt.NDArray[np.float64],
     b_pos: npt.NDArray[np.float64],
-    rot_w: float,
+    pair_w: float,
+    axes_w: float,
     far: float,
     table: npt.NDArray[np.float64],
 ) -> int:
     """q of one pair of cameras for one sample (see the module docstring), as a fixed-point int;
-    ``rot_w`` is the pair's ``pair_rotation_weight``, ``table`` the ``PARALLAX`` table."""
+    ``pair_w`` is the pair's ``pair_weight``, ``axes_w`` its ``axes_weight`` (taken on walls
+    only), ``table`` the ``PARALLAX`` table."""
     ax, ay, az = a_pos[0] - px, a_pos[1] - py, a_pos[2] - pz
     bx, by, bz = b_pos[0] - px, b_pos[1] - py, b_pos[2] - pz
     da = math.sqrt(ax * ax + ay * ay + az * az)
@@ -240,7 +287,9 @@ def pair_credit(
     cos_a = (nx * ax + ny * ay + nz * az) / da
     cos_b = (nx * bx + ny * by + nz * bz) / db
     cos_t = max(min(cos_a, cos_b), 0.0)
-    q = w13 * w2 * cos_t * rot_w
+    q = w13 * w2 * cos_t * pair_w
+    if abs(nz) < WALL_NZ:
+        q *= axes_w
     return int(math.floor(q * Q_SCALE + 0.5))
 
 
@@ -282,11 +331,13 @@ def add_pairs(
                     b = slots[i, s]
                     shared[handle, b] += 1
                     shared[b, handle] += 1
-    # The pair's gate and rotation weight depend on the two cameras only: once per other camera.
-    rot_w = np.zeros(n)
+    # The pair's gate and weights depend on the two cameras only: once per other camera.
+    pair_w = np.zeros(n)
+    axes_w = np.zeros(n)
     for b in range(n):
         if b != handle and shared[handle, b] > 0 and stereo_pair(handle, b, shared[handle, b], n_views, depth, cam_pos, cam_axes):
-            rot_w[b] = pair_rotation_weight(cam_axes[handle], cam_axes[b])
+            pair_w[b] = pair_weight(cam_pos[handle], cam_axes[handle], cam_pos[b], cam_axes[b])
+            axes_w[b] = axes_weight(cam_axes[handle], cam_axes[b])
     for k in range(index.shape[0]):
         i = index[k]
         px, py, pz = xyz[i, 0], xyz[i, 1], xyz[i, 2]
@@ -298,8 +349,8 @@ def add_pairs(
             if b == handle and own < 0 and sign < 0:
                 own = s
                 continue
-            if rot_w[b] > 0.0:
-                pair_q[i] += sign * pair_credit(px, py, pz, nx, ny, nz, cam_pos[handle], cam_pos[b], rot_w[b], far, table)
+            if pair_w[b] > 0.0:
+                pair_q[i] += sign * pair_credit(px, py, pz, nx, ny, nz, cam_pos[handle], cam_pos[b], pair_w[b], axes_w[b], far, table)
             if sign < 0 and weight[i] > 0.0:
                 shared[handle, b] -= 1
                 shared[b, handle] -= 1

@@ -609,7 +609,13 @@ def _pair_q(
     cos_t = max(min(float(normal @ va) / da, float(normal @ vb) / db), 0.0)
     kappa = math.degrees(0.5 * (_in_plane_rotation(a_axes, b_axes) + _in_plane_rotation(b_axes, a_axes)))
     rot = _ramp(kappa, rc.ROT_FREE_DEG, rc.ROT_ZERO_DEG, rc.ROT_FLOOR)
-    return w13 * w2 * cos_t * rot
+    mean_axis, base = a_axes[0] + b_axes[0], b - a
+    out_of_plane = math.degrees(math.asin(min(abs(float(base @ mean_axis)) / float(np.linalg.norm(mean_axis) * np.linalg.norm(base)), 1.0)))
+    q = w13 * w2 * cos_t * rot * _ramp(out_of_plane, 0.0, rc.BASELINE_ZERO_DEG, 0.0)
+    if abs(float(normal[2])) < rc.WALL_NZ:
+        axes_deg = math.degrees(math.acos(min(max(float(a_axes[0] @ b_axes[0]), -1.0), 1.0)))
+        q *= _ramp(axes_deg, 0.0, rc.STEREO_AXES_DEG, 0.0)
+    return q
 
 
 def _ramp(deg: float, free: float, zero: float, floor: float) -> float:

@@ -428,12 +428,14 @@ def pair_gain(
             for s in range(views[i]):
                 shared_c[slots[i, s]] += 1
     c_depth = dsum / c_views if c_views else 0.0
-    rot_w = np.zeros(n)
+    pair_w = np.zeros(n)
+    axes_w = np.zeros(n)
     for b in range(n):
         if shared_c[b] > 0 and rc.stereo_pair_of(
             c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_c[b]
         ):
-            rot_w[b] = rc.pair_rotation_weight(c_axes, cam_axes[b])
+            pair_w[b] = rc.pair_weight(c_pos, c_axes, cam_pos[b], cam_axes[b])
+            axes_w[b] = rc.axes_weight(c_axes, cam_axes[b])
     delta = 0.0
     for k in range(index.shape[0]):
         i = index[k]
@@ -442,9 +444,20 @@ def pair_gain(
             add = 0
             for s in range(views[i]):
                 b = slots[i, s]
-                if rot_w[b] > 0.0:
+                if pair_w[b] > 0.0:
                     add += rc.pair_credit(
-                        xyz[i, 0], xyz[i, 1], xyz[i, 2], normal[i, 0], normal[i, 1], normal[i, 2], c_pos, cam_pos[b], rot_w[b], far, table
+                        xyz[i, 0],
+                        xyz[i, 1],
+                        xyz[i, 2],
+                        normal[i, 0],
+                        normal[i, 1],
+                        normal[i, 2],
+                        c_pos,
+                        cam_pos[b],
+                        pair_w[b],
+                        axes_w[b],
+                        far,
+                        table,
                     )
             if add > 0:
                 old = pair_q[i]

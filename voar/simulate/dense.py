@@ -75,8 +75,13 @@ def dense_points(
     profile: Profile,
     say: Callable[[str], object] = lambda msg: None,
     progress: Callable[[int, int], object] | None = None,
+    on_reference: Callable[[int, list[int], list[npt.NDArray[np.float64]]], object] | None = None,
 ) -> npt.NDArray[np.float64]:
-    """(k, 3) dense points in the local frame from the registered photos (module docstring)."""
+    """(k, 3) dense points in the local frame from the registered photos (module docstring).
+
+    ``on_reference(i, partners, depths)``, when given, sees each reference photo's partners
+    and their depth maps (at ``profile.dense_scale``, NaN where unmatched) before they are fused.
+    """
     cv2 = _cv2()
     cv2.setNumThreads(profile.threads if profile.threads > 0 else 0)
     reg = np.nonzero(sparse.registered)[0]
@@ -94,13 +99,16 @@ def dense_points(
             progress(n_done + 1, len(reg))
         if len(partners) < 2:
             continue
-        depths = []
+        depths, used = [], []
         for j in partners[:4]:
             depth = _pair_depth(cv2, small, int(i), int(j), sparse, k, w, h, visible[int(i)], profile)
             if depth is not None:
                 depths.append(depth)
+                used.append(int(j))
             if len(depths) == 2:
                 break
+        if on_reference is not None:
+            on_reference(int(i), used, depths)
         if len(depths) < 2:
             continue
         d0, d1 = depths

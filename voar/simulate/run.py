@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from voar.simulate.profiles import Profile
     from voar.simulate.render import RayCaster
     from voar.simulate.scene import TrueScene
+    from voar.simulate.sfm import Sparse
     from voar.site import Site
     from voar.store import RunStore
 
@@ -195,12 +196,15 @@ def simulate_network(
     say: Callable[[str], object] = lambda m: None,
     visibility_only: bool = False,
     tagged_centres: np.ndarray | None = None,
+    on_sparse: Callable[[Sparse], object] | None = None,
+    on_reference: Callable[[int, list[int], list[np.ndarray]], object] | None = None,
 ) -> dict[str, Any]:
     """Visibility check, renders, SfM, dense and measurement of one network; files in ``out_dir``.
 
     ``tagged_centres`` (n, 3) are the positions written into the photos' tags, which guide the
     matching and the alignment (default: the planned centres); giving others simulates a
-    tagging fault.
+    tagging fault.  ``on_sparse`` sees the sparse model and ``on_reference`` each reference
+    photo's stereo partners and depth maps (``dense_points``), for diagnosis.
     """
     import cv2
 
@@ -274,6 +278,8 @@ def simulate_network(
     timings["sfm"] = time.perf_counter() - t
     say(f"{label}: {sparse.n_registered} of {n} photos registered, {sparse.points.shape[0]:,} sparse points")
     write_ply(out_dir / "sparse.ply", sparse.points)
+    if on_sparse is not None:
+        on_sparse(sparse)
 
     dense = np.zeros((0, 3))
     dense_method = None
@@ -285,7 +291,15 @@ def simulate_network(
             dense = patch_match_points(images_dir, out_dir / "colmap", caster.origin, say=lambda m: say(f"{label}: {m}"))
         else:
             dense_method = "two-pair SGBM stereo (CPU)"
-            dense = dense_points(images, sparse, intr, profile, say=lambda m: say(f"{label}: {m}"), progress=lambda d, tot: _done(bar, d))
+            dense = dense_points(
+                images,
+                sparse,
+                intr,
+                profile,
+                say=lambda m: say(f"{label}: {m}"),
+                progress=lambda d, tot: _done(bar, d),
+                on_reference=on_reference,
+            )
         timings["dense"] = time.perf_counter() - t
         write_ply(out_dir / "dense.ply", dense)
     shutil.rmtree(images_dir)  # the thumbnails stay; full renders are cheap to make again
