@@ -21,9 +21,9 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   stereo matcher dearly once it passes 15 degrees, and ``baseline_weight`` of epsilon, the
   angle by which the baseline leaves the image plane: photos taken at different heights must
   be rectified by turning both towards the baseline, and the block matcher finds less in
-  the turned images (measured on synthetic-blocks against the kept models: where both photos
-  see a roof point, the stereo step failed on 2-4 % of such points for pairs within 5 degrees,
-  20-30 % at 15-25 degrees).  On walls, samples whose normal is within WALL_NZ of the
+  the turned images (``benchmarks/stereo_pairs.py`` on synthetic-blocks: of the roof points
+  both photos of a pair see, the stereo step left 3-7 % unmatched for pairs within 5 degrees
+  of the plane, 36-40 % at 16-25 degrees).  On walls, samples whose normal is within WALL_NZ of the
   horizontal, a pair also takes ``axes_weight`` of beta, the angle between the optical axes:
   a converging pair's rectified images are sheared and the stereo step matches less of a wall
   in them (without it the coverage plans' walls, seen by converging obliques, scored above
