@@ -161,7 +161,7 @@ def test_pairs_whose_optical_axes_part_too_far_are_worth_nothing():
 def test_a_pair_whose_baseline_leaves_the_image_plane_is_worth_less():
     """Two nadir photos 10 m apart at one height, and the same with one photo 6 m higher: the
     second pair's baseline leaves the image plane by 31 degrees, so both images must be turned
-    to rectify them, and the stereo step matches less (benchmarks/reconstruction.py)."""
+    to rectify them, and the stereo step matches less (benchmarks/stereo_pairs.py)."""
     scene = _flat_scene()
     level = _pair_sum(scene, [[55, 60, 25, 90, -90], [65, 60, 25, 90, -90]])
     stepped = _pair_sum(scene, [[55, 60, 25, 90, -90], [65, 60, 31, 90, -90]])

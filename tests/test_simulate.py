@@ -250,3 +250,62 @@ def test_visibility_only_reports_and_leaves_the_simulation_in_place(simulated):
     assert checked["visibility_only"] and "accuracy" not in checked["networks"]["plan"]
     assert checked["networks"]["plan"]["visibility"] == report["networks"]["plan"]["visibility"]
     assert {str(p): p.stat().st_mtime_ns for p in Path(store).rglob("*")} == before
+
+
+def test_each_reference_photos_depth_maps_measure_the_true_depth(small_site, simulated):
+    """The dense step's hooks show every reference photo's partners and depth maps; those
+    maps, read along the SfM camera's pixel rays, give the depth of the true surface."""
+    from voar.kernels.scene import scene_for
+    from voar.simulate.profiles import get_profile
+    from voar.simulate.render import RayCaster, intrinsics_for
+    from voar.simulate.run import load_run, simulate_network
+    from voar.simulate.truth import true_scene
+    from voar.store import RunStore
+
+    store, run_id, _, _ = simulated
+    job, site, camera, networks = load_run(RunStore(store), run_id)
+    truth = true_scene(site)
+    caster = RayCaster(truth)
+    profile = get_profile("quick")
+    seen, refs = {}, {}
+    simulate_network(
+        "grid",
+        networks["grid"],
+        site=site,
+        camera=camera,
+        truth=truth,
+        caster=caster,
+        kernel_scene=scene_for(site, camera, job.spec.camera, job.spec.fitness),
+        profile=profile,
+        out_dir=Path(small_site[0]) / "hooks",
+        seed=3,
+        on_sparse=lambda s: seen.update(sparse=s),
+        on_reference=lambda i, used, depths: refs.update({i: (used, depths)}),
+    )
+    sparse = seen["sparse"]
+    assert refs and set(refs) <= set(np.flatnonzero(sparse.registered).tolist())
+    intr = intrinsics_for(camera, profile.width_px)
+    k = intr.matrix * np.array([[profile.dense_scale], [profile.dense_scale], [1.0]])
+    checked = 0
+    for i, (used, depths) in refs.items():
+        assert len(used) == len(depths) <= 2 and i not in used
+        if len(depths) < 2:
+            continue
+        h, w = depths[0].shape
+        cols, rows = np.meshgrid((np.arange(w) + 0.5 - k[0, 2]) / k[0, 0], (np.arange(h) + 0.5 - k[1, 2]) / k[1, 1])
+        cam = np.stack([cols.ravel(), rows.ravel(), np.ones(cols.size)], axis=1)
+        length = np.linalg.norm(cam, axis=1)
+        dist, _ = caster.cast(sparse.centre[i], (cam / length[:, None]) @ sparse.rotation[i])
+        true_z = (dist / length).reshape(h, w)
+        for depth in depths:
+            ok = np.isfinite(depth) & np.isfinite(true_z)
+            assert ok.mean() > 0.3
+            assert np.median(np.abs(depth[ok] - true_z[ok]) / true_z[ok]) < 0.005
+        # Where the two pairs agree (the pixels fused), the house and the shed are measured too.
+        d0, d1 = depths
+        fused = np.isfinite(d0) & np.isfinite(d1) & (np.abs(d0 - d1) <= profile.fuse_rel * np.fmin(d0, d1)) & np.isfinite(true_z)
+        roof = fused & (true_z < np.median(true_z[fused]) - 2.0)
+        if roof.sum() > 500:
+            assert np.median(np.abs(d0[roof] - true_z[roof]) / true_z[roof]) < 0.02
+            checked += 1
+    assert checked >= 5
