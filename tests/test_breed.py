@@ -104,3 +104,82 @@ def test_the_same_generator_state_breeds_the_same_children(terrain):
     b = breed_children(np.random.default_rng(3), genomes, poses, scores, problem, settings, 7)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     assert uniforms_per_child(15, 4, 1) == 2 * 4 + 1 + 3 + 30 + 1 + 15 + 10
+
+
+def _near_copies(problem, rng, n_parents=20):
+    """Parents of 40 cameras, each the same network with 1 to 5 cameras drawn again."""
+    base = problem.random(rng)
+    genomes = np.stack([base.copy() for _ in range(n_parents)])
+    for g in genomes:
+        redo = rng.choice(problem.n_cam, size=int(rng.integers(1, 6)), replace=False)
+        g[redo] = problem.random(rng, redo.size)
+    return genomes
+
+
+def _repeats(poses) -> int:
+    return len(poses) - len(np.unique(poses, axis=0))
+
+
+@pytest.mark.parametrize("radius", [0.0, 6.0])
+def test_crossing_near_copies_repeats_no_camera(terrain, radius):
+    """2,000 children of parents that differ in 1-5 of 40 cameras: a father's camera that the
+    mother already holds elsewhere must not be donated (it was, to about a quarter of them)."""
+    from voar.optimize.operators import exchange_crossover
+
+    problem = dataclasses.replace(_problem(terrain), n_cam=40)
+    rng = np.random.default_rng(11)
+    genomes = _near_copies(problem, rng)
+    poses = np.stack([problem.decode(g) for g in genomes])
+    settings = GASettings(population=100, generations=100, p_crossover=1.0, p_mutation=0.0, exchange_radius_m=radius)
+    compiled = python = 0
+    exchanged = 0
+    for generation in range(1, 21):
+        children, child_poses, changed, _, _ = breed_children(rng, genomes, poses, rng.random(len(genomes)), problem, settings, generation)
+        compiled += sum(_repeats(p) > 0 for p in child_poses)
+        exchanged += int(changed.any(axis=1).sum())
+        for _ in range(100):
+            m, f = rng.choice(len(genomes), size=2, replace=False)
+            child, _ = exchange_crossover(rng, genomes[m], genomes[f], problem, radius)
+            python += _repeats(problem.decode(child)) > 0
+    assert compiled == 0 and python == 0
+    assert exchanged > 100  # the crossover still passes cameras
+
+
+def test_a_mutation_snapped_onto_a_camera_gives_the_mothers_back(terrain):
+    """Cameras mutated over the unknown west half snap onto one known node, so all but the
+    first there would repeat it: those slots keep the mother's camera, in the kernel and in
+    the operators' ``keep_distinct``."""
+    from voar.optimize.operators import keep_distinct, nonuniform_mutation
+
+    rows, cols = np.indices(terrain.heights_m.shape)
+    node = (20, 30)
+    west = cols < 20
+    snap_row, snap_col = rows.astype(np.int64), cols.astype(np.int64)
+    snap_row[west], snap_col[west] = node
+    problem = dataclasses.replace(
+        _problem(terrain, pitch=(-90.0, -90.0)), free=np.array([True, True, False, False, False]), snap_row=snap_row, snap_col=snap_col
+    )
+    node_xy = (terrain.x0_m + node[1] * terrain.cell_m, terrain.y0_m - node[0] * terrain.cell_m)
+    rng = np.random.default_rng(4)
+    genomes = problem.lower + rng.random((12, problem.n_cam, 5)) * (problem.upper - problem.lower)
+    genomes[:, :, 0] = 21.0 + rng.random((12, problem.n_cam)) * 18.0  # all over known ground
+    genomes[:, :, 2:] = [10.0, 0.0, -90.0]  # only the position tells cameras apart
+    poses = np.stack([problem.decode(g) for g in genomes])
+    settings = GASettings(population=12, generations=100, p_crossover=0.0, p_mutation=1.0, mutation_cameras=8)
+    on_node = 0
+    for generation in range(1, 4):
+        children, child_poses, changed, mothers, _ = breed_children(rng, genomes, poses, rng.random(12), problem, settings, generation)
+        for c in range(len(children)):
+            assert _repeats(child_poses[c]) == 0
+            assert np.array_equal(child_poses[c], problem.decode(children[c]))
+            assert np.array_equal(changed[c], (children[c] != genomes[mothers[c]]).any(axis=1))
+            on_node += int(np.all(children[c][:, :2] == node_xy, axis=1).sum())
+    assert on_node > 0
+    for _ in range(20):
+        mutant, mutated = nonuniform_mutation(rng, genomes[0], problem, 1, 100, 0.2, 8)
+        if _repeats(problem.decode(mutant)):
+            break
+    assert _repeats(problem.decode(mutant)) > 0
+    child, kept = keep_distinct(mutant, genomes[0], problem)
+    assert _repeats(problem.decode(child)) == 0
+    assert set(kept) < set(mutated) and np.all(child[kept] == mutant[kept])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -227,3 +228,37 @@ def test_usage_error_exits_2(cli):
     code, out, err = cli("plan")
     assert code == 2
     assert "Missing argument" in err
+
+
+def test_a_plan_leads_with_the_objective_it_optimised(tmp_path, cli, monkeypatch):
+    """The summary's first line names the objective and, under the reconstruction objective,
+    its prediction per surface class beside functional coverage; the report leads with it too,
+    and its convergence figure draws the score the islands recorded."""
+    import pyarrow.parquet as pq
+
+    from voar.report.figures import convergence
+
+    monkeypatch.chdir(tmp_path)
+    small = ["--set", "optimizer.generations=4", "--set", "site.cell_m=3", "--set", "network.photos=12"]
+    code, out, err = cli("demo", "--quiet", *small)
+    assert code == 0, err
+    lines = out.splitlines()
+    first = lines[0]
+    assert first.startswith("optimised   the reconstruction objective, score ")
+    assert re.search(r"predicted reconstructable ground \d+\.\d%, roofs \d+\.\d%, walls \d+\.\d%; functional coverage \d+\.\d%$", first)
+    assert "4 of at most 4 generations (ran to the generation cap)" in out
+    table = [line.split()[0] for line in lines if re.match(r"  \S", line)]
+    assert table[:5] == ["score", "ground", "roofs", "walls", "functional"]
+    run_dir = Path(lines[-1].split(" -> ")[1])
+    page = (run_dir / "report.html").read_text(encoding="utf-8")
+    lead = page[page.index('id="summary"') :]
+    assert lead.index("Optimised for the reconstruction objective") < lead.index("ground reconstructable")
+    history = pq.read_table(run_dir / "history.parquet")
+    fig = convergence(history, "reconstruction objective")
+    assert list(fig.data[0].y) == history.column("best").to_pylist()
+    assert "reconstruction objective" in fig.layout.yaxis.title.text
+
+    code, out, err = cli("demo", "--quiet", *small, "--set", 'fitness.objective="coverage"', "--set", 'optimizer.method="greedy"')
+    assert code == 0, err
+    assert out.splitlines()[0].startswith("optimised   the coverage objective, score ")
+    assert "reconstructable ground" not in out.splitlines()[0]

@@ -31,6 +31,7 @@ SMALL = [
     "optimizer.islands=2",
     "optimizer.migration_interval=10",
     "network.target_step_generations=10",
+    'fitness.objective="coverage"',
 ]
 
 

@@ -13,6 +13,7 @@ from voar.config import job_from_text
 from voar.inputs import camera_for, site_for
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.fitness import coverage_metrics
+from voar.kernels.reconstruction import surface_credits
 from voar.kernels.scene import scene_for
 from voar.optimize.greedy import Gains, candidate_lattice, candidate_views, greedy, view_gain
 from voar.optimize.problem import AGL, PITCH, YAW, Problem, X, Y, problem_for
@@ -193,6 +194,7 @@ SMALL = [
     "optimizer.migration_interval=10",
     'optimizer.init="greedy"',
     "optimizer.local_search=0.5",
+    'fitness.objective="coverage"',
 ]
 
 
@@ -293,3 +295,95 @@ def test_plan_method_greedy_writes_a_run_with_the_greedy_network(tmp_path, cli):
     assert (run_dir / "network.csv").is_file() and (run_dir / "missions").is_dir()
     code, _, err = cli("plan", str(DEMO), "--method", "annealing", "--set", f"store.path={tmp_path.as_posix()!r}".replace("'", '"'))
     assert code == 2 and "annealing" in err
+
+
+# -- the network grown in place, at survey scale ---------------------------------------------
+
+
+def _grown(scene, cands, order):
+    from voar.optimize.greedy import GrowingNetwork
+
+    gains = Gains(scene, cands)
+    net = GrowingNetwork(scene, len(order))
+    for c in order:
+        net.add(cands, int(c), gains.axes[c])
+    return net, gains
+
+
+@pytest.mark.parametrize("objective", ["coverage", "reconstruction"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_network_grown_in_place_holds_the_evaluators_counts(objective, seed):
+    """Photo after photo, the grown network's views, sectors, pair sums, slots, photo tables
+    and partner counts are the evaluator's for the same photos (some of them nadir
+    neighbours, so that pairs and partners form)."""
+    scene, terrain = random_scene(seed, objective=objective, sectors=5)
+    problem = _problem(terrain)
+    rng = np.random.default_rng(seed)
+    poses = random_poses(rng, terrain, 24)
+    poses[:12, 4] = -90.0
+    poses[:12, :2] = poses[0, :2] + rng.uniform(-4, 4, (12, 2))
+    cands = candidate_views(scene, problem, problem.encode(poses))
+    order = rng.permutation(cands.m)[:14]
+    net, _ = _grown(scene, cands, order)
+    ev = Evaluator(scene)
+    state = ev.state(cands.poses[order])
+    assert np.array_equal(net.views, state.views) and np.array_equal(net.sector_counts, state.sector_counts)
+    assert np.array_equal(net.occupied, state.occupied)
+    if objective == "reconstruction":
+        p, n = state.pairs, len(order)
+        assert np.array_equal(net.pair_q, p.pair_q) and (p.pair_q > 0).sum() > 50
+        assert np.array_equal(net.n_views[:n], p.n_views[:n]) and np.array_equal(net.depth[:n], p.depth[:n])
+        assert np.array_equal(net.partner_counts[:n], p.partners()[:n]) and net.partner_sum == int(p.partners().sum()) > 0
+        assert net.sky_sum == int(p.sky.sum()) and np.array_equal(net.value, surface_credits(p.pair_q, scene.weight))
+        # The same handles on every sample, perhaps in another order.
+        width = max(net.slots.shape[1], p.slots.shape[1])
+        pad = lambda a: np.sort(np.pad(a, ((0, 0), (0, width - a.shape[1])), constant_values=-1), axis=1)  # noqa: E731
+        assert np.array_equal(pad(net.slots), pad(p.slots))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_gains_on_the_grown_network_are_the_change_of_the_score(seed):
+    """The reconstruction objective's gains scored the fast way (the grown network, photos
+    sharing samples only, compiled batches on threads) equal the evaluator's score with the
+    candidate minus without, two full evaluations, on random small scenes; one by one and in
+    batches they are the same numbers."""
+    scene, terrain = random_scene(seed, objective="reconstruction", sectors=5)
+    problem = _problem(terrain)
+    rng = np.random.default_rng(10 + seed)
+    poses = random_poses(rng, terrain, 30)
+    poses[:15, 4] = -90.0
+    poses[:15, :2] = poses[0, :2] + rng.uniform(-4, 4, (15, 2))
+    cands = candidate_views(scene, problem, problem.encode(poses))
+    ev = Evaluator(scene)
+    order = rng.permutation(cands.m)
+    moved = 0
+    for n in (0, 1, 5, 12):
+        net, gains = _grown(scene, cands, order[:n])
+        gains.on(net)
+        base = ev.state(cands.poses[order[:n]]).score
+        rest = np.sort(order[n:])
+        batch, batch_cover = gains.many(rest, threads=2)
+        for t, c in enumerate(rest):
+            expected = ev.state(cands.poses[np.append(order[:n], c)]).score - base
+            one = gains.of(int(c))
+            assert one[0] == pytest.approx(expected, abs=1e-9 * max(abs(base), 1.0)), (n, c)
+            assert batch[t] == one[0] and batch_cover[t] == one[1]
+            moved += abs(expected) > 1e-6
+        gains.close()
+    assert moved > 20  # the gains are not all zero
+
+
+def test_greedy_is_the_same_network_on_one_thread_and_two():
+    scene, terrain = random_scene(4, objective="reconstruction", sectors=5)
+    problem = _problem(terrain)
+    rng = np.random.default_rng(4)
+    poses = random_poses(rng, terrain, 60)
+    poses[:30, 4] = -90.0
+    cands = candidate_views(scene, problem, problem.encode(poses))
+    one = greedy(scene, problem, None, CAMERA, n_photos=12, candidates=cands, threads=1)
+    two = greedy(scene, problem, None, CAMERA, n_photos=12, candidates=cands, threads=2)
+    assert np.array_equal(one.chosen, two.chosen) and one.score == two.score
+    assert one.curve[-1]["score"] == one.score == Evaluator(scene).state(one.poses).score
+    # The running score the curve holds is the sum of the gains, the exact score's up to rounding.
+    for k, row in enumerate(one.curve):
+        assert row["score"] == pytest.approx(Evaluator(scene).state(one.poses[: k + 1]).score, rel=1e-9, abs=1e-9)

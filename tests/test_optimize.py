@@ -17,7 +17,7 @@ from voar.config import job_from_text
 from voar.grid import longest_edge_angle_deg
 from voar.inputs import camera_for, site_for
 from voar.kernels.scene import scene_for
-from voar.optimize.archipelago import ArchipelagoSettings, migrate, run_archipelago
+from voar.optimize.archipelago import ArchipelagoSettings, migrate, run_archipelago, stalled
 from voar.optimize.backends import InProcessBackend, ThreadBackend
 from voar.optimize.island import GASettings, IslandRunner, IslandState
 from voar.optimize.operators import blend_crossover, exchange_crossover, match_cameras, nonuniform_mutation, survivors, tournament
@@ -31,6 +31,9 @@ SMALL = [
     "optimizer.islands=2",
     "optimizer.migration_interval=10",
     'network.pitch="nadir"',
+    # The count-based objective these tests were written for (the demo job's default is the
+    # reconstruction objective).
+    'fitness.objective="coverage"',
 ]
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
 
@@ -200,6 +203,28 @@ def test_same_seed_same_champion_inprocess_and_threads(small):
     assert [r["best"] for r in a.history] == [r["best"] for r in b.history]
 
 
+def test_worker_count_sets_the_threads_and_leaves_the_champion_alone(small):
+    from functools import partial
+
+    from voar.config import job_from_text
+    from voar.optimize.search import backend_options, open_backend, threads_for
+
+    job, _, scene, problem = small
+    for workers in (1, 3):
+        one = job_from_text(DEMO.read_text(), path=DEMO, overrides=[*SMALL, f"optimizer.workers={workers}"])
+        assert threads_for(one) == workers
+        with open_backend(one, scene, problem) as backend:
+            assert isinstance(backend, ThreadBackend) and backend.threads == workers
+    ray_job = job_from_text(DEMO.read_text(), path=DEMO, overrides=[*SMALL, "optimizer.workers=2", 'optimizer.backend="ray"'])
+    assert backend_options(ray_job) == {"num_cpus": 2}
+    assert backend_options(job) == {}
+    # Two islands on one thread, and on two: the same network, generation by generation.
+    a = _run(small, partial(ThreadBackend, threads=1))
+    b = _run(small, partial(ThreadBackend, threads=2))
+    assert np.array_equal(a.champion, b.champion) and a.score == b.score
+    assert [r["best"] for r in a.history] == [r["best"] for r in b.history]
+
+
 def test_generations_in_rows_give_the_islands_network_states_give(small, monkeypatch):
     """The compiled generation (``PopulationCounts``) against ``Evaluator.derive`` child by
     child: the same champion, history and evaluations, with migrants and the local search."""
@@ -280,6 +305,7 @@ RESUME = [
     "optimizer.islands=2",
     "optimizer.migration_interval=5",
     'optimizer.backend="inprocess"',
+    'fitness.objective="coverage"',
 ]
 
 
@@ -326,6 +352,11 @@ def test_a_killed_run_resumes_to_the_same_champion(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     got = json.loads(resumed.stdout)
     assert got["metrics"]["score"] == expected["metrics"]["score"]
+    # The stall rule's window reaches back before the kill: the resumed run stops where the other did.
+    assert (got["optimizer"]["stopped"], got["optimizer"]["generations"]) == (
+        expected["optimizer"]["stopped"],
+        expected["optimizer"]["generations"],
+    )
     a = pq_read(Path(expected["run_dir"]) / "network.parquet")
     b = pq_read(Path(got["run_dir"]) / "network.parquet")
     assert np.array_equal(a, b)
@@ -358,12 +389,46 @@ def test_resume_refuses_a_different_job(tmp_path, cli):
 def test_stall_and_time_budget_stop_at_an_epoch_boundary(small):
     job, _, scene, problem = small
     settings = GASettings.from_spec(job.spec.optimizer.model_copy(update={"generations": 10_000}))
-    for update, reason in [({"stall_generations": 20}, "stall"), ({"time_budget_s": 0.5}, "time budget")]:
+    for update, reason in [
+        ({"stall_generations": 20, "stall_tolerance": 0.0}, "stall"),
+        ({"time_budget_s": 0.5, "stall_generations": 0}, "time budget"),
+    ]:
         arch = ArchipelagoSettings.from_spec(job.spec.optimizer.model_copy(update=update))
         backend = InProcessBackend(scene, problem, settings)
         result = run_archipelago(problem, settings, arch, backend)
         assert result.stopped == reason
         assert result.generations < 10_000 and result.generations % arch.migration_interval == 0
+
+
+def test_a_stall_is_a_gain_within_the_tolerance_over_the_window():
+    marks = [(0, 100.0), (50, 110.0), (100, 110.3), (150, 110.4)]
+    assert not stalled(marks, 0, 0.5)  # off
+    assert not stalled(marks[:2], 100, 0.5)  # not a window's worth of generations yet
+    # The last 100 generations: 110.0 at generation 50 to 110.4, a gain of 0.36 %.
+    assert not stalled(marks, 100, 0.003)
+    assert stalled(marks, 100, 0.004)
+    assert not stalled(marks, 150, 0.05)  # 10.4 % over the whole run
+    assert stalled([(0, -5.0), (50, -4.999)], 50, 0.001)  # a negative score: a share of its size
+
+
+def test_the_stall_stops_at_the_same_generation_on_every_backend(small):
+    """The stall rule reads the best score at epoch boundaries only: the stop, the network and
+    the history are the same in-process and on threads."""
+    job, _, scene, problem = small
+    spec = job.spec.optimizer.model_copy(update={"generations": 10_000, "stall_generations": 20, "stall_tolerance": 0.02})
+    settings, arch = GASettings.from_spec(spec), ArchipelagoSettings.from_spec(spec)
+    results = []
+    for backend_cls in (InProcessBackend, ThreadBackend):
+        backend = backend_cls(scene, problem, settings)
+        try:
+            results.append(run_archipelago(problem, settings, arch, backend))
+        finally:
+            backend.close()
+    a, b = results
+    assert a.stopped == b.stopped == "stall" and a.generations == b.generations < 10_000
+    assert np.array_equal(a.champion, b.champion) and [r["best"] for r in a.history] == [r["best"] for r in b.history]
+    best = {g: max(r["best"] for r in a.history if r["generation"] == g) for g in (a.generations - 20, a.generations)}
+    assert best[a.generations] - best[a.generations - 20] <= 0.02 * abs(best[a.generations - 20])
 
 
 def test_grid_seeding_puts_the_grid_network_on_every_island(small):

@@ -43,6 +43,8 @@ def test_plan_routes_into_sorties_and_records_the_run(planned, cli):
     waypoints = rs.table("waypoints", summary["run_id"])
     assert waypoints.num_rows == 30
     assert sorted(waypoints.column("camera").to_pylist()) == list(range(30))
+    cameras = rs.table("cameras", summary["run_id"]).to_pandas()[["x", "y", "z", "yaw_deg", "pitch_deg"]]
+    assert len(cameras) == 30 and not cameras.duplicated().any()  # the photos asked, each distinct
     assert rs.table("coverage", summary["run_id"]).num_rows == summary["site"]["samples"]
 
     code, out, err = cli("runs", "--store", store, "--json")

@@ -58,6 +58,61 @@ def test_incremental_derive_equals_full_evaluation():
     assert Evaluator(scene).state(shuffled).score == Evaluator(scene).state(poses).score
 
 
+def _clustered_poses(rng, terrain, n):
+    """Nadir photos on one heading in tight clusters (partners and pairs everywhere) and obliques."""
+    poses = random_poses(rng, terrain, n)
+    for start in range(0, n - 3, 4):
+        poses[start : start + 3, 3] = 30.0
+        poses[start : start + 3, 4] = -90.0
+        poses[start + 1 : start + 3, :2] = poses[start, :2] + rng.uniform(-3, 3, (2, 2))
+        poses[start + 1 : start + 3, 2] = poses[start, 2]
+    return poses
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_child_costs_its_changed_cameras_and_scores_as_a_full_evaluation(seed):
+    """Random moves of 1-5 cameras (duplicates and privacy samples included): the score read
+    from the mother's tables equals a full evaluation of the child bit for bit, and so do the
+    child's tables once built, along chains of children scored from children."""
+    scene, terrain = _scene(seed)
+    weights = np.ones(scene.n)
+    weights[np.random.default_rng(seed).random(scene.n) < 0.1] = -1.5
+    extent = terrain.xs_m[-1]
+    scene = build_scene(
+        make_samples(terrain, shapely.box(3, 3, extent - 3, extent - 3)),
+        terrain,
+        CAMERA,
+        far_m=30.0,
+        objective="reconstruction",
+        weights=weights,
+    )
+    rng = np.random.default_rng(100 + seed)
+    poses = _clustered_poses(rng, terrain, 16)
+    ev = Evaluator(scene)
+    mother = ev.state(poses)
+    for step in range(25):
+        k = int(rng.integers(1, 6))
+        child = poses.copy()
+        slots = rng.choice(len(poses), k, replace=False)
+        moved = _clustered_poses(rng, terrain, k + 3)[:k]
+        # Small moves keep pairs and partners; copies of other cameras make duplicates.
+        moved[: k // 2, :2] = poses[slots[: k // 2], :2] + rng.uniform(-2, 2, (k // 2, 2))
+        if step % 5 == 4:
+            moved[0] = poses[(slots[0] + 1) % len(poses)]
+        child[slots] = moved
+        derived = ev.derive(mother, child, slots)
+        full = Evaluator(scene).state(child)
+        assert derived.parts == full.parts
+        assert derived.score == full.score
+        if step % 2 == 0:  # the child lives on: its tables are built and it becomes the mother
+            assert np.array_equal(derived.pairs.pair_q, full.pairs.pair_q)
+            assert np.array_equal(derived.raw_views, full.raw_views)
+            assert np.array_equal(np.minimum(derived.pairs.pcount, 2)[derived.pairs.active].sum(), full.pairs.partner_sum())
+            mother, poses = derived, child
+    assert (mother.raw_views[scene.weight < 0] > 0).any(), "the test needs a privacy sample in view"
+    assert ref.reconstruction_score(scene, poses) == pytest.approx(mother.score, rel=1e-12, abs=1e-9)
+
+
 def _flat_scene(n=121, far=60.0):
     z = np.zeros((n, n))
     grid = TerrainGrid(heights_m=z, x0_m=0.0, y0_m=float(n - 1), cell_m=1.0, epsg=32612)

@@ -135,3 +135,146 @@ def test_sorties_that_cannot_fit_the_battery_are_a_clear_error():
         InfeasibleMission, match="No set of sorties fits 3 photos into batteries of 1.0 usable minutes with at most 2 waypoints"
     ):
         solve_sorties(cost, 60.0, 2)
+
+
+def flown_time_s(route, poses, spec):
+    """A sortie's time rebuilt from its flown path alone: every segment at the flight model's
+    rates (lifted legs' climb, traverse and descent are segments of their own), plus each
+    photo's hold, settle and turn."""
+    model = FlightModel.from_spec(spec)
+    times = []
+    for s in route.sorties:
+        legs = float(model.straight_s(s.path[:-1], s.path[1:]).sum())
+        yaws = np.concatenate([[np.nan], poses[s.photos, 3]])
+        times.append(legs + float(model.photo_s(yaws[:-1], yaws[1:]).sum()))
+    return np.array(times)
+
+
+def test_the_sparse_graph_routes_every_photo_once_over_checked_legs_within_battery_and_waypoints():
+    site = flat_site(ridge=30.0)
+    poses = photos(site, 60, seed=5)
+    spec = RouteSpec(dense_max_photos=0, candidate_legs=6, battery_min=4.0, reserve_pct=0.0, max_waypoints=12)
+    route = plan_route(site, poses, spec, NetworkSpec())
+    visited = np.concatenate([s.photos for s in route.sorties])
+    assert sorted(visited.tolist()) == list(range(60))
+    assert all(len(s.photos) <= 12 for s in route.sorties)
+    assert all(s.time_s <= route.battery_s + 1e-6 for s in route.sorties)
+    # A leg the route flew without checking would cut through the ridge.
+    for s in route.sorties:
+        clear, _, _ = leg_clearance(site.terrain, s.path[1:-2], s.path[2:-1], 0.25)
+        assert clear.min() >= 5.0 - 1e-6
+    # Sortie times are the real legs' times, lifts over the ridge included.
+    np.testing.assert_allclose([s.time_s for s in route.sorties], flown_time_s(route, poses, spec), rtol=1e-9)
+    assert 0 < route.legs_checked < 61 * 60 and any("route.candidate_legs" in note for note in route.notes)
+
+
+@pytest.mark.parametrize("battery_min", [60.0, 4.0])
+def test_the_sparse_route_is_within_a_few_percent_of_the_dense_one(battery_min):
+    site = flat_site(ridge=30.0)
+    poses = photos(site, 40, seed=1)
+    dense = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0), NetworkSpec())
+    sparse = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0, dense_max_photos=0), NetworkSpec())
+    assert dense.legs_checked == 41 * 40 and sparse.legs_checked < dense.legs_checked / 2
+    assert sparse.time_s <= 1.03 * dense.time_s
+    assert (len(sparse.sorties) == 1) == (battery_min == 60.0)
+
+
+def test_the_same_network_gives_the_same_sparse_route():
+    site = flat_site(ridge=30.0)
+    poses = photos(site, 40, seed=11)
+    spec = RouteSpec(dense_max_photos=0, battery_min=3.0, reserve_pct=0.0)
+    a, b = (plan_route(site, poses, spec, NetworkSpec()) for _ in range(2))
+    assert [s.photos.tolist() for s in a.sorties] == [s.photos.tolist() for s in b.sorties]
+    assert a.time_s == b.time_s
+
+
+def test_a_candidate_graph_of_apart_groups_is_joined_and_still_routed():
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from voar.route.plan import candidate_legs
+
+    site = flat_site()
+    rng = np.random.default_rng(2)
+    west = np.column_stack([rng.uniform(X0 + 25, X0 + 45, 15), rng.uniform(Y0 + 25, Y0 + 175, 15)])
+    east = np.column_stack([rng.uniform(X0 + 155, X0 + 175, 15), rng.uniform(Y0 + 25, Y0 + 175, 15)])
+    xy = np.vstack([west, east])
+    poses = np.column_stack([xy, np.full(30, 1420.0), rng.uniform(0, 360, 30), np.full(30, -90.0)])
+    nodes = np.vstack([[X0 + 100, Y0 + 20, 1405.0], poses[:, :3]])
+    i, j = candidate_legs(nodes, 3)
+    photo_legs = (i > 0) & (j > 0)
+    graph = csr_matrix((np.ones(photo_legs.sum()), (i[photo_legs] - 1, j[photo_legs] - 1)), shape=(30, 30))
+    assert connected_components(graph, directed=False)[0] == 1
+    assert ((i[photo_legs] <= 15) != (j[photo_legs] <= 15)).sum() == 2  # one link between the groups, both ways
+    # k = 3 alone would leave the groups apart: each photo's 3 nearest are in its own group.
+    route = plan_route(site, poses, RouteSpec(dense_max_photos=0, candidate_legs=3, battery_min=60.0), NetworkSpec())
+    assert len(route.sorties) == 1 and sorted(route.sorties[0].photos.tolist()) == list(range(30))
+
+
+def test_the_tour_split_is_the_cheapest_cut_into_feasible_sorties():
+    from itertools import product
+
+    from voar.route.sorties import split_tour
+
+    rng = np.random.default_rng(4)
+    time_ms = rng.integers(1_000, 9_000, size=(9, 9))
+    np.fill_diagonal(time_ms, 0)
+    order = np.array([0, 3, 1, 7, 8, 2, 6, 4, 5])
+    capacity, limit = 30_000, 3
+    seq = order[1:]
+
+    def sortie_ms(part):
+        return time_ms[0, part[0]] + sum(time_ms[a, b] for a, b in zip(part[:-1], part[1:])) + time_ms[part[-1], 0]
+
+    best = None
+    for cuts in product([False, True], repeat=len(seq) - 1):
+        parts, start = [], 0
+        for k, cut in enumerate(cuts, start=1):
+            if cut:
+                parts.append(seq[start:k].tolist())
+                start = k
+        parts.append(seq[start:].tolist())
+        if all(len(p) <= limit and sortie_ms(p) <= capacity for p in parts):
+            total = sum(sortie_ms(p) for p in parts)
+            best = total if best is None else min(best, total)
+    parts = split_tour(order, time_ms, capacity, limit)
+    assert [p for part in parts for p in part] == seq.tolist()
+    assert all(len(p) <= limit and sortie_ms(p) <= capacity for p in parts)
+    assert sum(sortie_ms(p) for p in parts) == best
+
+
+def test_a_leg_off_the_candidate_graph_that_the_route_flies_is_checked_and_lifted():
+    from voar.route.plan import candidate_legs, choose_home
+
+    # A star of three arms, each photo's 2 nearest legs along its arm: no tour through home
+    # covers three arms, so one leg must leave the graph, and the cheapest crosses the ridge.
+    site = flat_site(ridge=30.0)
+    centre = np.array([X0 + 80, Y0 + 100])
+    arms = [centre + [0, 8 * k] for k in range(1, 5)] + [centre - [0, 8 * k] for k in range(1, 5)]
+    xy = np.array([centre, *arms, *[centre + [8 * k, 0] for k in range(1, 5)]], float)
+    poses = np.column_stack([xy, np.full(len(xy), 1420.0), np.zeros(len(xy)), np.full(len(xy), -90.0)])
+    spec = RouteSpec(dense_max_photos=0, candidate_legs=2, battery_min=60.0)
+    nodes = np.vstack([choose_home(site, poses, spec) + [0, 0, spec.min_clearance_m], poses[:, :3]])
+    graph = set(zip(*(ix.tolist() for ix in candidate_legs(nodes, 2))))
+    route = plan_route(site, poses, spec, NetworkSpec())
+    assert len(route.sorties) == 1 and sorted(route.sorties[0].photos.tolist()) == list(range(len(xy)))
+    seq = [0, *(route.sorties[0].photos + 1).tolist(), 0]
+    off = [leg for leg in zip(seq[:-1], seq[1:]) if leg not in graph]
+    assert off and route.legs_checked == len(graph) + len(off)
+    clear, _, _ = leg_clearance(site.terrain, route.sorties[0].path[1:-2], route.sorties[0].path[2:-1], 0.25)
+    assert clear.min() >= 5.0 - 1e-6
+    np.testing.assert_allclose([route.time_s], flown_time_s(route, poses, spec), rtol=1e-9)
+
+
+def test_the_sparse_route_flies_around_a_zone_it_must_keep_off():
+    from voar.route.detour import Detours
+
+    site = flat_site()
+    zone = shapely.box(X0 + 95, Y0 + 10, X0 + 105, Y0 + 190)  # across the whole AOI: some leg must go round
+    poses = photos(site, 60, seed=9)
+    poses = poses[~shapely.intersects_xy(zone.buffer(3.0), poses[:, 0], poses[:, 1])]
+    route = plan_route(site, poses, RouteSpec(dense_max_photos=0, battery_min=60.0), NetworkSpec(), avoid=zone)
+    assert sorted(np.concatenate([s.photos for s in route.sorties]).tolist()) == list(range(len(poses)))
+    for s in route.sorties:
+        assert not Detours(zone).over(s.path[:-1], s.path[1:]).any()
+    assert any("go around private zones" in note for note in route.notes)

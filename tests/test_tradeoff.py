@@ -14,7 +14,7 @@ from voar.jobs.tradeoff import flight_weights, front
 from voar.pipeline import run_job
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
-FAST = ["site.cell_m=3", "optimizer.generations=40", "network.photos=24"]
+FAST = ["site.cell_m=3", "optimizer.generations=40", "network.photos=24", 'fitness.objective="coverage"']
 
 
 def test_front_keeps_exactly_the_non_dominated_points():
@@ -68,7 +68,10 @@ def test_flight_weight_shortens_the_flight_and_runs_stay_reproducible(tmp_path):
 def test_a_flight_cap_gives_one_sortie_within_it(tmp_path):
     free = run_job(load_job(DEMO, FAST), store_root=tmp_path / "free").summary["route"]
     cap = round(0.8 * free["flight_time_s"] / 60.0, 1)
-    capped = run_job(load_job(DEMO, [*FAST, f"route.max_flight_min={cap}"]), store_root=tmp_path / "capped").summary["route"]
+    # A fifth off the flight takes the search more than FAST's 40 generations: every photo is
+    # distinct, so none can be dropped after the search to shorten it.
+    capped_job = load_job(DEMO, [*FAST, f"route.max_flight_min={cap}", "optimizer.generations=150"])
+    capped = run_job(capped_job, store_root=tmp_path / "capped").summary["route"]
     assert capped["sorties"] == 1 and capped["flight_time_s"] <= cap * 60.0 and capped["max_flight_min"] == cap
 
 

@@ -211,7 +211,7 @@ def demo(quiet: bool, overrides: tuple[str, ...], as_json: bool) -> None:
 def _plan(job: Job, as_json: bool, resume_dir: Path | None = None, quiet: bool = False) -> None:
     from voar.pipeline import run_job
     from voar.progress import OptimizerProgress
-    from voar.report.tables import comparison_rows
+    from voar.report.tables import comparison_rows, objective_line, stop_phrase
 
     with OptimizerProgress(enabled=not quiet) as bar:
         result = run_job(job, progress=bar.update, resume_dir=resume_dir, say=_err)
@@ -219,6 +219,7 @@ def _plan(job: Job, as_json: bool, resume_dir: Path | None = None, quiet: bool =
     if as_json:
         _print_json(summary)
         return
+    click.echo(f"optimised   {objective_line(summary, job.spec.fitness.objective)}")
     site_summary = dict(summary["site"])
     _print_site(site_summary)
     cam = result.camera
@@ -228,7 +229,8 @@ def _plan(job: Job, as_json: bool, resume_dir: Path | None = None, quiet: bool =
         click.echo(f"optimiser   lazy greedy over the candidate lattice, {opt['wall_s']:.1f} s (no islands: --method greedy)")
     else:
         click.echo(
-            f"optimiser   {opt['islands']} islands, {opt['generations']} generations ({opt['stopped']}), {opt['evaluations']:,} evaluations in {opt['wall_s']:.1f} s on {opt['backend']}"
+            f"optimiser   {opt['islands']} islands, {opt['generations']} of at most {opt['max_generations']} generations ({stop_phrase(opt)}), "
+            f"{opt['evaluations']:,} evaluations in {opt['wall_s']:.1f} s on {opt['backend']}"
         )
     click.echo(f"{'':<28}{'optimised':>12}{'standard grid':>16}")
     rows = comparison_rows(summary, job.spec.fitness.objective)

@@ -170,6 +170,9 @@ class OptimizerSpec(_Section):
     mutation_b: float = Field(default=0.2, gt=0)
     mutation_cameras: int = Field(default=1, ge=1)
     crossover: Literal["exchange", "blend"] = "exchange"
+    #: The exchange crossover passes the father's cameras within a disc of this radius (m)
+    #: about a random point; 0: those beyond a random line across the whole site.
+    exchange_radius_m: float = Field(default=0.0, ge=0)
     #: "greedy" skips the islands: the lazy greedy network alone, a quick preview.
     method: Literal["ga", "greedy"] = "ga"
     #: "greedy": islands start from the lazy greedy network and perturbations of it (the
@@ -187,7 +190,19 @@ class OptimizerSpec(_Section):
     migration_interval: int = Field(default=50, ge=1)
     migrants: int = Field(default=1, ge=0)
     backend: Literal["inprocess", "threads", "ray"] = "threads"
-    stall_generations: int = Field(default=0, ge=0)
+    #: Cores the run uses on this machine: the threads backend's threads (and the greedy's),
+    #: the CPUs of a Ray instance the run starts here (not of a cluster it joins).  Unset:
+    #: every core.  The network does not depend on it; on Ray an island is one actor, so
+    #: more workers than islands sit idle in the search.
+    workers: int | None = Field(default=None, ge=1, le=1024)
+    #: The run stops when the best score has gained no more than ``stall_tolerance`` of itself
+    #: over the last ``stall_generations`` generations (checked every ``migration_interval``,
+    #: so the stop is the same on every backend); 0 turns it off, ``generations`` is the cap.
+    #: The defaults' cost in score is measured in the README ("When the search stops").
+    stall_generations: int = Field(default=300, ge=0)
+    stall_tolerance: float = Field(default=0.003, ge=0, lt=1)
+    #: Stop at the first epoch boundary after this many seconds (0: no budget).  Unlike the
+    #: stall rule it depends on the machine, so the network may differ between runs.
     time_budget_s: float = Field(default=0.0, ge=0)
 
     @model_validator(mode="after")
@@ -195,6 +210,22 @@ class OptimizerSpec(_Section):
         if self.migrants >= self.population:
             raise ValueError(f"optimizer.migrants ({self.migrants}) must be below optimizer.population ({self.population})")
         return self
+
+
+class TilesSpec(_Section):
+    """Spatial decomposition of large sites (``voar.optimize.tiles``): the AOI split into square
+    tiles, each planned as its own task, then a seam pass along the tile borders."""
+
+    #: "auto": tile a site whose AOI is wider or taller than one tile; "off": never.
+    mode: Literal["auto", "off"] = "auto"
+    #: Side of a tile in metres; unset, ``voar.optimize.tiles.TILE_REACHES`` times the far limit.
+    side_m: float | None = Field(default=None, gt=0)
+    #: Tasks run at once (threads on this machine; Ray tasks need their CPUs): 0, one per core.
+    workers: int = Field(default=0, ge=0, le=1024)
+    #: Generations of each seam's re-optimisation; unset, those of ``optimizer.generations``.
+    seam_generations: int | None = Field(default=None, ge=0)
+    #: Ray retries of a tile whose worker dies (its node lost, or killed for memory).
+    max_retries: int = Field(default=3, ge=0, le=100)
 
 
 class RouteSpec(_Section):
@@ -223,6 +254,12 @@ class RouteSpec(_Section):
     #: Heading the aircraft has on the ground at take-off (degrees from north); unset = not
     #: known, so the first photo of each sortie waits for the longest turn (180 degrees).
     takeoff_heading_deg: float | None = Field(default=None, ge=0, lt=360)
+    #: Plans of more photos than this are routed over a sparse candidate graph (each photo's
+    #: ``candidate_legs`` nearest legs, and home's to every photo) instead of all pairs: only
+    #: those legs are checked against the terrain, so large surveys route in seconds.
+    dense_max_photos: int = Field(default=200, ge=0)
+    #: Legs each photo keeps to its nearest photos (horizontal distance) in the sparse graph.
+    candidate_legs: int = Field(default=12, ge=2, le=200)
 
     @model_validator(mode="after")
     def _home_is_lat_lon(self) -> RouteSpec:
@@ -343,6 +380,7 @@ class JobSpec(_Section):
     fitness: FitnessSpec = FitnessSpec()
     grid: GridSpec = GridSpec()
     optimizer: OptimizerSpec = OptimizerSpec()
+    tiles: TilesSpec = TilesSpec()
     route: RouteSpec = RouteSpec()
     mission: MissionSpec = MissionSpec()
     privacy: PrivacySpec = PrivacySpec()

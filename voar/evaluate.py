@@ -16,7 +16,7 @@ from voar.kernels import reconstruction as rc
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.scene import Scene, scene_for
 from voar.kernels.visibility import CameraViews
-from voar.site.samples import KIND_WALL
+from voar.site.samples import KIND_GROUND, KIND_ROOF, KIND_WALL
 
 if TYPE_CHECKING:
     from voar.camera import Camera
@@ -150,14 +150,15 @@ def evaluate(
 def reconstruction_metrics(scene: Scene, poses: np.ndarray, site: Site, pairs: rc.PairState | Sequence[CameraViews] | None = None) -> dict:
     """What the reconstruction objective sees in a network, whatever objective planned it.
 
-    ``pairs`` is the network's ``PairState`` if its scene scores the reconstruction objective,
-    else the cameras' ``CameraViews`` (or None), from which it is built without computing
-    their visibility again.  ``reconstructability`` (and ``wall_``): area-weighted mean over
-    the surface of a sample's credit ``sample_value(h)``, h its pairs' triangulation credit;
-    ``photos_with_partner`` and ``photos_with_two_partners``: shares of photos with stereo
-    partners; ``sky_share``: mean share of an image that sees nothing of the site;
-    ``overlap_rotation_deg``: median in-plane rotation between photos sharing at least
-    ``PARTNER_OVERLAP`` of their samples.
+        ``pairs`` is the network's ``PairState`` if its scene scores the reconstruction objective,
+        else the cameras' ``CameraViews`` (or None), from which it is built without computing
+        their visibility again.  ``reconstructability`` (and ``wall_``): area-weighted mean over
+        the surface of a sample's credit ``sample_value(h)``, h its pairs' triangulation credit
+    (``ground_``, ``roof_`` and ``wall_`` over the samples of that class);
+        ``photos_with_partner`` and ``photos_with_two_partners``: shares of photos with stereo
+        partners; ``sky_share``: mean share of an image that sees nothing of the site;
+        ``overlap_rotation_deg``: median in-plane rotation between photos sharing at least
+        ``PARTNER_OVERLAP`` of their samples.
     """
     if not isinstance(pairs, rc.PairState):
         pairs = _pair_state(scene, poses, pairs)
@@ -168,9 +169,11 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site: Site, pairs: r
     per_sample = per_sample[:n_site]
     area = site.samples.area_m2
     out = {"reconstructability": float((per_sample * area).sum() / area.sum()) if area.sum() else 0.0}
-    wall = site.samples.kind == KIND_WALL
-    if wall.any():
-        out["wall_reconstructability"] = float((per_sample[wall] * area[wall]).sum() / area[wall].sum())
+    # Per surface class, as the objective weighs it: the share a model is predicted to hold.
+    for kind, name in ((KIND_GROUND, "ground"), (KIND_ROOF, "roof"), (KIND_WALL, "wall")):
+        of_kind = site.samples.kind == kind
+        if of_kind.any() and area[of_kind].sum() > 0:
+            out[f"{name}_reconstructability"] = float((per_sample[of_kind] * area[of_kind]).sum() / area[of_kind].sum())
     active = np.flatnonzero(pairs.active)
     partners = pairs.partners()[active]
     out["photos_with_partner"] = float((partners >= 1).mean()) if active.size else 0.0

@@ -73,11 +73,16 @@ def run_summary(
         "versions": package_versions(),
         "site": site.summary(),
         "camera": inputs.camera.as_dict(derived=True),
+        "objective": spec.fitness.objective,
         "optimizer": {
             "backend": spec.optimizer.backend,
             "islands": spec.optimizer.islands,
             "generations": result.generations,
+            "max_generations": spec.optimizer.generations,
             "stopped": result.stopped,
+            "stall_generations": spec.optimizer.stall_generations,
+            "stall_tolerance": spec.optimizer.stall_tolerance,
+            "time_budget_s": spec.optimizer.time_budget_s,
             "evaluations": int(sum(i.evaluations for i in result.islands)),
             "migrations": len(result.migrations),
             "wall_s": result.wall_s,
@@ -100,6 +105,8 @@ def run_summary(
     }
     if search.photos is not None:
         summary["photos"] = search.photos
+    if search.tiles is not None:
+        summary["tiles"] = search.tiles
     summary["missions"] = sorted(str(p.relative_to(work)) for p in flight.files)
     summary["missions_skipped"] = flight.skipped
     summary["job_dir"] = str(job.base_dir)
@@ -150,6 +157,11 @@ def run_tables(inputs: Inputs, search: Search, plan: Plan, flight: Flight) -> di
     tables = {"cameras": cameras, "waypoints": waypoints, "coverage": coverage}
     if result.history:
         tables["generations"] = {key: [row[key] for row in result.history] for key in result.history[0]}
+    if search.tiles is not None:
+        for name in ("tiles", "seams"):
+            rows = search.tiles[name]
+            if rows:
+                tables[name] = {key: [row[key] for row in rows] for key in rows[0]}
     if search.photos is not None:
         from voar.optimize.fewest import curve_rows
 
@@ -174,6 +186,7 @@ def write_run_files(work: Path, job: Job, inputs: Inputs, base: Baseline, search
     from voar.plots.route import plot_profile, plot_route_3d, plot_route_plan
     from voar.plots.site import plot_site
     from voar.poses import write_poses
+    from voar.report.tables import OBJECTIVE_LABELS
 
     site, poses, evaluation, route, result = inputs.site, plan.poses, plan.evaluation, flight.route, search.result
     grid_plan, grid_eval = base.plan, base.evaluation
@@ -205,13 +218,23 @@ def write_run_files(work: Path, job: Job, inputs: Inputs, base: Baseline, search
         metrics={k: grid_eval.metrics[k] for k in shown if k in grid_eval.metrics},
     )
     if result.history:
-        plot_convergence(result.history, result.migrations, work / "convergence.png", title=site.name)
+        plot_convergence(
+            result.history,
+            result.migrations,
+            work / "convergence.png",
+            title=site.name,
+            objective=OBJECTIVE_LABELS[job.spec.fitness.objective],
+        )
     plot_network_3d(site, plan.first_poses, poses, work / "network3d.png", title=site.name)
     paths = [s.path for s in route.sorties]
     shots = [poses[s.photos, :3] for s in route.sorties]
     plot_route_3d(site, paths, shots, route.home, work / "route3d.png", title=site.name)
     plot_route_plan(site, paths, shots, route.home, work / "route-plan.png", title=site.name)
     plot_profile(site, paths, work / "profile.png", job.spec.route.min_clearance_m, title=site.name)
+    if search.tiles is not None:
+        from voar.plots.tiles import plot_tiles
+
+        plot_tiles(site, search.tiles, poses, work / "tiles.png", title=site.name)
     if search.photos is not None:
         from voar.plots.photos import plot_photos
 
@@ -236,6 +259,7 @@ def run_metrics(summary: dict, search: Search, flight: Flight) -> dict:
     """The numbers of the run's store row: the plan's metrics, its route's, the grid's and its
     route's, the target search's and the privacy audit's."""
     metrics = {k: v for k, v in summary["metrics"].items() if isinstance(v, (int, float))}
+    metrics["search_generations"] = summary["optimizer"]["generations"]
     metrics.update({f"route_{k}": v for k, v in route_summary(flight.route).items() if isinstance(v, (int, float))})
     metrics.update({f"grid_{k}": v for k, v in summary["grid"]["metrics"].items() if isinstance(v, (int, float))})
     metrics.update({f"grid_route_{k}": v for k, v in route_summary(flight.grid_route).items() if isinstance(v, (int, float))})
@@ -259,8 +283,10 @@ def run_row(
     timings: dict | None = None,
     files: Iterable[str] = (),
     sweep_id: str | None = None,
+    stopped: str | None = None,
 ) -> dict:
-    """The run's row of the store's ``runs`` table (``RunStore.record``)."""
+    """The run's row of the store's ``runs`` table (``RunStore.record``); ``stopped`` why its
+    search ended (``ArchipelagoResult.stopped``)."""
     return {
         "run_id": run_id,
         "sweep_id": sweep_id,
@@ -274,4 +300,5 @@ def run_row(
         "metrics": metrics or {},
         "timings": timings or {},
         "files": list(files),
+        "stopped": stopped,
     }

@@ -84,6 +84,7 @@ def run_job(
     from voar.grid import baseline
     from voar.inputs import grid_spec_for, load_inputs
     from voar.optimize.search import first_generation_poses, open_backend, optimise
+    from voar.optimize.tiles import grid_for as tile_grid_for
     from voar.privacy import route_args
     from voar.report import write_report
     from voar.route.plan import check_reachable
@@ -98,6 +99,7 @@ def run_job(
         base = baseline(inputs.site, inputs.camera, inputs.scene, grid_spec_for(job), spec)
     store = RunStore(Path(store_root if store_root is not None else spec.store.path))
     check_reachable(inputs.site, spec.route, spec.network, route_args(inputs.privacy).get("avoid"))
+    tile_grid_for(job, inputs.site, inputs.scene)  # a tile side too narrow is refused before any file is written
     with open_backend(job, inputs.scene, inputs.problem) as backend:
         run_id, work, resuming = _run_dir(job, store.root, resume_dir, run_id)
         search = optimise(
@@ -146,7 +148,16 @@ def run_job(
     summary["run_dir"] = str(run_dir)
     files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*") if p.is_file())
     store.record(
-        outputs.run_row(job, run_id, started, outputs.run_metrics(summary, search, flight), summary["timings_s"], files, sweep_id),
+        outputs.run_row(
+            job,
+            run_id,
+            started,
+            outputs.run_metrics(summary, search, flight),
+            summary["timings_s"],
+            files,
+            sweep_id,
+            stopped=search.result.stopped,
+        ),
         outputs.run_tables(inputs, search, plan, flight),
     )
     return RunResult(

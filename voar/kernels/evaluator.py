@@ -33,8 +33,8 @@ from voar.kernels.fitness import (
     score_fixed,
 )
 from voar.kernels.parallax import any_close, close_pairs, redundant_views, slot_changes_close
-from voar.kernels.reconstruction import PairState, camera_sky, network_score
-from voar.kernels.visibility import CameraViews, camera_views
+from voar.kernels.reconstruction import PARALLAX, PairState, ScoreParts, camera_sky, pair_delta, score_of, score_parts
+from voar.kernels.visibility import CameraViews, camera_axes, camera_views
 
 if TYPE_CHECKING:
     from voar.kernels.scene import Scene
@@ -75,7 +75,7 @@ class NetworkState:
     of a generation are scored and dropped without that).
     """
 
-    __slots__ = ("keys", "score", "fixed", "pairs", "redundant", "_counts", "_base", "_changes", "_views")
+    __slots__ = ("keys", "score", "fixed", "parts", "redundant", "_pairs", "_counts", "_base", "_changes", "_views", "_apply")
 
     def __init__(
         self,
@@ -88,23 +88,52 @@ class NetworkState:
         fixed: int | None = None,
         redundant: npt.NDArray[np.int32] | None = None,
     ) -> None:
-        self.keys, self.score, self.fixed, self.pairs, self.redundant = keys, score, fixed, pairs, redundant
+        self.keys, self.score, self.fixed, self.redundant = keys, score, fixed, redundant
+        self._pairs = pairs
+        #: The reconstruction objective's score in integers (``reconstruction.score_parts``).
+        self.parts: ScoreParts | None = None
         self._counts: Counts | None = (views, sector_counts, occupied)
         self._base: NetworkState | None = None
         self._changes: Changes | None = None
         self._views: npt.NDArray[np.int32] | None = None
+        self._apply: Callable[[], tuple[Counts, PairState]] | None = None
 
     @classmethod
     def derived(cls, keys: tuple[bytes, ...], fixed: int, base: NetworkState, changes: Changes) -> NetworkState:
         """The state of ``base`` changed by ``changes`` (``apply_changes``' camera arguments)."""
         state = cls.__new__(cls)
-        state.keys, state.fixed, state.score, state.pairs = keys, fixed, fixed / SCORE_SCALE, None
+        state.keys, state.fixed, state.score, state._pairs, state.parts = keys, fixed, fixed / SCORE_SCALE, None, None
         state.redundant = base.redundant
-        state._counts, state._base, state._changes, state._views = None, base, changes, None
+        state._counts, state._base, state._changes, state._views, state._apply = None, base, changes, None, None
         return state
+
+    @classmethod
+    def derived_pairs(
+        cls, keys: tuple[bytes, ...], parts: ScoreParts, score: float, apply: Callable[[], tuple[Counts, PairState]]
+    ) -> NetworkState:
+        """A reconstruction-objective state known by its score; ``apply()`` builds its tables
+        (its parent's, changed) the first time they are read."""
+        state = cls.__new__(cls)
+        state.keys, state.fixed, state.score, state.parts, state.redundant = keys, None, score, parts, None
+        state._pairs, state._counts, state._base, state._changes, state._views = None, None, None, None, None
+        state._apply = apply
+        return state
+
+    @property
+    def pairs(self) -> PairState | None:
+        if self._apply is not None:
+            self._built()
+        return self._pairs
 
     def _built(self) -> Counts:
         counts = self._counts
+        if counts is None and self._apply is not None:
+            with _BUILD_LOCK:
+                if self._apply is not None:
+                    self._counts, self._pairs = self._apply()
+                    self._apply = None
+            assert self._counts is not None
+            return self._counts
         if counts is None:
             base, changes = self._base, self._changes
             if base is None:  # another thread built them meanwhile
@@ -134,6 +163,11 @@ class NetworkState:
     @property
     def occupied(self) -> np.ndarray:
         return self._built()[2]
+
+
+#: Tables built from a parent's are built one at a time: threads scoring children of one
+#: mother would otherwise build her tables twice.
+_BUILD_LOCK = threading.RLock()
 
 
 def _multiset_diff(old: list, new: list) -> tuple[dict, dict]:
@@ -324,23 +358,122 @@ class Evaluator:
             return self.state(poses)
         if parent.pairs is None:
             return self._derive_counts(parent, keys, poses, changed, removed, added)
-        views, sectors, occupied = copy_state(parent.raw_views, parent.sector_counts, parent.occupied)
-        pairs = parent.pairs.copy() if parent.pairs is not None else None
-        for key, count in removed.items():
-            cam = self.camera(np.frombuffer(key, np.float64))
-            for _ in range(count):
-                if pairs is not None:
-                    pairs.remove(key, cam, views, self.scene)
-                add_views(cam.index, cam.sector, -1, views, sectors, occupied)
         position = {keys[i]: i for i in (changed if changed is not None else range(len(keys))) if keys[i] in added}
-        for key, count in added.items():
-            pose = poses[position[key]]
-            cam = self.camera(pose)
+        arrivals = [(key, poses[position[key]]) for key, count in added.items() for _ in range(count)]
+        return self._derive_pairs(parent, keys, dict(removed), arrivals)
+
+    def _derive_pairs(
+        self, parent: NetworkState, keys: tuple[bytes, ...], removed: dict[bytes, int], arrivals: list[tuple[bytes, np.ndarray]]
+    ) -> NetworkState:
+        """``derive`` under the reconstruction objective: the score changed by the changed
+        cameras' pairs on the samples they see (``pair_delta``), the parent's tables read, not
+        copied; the child's own tables are built only if it lives on (``_apply_pairs``)."""
+        s = self.scene
+        pairs = parent.pairs
+        assert pairs is not None and parent.parts is not None
+        gone: list[int] = []
+        gone_cams: list[CameraViews] = []
+        for key, count in removed.items():
+            # PairState.remove takes a pose's handles from the last.
+            held = pairs.handles[key]
+            cam = self.camera(np.frombuffer(key, np.float64))
+            for h in reversed(held[len(held) - count :]):
+                gone.append(h)
+                gone_cams.append(cam)
+        new_cams = self.cameras(np.array([pose for _, pose in arrivals]).reshape(len(arrivals), 5), [key for key, _ in arrivals])
+        add_pos = np.zeros((len(arrivals), 3))
+        add_axes = np.zeros((len(arrivals), 9))
+        add_views = np.zeros(len(arrivals), np.int64)
+        add_depth = np.zeros(len(arrivals))
+        for t, ((_, pose), cam) in enumerate(zip(arrivals, new_cams)):
+            add_pos[t] = pose[:3]
+            add_axes[t] = camera_axes(float(pose[3]), float(pose[4]))
+            surface = s.weight[cam.index] > 0
+            add_views[t] = int(surface.sum())
+            add_depth[t] = float(cam.dist_m[surface].mean()) if surface.any() else 0.0
+        rem_index, _, rem_ptr = _concatenated(gone_cams)
+        add_index, _, add_ptr = _concatenated(new_cams)
+        stamp, loc, mark = self._pair_scratch()
+        d_credit, d_partners = pair_delta(
+            parent.raw_views,
+            pairs.slots,
+            pairs.pair_q,
+            pairs.shared,
+            pairs.n_views,
+            pairs.depth,
+            pairs.cam_pos,
+            pairs.cam_axes,
+            pairs.active,
+            pairs.pcount,
+            np.array(gone, np.int64),
+            rem_index,
+            rem_ptr,
+            add_pos,
+            add_axes,
+            add_views,
+            add_depth,
+            add_index,
+            add_ptr,
+            s.xyz,
+            s.normal,
+            s.weight,
+            s.far_m,
+            PARALLAX,
+            stamp,
+            loc,
+            mark,
+        )
+        d_sky = sum(int(c.sky) for c in new_cams) - sum(int(pairs.sky[h]) for h in gone)
+        credit, partners, sky = parent.parts
+        parts = (credit + int(d_credit), partners + int(d_partners), sky + d_sky)
+        with self._lock:
+            self.evaluations += 1
+        return NetworkState.derived_pairs(
+            keys, parts, score_of(parts, s, len(keys)), lambda: self._apply_pairs(parent, removed, arrivals, gone_cams, new_cams)
+        )
+
+    def _apply_pairs(
+        self,
+        parent: NetworkState,
+        removed: dict[bytes, int],
+        arrivals: list[tuple[bytes, np.ndarray]],
+        gone_cams: list[CameraViews],
+        new_cams: list[CameraViews],
+    ) -> tuple[Counts, PairState]:
+        """The tables of ``parent`` with ``removed`` taken out and ``arrivals`` added."""
+        s = self.scene
+        views, sectors, occupied = copy_state(parent.raw_views, parent.sector_counts, parent.occupied)
+        base = parent.pairs
+        assert base is not None
+        pairs = base.copy()
+        touched: list[np.ndarray] = []
+        at = 0
+        for key, count in removed.items():
             for _ in range(count):
-                if pairs is not None:
-                    pairs.add(key, pose, cam, views, self.scene)
-                add_views(cam.index, cam.sector, 1, views, sectors, occupied)
-        return self._finish(keys, views, sectors, occupied, pairs)
+                cam = gone_cams[at]
+                at += 1
+                h = pairs.handles[key][-1]
+                touched.append(np.flatnonzero(pairs.shared[h]))
+                pairs.remove(key, cam, views, s)
+                add_views(cam.index, cam.sector, -1, views, sectors, occupied)
+        for (key, pose), cam in zip(arrivals, new_cams):
+            pairs.add(key, pose, cam, views, s)
+            add_views(cam.index, cam.sector, 1, views, sectors, occupied)
+            h = pairs.handles[key][-1]
+            touched.append(np.array([h], np.int64))
+            touched.append(np.flatnonzero(pairs.shared[h]))
+        if touched:
+            pairs.refresh_partners(np.unique(np.concatenate(touched)).astype(np.int64))
+        return (views, sectors, occupied), pairs
+
+    def _pair_scratch(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], int]:
+        """This thread's (stamp, loc, mark) for ``pair_delta``."""
+        scratch = getattr(self._local, "pair_scratch", None)
+        if scratch is None:
+            scratch = [np.full(self.scene.n, -1, np.int64), np.zeros(self.scene.n, np.int64), 0]
+            self._local.pair_scratch = scratch
+        scratch[2] += 1
+        return scratch[0], scratch[1], scratch[2]
 
     def _derive_counts(
         self,
@@ -417,15 +550,18 @@ class Evaluator:
     ) -> NetworkState:
         s = self.scene
         fixed = None
+        parts = None
         if pairs is not None:
-            value = network_score(views, pairs, s, len(keys))
+            pairs.refresh_partners()
+            parts = score_parts(views, pairs, s)
+            value = score_of(parts, s, len(keys))
         else:
             effective = views if redundant is None else views - redundant
             fixed = int(score_fixed(effective, occupied, s.weight, s.min_views, s.views_cap, s.objective, s.sectors))
             value = fixed / SCORE_SCALE
         with self._lock:
             self.evaluations += 1
-        return NetworkState(
+        state = NetworkState(
             keys=keys,
             views=views,
             sector_counts=sectors,
@@ -435,6 +571,8 @@ class Evaluator:
             fixed=fixed,
             redundant=redundant,
         )
+        state.parts = parts
+        return state
 
     def evaluate_population(
         self, population: npt.NDArray[np.float64], parents: Sequence[NetworkState | None] | None = None, threads: int = 1

@@ -377,19 +377,41 @@ def sample_values(pair_q: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
     return out
 
 
+#: Fixed point of a sample's credit (w ``sample_value(h)``, or a seen privacy sample's w), so
+#: that the sum over samples is the same integer whether a network was scored from scratch or
+#: changed from another by the samples its changed cameras see (``pair_delta``).
+CREDIT_SCALE = float(1 << 28)
+
+
 @jit
-def sample_credit(views: npt.NDArray[np.int32], pair_q: npt.NDArray[np.int64], weight: npt.NDArray[np.float64]) -> float:
-    """Sum over samples in scene order: w ``sample_value(h)`` for the surface, and the
-    privacy samples' (negative) weight where any camera sees them."""
-    total = 0.0
+def credit_of(w: float, q: int, v: int) -> int:
+    """One sample's fixed-point credit: weight ``w``, pair sum ``q``, ``v`` cameras seeing it."""
+    if w > 0.0:
+        if q > 0:
+            return int(math.floor(w * sample_value(q / Q_SCALE) * CREDIT_SCALE + 0.5))
+        return 0
+    if w < 0.0 and v >= 1:
+        return int(math.floor(w * CREDIT_SCALE + 0.5))
+    return 0
+
+
+@jit
+def sample_credit_fixed(views: npt.NDArray[np.int32], pair_q: npt.NDArray[np.int64], weight: npt.NDArray[np.float64]) -> int:
+    """Sum of ``credit_of`` over every sample."""
+    total = 0
     for i in range(views.shape[0]):
-        w = weight[i]
-        if w > 0.0:
-            if pair_q[i] > 0:
-                total += w * sample_value(pair_q[i] / Q_SCALE)
-        elif w < 0.0 and views[i] >= 1:
-            total += w
+        total += credit_of(weight[i], pair_q[i], views[i])
     return total
+
+
+@jit
+def surface_credits(pair_q: npt.NDArray[np.int64], weight: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+    """Each surface sample's ``credit_of`` (0 for privacy samples, whose credit depends on views)."""
+    out = np.zeros(pair_q.shape[0], np.int64)
+    for i in range(pair_q.shape[0]):
+        if weight[i] > 0.0:
+            out[i] = credit_of(weight[i], pair_q[i], 1)
+    return out
 
 
 @jit
@@ -417,30 +439,208 @@ def is_partner(
 
 
 @jit
-def partner_counts(
+def partner_totals(
     active: npt.NDArray[np.bool_],
     shared: npt.NDArray[np.int32],
     n_views: npt.NDArray[np.int64],
     depth: npt.NDArray[np.float64],
     cam_pos: npt.NDArray[np.float64],
     cam_axes: npt.NDArray[np.float64],
+    handles: npt.NDArray[np.int64],
     out: npt.NDArray[np.int64],
 ) -> None:
-    """out[h] = stereo partners of camera h (capped at 2; see the module docstring)."""
+    """out[h] = every stereo partner of camera h, uncapped, for the ``handles`` listed (the
+    partner term caps each at 2; ``pair_delta`` needs the count behind the cap)."""
     n = active.shape[0]
-    for a in range(n):
+    for t in range(handles.shape[0]):
+        a = handles[t]
         out[a] = 0
         if not active[a] or n_views[a] == 0:
             continue
         found = 0
         for b in range(n):
-            if b == a or not active[b]:
-                continue
-            if is_partner(cam_pos[a], cam_axes[a], n_views[a], depth[a], cam_pos[b], cam_axes[b], shared[a, b]):
-                found += 1
-                if found == 2:
-                    break
+            if b != a and active[b] and shared[a, b] > 0:
+                if is_partner(cam_pos[a], cam_axes[a], n_views[a], depth[a], cam_pos[b], cam_axes[b], shared[a, b]):
+                    found += 1
         out[a] = found
+
+
+@jit
+def pair_delta(
+    views: npt.NDArray[np.int32],
+    slots: npt.NDArray[np.int16],
+    pair_q: npt.NDArray[np.int64],
+    shared: npt.NDArray[np.int32],
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+    active: npt.NDArray[np.bool_],
+    pcount: npt.NDArray[np.int64],
+    rem: npt.NDArray[np.int64],
+    rem_index: npt.NDArray[np.int32],
+    rem_ptr: npt.NDArray[np.int64],
+    add_pos: npt.NDArray[np.float64],
+    add_axes: npt.NDArray[np.float64],
+    add_views: npt.NDArray[np.int64],
+    add_depth: npt.NDArray[np.float64],
+    add_index: npt.NDArray[np.int32],
+    add_ptr: npt.NDArray[np.int64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    weight: npt.NDArray[np.float64],
+    far: float,
+    table: npt.NDArray[np.float64],
+    stamp: npt.NDArray[np.int64],
+    loc: npt.NDArray[np.int64],
+    mark: int,
+) -> tuple[int, int]:
+    """(change of the summed ``credit_of``, change of the capped partner sum) if the cameras
+    at handles ``rem`` (their samples ``rem_index[rem_ptr[j]:rem_ptr[j + 1]]``) left a network
+    and cameras at ``add_pos`` (axes, surface views, mean depth, samples) joined it, read from
+    the network's tables without changing them.
+
+    Pairs of two unchanged cameras keep their gate and their q (a gate depends on the two
+    cameras alone), so only the changed cameras' pairs on the samples they see are counted:
+    the cost follows the change, not the site.  ``stamp`` and ``loc`` are (n,) scratch, and
+    ``mark`` a value ``stamp`` does not yet hold.
+    """
+    n_h = cam_pos.shape[0]
+    kr, ka = rem.shape[0], add_pos.shape[0]
+    rem_j = np.full(n_h, -1, np.int64)
+    for j in range(kr):
+        rem_j[rem[j]] = j
+    refs = rem_ptr[kr] + add_ptr[ka]
+    touched = np.empty(refs, np.int64)
+    n_t = 0
+    for k in range(rem_ptr[kr]):
+        i = rem_index[k]
+        if stamp[i] != mark:
+            stamp[i], loc[i], touched[n_t] = mark, n_t, i
+            n_t += 1
+    for k in range(add_ptr[ka]):
+        i = add_index[k]
+        if stamp[i] != mark:
+            stamp[i], loc[i], touched[n_t] = mark, n_t, i
+            n_t += 1
+    n_rem = np.zeros(n_t, np.int64)
+    for k in range(rem_ptr[kr]):
+        n_rem[loc[rem_index[k]]] += 1
+    # The added cameras seeing each touched sample, in CSR over the touched samples.
+    a_ptr = np.zeros(n_t + 1, np.int64)
+    for k in range(add_ptr[ka]):
+        a_ptr[loc[add_index[k]] + 1] += 1
+    for t in range(n_t):
+        a_ptr[t + 1] += a_ptr[t]
+    a_list = np.empty(add_ptr[ka], np.int64)
+    fill = a_ptr[:n_t].copy()
+    for a in range(ka):
+        for k in range(add_ptr[a], add_ptr[a + 1]):
+            t = loc[add_index[k]]
+            a_list[fill[t]] = a
+            fill[t] += 1
+    # Overlaps of each added camera with the cameras staying (columns < n_h) and with the
+    # other added ones (n_h + a), over surface samples as ``add_pairs`` counts them.
+    sh = np.zeros((ka, n_h + ka), np.int64)
+    for a in range(ka):
+        for k in range(add_ptr[a], add_ptr[a + 1]):
+            i = add_index[k]
+            if weight[i] > 0.0:
+                for s in range(views[i]):
+                    b = slots[i, s]
+                    if rem_j[b] < 0:
+                        sh[a, b] += 1
+                t = loc[i]
+                for u in range(a_ptr[t], a_ptr[t + 1]):
+                    if a_list[u] != a:
+                        sh[a, n_h + a_list[u]] += 1
+    pw_add = np.zeros((ka, n_h + ka))
+    aw_add = np.zeros((ka, n_h + ka))
+    for a in range(ka):
+        for b in range(n_h):
+            if sh[a, b] > 0 and stereo_pair_of(
+                add_pos[a], add_axes[a], add_views[a], add_depth[a], cam_pos[b], cam_axes[b], n_views[b], depth[b], sh[a, b]
+            ):
+                pw_add[a, b] = pair_weight(add_pos[a], add_axes[a], cam_pos[b], cam_axes[b])
+                aw_add[a, b] = axes_weight(add_axes[a], cam_axes[b])
+        for c in range(ka):
+            if (
+                c != a
+                and sh[a, n_h + c] > 0
+                and stereo_pair_of(
+                    add_pos[a], add_axes[a], add_views[a], add_depth[a], add_pos[c], add_axes[c], add_views[c], add_depth[c], sh[a, n_h + c]
+                )
+            ):
+                pw_add[a, n_h + c] = pair_weight(add_pos[a], add_axes[a], add_pos[c], add_axes[c])
+                aw_add[a, n_h + c] = axes_weight(add_axes[a], add_axes[c])
+    pw_rem = np.zeros((kr, n_h))
+    aw_rem = np.zeros((kr, n_h))
+    for j in range(kr):
+        r = rem[j]
+        for b in range(n_h):
+            if b != r and active[b] and shared[r, b] > 0 and stereo_pair(r, b, shared[r, b], n_views, depth, cam_pos, cam_axes):
+                pw_rem[j, b] = pair_weight(cam_pos[r], cam_axes[r], cam_pos[b], cam_axes[b])
+                aw_rem[j, b] = axes_weight(cam_axes[r], cam_axes[b])
+    d_credit = 0
+    for t in range(n_t):
+        i = touched[t]
+        px, py, pz = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
+        v = views[i]
+        gone = 0
+        for s in range(v):
+            r = slots[i, s]
+            j = rem_j[r]
+            if j < 0:
+                continue
+            for s2 in range(v):
+                b = slots[i, s2]
+                # A pair of two leaving cameras is counted once, from the first of them.
+                if b == r or (rem_j[b] >= 0 and rem_j[b] < j):
+                    continue
+                if pw_rem[j, b] > 0.0:
+                    gone += pair_credit(px, py, pz, nx, ny, nz, cam_pos[r], cam_pos[b], pw_rem[j, b], aw_rem[j, b], far, table)
+        came = 0
+        for u in range(a_ptr[t], a_ptr[t + 1]):
+            a = a_list[u]
+            for s in range(v):
+                b = slots[i, s]
+                if rem_j[b] < 0 and pw_add[a, b] > 0.0:
+                    came += pair_credit(px, py, pz, nx, ny, nz, add_pos[a], cam_pos[b], pw_add[a, b], aw_add[a, b], far, table)
+            for u2 in range(u + 1, a_ptr[t + 1]):
+                c = a_list[u2]
+                if pw_add[a, n_h + c] > 0.0:
+                    came += pair_credit(px, py, pz, nx, ny, nz, add_pos[a], add_pos[c], pw_add[a, n_h + c], aw_add[a, n_h + c], far, table)
+        w = weight[i]
+        after_v = v - n_rem[t] + (a_ptr[t + 1] - a_ptr[t])
+        d_credit += credit_of(w, pair_q[i] - gone + came, after_v) - credit_of(w, pair_q[i], v)
+    # Partners: the changed cameras' own, and the counts of the cameras they share samples with.
+    d_count = np.zeros(n_h, np.int64)
+    d_partners = 0
+    for j in range(kr):
+        r = rem[j]
+        d_partners -= min(pcount[r], 2)
+        for b in range(n_h):
+            if rem_j[b] < 0 and active[b] and shared[r, b] > 0:
+                if is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], cam_pos[r], cam_axes[r], shared[b, r]):
+                    d_count[b] -= 1
+    for a in range(ka):
+        own = 0
+        for b in range(n_h):
+            if sh[a, b] > 0:
+                if add_views[a] > 0 and is_partner(add_pos[a], add_axes[a], add_views[a], add_depth[a], cam_pos[b], cam_axes[b], sh[a, b]):
+                    own += 1
+                if n_views[b] > 0 and is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], add_pos[a], add_axes[a], sh[a, b]):
+                    d_count[b] += 1
+        for c in range(ka):
+            if c != a and sh[a, n_h + c] > 0 and add_views[a] > 0:
+                if is_partner(add_pos[a], add_axes[a], add_views[a], add_depth[a], add_pos[c], add_axes[c], sh[a, n_h + c]):
+                    own += 1
+        d_partners += min(own, 2)
+    for b in range(n_h):
+        if d_count[b] != 0:
+            d_partners += min(pcount[b] + d_count[b], 2) - min(pcount[b], 2)
+    return d_credit, d_partners
 
 
 @jit
@@ -527,11 +727,13 @@ class PairState:
         self.depth = np.zeros(n_handles)
         self.sky = np.zeros(n_handles, np.int64)
         self.active = np.zeros(n_handles, np.bool_)
+        #: Every stereo partner of each camera, uncapped (``refresh_partners`` keeps it).
+        self.pcount = np.zeros(n_handles, np.int64)
         self.handles: dict[bytes, list[int]] = {}
 
     def copy(self) -> PairState:
         out = PairState.__new__(PairState)
-        for name in ("slots", "pair_q", "shared", "cam_pos", "cam_axes", "n_views", "depth", "sky", "active"):
+        for name in ("slots", "pair_q", "shared", "cam_pos", "cam_axes", "n_views", "depth", "sky", "active", "pcount"):
             setattr(out, name, getattr(self, name).copy())
         out.handles = {k: list(v) for k, v in self.handles.items()}
         return out
@@ -545,7 +747,7 @@ class PairState:
         self.shared = np.pad(self.shared, ((0, grow), (0, grow)))
         self.cam_pos = np.pad(self.cam_pos, ((0, grow), (0, 0)))
         self.cam_axes = np.pad(self.cam_axes, ((0, grow), (0, 0)))
-        for name in ("n_views", "depth", "sky", "active"):
+        for name in ("n_views", "depth", "sky", "active", "pcount"):
             setattr(self, name, np.pad(getattr(self, name), (0, grow)))
         return n
 
@@ -601,11 +803,20 @@ class PairState:
         self.n_views[h] = 0
         self.sky[h] = 0
 
+    def refresh_partners(self, handles: npt.NDArray[np.int64] | None = None) -> None:
+        """Count again the partners (``pcount``) of ``handles`` (default: every camera)."""
+        which = np.flatnonzero(self.active) if handles is None else np.asarray(handles, np.int64)
+        partner_totals(self.active, self.shared, self.n_views, self.depth, self.cam_pos, self.cam_axes, which, self.pcount)
+
+    def partner_sum(self) -> int:
+        """The partner term's count: each active camera's partners, capped at 2."""
+        return int(np.minimum(self.pcount[self.active], 2).sum())
+
     def partners(self) -> np.ndarray:
         """(handles,) stereo partners of each camera, capped at 2 (0 for free handles)."""
         out = np.zeros(self.active.shape[0], np.int64)
-        partner_counts(self.active, self.shared, self.n_views, self.depth, self.cam_pos, self.cam_axes, out)
-        return out
+        partner_totals(self.active, self.shared, self.n_views, self.depth, self.cam_pos, self.cam_axes, np.flatnonzero(self.active), out)
+        return np.minimum(out, 2)
 
 
 def total_weight(scene: Scene) -> float:
@@ -617,13 +828,23 @@ def total_weight(scene: Scene) -> float:
     return cached
 
 
-def network_score(views: npt.NDArray[np.int32], pairs: PairState, scene: Scene, n_cam: int) -> float:
+#: A network's score in integers: (summed ``credit_of``, capped partner sum, sky rays).
+ScoreParts = tuple[int, int, int]
+
+
+def score_parts(views: npt.NDArray[np.int32], pairs: PairState, scene: Scene) -> ScoreParts:
+    """The integers ``score_of`` makes a network's score of (``pairs.pcount`` up to date)."""
+    return int(sample_credit_fixed(views, pairs.pair_q, scene.weight)), pairs.partner_sum(), int(pairs.sky[pairs.active].sum())
+
+
+def score_of(parts: ScoreParts, scene: Scene, n_cam: int) -> float:
     """Samples' reconstructability, plus the photos' partners, minus their sky."""
-    value = sample_credit(views, pairs.pair_q, scene.weight)
+    credit, partners, sky = parts
+    value = credit / CREDIT_SCALE
     if n_cam:
         per_photo = total_weight(scene) / n_cam
-        value += PARTNER_WEIGHT * per_photo * int(pairs.partners().sum()) / 2.0
-        value -= SKY_WEIGHT * per_photo * int(pairs.sky.sum()) / (SKY_RAYS * SKY_RAYS)
+        value += PARTNER_WEIGHT * per_photo * partners / 2.0
+        value -= SKY_WEIGHT * per_photo * sky / (SKY_RAYS * SKY_RAYS)
     return value
 
 

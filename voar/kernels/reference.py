@@ -516,13 +516,15 @@ def reconstruction_score(scene: Scene, poses: npt.ArrayLike) -> float:
                     continue
                 q = _pair_q(scene.xyz[i], scene.normal[i], poses[cs[ka], :3], axes[cs[ka]], poses[cs[kb], :3], axes[cs[kb]], scene.far_m)
                 pair_q[i] += int(math.floor(q * rc.Q_SCALE + 0.5))
-    total = 0.0
+    # Each sample's credit in the kernel's fixed point (rc.CREDIT_SCALE), summed in integers.
+    credit = 0
     for i in range(scene.n):
         w = scene.weight[i]
         if w > 0.0 and pair_q[i] > 0:
-            total += w * _sample_value(pair_q[i] / rc.Q_SCALE)
+            credit += math.floor(w * _sample_value(pair_q[i] / rc.Q_SCALE) * rc.CREDIT_SCALE + 0.5)
         elif w < 0.0 and views[i] >= 1:
-            total += w
+            credit += math.floor(w * rc.CREDIT_SCALE + 0.5)
+    total = credit / rc.CREDIT_SCALE
     if n_cam == 0:
         return total
     partners = 0

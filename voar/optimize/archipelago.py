@@ -46,6 +46,7 @@ class ArchipelagoSettings:
     migrants: int = 1
     seed: int = 1
     stall_generations: int = 0
+    stall_tolerance: float = 0.0
     time_budget_s: float = 0.0
 
     @classmethod
@@ -110,6 +111,20 @@ def migrate(islands: list[IslandState], topology: str, migrants: int) -> list[Is
     return out
 
 
+def stalled(marks: Sequence[tuple[int, float]], window: int, tolerance: float) -> bool:
+    """Whether the best score gained no more than ``tolerance`` of itself over the last
+    ``window`` generations: ``marks`` are (generation, best score) at each epoch boundary, the
+    newest last; the window starts at the newest boundary at least ``window`` before it.
+    ``window`` 0 never stalls."""
+    if window <= 0:
+        return False
+    generation, best = marks[-1]
+    before = [score for g, score in marks if g <= generation - window]
+    if not before:
+        return False
+    return best - before[-1] <= tolerance * abs(before[-1])
+
+
 def spec_fingerprint(*parts: object) -> str:
     """A short hash of what determines the run, to refuse resuming a different job."""
     return hashlib.sha256(pickle.dumps(parts)).hexdigest()[:16]
@@ -122,7 +137,10 @@ def save_checkpoint(
     first: Sequence[IslandState],
     migrations: Sequence[int],
     stopped: str | None = None,
+    marks: Sequence[tuple[int, float]] = (),
 ) -> None:
+    """``marks``: the stall rule's (generation, best score) at each epoch boundary so far, so a
+    resumed run stops where an uninterrupted one does."""
     data = {
         "version": CHECKPOINT_VERSION,
         "fingerprint": fingerprint,
@@ -130,6 +148,7 @@ def save_checkpoint(
         "first": first,
         "migrations": migrations,
         "stopped": stopped,
+        "marks": list(marks),
     }
     with atomic_path(path) as tmp:
         tmp.write_bytes(pickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL))
@@ -167,22 +186,27 @@ def run_archipelago(
     ``seed_genomes`` start every island's population; with ``perturb_seeds`` the rest of each
     population are perturbations of the first seed (``island.new_island``)."""
     t0 = time.perf_counter()
+    marks: list[tuple[int, float]]
     if resume:
         assert checkpoint is not None, "resume needs the checkpoint to resume from"
         data = load_checkpoint(checkpoint, fingerprint)
         islands, first, migrations = data["islands"], data["first"], data["migrations"]
+        marks = list(data.get("marks") or [])
     else:
         streams = np.random.SeedSequence(arch.seed).spawn(arch.islands)
         islands = [new_island(i, streams[i], problem, settings, seed_genomes, perturb=perturb_seeds) for i in range(arch.islands)]
         islands = backend.score(islands)
         first = islands
         migrations = []
+        marks = []
         if checkpoint is not None:
             save_checkpoint(checkpoint, fingerprint, islands, first, migrations)
     total = settings.generations
     stopped = "generations"
-    best_seen = max(float(i.scores[0]) for i in islands)
-    stall_since = islands[0].generation
+    # (generation, best score) at every epoch boundary: the stall rule reads only these, so
+    # where a run stops does not depend on the backend or the worker count.
+    if not marks or marks[-1][0] != islands[0].generation:
+        marks.append((islands[0].generation, max(float(i.scores[0]) for i in islands)))
     if progress:
         progress(islands[0].generation, total, islands, time.perf_counter() - t0)
     while islands[0].generation < total:
@@ -192,14 +216,12 @@ def run_archipelago(
         if generation < total:
             islands = migrate(islands, arch.topology, arch.migrants)
             migrations.append(generation)
+        marks.append((generation, max(float(i.scores[0]) for i in islands)))
         if checkpoint is not None:
-            save_checkpoint(checkpoint, fingerprint, islands, first, migrations)
+            save_checkpoint(checkpoint, fingerprint, islands, first, migrations, marks=marks)
         if progress:
             progress(generation, total, islands, time.perf_counter() - t0)
-        best_now = max(float(i.scores[0]) for i in islands)
-        if best_now > best_seen:
-            best_seen, stall_since = best_now, generation
-        if arch.stall_generations and generation - stall_since >= arch.stall_generations and generation < total:
+        if generation < total and stalled(marks, arch.stall_generations, arch.stall_tolerance):
             stopped = "stall"
             break
         if arch.time_budget_s and time.perf_counter() - t0 >= arch.time_budget_s and generation < total:

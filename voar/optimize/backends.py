@@ -1,18 +1,24 @@
-"""Where islands run: in this process, in threads, or as Ray actors.
+"""Where islands run: in this process, in threads, or as Ray actors; and where tiles run.
 
 Every backend has the same small surface: ``score(islands)`` and ``evolve(islands, n)`` return
 new island states, ``close()`` frees what it holds.  Island states are plain data, so which
 backend ran them does not change the result: the same job and seed give the same champion.
-This is the only module of the optimiser that imports Ray, and only inside ``RayBackend``.
+
+Tiles (``voar.optimize.tiles``) are tasks rather than islands: ``TaskRunner.map(fn, shared,
+items)`` returns ``[fn(shared, item) for item in items]``, in this process, on threads, or as
+Ray tasks that Ray runs again when their worker dies.
+
+This is the only module of the optimiser that imports Ray, and only inside ``RayBackend``,
+``RayTasks`` and ``_ray_connected``.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from voar.errors import BackendUnavailable, IslandFailed
 from voar.optimize.island import GASettings, IslandRunner, IslandState
@@ -131,28 +137,8 @@ class RayBackend:
         num_cpus: int | None = None,
         max_restarts: int = 3,
     ) -> None:
-        if not (address or os.environ.get("RAY_ADDRESS")):
-            # A Ray started here is this machine's alone: keep it on loopback (Ray 2.61 resolves
-            # 127.0.0.1 to the outward interface otherwise).  Read when Ray is first imported.
-            os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
-        try:
-            import ray
-        except ImportError as exc:
-            raise BackendUnavailable(
-                "optimizer.backend = \"ray\" needs Ray: pip install 'ray[default]', or use the threads backend."
-            ) from exc
+        ray, self._started = _ray_connected(address, num_cpus)
         self._ray = ray
-        self._started = False
-        if not ray.is_initialized():
-            address = address or os.environ.get("RAY_ADDRESS")
-            try:
-                if address:
-                    ray.init(address=address, log_to_driver=False)
-                else:
-                    ray.init(num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
-            except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError ... here
-                raise BackendUnavailable(f"Ray could not start or connect ({exc}): check RAY_ADDRESS or use the threads backend.") from exc
-            self._started = True
         self._scene_ref = ray.put(scene)
         self._problem_ref = ray.put(problem)
         self._lattice_ref = ray.put(lattice)
@@ -246,3 +232,125 @@ def make_backend(
     """The backend named by ``optimizer.backend``; ``lattice``, the greedy's candidates, feeds
     the local-search move (``IslandRunner``)."""
     return BACKENDS[name](scene, problem, settings, lattice, **options)
+
+
+def _ray_connected(address: str | None = None, num_cpus: int | None = None) -> tuple[Any, bool]:
+    """(the ray module, whether this call started it): connects to ``address`` or ``RAY_ADDRESS``
+    when set, else starts a local instance on 127.0.0.1, unless Ray already runs here."""
+    if not (address or os.environ.get("RAY_ADDRESS")):
+        # A Ray started here is this machine's alone: keep it on loopback (Ray 2.61 resolves
+        # 127.0.0.1 to the outward interface otherwise).  Read when Ray is first imported.
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    try:
+        import ray
+    except ImportError as exc:
+        raise BackendUnavailable("optimizer.backend = \"ray\" needs Ray: pip install 'ray[default]', or use the threads backend.") from exc
+    if ray.is_initialized():
+        return ray, False
+    address = address or os.environ.get("RAY_ADDRESS")
+    try:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError ... here
+        raise BackendUnavailable(f"Ray could not start or connect ({exc}): check RAY_ADDRESS or use the threads backend.") from exc
+    return ray, True
+
+
+S = TypeVar("S")
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+class InProcessTasks:
+    """Tasks one after another in this process (the test default)."""
+
+    name = "inprocess"
+
+    def map(self, fn: Callable[[S, T], R], shared: S, items: Sequence[T]) -> list[R]:
+        """``[fn(shared, item) for item in items]``."""
+        return [fn(shared, item) for item in items]
+
+    def close(self) -> None:
+        """Nothing to free."""
+
+
+class ThreadTasks(InProcessTasks):
+    """Tasks on a pool of threads; the numba kernels release the GIL, so tiles use all cores."""
+
+    name = "threads"
+
+    def __init__(self, workers: int = 0) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        self._pool = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="voar-tile")
+
+    def map(self, fn: Callable[[S, T], R], shared: S, items: Sequence[T]) -> list[R]:
+        futures = [self._pool.submit(fn, shared, item) for item in items]
+        return [f.result() for f in futures]
+
+    def close(self) -> None:
+        self._pool.shutdown()
+
+
+def _task(fn: Callable[[S, T], R], shared: S, item: T) -> R:
+    """A Ray task's body: a plain function, so Ray pickles ``fn`` by reference."""
+    return fn(shared, item)
+
+
+class RayTasks:
+    """Tasks as Ray tasks, ``shared`` put in the object store once per ``map``.
+
+    A task whose worker process dies (killed, out of memory, its node lost) is run again by
+    Ray, up to ``max_retries`` times, from the same inputs: a tile is a pure function of them,
+    so a retried tile gives the network an undisturbed one does.  Exceptions the task itself
+    raises are bugs or bad input and are not retried.  ``workers`` caps the tasks running at
+    once (0: as many as the cluster's CPUs allow).
+    """
+
+    name = "ray"
+
+    def __init__(self, workers: int = 0, max_retries: int = 3, address: str | None = None, num_cpus: int | None = None) -> None:
+        self._ray, self._started = _ray_connected(address, num_cpus)
+        self.workers = workers
+        self.max_retries = max_retries
+        self._remote = self._ray.remote(max_retries=max_retries, retry_exceptions=False)(_task)
+
+    def map(self, fn: Callable[[S, T], R], shared: S, items: Sequence[T]) -> list[R]:
+        ray = self._ray
+        shared_ref = ray.put(shared)
+        limit = self.workers or len(items) or 1
+        refs: list[Any] = []
+        out: list[R] = []
+        try:
+            for item in items:
+                if len(refs) - len(out) >= limit:
+                    out.append(ray.get(refs[len(out)]))
+                refs.append(self._remote.remote(fn, shared_ref, item))
+            out.extend(ray.get(refs[len(out) :]))
+        except ray.exceptions.WorkerCrashedError as exc:
+            raise IslandFailed(
+                f"A tile's Ray worker died {self.max_retries + 1} times ({exc}): check the workers' logs for why they are killed (memory?), or raise tiles.max_retries."
+            ) from exc
+        except ray.exceptions.RayTaskError as exc:
+            raise exc.as_instanceof_cause() from None
+        except ray.exceptions.RayError as exc:
+            raise IslandFailed(f"A Ray tile task failed: {exc}") from exc
+        return out
+
+    def close(self) -> None:
+        if self._started:
+            self._ray.shutdown()
+
+
+#: Where tiles run: the pure-Python runner and the thread one share a class, Ray's is apart.
+TaskRunner = InProcessTasks | RayTasks
+
+
+def make_tasks(name: str, workers: int = 0, max_retries: int = 3, **options: Any) -> TaskRunner:
+    """The task runner matching ``optimizer.backend``."""
+    if name == "ray":
+        return RayTasks(workers, max_retries, **options)
+    if name == "threads":
+        return ThreadTasks(workers)
+    return InProcessTasks()

@@ -9,6 +9,11 @@ generator's state.  Where the operators draw a subset (the slots and donors of a
 the cameras to mutate) the kernel takes the members with the smallest random keys, which is a
 uniform draw without replacement as ``Generator.choice`` is.
 
+The crossover's region is the far side of a random line, or a disc of
+``exchange_radius_m`` about a random point; cameras both parents hold exactly take no part, and
+a changed slot whose pose would repeat another camera's keeps the mother's (``_keep_distinct``),
+so a child has no two photos of one pose when its mother has none.
+
 A camera passed from the father keeps the father's decoded pose, bytes and all, so its cached
 visibility is found again; only mutated cameras are decoded, with the arithmetic of
 ``TerrainGrid.height_at`` and ``Problem.decode``, so the pose is the one they give.
@@ -53,9 +58,12 @@ class BreedSettings(Protocol):
     @property
     def mutation_cameras(self) -> int: ...
 
+    @property
+    def exchange_radius_m(self) -> float: ...
+
 
 def uniforms_per_child(n_cam: int, k: int, cameras: int) -> int:
-    """Random numbers one child takes: two tournaments, the crossover's coin, line and two sets
+    """Random numbers one child takes: two tournaments, the crossover's coin, region and two sets
     of keys, the mutation's coin, keys and two per gene of each mutated camera."""
     return 2 * k + 1 + 3 + 2 * n_cam + 1 + n_cam + 2 * GENES * cameras
 
@@ -108,6 +116,75 @@ def _snap(
 
 
 @jit
+def _in_exchange(cx: float, cy: float, x: float, y: float, nx: float, ny: float, radius: float) -> bool:
+    """Whether a camera at (cx, cy) is in the exchanged region: the disc of ``radius`` about
+    (x, y), or with ``radius`` 0 the far side of the line through (x, y) of normal (nx, ny)."""
+    if radius > 0.0:
+        return (cx - x) * (cx - x) + (cy - y) * (cy - y) <= radius * radius
+    return not ((cx - x) * nx + (cy - y) * ny > 0.0)
+
+
+@jit
+def _same_pose(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> bool:
+    """Whether two genomes' (or poses') rows hold the same camera, gene for gene."""
+    for gene in range(GENES):
+        if a[gene] != b[gene]:
+            return False
+    return True
+
+
+@jit
+def _drop_shared(
+    mother: npt.NDArray[np.float64], father: npt.NDArray[np.float64], slots: npt.NDArray[np.bool_], donors: npt.NDArray[np.bool_]
+) -> None:
+    """Take out of ``slots`` and ``donors`` the cameras both parents hold exactly: a donated
+    copy of a camera the mother keeps elsewhere would be a repeated photo."""
+    n_cam = mother.shape[0]
+    for i in range(n_cam):
+        for j in range(n_cam):
+            if _same_pose(mother[i], father[j]):
+                slots[i] = False
+                donors[j] = False
+
+
+@jit
+def _repeats(poses: npt.NDArray[np.float64], i: int) -> bool:
+    """Whether camera ``i`` of ``poses`` has exactly the pose of another."""
+    for j in range(poses.shape[0]):
+        if j == i:
+            continue
+        if _same_pose(poses[i], poses[j]):
+            return True
+    return False
+
+
+@jit
+def _keep_distinct(
+    child: npt.NDArray[np.float64],
+    child_poses: npt.NDArray[np.float64],
+    child_ids: npt.NDArray[np.int64],
+    mother: npt.NDArray[np.float64],
+    mother_poses: npt.NDArray[np.float64],
+    mother_ids: npt.NDArray[np.int64],
+) -> None:
+    """Give back the mother's camera in every changed slot whose pose repeats another camera's,
+    in slot order until none does (``operators.keep_distinct``): a mutation clipped or snapped
+    onto a camera already there, or a crossover's donor, is no new photo.  A mother without
+    repeats so gives a child without repeats."""
+    n_cam = child.shape[0]
+    again = True
+    while again:
+        again = False
+        for i in range(n_cam):
+            if _same_pose(child[i], mother[i]) or not _repeats(child_poses, i):
+                continue
+            child[i] = mother[i]
+            child_poses[i] = mother_poses[i]
+            child_ids[i] = mother_ids[i]
+            again = True
+
+
+@jit
 def breed(
     genomes: npt.NDArray[np.float64],
     poses: npt.NDArray[np.float64],
@@ -122,6 +199,7 @@ def breed(
     p_mutation: float,
     a: float,
     cameras: int,
+    radius: float,
     z: npt.NDArray[np.float64],
     x0: float,
     y0: float,
@@ -164,8 +242,9 @@ def breed(
             far_m = np.zeros(n_cam, np.bool_)
             far_f = np.zeros(n_cam, np.bool_)
             for i in range(n_cam):
-                far_m[i] = not ((genomes[mother, i, 0] - x) * nx + (genomes[mother, i, 1] - y) * ny > 0.0)
-                far_f[i] = not ((genomes[father, i, 0] - x) * nx + (genomes[father, i, 1] - y) * ny > 0.0)
+                far_m[i] = _in_exchange(genomes[mother, i, 0], genomes[mother, i, 1], x, y, nx, ny, radius)
+                far_f[i] = _in_exchange(genomes[father, i, 0], genomes[father, i, 1], x, y, nx, ny, radius)
+            _drop_shared(genomes[mother], genomes[father], far_m, far_f)
             slots = everyone[far_m]
             donors = everyone[far_f]
             n = min(slots.size, donors.size)
@@ -211,11 +290,9 @@ def breed(
                 child_poses[c, i, 2] = _height_at(z, x0, y0, cell, children[c, i, 0], children[c, i, 1]) + children[c, i, 2]
                 if not math.isnan(heading) and children[c, i, 4] <= NEAR_NADIR_DEG:
                     child_poses[c, i, 3] = heading
+        _keep_distinct(children[c], child_poses[c], child_ids[c], genomes[mother], poses[mother], ids[mother])
         for i in range(n_cam):
-            same = True
-            for gene in range(GENES):
-                if children[c, i, gene] != genomes[mother, i, gene]:
-                    same = False
+            same = _same_pose(children[c, i], genomes[mother, i])
             changed[c, i] = not same
             if same:
                 child_ids[c, i] = ids[mother, i]
@@ -259,6 +336,7 @@ def breed_children(
         settings.p_mutation,
         a,
         cameras,
+        float(settings.exchange_radius_m),
         t.heights_m,
         float(t.x0_m),
         float(t.y0_m),

@@ -17,6 +17,14 @@ The lattice (``candidate_lattice``): height levels within the job's bounds, a fa
 ``OBLIQUE_PITCHES`` on ``YAWS`` headings plus the AOI's edge directions; and for sites with
 walls, photos looking at wall samples along their normals.  Candidate visibility is computed
 once by the visibility kernel (threads: it releases the GIL) and kept as one CSR table.
+
+Survey scale: every step costs what the chosen photo touches, not what the network holds.
+The network grows in place (``GrowingNetwork``: no copy of the site's counts per photo, no
+table of every pair of photos, partner counts kept as photos are added), a gain walks only the
+photos sharing samples with its candidate, the candidates to score again come from the
+inverse table, and the finished network is scored once.  Measured on the tiled Minnesota
+terrain (``benchmarks/terrain.py``), the gains scored per photo stay about constant from 64 to
+1,000 photos.
 """
 
 from __future__ import annotations
@@ -36,7 +44,15 @@ from voar.grid import longest_edge_angle_deg
 from voar.kernels import reconstruction as rc
 from voar.kernels._jit import jit
 from voar.kernels.evaluator import Evaluator
-from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics, fixed_term, sample_score
+from voar.kernels.fitness import (
+    OBJECTIVE_COVERAGE,
+    OBJECTIVE_RECONSTRUCTION,
+    SCORE_SCALE,
+    add_views,
+    coverage_metrics,
+    fixed_term,
+    sample_score,
+)
 from voar.kernels.parallax import any_close, close_pairs, component_of, redundant_views
 from voar.kernels.reconstruction import camera_sky
 from voar.kernels.visibility import camera_axes, camera_views, shared_centre_views
@@ -47,7 +63,6 @@ if TYPE_CHECKING:
     from voar.camera import Camera
     from voar.kernels.evaluator import NetworkState
     from voar.kernels.scene import Scene
-    from voar.kernels.visibility import CameraViews
     from voar.site import Site
 
 #: A queue entry of ``greedy``: (-gain, -coverage gain, candidate, round scored, version).
@@ -83,9 +98,12 @@ class Candidates:
         The same decoded (absolute height, the site heading where the job fixes one).
     indptr : (m + 1,) int64
         Candidate c sees samples ``index[indptr[c]:indptr[c + 1]]``.
-    index : int32, sector : int8, dist_m : float64
-        Seen samples and azimuth sectors, candidate after candidate; distances only for the
-        reconstruction objective (else empty).
+    index : int32, sector : int8
+        Seen samples and azimuth sectors, candidate after candidate.
+    surface_views : (m,) int64, depth_m : (m,) float64
+        Surface samples (positive weight) each candidate sees and their mean distance, as
+        the reconstruction objective's photo tables hold them (else 0).  A candidate's
+        distances enter that objective only through this mean, so they are not kept.
     sky : (m,) int32
         Sky rays of each candidate (reconstruction objective; else 0).
     """
@@ -95,7 +113,8 @@ class Candidates:
     indptr: np.ndarray
     index: np.ndarray
     sector: np.ndarray
-    dist_m: np.ndarray
+    surface_views: np.ndarray
+    depth_m: np.ndarray
     sky: np.ndarray
 
     @property
@@ -104,7 +123,8 @@ class Candidates:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.genomes, self.poses, self.indptr, self.index, self.sector, self.dist_m, self.sky))
+        arrays = (self.genomes, self.poses, self.indptr, self.index, self.sector, self.surface_views, self.depth_m, self.sky)
+        return sum(a.nbytes for a in arrays)
 
 
 def height_levels(problem: Problem) -> npt.NDArray[np.float64]:
@@ -216,9 +236,21 @@ def candidate_views(scene: Scene, problem: Problem, genomes: npt.NDArray[np.floa
     spot = spot.ravel()
     members = np.split(np.argsort(spot, kind="stable"), np.cumsum(per_spot)[:-1]) if len(poses) else []
 
-    def one_spot(ks: npt.NDArray[np.intp]) -> list[tuple[CameraViews, int]]:
+    weight = scene.weight
+
+    def one_spot(ks: npt.NDArray[np.intp]) -> list[tuple[npt.NDArray[np.int32], npt.NDArray[np.int8], int, float, int]]:
         cams = shared_centre_views(scene, poses[ks]) if len(ks) > 1 else [camera_views(scene, poses[ks[0]])]
-        return [(cam, camera_sky(scene, poses[k]) if pairs else 0) for k, cam in zip(ks, cams)]
+        out = []
+        for k, cam in zip(ks, cams):
+            n_surface, depth = 0, 0.0
+            if pairs:
+                # As the objective's photo tables take them (``PairState.add``), bit for bit.
+                surface = weight[cam.index] > 0
+                n_surface = int(surface.sum())
+                depth = float(cam.dist_m[surface].mean()) if n_surface else 0.0
+            # Only what the table keeps outlives the spot: the distances are dropped here.
+            out.append((cam.index, cam.sector, n_surface, depth, camera_sky(scene, poses[k]) if pairs else 0))
+        return out
 
     if threads > 1 and len(members) > 1:
         with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="voar-greedy") as pool:
@@ -229,19 +261,26 @@ def candidate_views(scene: Scene, problem: Problem, genomes: npt.NDArray[np.floa
     for ks, views in zip(members, by_spot):
         for k, item in zip(ks, views):
             found[k] = item
-    counts = np.array([cam.n for cam, _ in found], np.int64)
-    indptr = np.concatenate([[0], np.cumsum(counts)])
-    cat = lambda name, dtype: np.concatenate([getattr(cam, name) for cam, _ in found]).astype(dtype) if found else np.zeros(0, dtype)  # noqa: E731
-    # Distances only feed the reconstruction objective's photo depths (kept exact, as the evaluator's).
-    dist = cat("dist_m", np.float64) if pairs else np.zeros(0)
+    del by_spot
+    counts = np.array([item[0].shape[0] for item in found], np.int64)
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    index = np.empty(int(indptr[-1]), np.int32)
+    sector = np.empty(int(indptr[-1]), np.int8)
+    # Filled in place, each spot's arrays released as they are copied, so the table and
+    # the per-camera arrays are not all held at once.
+    for k in range(len(found)):
+        index[indptr[k] : indptr[k + 1]] = found[k][0]
+        sector[indptr[k] : indptr[k + 1]] = found[k][1]
+        found[k] = found[k][2:]
     return Candidates(
         genomes=genomes,
         poses=poses,
         indptr=indptr,
-        index=cat("index", np.int32),
-        sector=cat("sector", np.int8),
-        dist_m=dist,
-        sky=np.array([s for _, s in found], np.int32),
+        index=index,
+        sector=sector,
+        surface_views=np.array([item[0] for item in found], np.int64),
+        depth_m=np.array([item[1] for item in found], np.float64),
+        sky=np.array([item[2] for item in found], np.int32),
     )
 
 
@@ -387,18 +426,19 @@ def view_gains(
 
 
 @jit
-def pair_gain(
+def _pair_gain_core(
     index: npt.NDArray[np.int32],
-    dist: npt.NDArray[np.float64],
+    c_views: int,
+    c_depth: float,
     sky_c: int,
     c_pos: npt.NDArray[np.float64],
     c_axes: npt.NDArray[np.float64],
     views: npt.NDArray[np.int32],
     slots: npt.NDArray[np.int16],
     pair_q: npt.NDArray[np.int64],
+    value: npt.NDArray[np.int64],
     n_views: npt.NDArray[np.int64],
     depth: npt.NDArray[np.float64],
-    active: npt.NDArray[np.bool_],
     partners: npt.NDArray[np.int64],
     cam_pos: npt.NDArray[np.float64],
     cam_axes: npt.NDArray[np.float64],
@@ -411,32 +451,29 @@ def pair_gain(
     n_cam: int,
     partner_sum: int,
     sky_sum: int,
+    shared_c: npt.NDArray[np.int64],
+    touched: npt.NDArray[np.int64],
+    pair_w: npt.NDArray[np.float64],
+    axes_w: npt.NDArray[np.float64],
 ) -> float:
-    """Exact change of the reconstruction objective (``reconstruction.network_score``) if a
-    camera at ``c_pos`` seeing ``index`` (distances ``dist``, ``sky_c`` sky rays) were added:
-    its pairs' credit on its samples, its own partners and those it gives others, its sky, and
-    the photo terms spread over one photo more."""
-    n = cam_pos.shape[0]
-    shared_c = np.zeros(n, np.int64)
-    c_views = 0
-    dsum = 0.0
+    """``pair_gain`` with scratch (per camera handle, zero on entry and left zero): its work
+    follows the cameras sharing samples with the candidate, not all the network's."""
+    m = 0
     for k in range(index.shape[0]):
         i = index[k]
         if weight[i] > 0.0:
-            c_views += 1
-            dsum += dist[k]
             for s in range(views[i]):
-                shared_c[slots[i, s]] += 1
-    c_depth = dsum / c_views if c_views else 0.0
-    pair_w = np.zeros(n)
-    axes_w = np.zeros(n)
-    for b in range(n):
-        if shared_c[b] > 0 and rc.stereo_pair_of(
-            c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_c[b]
-        ):
+                b = slots[i, s]
+                if shared_c[b] == 0:
+                    touched[m] = b
+                    m += 1
+                shared_c[b] += 1
+    for t in range(m):
+        b = touched[t]
+        if rc.stereo_pair_of(c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], n_views[b], depth[b], shared_c[b]):
             pair_w[b] = rc.pair_weight(c_pos, c_axes, cam_pos[b], cam_axes[b])
             axes_w[b] = rc.axes_weight(c_axes, cam_axes[b])
-    delta = 0.0
+    delta = 0
     for k in range(index.shape[0]):
         i = index[k]
         w = weight[i]
@@ -460,35 +497,375 @@ def pair_gain(
                         table,
                     )
             if add > 0:
-                old = pair_q[i]
-                before = rc.sample_value(old / rc.Q_SCALE) if old > 0 else 0.0
-                delta += w * (rc.sample_value((old + add) / rc.Q_SCALE) - before)
+                delta += rc.credit_of(w, pair_q[i] + add, 1) - value[i]
         elif w < 0.0 and views[i] == 0:
-            delta += w
+            delta += rc.credit_of(w, 0, 1)
+    # Partners are counted up to two, so the order the cameras are met in does not matter.
     own = 0
     given = 0
-    for b in range(n):
-        if not active[b] or shared_c[b] == 0:
-            continue
+    for t in range(m):
+        b = touched[t]
         if own < 2 and rc.is_partner(c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], shared_c[b]):
             own += 1
         if partners[b] < 2 and rc.is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], c_pos, c_axes, shared_c[b]):
             given += 1
+        shared_c[b] = 0
+        pair_w[b] = 0.0
+        axes_w[b] = 0.0
     rays = rc.SKY_RAYS * rc.SKY_RAYS
     before = (rc.PARTNER_WEIGHT * partner_sum / 2.0 - rc.SKY_WEIGHT * sky_sum / rays) * total_w / n_cam if n_cam else 0.0
     after = (rc.PARTNER_WEIGHT * (partner_sum + own + given) / 2.0 - rc.SKY_WEIGHT * (sky_sum + sky_c) / rays) * total_w / (n_cam + 1)
-    return delta + after - before
+    return delta / rc.CREDIT_SCALE + after - before
 
 
 @jit
-def touching(
-    index: npt.NDArray[np.int32], inv_ptr: npt.NDArray[np.int64], inv_cand: npt.NDArray[np.int32], mark: npt.NDArray[np.int64], stamp: int
+def pair_gain(
+    index: npt.NDArray[np.int32],
+    c_views: int,
+    c_depth: float,
+    sky_c: int,
+    c_pos: npt.NDArray[np.float64],
+    c_axes: npt.NDArray[np.float64],
+    views: npt.NDArray[np.int32],
+    slots: npt.NDArray[np.int16],
+    pair_q: npt.NDArray[np.int64],
+    value: npt.NDArray[np.int64],
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    partners: npt.NDArray[np.int64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    weight: npt.NDArray[np.float64],
+    far: float,
+    table: npt.NDArray[np.float64],
+    total_w: float,
+    n_cam: int,
+    partner_sum: int,
+    sky_sum: int,
+) -> float:
+    """Exact change of the reconstruction objective (``reconstruction.score_of``) if a
+    camera at ``c_pos`` seeing ``index`` (``c_views`` surface samples at mean distance
+    ``c_depth``, ``sky_c`` sky rays) were added: its pairs' credit on its samples, its own
+    partners and those it gives others, its sky, and the photo terms spread over one photo
+    more.  The per-camera tables (``cam_pos`` ...) are indexed by the handles in ``slots``;
+    ``value`` holds each surface sample's ``reconstruction.surface_credits`` of ``pair_q``, so that a
+    gain evaluates the concave credit only at the sums it would reach."""
+    n = cam_pos.shape[0]
+    return _pair_gain_core(
+        index,
+        c_views,
+        c_depth,
+        sky_c,
+        c_pos,
+        c_axes,
+        views,
+        slots,
+        pair_q,
+        value,
+        n_views,
+        depth,
+        partners,
+        cam_pos,
+        cam_axes,
+        xyz,
+        normal,
+        weight,
+        far,
+        table,
+        total_w,
+        n_cam,
+        partner_sum,
+        sky_sum,
+        np.zeros(n, np.int64),
+        np.empty(n, np.int64),
+        np.zeros(n),
+        np.zeros(n),
+    )
+
+
+@jit
+def pair_gains(
+    ks: npt.NDArray[np.integer],
+    indptr: npt.NDArray[np.int64],
+    index: npt.NDArray[np.int32],
+    sector: npt.NDArray[np.int8],
+    surface_views: npt.NDArray[np.int64],
+    depth_m: npt.NDArray[np.float64],
+    sky: npt.NDArray[np.int32],
+    cand_pos: npt.NDArray[np.float64],
+    cand_axes: npt.NDArray[np.float64],
+    views: npt.NDArray[np.int32],
+    sector_counts: npt.NDArray[np.int16],
+    occupied: npt.NDArray[np.int8],
+    slots: npt.NDArray[np.int16],
+    pair_q: npt.NDArray[np.int64],
+    value: npt.NDArray[np.int64],
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    partners: npt.NDArray[np.int64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    weight: npt.NDArray[np.float64],
+    far: float,
+    table: npt.NDArray[np.float64],
+    total_w: float,
+    n_cam: int,
+    partner_sum: int,
+    sky_sum: int,
+    min_views: int,
+    views_cap: int,
+    n_sectors: int,
+    gain: npt.NDArray[np.float64],
+    cover: npt.NDArray[np.float64],
 ) -> None:
-    """mark[k] = stamp for every candidate k sharing a sample with ``index``."""
+    """``pair_gain`` of candidates ``ks`` into gain[t], and their coverage-objective gain
+    (``view_gain``) into cover[t]."""
+    n = cam_pos.shape[0]
+    shared_c = np.zeros(n, np.int64)
+    touched = np.empty(n, np.int64)
+    pair_w = np.zeros(n)
+    axes_w = np.zeros(n)
+    every_view_counts = np.zeros(0, np.int32)
+    for t in range(ks.shape[0]):
+        k = ks[t]
+        seen = index[indptr[k] : indptr[k + 1]]
+        gain[t] = _pair_gain_core(
+            seen,
+            surface_views[k],
+            depth_m[k],
+            sky[k],
+            cand_pos[k],
+            cand_axes[k],
+            views,
+            slots,
+            pair_q,
+            value,
+            n_views,
+            depth,
+            partners,
+            cam_pos,
+            cam_axes,
+            xyz,
+            normal,
+            weight,
+            far,
+            table,
+            total_w,
+            n_cam,
+            partner_sum,
+            sky_sum,
+            shared_c,
+            touched,
+            pair_w,
+            axes_w,
+        )
+        cover[t] = (
+            _gain_fixed(
+                seen,
+                sector[indptr[k] : indptr[k + 1]],
+                every_view_counts,
+                views,
+                sector_counts,
+                occupied,
+                weight,
+                min_views,
+                views_cap,
+                OBJECTIVE_COVERAGE,
+                n_sectors,
+            )
+            / SCORE_SCALE
+        )
+
+
+@jit
+def _grow_pairs(
+    index: npt.NDArray[np.int32],
+    h: int,
+    views: npt.NDArray[np.int32],
+    slots: npt.NDArray[np.int16],
+    pair_q: npt.NDArray[np.int64],
+    value: npt.NDArray[np.int64],
+    n_views: npt.NDArray[np.int64],
+    depth: npt.NDArray[np.float64],
+    partners: npt.NDArray[np.int64],
+    cam_pos: npt.NDArray[np.float64],
+    cam_axes: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    normal: npt.NDArray[np.float64],
+    weight: npt.NDArray[np.float64],
+    far: float,
+    table: npt.NDArray[np.float64],
+    shared_c: npt.NDArray[np.int64],
+    touched: npt.NDArray[np.int64],
+    pair_w: npt.NDArray[np.float64],
+    axes_w: npt.NDArray[np.float64],
+) -> int:
+    """Add camera handle ``h`` (its row of the per-camera tables filled) to the pair sums,
+    the slots and the partner counts, as ``reconstruction.add_pairs`` and
+    ``reconstruction.PairState.partners`` would leave them, without a matrix of every pair's
+    overlap: only the cameras sharing samples with it change.  Returns the change of the
+    partner counts' sum.  ``views`` are counted before this camera (the caller adds it after);
+    ``value`` follows ``pair_q`` (``pair_gain``)."""
+    m = 0
+    for k in range(index.shape[0]):
+        i = index[k]
+        if weight[i] > 0.0:
+            for s in range(views[i]):
+                b = slots[i, s]
+                if shared_c[b] == 0:
+                    touched[m] = b
+                    m += 1
+                shared_c[b] += 1
+    for t in range(m):
+        b = touched[t]
+        if rc.stereo_pair(h, b, shared_c[b], n_views, depth, cam_pos, cam_axes):
+            pair_w[b] = rc.pair_weight(cam_pos[h], cam_axes[h], cam_pos[b], cam_axes[b])
+            axes_w[b] = rc.axes_weight(cam_axes[h], cam_axes[b])
+    for k in range(index.shape[0]):
+        i = index[k]
+        count = views[i]
+        old = pair_q[i]
+        for s in range(count):
+            b = slots[i, s]
+            if pair_w[b] > 0.0:
+                pair_q[i] += rc.pair_credit(
+                    xyz[i, 0],
+                    xyz[i, 1],
+                    xyz[i, 2],
+                    normal[i, 0],
+                    normal[i, 1],
+                    normal[i, 2],
+                    cam_pos[h],
+                    cam_pos[b],
+                    pair_w[b],
+                    axes_w[b],
+                    far,
+                    table,
+                )
+        if pair_q[i] != old:
+            value[i] = rc.credit_of(weight[i], pair_q[i], 1) if weight[i] > 0.0 else 0
+        slots[i, count] = h
+    own = 0
+    given = 0
+    for t in range(m):
+        b = touched[t]
+        if own < 2 and rc.is_partner(cam_pos[h], cam_axes[h], n_views[h], depth[h], cam_pos[b], cam_axes[b], shared_c[b]):
+            own += 1
+        if partners[b] < 2 and rc.is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], cam_pos[h], cam_axes[h], shared_c[b]):
+            partners[b] += 1
+            given += 1
+        shared_c[b] = 0
+        pair_w[b] = 0.0
+        axes_w[b] = 0.0
+    partners[h] = own
+    return own + given
+
+
+@jit
+def touched_candidates(
+    index: npt.NDArray[np.int32], inv_ptr: npt.NDArray[np.int64], inv_cand: npt.NDArray[np.int32], mark: npt.NDArray[np.int64], stamp: int
+) -> npt.NDArray[np.int64]:
+    """The candidates sharing a sample with ``index``, ascending (``mark`` holds, per
+    candidate, the last stamp it was found with: pass a new stamp each call)."""
+    out = np.empty(mark.shape[0], np.int64)
+    m = 0
     for t in range(index.shape[0]):
         i = index[t]
         for j in range(inv_ptr[i], inv_ptr[i + 1]):
-            mark[inv_cand[j]] = stamp
+            k = inv_cand[j]
+            if mark[k] != stamp:
+                mark[k] = stamp
+                out[m] = k
+                m += 1
+    return np.sort(out[:m])
+
+
+class GrowingNetwork:
+    """The greedy's network, grown in place one candidate at a time.
+
+    The counts the gains read (views, sectors, and under the reconstruction objective the
+    pair sums, slots and per-photo tables, the partner counts and their sums) as the
+    evaluator's ``NetworkState`` holds them for the same photos, each addition costing what
+    the photo sees: no copy of the site's arrays and no table of every pair of photos.
+    Its score is not kept; the greedy scores the finished network once.
+    """
+
+    def __init__(self, scene: Scene, capacity: int) -> None:
+        n, cap = scene.n, max(int(capacity), 1)
+        self.scene = scene
+        self.views = np.zeros(n, np.int32)
+        self.sector_counts = np.zeros((n, scene.sectors), np.int16)
+        self.occupied = np.zeros(n, np.int8)
+        self.keys: list[bytes] = []
+        self.pairs = self if scene.objective == OBJECTIVE_RECONSTRUCTION else None
+        self.slots = np.full((n if self.pairs is not None else 0, rc.PairState.SLOT_STEP), -1, np.int16)
+        self.pair_q = np.zeros(n if self.pairs is not None else 0, np.int64)
+        self.value = np.zeros(self.pair_q.shape[0], np.int64)
+        self.cam_pos = np.zeros((cap, 3))
+        self.cam_axes = np.zeros((cap, 9))
+        self.n_views = np.zeros(cap, np.int64)
+        self.depth = np.zeros(cap)
+        self.sky = np.zeros(cap, np.int64)
+        self.active = np.zeros(cap, np.bool_)
+        self.partner_counts = np.zeros(cap, np.int64)
+        self.partner_sum = 0
+        self.sky_sum = 0
+        self._scratch = (np.zeros(cap, np.int64), np.empty(cap, np.int64), np.zeros(cap), np.zeros(cap))
+
+    def partners(self) -> npt.NDArray[np.int64]:
+        """(capacity,) stereo partners of each photo, capped at 2 (``PairState.partners``)."""
+        return self.partner_counts
+
+    def add(self, cands: Candidates, c: int, axes: npt.NDArray[np.float64]) -> None:
+        """Add candidate ``c`` (its camera axes ``axes``)."""
+        lo, hi = cands.indptr[c], cands.indptr[c + 1]
+        index, sector = cands.index[lo:hi], cands.sector[lo:hi]
+        h = len(self.keys)
+        if h >= self.active.shape[0]:
+            raise ValueError(f"the greedy's network holds at most {self.active.shape[0]} photos")
+        if self.pairs is not None:
+            if h >= np.iinfo(np.int16).max:
+                raise ValueError("too many cameras for the reconstruction objective's slot table")
+            if hi > lo:
+                need = int(self.views[index].max()) + 1
+                if need > self.slots.shape[1]:
+                    extra = -(-(need - self.slots.shape[1]) // rc.PairState.SLOT_STEP) * rc.PairState.SLOT_STEP
+                    self.slots = np.pad(self.slots, ((0, 0), (0, extra)), constant_values=-1)
+            s = self.scene
+            self.cam_pos[h] = cands.poses[c, :3]
+            self.cam_axes[h] = axes
+            self.n_views[h] = cands.surface_views[c]
+            self.depth[h] = cands.depth_m[c]
+            self.sky[h] = cands.sky[c]
+            self.active[h] = True
+            self.partner_sum += int(
+                _grow_pairs(
+                    index,
+                    h,
+                    self.views,
+                    self.slots,
+                    self.pair_q,
+                    self.value,
+                    self.n_views,
+                    self.depth,
+                    self.partner_counts,
+                    self.cam_pos,
+                    self.cam_axes,
+                    s.xyz,
+                    s.normal,
+                    s.weight,
+                    s.far_m,
+                    rc.PARALLAX,
+                    *self._scratch,
+                )
+            )
+            self.sky_sum += int(cands.sky[c])
+        add_views(index, sector, 1, self.views, self.sector_counts, self.occupied)
+        self.keys.append(cands.poses[c].tobytes())
 
 
 @dataclass(frozen=True)
@@ -524,16 +901,22 @@ class Gains:
         self.evaluator = Evaluator(scene) if scene.parallax_radius_m > 0.0 and not self.pairs else None
         self.cand_xyz = np.ascontiguousarray(cands.poses[:, :3])
 
-    def on(self, state: NetworkState) -> None:
+    def on(self, state: NetworkState | GrowingNetwork) -> None:
         """Score gains against ``state`` from now on."""
         self.state = state
         if self.evaluator is not None:
             self.chosen_poses = np.array([np.frombuffer(k, np.float64) for k in state.keys]).reshape(len(state.keys), 5)
         if self.pairs:
             assert state.pairs is not None, "the reconstruction objective's states carry their pairs"
-            self.partners = state.pairs.partners()
-            self.partner_sum = int(self.partners.sum())
-            self.sky_sum = int(state.pairs.sky.sum())
+            if isinstance(state, GrowingNetwork):
+                # Kept as photos are added: reading them costs nothing per photo.
+                self.partners, self.partner_sum, self.sky_sum = state.partner_counts, state.partner_sum, state.sky_sum
+                self.values = state.value
+            else:
+                self.values = rc.surface_credits(state.pairs.pair_q, self.scene.weight)
+                self.partners = state.pairs.partners()
+                self.partner_sum = int(self.partners.sum())
+                self.sky_sum = int(state.pairs.sky.sum())
 
     def of(self, c: int) -> tuple[float, float]:
         """(objective gain, coverage-objective gain) of adding candidate c."""
@@ -548,16 +931,17 @@ class Gains:
             p = st.pairs
             gain = pair_gain(
                 index,
-                cands.dist_m[lo:hi],
+                int(cands.surface_views[c]),
+                float(cands.depth_m[c]),
                 int(cands.sky[c]),
                 cands.poses[c, :3],
                 self.axes[c],
                 st.views,
                 p.slots,
                 p.pair_q,
+                self.values,
                 p.n_views,
                 p.depth,
-                p.active,
                 self.partners,
                 p.cam_pos,
                 p.cam_axes,
@@ -583,8 +967,7 @@ class Gains:
         """(objective gains, coverage-objective gains) of candidates ``ks``: under the
         count-based objectives in compiled batches (on ``threads``), else one by one."""
         if self.pairs:
-            both = np.array([self.of(int(k)) for k in ks]).reshape(len(ks), 2)
-            return both[:, 0], both[:, 1]
+            return self._many_pairs(np.ascontiguousarray(ks, np.int64), threads)
         s, st, cands = self.scene, self.state, self.cands
         self.evaluations += len(ks)
         gain, cover, near = np.empty(len(ks)), np.empty(len(ks)), np.empty(len(ks), np.int8)
@@ -625,6 +1008,77 @@ class Gains:
             lo, hi = cands.indptr[k], cands.indptr[k + 1]
             gain[t], cover[t] = self._near_gain(k, cands.index[lo:hi], cands.sector[lo:hi])
         return gain, cover
+
+    def _many_pairs(self, ks: npt.NDArray[np.int64], threads: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """``many`` under the reconstruction objective: each gain is independent of the
+        others, so threads split ``ks`` into runs and the gains are the same on any count."""
+        s, st, cands = self.scene, self.state, self.cands
+        p = st.pairs
+        self.evaluations += len(ks)
+        gain, cover = np.empty(len(ks)), np.empty(len(ks))
+        n_cam = len(st.keys)
+
+        def run(part: slice) -> None:
+            pair_gains(
+                ks[part],
+                cands.indptr,
+                cands.index,
+                cands.sector,
+                cands.surface_views,
+                cands.depth_m,
+                cands.sky,
+                self.cand_xyz,
+                self.axes,
+                st.views,
+                st.sector_counts,
+                st.occupied,
+                p.slots,
+                p.pair_q,
+                self.values,
+                p.n_views,
+                p.depth,
+                self.partners,
+                p.cam_pos,
+                p.cam_axes,
+                s.xyz,
+                s.normal,
+                s.weight,
+                s.far_m,
+                rc.PARALLAX,
+                self.total_w,
+                n_cam,
+                self.partner_sum,
+                self.sky_sum,
+                s.min_views,
+                s.views_cap,
+                s.sectors,
+                gain[part],
+                cover[part],
+            )
+
+        # A gain here costs about a footprint's samples times their views: a few dozen are
+        # worth a thread's start.
+        if threads > 1 and len(ks) >= 32:
+            bounds = np.linspace(0, len(ks), threads + 1).astype(int)
+            list(self._pool(threads).map(run, [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]))
+        else:
+            run(slice(0, len(ks)))
+        return gain, cover
+
+    def _pool(self, threads: int) -> ThreadPoolExecutor:
+        pool = self.__dict__.get("_threads")
+        if pool is None:
+            pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="voar-gains")
+            self.__dict__["_threads"] = pool
+        return pool
+
+    def close(self) -> None:
+        """Release the threads and the evaluator this object holds."""
+        pool = self.__dict__.pop("_threads", None)
+        if pool is not None:
+            pool.shutdown()
+        if self.evaluator is not None:
+            self.evaluator.close()
 
     def _cover(self, index: npt.NDArray[np.int32], sector: npt.NDArray[np.int8]) -> float:
         s, st = self.scene, self.state
@@ -726,7 +1180,11 @@ def greedy(
     ev = Evaluator(scene)
     state = ev.state(np.zeros((0, 5)))
     gains = Gains(scene, cands)
-    gains.on(state)
+    # Under the parallax rule a photo's views count only where they add parallax to its
+    # neighbours', which the evaluator alone tracks; otherwise the network grows in place.
+    growing = GrowingNetwork(scene, n_photos) if gains.evaluator is None else None
+    gains.on(growing if growing is not None else state)
+    score = float(state.score)
     chosen: list[int] = []
     chosen_set: set[int] = set()
     inv_ptr, inv_cand = candidate_inverse(cands, scene.n)
@@ -762,23 +1220,33 @@ def greedy(
         version[c] += 1  # chosen: no entry of it is live any more
         chosen.append(c)
         chosen_set.add(c)
-        state = ev.derive(state, cands.poses[chosen])
-        gains.on(state)
-        fc = coverage_metrics(state.views, scene)["functional_coverage"]
-        curve.append({"photos": len(chosen), "score": float(state.score), "functional_coverage": fc})
+        if growing is not None:
+            growing.add(cands, c, gains.axes[c])
+            gains.on(growing)
+            score -= neg
+            views = growing.views
+        else:
+            state = ev.derive(state, cands.poses[chosen])
+            gains.on(state)
+            score = float(state.score)
+            views = state.views
+        fc = coverage_metrics(views, scene)["functional_coverage"]
+        curve.append({"photos": len(chosen), "score": score, "functional_coverage": fc})
         if target_fc is not None and fc >= target_fc:
             break
         # A candidate's gain changes where it shares samples with the new photo, and may grow
         # there (a partner, a sample's third view): those are scored again now.
         lo, hi = cands.indptr[c], cands.indptr[c + 1]
-        touching(cands.index[lo:hi], inv_ptr, inv_cand, mark, len(chosen))
-        again = np.flatnonzero(mark == len(chosen))
+        again = touched_candidates(cands.index[lo:hi], inv_ptr, inv_cand, mark, len(chosen))
         again = again[[k not in chosen_set for k in again.tolist()]] if again.size else again
         for item in entries(again):
             heapq.heappush(heap, item)
+    if growing is not None and chosen:
+        # The gains summed are the score up to rounding: the network is scored once, exactly.
+        state = ev.state(cands.poses[chosen])
+        curve[-1]["score"] = float(state.score)
     ev.close()
-    if gains.evaluator is not None:
-        gains.evaluator.close()
+    gains.close()
     return GreedyResult(
         genomes=cands.genomes[chosen],
         poses=cands.poses[chosen],

@@ -24,7 +24,7 @@ from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, S
 from voar.optimize.breed import breed_children
 from voar.optimize.generation import PopulationCounts
 from voar.optimize.greedy import candidate_inverse, view_gains
-from voar.optimize.operators import CROSSOVERS, nonuniform_mutation, survivors, tournament
+from voar.optimize.operators import CROSSOVERS, keep_distinct, nonuniform_mutation, redraw_repeats, survivors, tournament
 from voar.optimize.problem import AGL, PITCH, YAW, Problem, X, Y
 
 if TYPE_CHECKING:
@@ -53,6 +53,7 @@ class GASettings:
     mutation_b: float = 0.2
     mutation_cameras: int = 1
     crossover: str = "exchange"
+    exchange_radius_m: float = 0.0
     local_search: float = 0.0
     local_search_proposals: int = 8
     island_variety: str = "none"
@@ -121,8 +122,11 @@ LOCAL_SEARCH_CANDIDATES = 3
 #: Short samples drawn for a local-search move; lattice candidates seeing them are proposed.
 LATTICE_SAMPLES = 4
 
-#: Share of a seed network's cameras drawn again at random in each of its perturbations.
+#: Share of a seed network's cameras drawn again at random in each of its perturbations, and
+#: at most PERTURB_MAX of them: a child differs from its mother in about as many cameras as
+#: their population differs in, and a child costs what its changed cameras see.
 PERTURB_SHARE = 0.1
+PERTURB_MAX = 8
 
 
 def _history_row(
@@ -155,7 +159,7 @@ def new_island(
 ) -> IslandState:
     """A fresh island, unscored: random population, optionally starting with given genomes;
     with ``perturb``, the rest of the population are perturbations of the first seed (each
-    with ``PERTURB_SHARE`` of its cameras, at least one, drawn again), so the island starts
+    with ``PERTURB_SHARE`` of its cameras, at least one and at most ``PERTURB_MAX``, drawn again), so the island starts
     around it rather than among random networks."""
     rng = np.random.Generator(np.random.PCG64(seed_sequence))
     genomes = np.stack([problem.random(rng) for _ in range(settings.population)])
@@ -164,11 +168,12 @@ def new_island(
             genomes[i] = g
         if perturb and len(seed_genomes):
             n_cam = genomes.shape[1]
-            k = max(1, int(round(PERTURB_SHARE * n_cam)))
+            k = min(max(1, int(round(PERTURB_SHARE * n_cam))), PERTURB_MAX)
             for i in range(len(seed_genomes), settings.population):
                 genomes[i] = seed_genomes[0]
                 which = rng.choice(n_cam, size=k, replace=False)
                 genomes[i, which] = problem.random(rng, k)
+    genomes = np.stack([redraw_repeats(rng, g, problem) for g in genomes])
     return IslandState(
         index=index,
         generation=0,
@@ -368,6 +373,8 @@ class IslandRunner:
             if rng.random() < s.p_mutation:
                 child, mutated = nonuniform_mutation(rng, child, problem, generation, s.generations, s.mutation_b, s.mutation_cameras)
                 changed = np.union1d(changed, mutated)
+            if changed.size:
+                child, changed = keep_distinct(child, genomes[mother], problem)
             children[c] = child
             # Only the changed cameras are decoded and re-evaluated; the rest is the mother's.
             poses = parents[mother][2].copy()
@@ -464,7 +471,11 @@ class IslandRunner:
         while len(proposals) < s.local_search_proposals:
             step = rng.normal(0.0, 0.25, 5) * span * shrink
             proposals.append(problem.clip((genome[c] + np.where(problem.free, step, 0.0))[None])[0])
-        return proposals
+        # A proposal repeating another camera's pose (a lattice candidate the network holds)
+        # becomes the camera itself, which never scores higher: the draws stay as they were.
+        others = np.delete(problem.decode(genome), c, axis=0)
+        repeats = [bool(np.all(problem.decode(g[None])[0] == others, axis=1).any()) for g in proposals]
+        return [genome[c].copy() if r else g for g, r in zip(proposals, repeats)]
 
     def _weakest(self, rng: np.random.Generator, state: NetworkState, poses: npt.NDArray[np.float64]) -> tuple[int, NetworkState]:
         """(camera, state without it): of a few cameras drawn at random, the one whose
@@ -557,8 +568,19 @@ class IslandRunner:
         return self.problem.flight.penalty(np.stack([np.asarray(p, np.float64) for p in poses]))
 
     def score(self, island: IslandState) -> IslandState:
-        """Score an unscored population (generation 0) without evolving it."""
-        known = [self._network(g) for g in island.genomes]
+        """Score an unscored population (generation 0) without evolving it.
+
+        Its networks are scored from the first one's state (a seeded population is the seed's
+        perturbations: few cameras differ), which gives the same scores as evaluating each
+        afresh (``Evaluator.derive``)."""
+        known: list[Parent] = []
+        for g in island.genomes:
+            key = g.tobytes()
+            if key in self._states or not known:
+                known.append(self._network(g))
+                continue
+            poses = self.problem.decode(g)
+            known.append((key, self.evaluator.derive(known[0][1], poses), poses))
         scores = np.array([k[1].score for k in known]) - self._flight([k[2] for k in known])
         order = survivors(scores, len(scores))
         self._states = {known[i][0]: (known[i][1], known[i][2]) for i in order}

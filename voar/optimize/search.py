@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from voar.grid import GridPlan
     from voar.kernels.scene import Scene
     from voar.optimize.greedy import Candidates
+    from voar.optimize.tiles import TileGrid
     from voar.site import Site
 
 
@@ -43,12 +44,14 @@ class Search:
     problem: Problem
     photos: dict | None
     timings: dict
+    #: The tile grid, each tile's and each seam's record (``voar.optimize.tiles``), when tiled.
+    tiles: dict | None = None
 
 
 @contextlib.contextmanager
 def open_backend(job: Job, scene: Scene, problem: Problem) -> Iterator[Backend]:
     """The job's island backend, closed (its Ray actors or threads stopped) however the block ends."""
-    backend = make_backend(job.spec.optimizer.backend, scene, problem, GASettings.from_spec(job.spec.optimizer))
+    backend = make_backend(job.spec.optimizer.backend, scene, problem, GASettings.from_spec(job.spec.optimizer), **backend_options(job))
     try:
         yield backend
     finally:
@@ -79,6 +82,11 @@ def optimise(
     greedy_only = spec.optimizer.method == "greedy"
     target = spec.network.target_fc
     t = time.perf_counter()
+    from voar.optimize.tiles import grid_for
+
+    grid = grid_for(job, site, scene)
+    if grid is not None:
+        return tiled_search(job, site, camera, scene, problem, backend, grid, say, work / "checkpoint.pkl", fingerprint, resuming)
     # A resumed run's islands already hold their start; a target search seeds each step.
     seeds = None
     if target is None or greedy_only:
@@ -105,7 +113,7 @@ def optimise(
             camera,
             settings,
             arch,
-            lambda p, s, lattice: make_backend(spec.optimizer.backend, scene, p, s, lattice),
+            lambda p, s, lattice: make_backend(spec.optimizer.backend, scene, p, s, lattice, **backend_options(job)),
             target,
             step_generations(settings.generations, spec.network.target_step_generations),
             threads=threads_for(job),
@@ -133,7 +141,7 @@ def optimise(
         return Search(result=result, problem=problem, photos=photos, timings=timings)
     else:
         say(
-            f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, {settings.generations} generations, "
+            f"optimising {problem.n_cam} photos: {arch.islands} islands x {settings.population}, at most {settings.generations} generations, "
             f"backend {spec.optimizer.backend}"
         )
         result = run_archipelago(
@@ -150,6 +158,74 @@ def optimise(
         )
     timings["optimise"] = time.perf_counter() - t
     return Search(result=result, problem=problem, photos=photos, timings=timings)
+
+
+def tiled_search(
+    job: Job,
+    site: Site,
+    camera: Camera,
+    scene: Scene,
+    problem: Problem,
+    backend: Backend,
+    grid: TileGrid,
+    say: Callable[[str], object],
+    checkpoint: Path | None = None,
+    fingerprint: str = "",
+    resume: bool = False,
+) -> Search:
+    """The site planned in tiles (``voar.optimize.tiles``) on the job's backend's task runner,
+    checkpointed after every phase; the champion is the union of the tiles' networks, scored
+    on the whole site's scene."""
+    from voar.optimize.backends import make_tasks
+    from voar.optimize.tiles import context_for, plan_tiled
+
+    spec = job.spec
+    t = time.perf_counter()
+    ctx = context_for(job, site, camera, scene, problem, grid)
+    say(
+        f"optimising {problem.n_cam} photos in {grid.rows} x {grid.cols} tiles of {grid.width_m:.0f} x {grid.height_m:.0f} m: "
+        f"{spec.optimizer.islands} islands x {spec.optimizer.population} each, backend {spec.optimizer.backend}"
+    )
+    runner = make_tasks(spec.optimizer.backend, spec.tiles.workers, spec.tiles.max_retries)
+    try:
+        plan = plan_tiled(ctx, problem.n_cam, runner, say, checkpoint, fingerprint, resume)
+    finally:
+        runner.close()
+    # The tiles' greedy seeds run inside their tasks, in parallel: their times are each tile's.
+    timings = {"optimise": time.perf_counter() - t}
+    evaluations = sum(r["evaluations"] for r in plan.tiles) + sum(r["evaluations"] for r in plan.seams)
+    genomes = np.stack([plan.genome, plan.seed_genome])
+    states = [IslandState(index=0, generation=0, genomes=g[None], scores=np.full(1, np.nan), rng_state={}) for g in genomes]
+    last, first = backend.score(states)
+    last = dataclasses.replace(last, evaluations=evaluations, generation=spec.optimizer.generations)
+    result = ArchipelagoResult(
+        champion=plan.genome,
+        score=float(last.scores[0]),
+        islands=[last],
+        first=[first],
+        migrations=[],
+        generations=max((r["generations"] for r in plan.tiles), default=0),
+        stopped="tiles",
+        wall_s=plan.wall_s,
+    )
+    tiles = {
+        "rows": grid.rows,
+        "cols": grid.cols,
+        "width_m": grid.width_m,
+        "height_m": grid.height_m,
+        "reach_m": grid.reach_m,
+        "x0": grid.x0,
+        "y0": grid.y0,
+        "evaluations": int(evaluations),
+        "wall_s": plan.wall_s,
+        "tiles": plan.tiles,
+        "seams": plan.seams,
+    }
+    accepted = sum(r["accepted"] for r in plan.seams)
+    say(
+        f"tiles: {len(plan.tiles)} planned, {accepted} of {len(plan.seams)} seams improved, {evaluations:,} evaluations in {plan.wall_s:.1f} s"
+    )
+    return Search(result=result, problem=problem, photos=None, timings=timings, tiles=tiles)
 
 
 def seed_genomes(
@@ -219,5 +295,17 @@ def first_generation_poses(search: Search) -> npt.NDArray[np.float64]:
 
 
 def threads_for(job: Job) -> int:
-    """Threads for work outside the islands: the cores, unless the job runs in one process."""
-    return 1 if job.spec.optimizer.backend == "inprocess" else max(os.cpu_count() or 1, 1)
+    """Threads for work outside the islands: ``optimizer.workers`` or the cores, unless the job
+    runs in one process."""
+    if job.spec.optimizer.backend == "inprocess":
+        return 1
+    return job.spec.optimizer.workers or max(os.cpu_count() or 1, 1)
+
+
+def backend_options(job: Job) -> dict[str, Any]:
+    """``make_backend`` options for ``optimizer.workers``: the thread pool's size, or the CPUs
+    of a Ray instance started here (none: the backend's own default, every core)."""
+    workers, name = job.spec.optimizer.workers, job.spec.optimizer.backend
+    if workers is None or name == "inprocess":
+        return {}
+    return {"threads": workers} if name == "threads" else {"num_cpus": workers}

@@ -44,7 +44,7 @@ SUMMARY_LINE_CHARS = 140
 MIGRATION_STYLE: dict[str, Any] = dict(color="0.45", lw=0.9, ls=":", alpha=0.8, zorder=1)
 
 
-def plot_convergence(history: list[dict], migrations: list[int], path: str | os.PathLike, title: str = "") -> None:
+def plot_convergence(history: list[dict], migrations: list[int], path: str | os.PathLike, title: str = "", objective: str = "") -> None:
     """Write the convergence plot of an island-model run (PNG) atomically.
 
     Parameters
@@ -61,6 +61,9 @@ def plot_convergence(history: list[dict], migrations: list[int], path: str | os.
     title : str
         First line of the figure title (default: "Convergence").  With more than 16 islands
         only the 16 with the best final score are drawn, and the title says so.
+    objective : str
+        The objective the run optimised (the score's name on the top panel), e.g.
+        "reconstruction objective".
 
     Raises
     ------
@@ -110,11 +113,12 @@ def plot_convergence(history: list[dict], migrations: list[int], path: str | os.
         g_max = int(table["generation"].max())
         g_min = int(table["generation"].min())
         ax.set_xlim(g_min - 0.5 if g_min == g_max else g_min, g_max + 0.5 if g_min == g_max else g_max)
-        ax.set_ylabel("score (higher is better)")
-        ax.set_title("score of the best network (solid) and population mean (dashed)", fontsize=10)
+        ax.set_ylabel(f"score, {objective} (higher is better)" if objective else "score (higher is better)")
+        named = f" ({objective})" if objective else ""
+        ax.set_title(f"what the search optimised{named}: score of the best network (solid) and population mean (dashed)", fontsize=10)
         cax.set_ylabel("functional coverage of best (%)")
         cax.set_xlabel("generation")
-        cax.set_title("functional coverage of each island's best network", fontsize=10)
+        cax.set_title("beside it, the functional coverage of each island's best network", fontsize=10)
         lo, hi = 100.0 * table["best_functional_coverage"].min(), 100.0 * table["best_functional_coverage"].max()
         pad = max(1.0, 0.08 * (hi - lo))
         # A little headroom above 100 % so a finished island is not drawn on the frame.

@@ -21,7 +21,7 @@ from voar.errors import StoreError
 from voar.fileio import atomic_path
 from voar.report import figures
 from voar.report.page import AIRCRAFT_SETTINGS, Page, cards, figure, figure_png, paragraph, picture, preformatted, table
-from voar.report.tables import comparison_rows
+from voar.report.tables import OBJECTIVE_LABELS, comparison_rows, objective_line, objective_rows, stop_phrase
 
 if TYPE_CHECKING:
     from voar.camera import Camera
@@ -87,7 +87,7 @@ def build_report(run_dir: Path, summary: dict, site: Site, camera: Camera, job: 
             f"site {site.name}, {camera.label}, {m['photos']} photos",
         ],
     )
-    page.add("summary", _summary(summary))
+    page.add("summary", _summary(summary, spec.fitness.objective))
     page.add("site", _site(site, run_dir))
     home = np.array(summary["route"]["home"], dtype=float)
     labels = [f"sortie {s.index}: {len(s.photos)} photos, {s.time_s / 60:.1f} min" for s in mission.sorties] if mission else []
@@ -95,6 +95,8 @@ def build_report(run_dir: Path, summary: dict, site: Site, camera: Camera, job: 
     page.add("plan3d", figure(figures.plan_3d(site, camera, poses, paths, home, labels), "plan3d-figure", order=1))
     page.add("qa", _qa(site, evaluation, spec.fitness.min_views, run_dir))
     page.add("comparison", _comparison(summary, spec, run_dir))
+    if "tiles" in summary:
+        page.add("tiles", _tiles(summary["tiles"], run_dir))
     page.add("sorties", _sorties(site, mission, paths, summary, spec, run_dir))
     if "privacy" in summary:
         page.add("privacy", _privacy(summary["privacy"], run_dir))
@@ -103,11 +105,12 @@ def build_report(run_dir: Path, summary: dict, site: Site, camera: Camera, job: 
     return page.html()
 
 
-def _summary(summary: dict) -> str:
-    m, g, r = summary["metrics"], summary["grid"]["metrics"], summary["route"]
-    items = [
-        ("functional coverage (≥ views needed)", f"{100 * m['functional_coverage']:.1f}%"),
-        ("the standard grid, same photos", f"{100 * g['functional_coverage']:.1f}%"),
+def _summary(summary: dict, objective: str) -> str:
+    m, r = summary["metrics"], summary["route"]
+    # The objective the search optimised leads: under the reconstruction objective, what it
+    # predicts per surface class; functional coverage beside it, with the grid's.
+    items = [(f"{label}, optimised (grid {grid})", value) for label, value, grid in objective_rows(summary, objective)]
+    items += [
         ("photos", f"{m['photos']}"),
         ("sorties", f"{r['sorties']}"),
         ("flight time", f"{r['flight_time_s'] / 60:.1f} min"),
@@ -115,7 +118,11 @@ def _summary(summary: dict) -> str:
         ("lowest clearance flown", f"{r['min_clearance_m']:.1f} m"),
     ]
     notes = [*summary["site"].get("notes", []), *r.get("notes", [])]
-    return cards(items) + "".join(paragraph(n, "note") for n in notes if n)
+    lead = paragraph(f"Optimised for {objective_line(summary, objective)}.")
+    opt = summary.get("optimizer", {})
+    if opt.get("stopped") not in (None, "greedy"):
+        lead += paragraph(f"The search ran {opt['generations']} generations and {stop_phrase(opt)}.", "note")
+    return lead + cards(items) + "".join(paragraph(n, "note") for n in notes if n)
 
 
 def _site(site: Site, run_dir: Path) -> str:
@@ -218,7 +225,7 @@ def _comparison(summary: dict, spec: JobSpec, run_dir: Path) -> str:
         import pyarrow.parquet as pq
 
         history = pq.read_table(run_dir / "history.parquet")
-    out += figure(figures.convergence(history), "convergence-figure")
+    out += figure(figures.convergence(history, OBJECTIVE_LABELS[spec.fitness.objective]), "convergence-figure")
     out += figure(figures.photos_curve(summary.get("photos")), "photos-figure")
     return out
 
@@ -261,6 +268,40 @@ def _sorties(
         "note",
     )
     return out + picture(_read(run_dir / "profile.png"), "altitude and clearance profile")
+
+
+def _tiles(tiles: dict, run_dir: Path) -> str:
+    """The tile grid and seams (``voar.optimize.tiles``): a picture and a row per tile and seam."""
+    text = paragraph(
+        f"The site was planned in {tiles['rows']} x {tiles['cols']} tiles of {tiles['width_m']:.0f} x {tiles['height_m']:.0f} m, each "
+        f"seeing a halo of {tiles['reach_m']:.0f} m (the far limit) and the cameras of the tiles planned before it; then the cameras within "
+        f"reach of each border were re-optimised with every other camera fixed. {tiles['evaluations']:,} evaluations in {tiles['wall_s']:.1f} s."
+    )
+    tile_rows = [
+        [t["tile"], t["phase"] + 1, t["photos"], t["samples"], t["fixed"], f"{t['score']:.1f}", t["evaluations"], f"{t['wall_s']:.1f}"]
+        for t in tiles["tiles"]
+    ]
+    seam_rows = [
+        [
+            s["seam"],
+            "vertical" if s["vertical"] else "horizontal",
+            s["phase"] + 1,
+            s["photos"],
+            f"{s['before']:.1f}",
+            f"{s['after']:.1f}",
+            "kept" if s["accepted"] else "not kept",
+            f"{s['wall_s']:.1f}",
+        ]
+        for s in tiles["seams"]
+    ]
+    return (
+        text
+        + picture(_read(run_dir / "tiles.png"), "tile grid and seams")
+        + table(
+            ["tile", "phase", "photos", "samples", "fixed cameras", "score", "evaluations", "wall s"], tile_rows, {0, 1, 2, 3, 4, 5, 6, 7}
+        )
+        + table(["seam", "border", "phase", "photos", "score before", "score after", "", "wall s"], seam_rows, {0, 2, 3, 4, 5, 7})
+    )
 
 
 def _privacy(privacy: dict, run_dir: Path) -> str:

@@ -179,8 +179,9 @@ def worst_spots(site: Site, views: np.ndarray, min_views: int, count: int = 10) 
     return spots
 
 
-def convergence(history: pa.Table | None) -> go.Figure | None:
-    """Best functional coverage per generation of every island (``history.parquet``)."""
+def convergence(history: pa.Table | None, objective: str = "") -> go.Figure | None:
+    """The score the search optimised, of every island's best network, per generation
+    (``history.parquet``'s ``best``); ``objective`` names it on the axis."""
     if history is None or history.num_rows == 0:
         return None
     data = history.to_pydict()
@@ -191,7 +192,7 @@ def convergence(history: pa.Table | None) -> go.Figure | None:
         fig.add_trace(
             go.Scatter(
                 x=[data["generation"][i] for i in at],
-                y=[100 * data["best_functional_coverage"][i] for i in at],
+                y=[data["best"][i] for i in at],
                 mode="lines",
                 name=f"island {island}",
             )
@@ -200,7 +201,7 @@ def convergence(history: pa.Table | None) -> go.Figure | None:
         height=340,
         margin={"l": 10, "r": 10, "t": 30, "b": 10},
         xaxis_title="generation",
-        yaxis_title="best functional coverage (%)",
+        yaxis_title=f"best score ({objective})" if objective else "best score",
         title={"text": "convergence", "font": {"size": 13}},
     )
     return fig

@@ -22,13 +22,14 @@ from typing import IO, TYPE_CHECKING, Protocol
 if TYPE_CHECKING:
     import plotly.graph_objects as go
 
-#: (id, title) of every section, in page order; a run without privacy zones omits "privacy".
+#: (id, title) of every section, in page order; a run without privacy zones omits "privacy", an untiled one "tiles".
 SECTIONS = (
     ("summary", "Summary"),
     ("site", "Site"),
     ("plan3d", "3D plan"),
     ("qa", "Coverage check before flight"),
     ("comparison", "Optimised network and standard grid"),
+    ("tiles", "Tiles and seams"),
     ("sorties", "Sorties"),
     ("privacy", "Privacy"),
     ("missions", "Mission files"),

@@ -5,20 +5,72 @@ from __future__ import annotations
 OBJECTIVE_LABELS = {"thesis": "eq. 3.2", "coverage": "coverage objective", "reconstruction": "reconstruction objective"}
 
 
-def comparison_rows(summary: dict, objective: str) -> list[tuple[str, str, str]]:
-    """(measure, optimised network, standard grid) rows of a run's summary."""
+#: How a run's first line names the objective it optimised.
+OBJECTIVE_NAMES = {
+    "thesis": "the thesis objective (eq. 3.2)",
+    "coverage": "the coverage objective",
+    "reconstruction": "the reconstruction objective",
+}
+#: The reconstruction objective's surface classes: metric prefix, label.
+SURFACE_CLASSES = (("ground", "ground"), ("roof", "roofs"), ("wall", "walls"))
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:.1f}%"
+
+
+def objective_line(summary: dict, objective: str) -> str:
+    """The sentence a run leads with: the objective it optimised and what that gives, beside
+    functional coverage: under the reconstruction objective, the surface it predicts a model
+    holds, per class (ground, roofs, walls)."""
+    m = summary["metrics"]
+    said = f"{OBJECTIVE_NAMES[objective]}, score {m['score']:.0f} (grid {summary['grid']['metrics']['score']:.0f})"
+    if objective == "reconstruction":
+        parts = [f"{label} {_pct(m[f'{key}_reconstructability'])}" for key, label in SURFACE_CLASSES if f"{key}_reconstructability" in m]
+        said += ": predicted reconstructable " + ", ".join(parts)
+    return f"{said}; functional coverage {_pct(m['functional_coverage'])}"
+
+
+def stop_phrase(optimizer: dict) -> str:
+    """Why the search ended, in words (``summary["optimizer"]``)."""
+    stopped = optimizer["stopped"]
+    if stopped == "stall" and "stall_tolerance" in optimizer:
+        return f"stopped: the score gained at most {100 * optimizer['stall_tolerance']:g}% in {optimizer['stall_generations']} generations"
+    if stopped == "stall":
+        return "stopped: the score stopped gaining"
+    if stopped == "time budget" and "time_budget_s" in optimizer:
+        return f"stopped at the time budget of {optimizer['time_budget_s']:g} s"
+    if stopped == "generations":
+        return "ran to the generation cap"
+    return stopped
+
+
+def objective_rows(summary: dict, objective: str) -> list[tuple[str, str, str]]:
+    """(measure, optimised network, standard grid): the objective's score and what it predicts
+    (per surface class under the reconstruction objective), then functional coverage."""
     m, g = summary["metrics"], summary["grid"]["metrics"]
-    rows = [
-        ("photos", f"{m['photos']}", f"{g['photos']}"),
-        ("coverage", f"{100 * m['coverage']:.1f}%", f"{100 * g['coverage']:.1f}%"),
-        ("functional coverage", f"{100 * m['functional_coverage']:.1f}%", f"{100 * g['functional_coverage']:.1f}%"),
-    ]
+    rows = [(f"score ({OBJECTIVE_LABELS[objective]})", f"{m['score']:.0f}", f"{g['score']:.0f}")]
+    if objective == "reconstruction":
+        for key, label in SURFACE_CLASSES:
+            name = f"{key}_reconstructability"
+            if name in m:
+                rows.append((f"{label} reconstructable", _pct(m[name]), _pct(g[name])))
+    rows.append(("functional coverage", _pct(m["functional_coverage"]), _pct(g["functional_coverage"])))
+    return rows
+
+
+def comparison_rows(summary: dict, objective: str) -> list[tuple[str, str, str]]:
+    """(measure, optimised network, standard grid) rows of a run's summary, led by the
+    objective the run optimised (``objective_rows``)."""
+    m, g = summary["metrics"], summary["grid"]["metrics"]
+    rows = objective_rows(summary, objective)
+    rows.append(("photos", f"{m['photos']}", f"{g['photos']}"))
+    rows.append(("coverage", _pct(m["coverage"]), _pct(g["coverage"])))
     if "wall_functional_coverage" in m:
-        rows.append(("walls functional", f"{100 * m['wall_functional_coverage']:.1f}%", f"{100 * g['wall_functional_coverage']:.1f}%"))
-    rows.append((f"score ({OBJECTIVE_LABELS[objective]})", f"{m['score']:.0f}", f"{g['score']:.0f}"))
-    rows.append(("reconstructability", f"{100 * m['reconstructability']:.1f}%", f"{100 * g['reconstructability']:.1f}%"))
-    if "wall_reconstructability" in m:
-        rows.append(("walls reconstructable", f"{100 * m['wall_reconstructability']:.1f}%", f"{100 * g['wall_reconstructability']:.1f}%"))
+        rows.append(("walls functional", _pct(m["wall_functional_coverage"]), _pct(g["wall_functional_coverage"])))
+    rows.append(("reconstructability", _pct(m["reconstructability"]), _pct(g["reconstructability"])))
+    if objective != "reconstruction" and "wall_reconstructability" in m:
+        rows.append(("walls reconstructable", _pct(m["wall_reconstructability"]), _pct(g["wall_reconstructability"])))
     rows.append(("photos with a stereo partner", f"{100 * m['photos_with_partner']:.0f}%", f"{100 * g['photos_with_partner']:.0f}%"))
     rows.append(("median best GSD", f"{100 * m['median_gsd_m']:.2f} cm", f"{100 * g['median_gsd_m']:.2f} cm"))
     r, gr = summary["route"], summary["grid"]["route"]

@@ -6,6 +6,16 @@ landing are vertical), nodes 1..n the photos.  The cost of arc i -> j is the leg
 and yaw turn; arcs from and to home also carry the take-off and the landing.  The order is a
 tour solve when one battery and the waypoint limit allow a single sortie, else a vehicle-routing
 solve with a time dimension (battery) and a count dimension (waypoints), both with OR-Tools.
+
+Up to ``route.dense_max_photos`` photos every leg between two nodes is checked against the
+terrain (n^2 legs).  Larger plans use a sparse candidate graph (``candidate_legs``): each photo's
+legs to its ``route.candidate_legs`` nearest photos, links that join groups the nearest legs
+leave apart, and home's legs to and from every photo; only those legs are checked.  The solver
+still sees every arc, off the graph at its straight-line time (a lower bound) plus a penalty, so
+a graph with no tour through it still gets a route; a leg off the graph that the route flies is
+checked afterwards and its real time used, and the photos are solved again if that breaks a
+battery (``_solve_sparse``).  A single tour is then split where it costs least and the sorties
+improved from that split (``voar.route.sorties.solve_sparse_sorties``).
 """
 
 from __future__ import annotations
@@ -55,6 +65,8 @@ class Route:
     max_agl_m: float
     battery_s: float
     notes: tuple = field(default_factory=tuple)
+    #: Legs checked against the terrain (and the zones) to plan it, home's included.
+    legs_checked: int = 0
 
 
 def choose_home(
@@ -119,31 +131,13 @@ def plan_route(
     takeoff_heading = np.nan if route_spec.takeoff_heading_deg is None else route_spec.takeoff_heading_deg
     yaw = np.concatenate([[takeoff_heading], poses[:, 3]])
     n = len(nodes)
-    a = np.repeat(nodes, n, axis=0)
-    b = np.tile(nodes, (n, 1))
-    step = site.terrain.cell_m
-    min_clear, max_ground, _ = leg_clearance(site.terrain, a, b, step)
-    straight = model.straight_s(a, b)
-    z_safe = np.maximum(max_ground + clearance, np.maximum(a[:, 2], b[:, 2]))
-    lifted = min_clear < clearance - 1e-9
-    unknown_clear, unknown_top = unknown_clearance(site.terrain, a, b, step)
-    over_unknown = np.isfinite(unknown_top)
-    if route_spec.unknown_terrain == "climb":
-        # Over terrain the DSM does not know, the aircraft keeps unknown_clearance_m above the
-        # highest known ground around it (a building there would be invisible to the plan).
-        low = unknown_clear < route_spec.unknown_clearance_m - 1e-9
-        z_safe = np.where(low, np.maximum(z_safe, unknown_top + route_spec.unknown_clearance_m), z_safe)
-        lifted |= low
-    if over is not None and over_agl_m is not None:
-        crossing = Detours(over).over(a, b)
-        low = crossing & (z_safe < max_ground + over_agl_m)
-        z_safe = np.where(low, max_ground + over_agl_m, z_safe)
-        lifted |= low
-    travel = np.where(lifted, model.lifted_s(a, b, z_safe), straight).reshape(n, n)
-    lift_z = np.where(lifted, z_safe, np.nan).reshape(n, n)
-    via = {}
-    if avoid is not None:
-        via = _detour_legs(site, Detours(avoid), nodes, travel, lift_z, model, clearance, route_spec)
+    sparse = len(poses) > route_spec.dense_max_photos
+    legs = _Legs(site, nodes, model, route_spec, avoid, over, over_agl_m)
+    if sparse:
+        legs.check(*candidate_legs(nodes, route_spec.candidate_legs))
+    else:
+        legs.check(np.repeat(np.arange(n), n), np.tile(np.arange(n), n))
+    travel, lift_z, via = legs.travel, legs.lift_z, legs.via
     np.fill_diagonal(travel, 0.0)
 
     photo = np.zeros((n, n))
@@ -151,10 +145,7 @@ def plan_route(
     photo[:, 1:] = model.photo_s(yaw[:, None], yaw[None, 1:])
     takeoff_s = clearance / model.climb_mps
     landing_s = clearance / model.descent_mps
-    cost = travel + photo
-    cost[0, 1:] += takeoff_s
-    cost[1:, 0] += landing_s
-    np.fill_diagonal(cost, 0.0)
+    cost = _costs(travel, photo, takeoff_s, landing_s)
 
     battery_s = route_spec.battery_min * 60.0 * (1.0 - route_spec.reserve_pct / 100.0)
     if route_spec.max_flight_min is not None:
@@ -167,15 +158,19 @@ def plan_route(
             f"Photo {worst} ({float(lat):.6f}, {float(lon):.6f}) needs {out_and_back[worst] / 60:.1f} min to reach and return from, "
             f"more than the usable battery of {battery_s / 60:.1f} min: move home closer, raise route.battery_min or lower route.reserve_pct."
         )
-    orders = solve_sorties(cost, battery_s, route_spec.max_waypoints, route_spec.solver, seed)
+    if sparse:
+        orders = _solve_sparse(legs, photo, takeoff_s, landing_s, battery_s, route_spec, seed)
+        cost = _costs(legs.travel, photo, takeoff_s, landing_s)
+    else:
+        orders = solve_sorties(cost, battery_s, route_spec.max_waypoints, route_spec.solver, seed)
     if route_spec.unknown_terrain == "refuse":
-        _refuse_unknown_legs(site, orders, over_unknown.reshape(n, n), nodes)
+        _refuse_unknown_legs(site, orders, legs.over_unknown, nodes)
     sorties = [_sortie(order, nodes, home, cost, photo, lift_z, via) for order in orders]
     # Clearance and ceiling over what is really flown (vertical take-off and landing excluded).
     flown_min, flown_max = math.inf, -math.inf
     for s in sorties:
         legs_a, legs_b = s.path[1:-2], s.path[2:-1]
-        mc, _, ma = leg_clearance(site.terrain, legs_a, legs_b, step)
+        mc, _, ma = leg_clearance(site.terrain, legs_a, legs_b, site.terrain.cell_m)
         flown_min, flown_max = min(flown_min, float(mc.min())), max(flown_max, float(ma.max()))
     if flown_max > network_spec.ceiling_agl_m + 1e-6:
         raise InfeasibleMission(
@@ -184,8 +179,13 @@ def plan_route(
         )
     notes = [
         f"home {'from route.home' if route_spec.home else 'on the AOI edge nearest the photos'}",
-        f"{int(lifted.sum())} of {n * (n - 1)} candidate legs needed lifting over terrain",
+        f"{int(legs.lifted.sum())} of {int(legs.checked.sum()) - n} candidate legs needed lifting over terrain",
     ]
+    if sparse:
+        notes.append(
+            f"{len(poses)} photos are more than route.dense_max_photos = {route_spec.dense_max_photos}: the route was solved over "
+            f"each photo's route.candidate_legs = {route_spec.candidate_legs} nearest legs and home's legs to every photo"
+        )
     if route_spec.max_flight_min is not None and len(orders) > 1:
         notes.append(
             f"the photos need {len(orders)} sorties of at most route.max_flight_min = {route_spec.max_flight_min:g} min: "
@@ -194,7 +194,7 @@ def plan_route(
     detoured = [(i, j) for order in orders for i, j in zip([0, *order], [*order, 0]) if (i, j) in via]
     if detoured:
         notes.append(f"{len(detoured)} flown legs go around private zones (privacy.allow_overflight = false)")
-    flown_unknown = sum(int(over_unknown.reshape(n, n)[i, j]) for order in orders for i, j in zip([0, *order], [*order, 0]))
+    flown_unknown = sum(int(legs.over_unknown[i, j]) for order in orders for i, j in zip([0, *order], [*order, 0]))
     if flown_unknown:
         notes.append(
             f"{flown_unknown} flown legs cross terrain the DSM does not know and climb to "
@@ -209,7 +209,150 @@ def plan_route(
         max_agl_m=flown_max,
         battery_s=battery_s,
         notes=tuple(notes),
+        legs_checked=int(legs.checked.sum()) - n,
     )
+
+
+#: Rounds of solving again when a route flies a leg outside the candidate graph that, once
+#: checked, breaks a sortie's battery (each round adds the legs it checked to the graph).
+SPARSE_ROUNDS = 10
+
+
+class _Legs:
+    """Flight times of the legs between nodes (n, n): exact for the legs checked so far (lifted
+    over terrain, detoured around zones), the straight leg's time for the others, which no
+    check can shorten (a lower bound)."""
+
+    def __init__(
+        self,
+        site: Site,
+        nodes: npt.NDArray[np.float64],
+        model: FlightModel,
+        route_spec: RouteSpec,
+        avoid: shapely.Geometry | None,
+        over: shapely.Geometry | None,
+        over_agl_m: float | None,
+    ) -> None:
+        n = len(nodes)
+        self.site, self.nodes, self.model, self.spec = site, nodes, model, route_spec
+        self.avoid = Detours(avoid) if avoid is not None else None
+        self.over = Detours(over) if over is not None and over_agl_m is not None else None
+        self.over_agl_m = over_agl_m
+        self.travel = model.straight_s(nodes[:, None, :], nodes[None, :, :])
+        self.lift_z = np.full((n, n), np.nan)
+        self.lifted = np.zeros((n, n), dtype=bool)
+        self.over_unknown = np.zeros((n, n), dtype=bool)
+        self.checked = np.eye(n, dtype=bool)
+        self.via: dict[tuple[int, int], npt.NDArray[np.float64]] = {}
+
+    def check(self, i: npt.NDArray[np.intp], j: npt.NDArray[np.intp]) -> None:
+        """Check legs i -> j (node indices, (m,) each) against the terrain and the zones."""
+        site, spec, model = self.site, self.spec, self.model
+        clearance = spec.min_clearance_m
+        a, b = self.nodes[i], self.nodes[j]
+        step = site.terrain.cell_m
+        min_clear, max_ground, _ = leg_clearance(site.terrain, a, b, step)
+        straight = model.straight_s(a, b)
+        z_safe = np.maximum(max_ground + clearance, np.maximum(a[:, 2], b[:, 2]))
+        lifted = min_clear < clearance - 1e-9
+        unknown_clear, unknown_top = unknown_clearance(site.terrain, a, b, step)
+        if spec.unknown_terrain == "climb":
+            # Over terrain the DSM does not know, the aircraft keeps unknown_clearance_m above the
+            # highest known ground around it (a building there would be invisible to the plan).
+            low = unknown_clear < spec.unknown_clearance_m - 1e-9
+            z_safe = np.where(low, np.maximum(z_safe, unknown_top + spec.unknown_clearance_m), z_safe)
+            lifted |= low
+        if self.over is not None and self.over_agl_m is not None:
+            crossing = self.over.over(a, b)
+            low = crossing & (z_safe < max_ground + self.over_agl_m)
+            z_safe = np.where(low, max_ground + self.over_agl_m, z_safe)
+            lifted |= low
+        self.travel[i, j] = np.where(lifted, model.lifted_s(a, b, z_safe), straight)
+        self.lift_z[i, j] = np.where(lifted, z_safe, np.nan)
+        self.lifted[i, j] = lifted
+        self.over_unknown[i, j] = np.isfinite(unknown_top)
+        self.checked[i, j] = True
+        if self.avoid is not None:
+            off = i != j
+            self.via.update(_detour_legs(site, self.avoid, self.nodes, i[off], j[off], self.travel, self.lift_z, model, clearance))
+
+
+def candidate_legs(nodes: npt.NDArray[np.float64], k: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """The sparse candidate graph's directed legs (i, j), i != j, in row-major order.
+
+    ``nodes`` : (n + 1, 3), home first.  Each photo's legs to its ``k`` nearest photos by
+    horizontal distance, both ways; where those leave groups of photos apart, the shortest
+    leg between each group and the nearest other one (until one group is left), so that a tour
+    through the graph exists as a rule; and home's legs to and from every photo.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    xy = nodes[1:, :2]
+    m = len(xy)
+    graph = np.zeros((m, m), dtype=bool)
+    if m > 1:
+        kk = min(k, m - 1)
+        _, nearest = cKDTree(xy).query(xy, k=kk + 1)
+        rows = np.repeat(np.arange(m), kk + 1)
+        cols = np.asarray(nearest).reshape(-1)
+        graph[rows, cols] = True
+        np.fill_diagonal(graph, False)
+        graph |= graph.T
+        while True:
+            count, label = connected_components(csr_matrix(graph), directed=False)
+            if count == 1:
+                break
+            for c in range(count):
+                inside, outside = np.flatnonzero(label == c), np.flatnonzero(label != c)
+                dist, near = cKDTree(xy[outside]).query(xy[inside], k=1)
+                best = int(np.argmin(dist))
+                p, q = int(inside[best]), int(outside[int(near[best])])
+                graph[p, q] = graph[q, p] = True
+    full = np.zeros((m + 1, m + 1), dtype=bool)
+    full[1:, 1:] = graph
+    full[0, 1:] = full[1:, 0] = True
+    i, j = np.nonzero(full)
+    return i, j
+
+
+def _costs(travel: npt.NDArray[np.float64], photo: npt.NDArray[np.float64], takeoff_s: float, landing_s: float) -> npt.NDArray[np.float64]:
+    """Arc costs (n, n): the leg, the photo's hold, settle and turn, take-off and landing at home."""
+    cost = travel + photo
+    cost[0, 1:] += takeoff_s
+    cost[1:, 0] += landing_s
+    np.fill_diagonal(cost, 0.0)
+    return cost
+
+
+def _solve_sparse(
+    legs: _Legs,
+    photo: npt.NDArray[np.float64],
+    takeoff_s: float,
+    landing_s: float,
+    battery_s: float,
+    route_spec: RouteSpec,
+    seed: int,
+) -> list[list[int]]:
+    """Sorties over the legs checked so far; a leg off the graph that a route still flies is
+    checked, and the photos solved again while that breaks a battery or the waypoint limit."""
+    from voar.route.sorties import solve_sparse_sorties
+
+    limit = route_spec.max_waypoints if route_spec.max_waypoints > 0 else len(legs.nodes) - 1
+    for _ in range(SPARSE_ROUNDS):
+        candidate = legs.checked.copy()
+        cost = _costs(legs.travel, photo, takeoff_s, landing_s)
+        orders = solve_sparse_sorties(cost, candidate, battery_s, route_spec.max_waypoints, route_spec.solver, seed)
+        flown = np.array([(i, j) for order in orders for i, j in zip([0, *order], [*order, 0])], dtype=np.intp)
+        off = flown[~legs.checked[flown[:, 0], flown[:, 1]]]
+        if len(off) == 0:
+            return orders
+        legs.check(off[:, 0], off[:, 1])
+        cost = _costs(legs.travel, photo, takeoff_s, landing_s)
+        if all(len(o) <= limit and math.fsum(cost[[0, *o], [*o, 0]].tolist()) <= battery_s for o in orders):
+            return orders
+    raise RuntimeError(f"The sparse route still flies legs off its candidate graph that break a battery after {SPARSE_ROUNDS} rounds.")
 
 
 def _refuse_unknown_legs(
@@ -231,19 +374,19 @@ def _detour_legs(
     site: Site,
     detours: Detours,
     nodes: npt.NDArray[np.float64],
+    i_all: npt.NDArray[np.intp],
+    j_all: npt.NDArray[np.intp],
     travel: npt.NDArray[np.float64],
     lift_z: npt.NDArray[np.float64],
     model: FlightModel,
     clearance: float,
-    route_spec: RouteSpec,
 ) -> dict[tuple[int, int], npt.NDArray[np.float64]]:
-    """Legs over a zone to avoid, flown around it instead: (i, j) -> the corners' (k, 3) path
-    at one safe height.  ``travel`` and ``lift_z`` are updated in place."""
-    n = len(nodes)
-    i_all, j_all = np.nonzero(~np.eye(n, dtype=bool))
+    """Legs i -> j (i != j) over a zone to avoid, flown around it instead: (i, j) -> the
+    corners' (k, 3) path at one safe height.  ``travel`` and ``lift_z`` are updated in place."""
     crossing = detours.over(nodes[i_all], nodes[j_all])
-    via, paths = {}, {}
-    for i, j in zip(i_all[crossing], j_all[crossing]):
+    via: dict[tuple[int, int], npt.NDArray[np.float64]] = {}
+    paths: dict[tuple[int, int], npt.NDArray[np.float64] | None] = {}
+    for i, j in zip(i_all[crossing].tolist(), j_all[crossing].tolist()):
         key = (min(i, j), max(i, j))
         if key not in paths:
             paths[key] = detours.path(nodes[key[0]], nodes[key[1]])

@@ -100,6 +100,9 @@ RUNS_SCHEMA = pa.schema(
         ("timings", pa.string()),
         ("files", pa.string()),
         ("job_toml", pa.string()),
+        # Why the search ended ("generations", "stall", "time budget", "greedy"); null for a
+        # failed run or one recorded before the column existed.
+        ("stopped", pa.string()),
     ]
 )
 RUN_COLUMNS = tuple(RUNS_SCHEMA.names)
@@ -413,6 +416,7 @@ def _runs_row(run: dict) -> tuple[str, pa.Table]:
         "timings": _json_text("timings", run.get("timings")),
         "files": _json_text("files", run.get("files")),
         "job_toml": _opt_str(run.get("job_toml")),
+        "stopped": _opt_str(run.get("stopped")),
     }
     columns = {name: pa.array([values[name]], type=RUNS_SCHEMA.field(name).type) for name in RUN_COLUMNS}
     metrics = run.get("metrics") or {}
