@@ -26,7 +26,7 @@ ROOT = Path(__file__).parents[1]
 DEMO = ROOT / "jobs" / "demo-mill.toml"
 FAST = ["site.cell_m=3", "optimizer.generations=10", "network.photos=30"]
 #: Long enough (40 epochs) to kill a worker in the middle, short enough for the suite.
-KILL = ["site.cell_m=3", "network.photos=30", "optimizer.generations=400", "optimizer.migration_interval=10", "optimizer.islands=2"]
+KILL = ["site.cell_m=3", "network.photos=30", "optimizer.generations=200", "optimizer.migration_interval=5", "optimizer.islands=2"]
 
 
 @contextlib.contextmanager
@@ -106,7 +106,7 @@ def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_cha
     evil = 'name = "x$(touch pwned)`touch pwned`;touch pwned"'
     job.write_text(DEMO.read_text().replace('name = "demo-mill"', evil))
     overrides = [*KILL, f'store.path="{store}"']
-    # A progress line every epoch (400 generations take seconds here): the kill lands mid-run.
+    # A progress line every epoch (200 generations take seconds here): the kill lands mid-run.
     runtime_env = tmp_path / "runtime-env.yaml"
     runtime_env.write_text('env_vars:\n  VOAR_PROGRESS_S: "0"\n')
     submitted = subprocess.run(
@@ -121,7 +121,7 @@ def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_cha
     assert info["store"] == str(store)
 
     client = queue.connect(head)
-    poll(lambda: int((queue.last_progress(queue.job_logs(client, job_id)) or "0/").split("/")[0]) >= 40, 120, 0.1, "generation 40")
+    poll(lambda: int((queue.last_progress(queue.job_logs(client, job_id)) or "0/").split("/")[0]) >= 20, 120, 0.1, "generation 20")
     ray_job = client.get_job_info(job_id).job_id
     actors = list_actors(address=head, filters=[("class_name", "=", "_IslandActor"), ("state", "=", "ALIVE"), ("job_id", "=", ray_job)])
     assert len(actors) == 2
@@ -133,18 +133,18 @@ def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_cha
     row = next(r for r in json.loads(out) if r["job_id"] == job_id)
     assert row["kind"] == "plan" and row["run_id"] == run_id
     assert row["status"] == "RUNNING", "the job ended before its worker was killed"
-    assert row["progress"].endswith("/400 generations")
+    assert row["progress"].endswith("/200 generations")
 
     code, out, err = run_voar(capsys, "wait", job_id, "--address", head, "--json")
     assert code == 0, err
     waited = json.loads(out)
     assert waited["status"] == "SUCCEEDED" and waited["result"]["run_id"] == run_id
-    assert waited["result"]["optimizer"]["backend"] == "ray" and waited["result"]["optimizer"]["generations"] == 400
+    assert waited["result"]["optimizer"]["backend"] == "ray" and waited["result"]["optimizer"]["generations"] == 200
 
     code, logs, err = run_voar(capsys, "logs", job_id, "--address", head)
     assert code == 0
     assert "its Ray actor died" in logs and "restarting it from the epoch's checkpoint" in logs, f"killed at {killed_at}"
-    assert "voar-progress: 400/400 generations" in logs
+    assert "voar-progress: 200/200 generations" in logs
     assert not marker.exists()
 
     # The killed island redid its epoch from the checkpoint: the champion is an uninterrupted run's.

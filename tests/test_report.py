@@ -42,7 +42,7 @@ def test_a_plan_without_a_terminal_prints_progress_lines(planned):
     stderr = planned[3]
     lines = [line for line in stderr.splitlines() if line.startswith("voar-progress: ")]
     assert lines, stderr
-    assert lines[-1].startswith("voar-progress: 10/10 generations, best functional coverage ")
+    assert re.match(r"voar-progress: 10/10 generations, best score [\d,]+ \(functional coverage [\d.]+%\), ", lines[-1]), lines[-1]
     assert all(re.search(r"\d+/10 generations, .*eval/s, \d+ s elapsed", line) for line in lines)
     assert "\x1b[" not in stderr  # no terminal codes in a log
 
@@ -59,16 +59,19 @@ def test_progress_lines_come_at_most_every_interval_and_always_last():
     from voar.progress import ProgressLines
 
     class Island:
-        history = [{"best_functional_coverage": 0.5}]
-        evaluations = 100
+        def __init__(self, best, coverage):
+            self.history = [{"best": best, "best_functional_coverage": coverage}]
+            self.evaluations = 100
 
     said, now = [], [0.0]
     lines = ProgressLines(said.append, interval_s=5.0, clock=lambda: now[0])
     for t, done in ((0, 1), (1, 2), (4.9, 3), (5.0, 4), (7, 5), (8, 10)):
         now[0] = t
-        lines.update(done, 10, [Island()], elapsed_s=t + 1.0)
+        lines.update(done, 10, [Island(1200.0, 0.9), Island(1234.4, 0.5)], elapsed_s=t + 1.0)
     assert [line.split()[1] for line in said] == ["1/10", "4/10", "10/10"]
-    assert said[1].endswith("6 s elapsed, 9 s left") and "left" not in said[2]
+    # The best island's score and its network's coverage (not the best coverage of any island).
+    assert "best score 1,234 (functional coverage 50.0%), 33 eval/s" in said[1]
+    assert said[1].endswith("6 s elapsed, up to 9 s left") and "left" not in said[2]
 
 
 def _sections(text: str) -> list[str]:

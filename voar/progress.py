@@ -1,7 +1,8 @@
 """Progress of long optimisations on stderr: a bar on a terminal (rich), plain lines elsewhere.
 
-Both show the generation, the best functional coverage, evaluations per second, the time spent
-and the time left.  Where stderr is a file, a pipe or a Ray job's log, ``ProgressLines`` prints
+Both show the generation, the best score (of the objective the run optimises) with its
+network's functional coverage, evaluations per second, the time spent and the most left: the
+time to the generation cap at the rate so far, which the stall rule or a time budget may cut.  Where stderr is a file, a pipe or a Ray job's log, ``ProgressLines`` prints
 ``voar-progress: ...`` lines at most every ``VOAR_PROGRESS_S`` seconds (environment, default 5;
 0 = at every epoch) and always the last, which ``voar logs --follow``, ``tail -f`` and ``voar
 jobs`` read.
@@ -26,22 +27,24 @@ if TYPE_CHECKING:
 
 
 def progress_line(done: int, total: int, islands: Sequence[IslandState], elapsed_s: float) -> str:
-    """``voar-progress: 120/500 generations, best functional coverage 93.1%, 1,234 eval/s, 12 s elapsed, 38 s left``."""
-    coverage = best_coverage(islands)
+    """``voar-progress: 120/500 generations, best score 32,764 (functional coverage 93.1%), 1,234 eval/s, 12 s elapsed, up to 38 s left``."""
+    best = best_row(islands)
     evaluations = sum(i.evaluations for i in islands)
     parts = [f"voar-progress: {done}/{total} generations"]
-    if coverage is not None:
-        parts.append(f"best functional coverage {100 * coverage:.1f}%")
+    if best is not None:
+        parts.append(f"best score {best['best']:,.0f} (functional coverage {100 * best['best_functional_coverage']:.1f}%)")
     if elapsed_s > 0:
         parts.append(f"{evaluations / elapsed_s:,.0f} eval/s")
     parts.append(f"{elapsed_s:.0f} s elapsed")
     if 0 < done < total:
-        parts.append(f"{elapsed_s * (total - done) / done:.0f} s left")
+        parts.append(f"up to {elapsed_s * (total - done) / done:.0f} s left")
     return ", ".join(parts)
 
 
-def best_coverage(islands: Sequence[IslandState]) -> float | None:
-    return max((i.history[-1]["best_functional_coverage"] for i in islands if i.history), default=None)
+def best_row(islands: Sequence[IslandState]) -> dict | None:
+    """The last history row of the island whose best network scores highest (None before any)."""
+    rows = [i.history[-1] for i in islands if i.history]
+    return max(rows, key=lambda row: row["best"], default=None)
 
 
 def progress_interval_s() -> float:
@@ -91,9 +94,10 @@ class OptimizerProgress:
             TextColumn("[bold]{task.description}"),
             BarColumn(),
             TextColumn("gen {task.completed:.0f}/{task.total:.0f}"),
-            TextColumn("best functional {task.fields[coverage]}"),
+            TextColumn("best score {task.fields[score]} (functional {task.fields[coverage]})"),
             TextColumn("{task.fields[rate]} eval/s"),
             TimeElapsedColumn(),
+            TextColumn("up to"),
             TimeRemainingColumn(),
             console=Console(file=stream),
             transient=False,
@@ -104,7 +108,7 @@ class OptimizerProgress:
 
     def __enter__(self) -> OptimizerProgress:
         self._progress.__enter__()
-        self._task = self._progress.add_task(self._label, total=1, coverage="-", rate="-")
+        self._task = self._progress.add_task(self._label, total=1, score="-", coverage="-", rate="-")
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -114,13 +118,14 @@ class OptimizerProgress:
         if self._lines is not None:
             self._lines.update(done, total, islands, elapsed_s)
             return
-        coverage = best_coverage(islands)
+        best = best_row(islands)
         evaluations = sum(i.evaluations for i in islands)
         self._progress.update(
             self._task,
             completed=done,
             total=total,
-            coverage="-" if coverage is None else f"{100 * coverage:.1f}%",
+            score="-" if best is None else f"{best['best']:,.0f}",
+            coverage="-" if best is None else f"{100 * best['best_functional_coverage']:.1f}%",
             rate=f"{evaluations / elapsed_s:,.0f}" if elapsed_s > 0 else "-",
         )
 
