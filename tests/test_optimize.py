@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -445,3 +446,36 @@ def test_grid_seeding_puts_the_grid_network_on_every_island(small):
     result = _run(small, InProcessBackend, seed_genomes=seeds)
     for island in result.first:
         assert any(np.array_equal(g, seeds[0]) for g in island.genomes)
+
+
+def test_the_search_starts_from_the_grid_where_it_beats_the_greedy_seed(small):
+    """A seed scoring below the grid at the same photo count yields to it (the grid first,
+    the seed kept behind it); a seed scoring above stays alone."""
+    from voar.grid import standard_grid
+    from voar.inputs import grid_spec_for
+    from voar.optimize.search import better_start_first
+
+    job, site, scene, problem = small
+    camera = camera_for(job)
+    plan = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
+    problem = dataclasses.replace(problem, n_cam=plan.poses.shape[0])
+    settings = GASettings.from_spec(job.spec.optimizer)
+    backend = InProcessBackend(scene, problem, settings)
+    grid = problem.encode(plan.poses)
+    weak = problem.random(np.random.default_rng(3), problem.n_cam)
+    said: list[str] = []
+    seeds = better_start_first([weak], problem, plan, backend, said.append)
+    assert len(seeds) == 2 and np.array_equal(seeds[0], grid) and np.array_equal(seeds[1], weak)
+    assert said and said[0].startswith("the standard grid scores above the greedy network")
+
+    score = {
+        name: float(backend.score([IslandState(0, 0, g[None], np.full(1, np.nan), {})])[0].scores[0])
+        for name, g in (("grid", grid), ("weak", weak))
+    }
+    assert score["weak"] < score["grid"]
+    # A seed as good as the grid (the grid itself) stays alone; at another photo count there
+    # is no grid to compare with.
+    assert len(better_start_first([grid], problem, plan, backend, said.append)) == 1
+    short = dataclasses.replace(problem, n_cam=problem.n_cam - 1)
+    kept = better_start_first([weak[:-1]], short, plan, backend, said.append)
+    assert len(kept) == 1 and np.array_equal(kept[0], weak[:-1])

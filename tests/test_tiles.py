@@ -327,8 +327,15 @@ def test_a_tiled_run_records_its_tiles_and_seams(site_files, tmp_path):
     from voar.store import RunStore
 
     job = _job(site_files, "optimizer.generations=2", "tiles.seam_generations=2", "network.photos=40")
-    result = run_job(job, store_root=tmp_path)
+    said: list[str] = []
+    result = run_job(job, store_root=tmp_path, say=said.append)
     tiles = result.summary["tiles"]
+    # A progress marker per phase, which ``voar jobs`` shows for a tiled job as for any plan.
+    from voar.jobs.queue import last_progress
+
+    marks = [line for line in said if line.startswith("voar-progress: ")]
+    assert [m.split()[1] for m in marks] == [f"{k}/12" for k in range(1, 13)]
+    assert last_progress("\n".join(said)) == "12/12 phases" and f"4 of 4 tiles and {len(tiles['seams'])} of 4 seams" in marks[-1]
     assert (tiles["rows"], tiles["cols"]) == (2, 2) and tiles["reach_m"] == 20.0
     assert sum(t["photos"] for t in tiles["tiles"]) == 40 == result.summary["metrics"]["photos"]
     assert result.summary["optimizer"]["stopped"] == "tiles"

@@ -92,6 +92,8 @@ def optimise(
     if target is None or greedy_only:
         seeds, lattice = seed_genomes(job, problem, grid_plan, scene, site, camera, say, lattice_only=resuming and not greedy_only)
         backend.set_lattice(lattice)
+        if seeds is not None and not greedy_only and spec.optimizer.init == "greedy":
+            seeds = better_start_first(seeds, problem, grid_plan, backend, say)
     timings["seed"] = time.perf_counter() - t
     t = time.perf_counter()
     photos = None
@@ -269,6 +271,26 @@ def seed_genomes(
         return [genome[:n]], lattice
     rng = np.random.default_rng(job.spec.optimizer.seed)
     return [np.concatenate([genome, problem.random(rng, n - genome.shape[0])])], lattice
+
+
+def better_start_first(
+    seeds: list[npt.NDArray[np.float64]], problem: Problem, grid_plan: GridPlan, backend: Backend, say: Callable[[str], object]
+) -> list[npt.NDArray[np.float64]]:
+    """The greedy seed, or the standard grid ahead of it where the grid has the job's photo
+    count and scores higher, as the islands score (with ``perturb_seeds`` the population is
+    then the grid's perturbations, the greedy network among them).  The search is elitist, so
+    it then never ends below the grid it is judged beside; the greedy network can, where its
+    one-photo-at-a-time gains miss what the grid's regular overlaps give (free pitch on open
+    ground, at survey scale)."""
+    if grid_plan.poses.shape[0] != problem.n_cam:
+        return seeds
+    grid = problem.encode(grid_plan.poses)
+    start = IslandState(index=0, generation=0, genomes=np.stack([seeds[0], grid]), scores=np.full(2, np.nan), rng_state={})
+    scored = backend.score([start])[0]
+    if np.array_equal(scored.genomes[0], seeds[0]):
+        return seeds
+    say(f"the standard grid scores above the greedy network ({scored.scores[0]:.0f} against {scored.scores[1]:.0f}): the search starts from it")
+    return [grid, *seeds]
 
 
 def greedy_result(genome: npt.NDArray[np.float64], backend: Backend, wall_s: float) -> ArchipelagoResult:

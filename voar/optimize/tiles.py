@@ -542,6 +542,16 @@ def plan_tiled(
         state = _load_state(checkpoint, fingerprint)
         say(f"tiles: resuming after {state['tile_phases']} of 4 tile phases and {state['seam_phases']} of 8 seam phases")
     genomes, seeds, records = state["genomes"], state["seeds"], state["records"]
+    seams = seams_of(grid) if ctx.seam_generations > 0 else []
+    phases = 4 + (8 if seams else 0)
+
+    def report(done: int) -> None:
+        # The marker ``voar jobs`` and ``voar logs`` read (``voar.progress``), once per phase.
+        say(
+            f"voar-progress: {done}/{phases} phases, {len(records)} of {len(tiles)} tiles and {len(state['seam_records'])} of "
+            f"{len(seams)} seams planned, {time.perf_counter() - t0:.0f} s elapsed"
+        )
+
     for phase in range(state["tile_phases"], 4):
         placed = np.concatenate([genomes[k] for k in sorted(genomes)]) if genomes else np.zeros((0, 5))
         poses = problem.decode(placed) if placed.shape[0] else placed
@@ -556,11 +566,11 @@ def plan_tiled(
                 genomes[task.tile.id], seeds[task.tile.id], records[task.tile.id] = outcome.genome, outcome.seed_genome, outcome.record
         state["tile_phases"] = phase + 1
         _save_state(checkpoint, fingerprint, state)
+        report(phase + 1)
     order = sorted(genomes)
     seed_genome = np.concatenate([seeds[k] for k in order])
     genome = state["genome"] if state["genome"] is not None else np.concatenate([genomes[k] for k in order])
     seam_records = state["seam_records"]
-    seams = seams_of(grid) if ctx.seam_generations > 0 else []
     for phase in range(state["seam_phases"], 8 if seams else 0):
         poses = problem.decode(genome)
         seam_tasks: list[SeamTask] = []
@@ -580,6 +590,7 @@ def plan_tiled(
                 seam_records.append(outcome.record)
         state.update(genome=genome, seam_phases=phase + 1)
         _save_state(checkpoint, fingerprint, state)
+        report(4 + phase + 1)
     return TiledPlan(
         genome=genome,
         seed_genome=seed_genome,
