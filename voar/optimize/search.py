@@ -289,7 +289,9 @@ def better_start_first(
     scored = backend.score([start])[0]
     if np.array_equal(scored.genomes[0], seeds[0]):
         return seeds
-    say(f"the standard grid scores above the greedy network ({scored.scores[0]:.0f} against {scored.scores[1]:.0f}): the search starts from it")
+    say(
+        f"the standard grid scores above the greedy network ({scored.scores[0]:.0f} against {scored.scores[1]:.0f}): the search starts from it"
+    )
     return [grid, *seeds]
 
 
