@@ -4,8 +4,9 @@
         [--backends threads,ray] [--workers 1,2] [--islands N] [--photos 64,250,1000] [--out DIR]
         [--configs threads:1,ray:2] [--set KEY=VALUE ...] [--markdown] [--from RESULTS.json]
 
-The terrain is the vendored Minnesota LiDAR DEM tiled 3 x 3, every other copy mirrored, into
-a 1.2 x 1.2 km GeoTIFF (EPSG:26915 kept; ``benchmarks/terrain.py``), and each AOI a square
+The terrain is the vendored Minnesota LiDAR DEM (400 m square) tiled 3 x 3, every other copy
+mirrored, into a 1.2 x 1.2 km GeoTIFF (EPSG:26915 kept; ``benchmarks/terrain.py``), or more
+copies when the largest AOI needs them (6 x 6 for 400 ha), and each AOI a square
 (GeoJSON, WGS84) centred on it.  One job per size (written into ``--out``): the DJI Phantom 4
 RTK, 60-90 m above ground, 2 m cells, the default (reconstruction) objective, 64 / 250 / 1,000
 photos (10 per hectare for other sizes).  Pitch, backend, workers (``optimizer.workers``: the
@@ -47,6 +48,11 @@ DASH = "—"
 
 def size_tag(ha: float) -> str:
     return f"{ha:g}".replace(".", "p") + "ha"
+
+
+def terrain_copies(ha: float) -> int:
+    """Copies of the 400 m DEM a side: the AOI and 100 m around it, at least 3 x 3."""
+    return max(3, math.ceil((math.sqrt(ha * 1e4) + 200.0) / 400.0))
 
 
 def photos_for(ha: float) -> int:
@@ -501,9 +507,10 @@ def main() -> None:
     out = (args.out or Path(tempfile.mkdtemp(prefix="voar-scale-"))).resolve()
     out.mkdir(parents=True, exist_ok=True)
     (out / "logs").mkdir(exist_ok=True)
-    dem = out / "dem_minnesota_3x3.tif"
+    copies = terrain_copies(max(args.sizes))
+    dem = out / f"dem_minnesota_{copies}x{copies}.tif"
     if not dem.exists():
-        tiled_dem(MINNESOTA, dem, tiles=3)
+        tiled_dem(MINNESOTA, dem, tiles=copies)
     photos = args.photos or [photos_for(ha) for ha in args.sizes]
     n_photos = dict(zip(args.sizes, photos))
     jobs = {ha: write_job(out, dem, ha, n) for ha, n in n_photos.items()}

@@ -367,12 +367,7 @@ def plan_tile(ctx: TileContext, task: TileTask) -> TileOutcome:
     genome = problem.random(rng)
     t = time.perf_counter()
     if ctx.init != "random":
-        from voar.optimize.greedy import greedy
-
-        found = greedy(scene, problem, ctx.site, ctx.camera, threads=1)
-        genome, lattice = found.genomes[: problem.n_cam], found.lattice
-        if genome.shape[0] < problem.n_cam:
-            genome = np.concatenate([genome, problem.random(rng, problem.n_cam - genome.shape[0])])
+        genome, lattice = greedy_start(ctx, scene, problem, rng)
     t_greedy = time.perf_counter() - t
     t = time.perf_counter()
     backend = InProcessBackend(scene, problem, ctx.settings, lattice)
@@ -413,6 +408,18 @@ def plan_tile(ctx: TileContext, task: TileTask) -> TileOutcome:
     return TileOutcome(genome=result.champion, seed_genome=genome, record=record)
 
 
+def greedy_start(ctx: TileContext, scene: Scene, problem: Problem, rng: np.random.Generator) -> tuple[npt.NDArray[np.float64], Any]:
+    """(genome, lattice): the greedy network of a task's scene, one thread (the task is the
+    unit of parallelism), trimmed to ``problem.n_cam`` or padded with random cameras."""
+    from voar.optimize.greedy import greedy
+
+    found = greedy(scene, problem, ctx.site, ctx.camera, threads=1)
+    genome = found.genomes[: problem.n_cam]
+    if genome.shape[0] < problem.n_cam:
+        genome = np.concatenate([genome, problem.random(rng, problem.n_cam - genome.shape[0])])
+    return genome, found.lattice
+
+
 def plan_seam(ctx: TileContext, task: SeamTask) -> TileOutcome:
     """One seam's cameras re-optimised with every other camera fixed (a task's body).
 
@@ -443,14 +450,8 @@ def plan_seam(ctx: TileContext, task: SeamTask) -> TileOutcome:
         starts = [problem.clip(task.genome)]
         lattice = None
         if ctx.init != "random":
-            from voar.optimize.greedy import greedy
-
-            found = greedy(scene, problem, ctx.site, ctx.camera, threads=1)
-            fill = found.genomes[: problem.n_cam]
-            if fill.shape[0] < problem.n_cam:
-                fill = np.concatenate([fill, problem.random(rng, problem.n_cam - fill.shape[0])])
+            fill, lattice = greedy_start(ctx, scene, problem, rng)
             starts.append(fill)
-            lattice = found.lattice
         settings = dataclasses.replace(ctx.settings, generations=ctx.seam_generations)
         backend = InProcessBackend(scene, problem, settings, lattice)
         try:
