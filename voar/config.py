@@ -164,6 +164,12 @@ class OptimizerSpec(_Section):
     #: clusters, one per worker.  The thesis' table 3.1 has 20.
     population: int = Field(default=40, ge=2)
     generations: int = Field(default=4000, ge=1)
+    #: The mutation's steps narrow to nothing over this many generations (Michalewicz's
+    #: schedule, its G); past them crossover and the local search refine the network until
+    #: the stall rule or the cap ends the run.  0: over ``generations``, the thesis' schedule.
+    #: Narrowing over 1,000 rather than 4,000 reaches in 1,000 generations more than the
+    #: thesis' schedule does in 2,000 (docs/benchmarks.md, "When the search stops").
+    schedule_generations: int = Field(default=1000, ge=0)
     tournament: int = Field(default=4, ge=1)
     p_crossover: float = Field(default=0.9, ge=0, le=1)
     p_mutation: float = Field(default=0.3, ge=0, le=1)

@@ -32,6 +32,7 @@ from voar.kernels.fitness import (
     delta_score,
     score_fixed,
 )
+from voar.kernels.pages import PAGE_SHIFT, PagePool
 from voar.kernels.parallax import any_close, close_pairs, redundant_views, slot_changes_close
 from voar.kernels.reconstruction import PARALLAX, PairState, ScoreParts, camera_sky, pair_delta, score_of, score_parts
 from voar.kernels.visibility import CameraViews, camera_axes, camera_views
@@ -221,6 +222,8 @@ class Evaluator:
         self._pool: ThreadPoolExecutor | None = None
         self._pool_size = 0
         self._pairs = scene.objective == OBJECTIVE_RECONSTRUCTION
+        #: The pages of every network's per-sample pair rows, shared until written.
+        self._pages = PagePool(scene.n) if self._pairs else None
         # The reconstruction objective weighs each pair of views by its own parallax already.
         self._parallax = scene.parallax_radius_m > 0.0 and not self._pairs
         self._no_redundancy = np.zeros(scene.n, np.int32)
@@ -275,7 +278,7 @@ class Evaluator:
         occupied = np.zeros(s.n, np.int8)
         poses = np.asarray(poses, dtype=np.float64)
         keys = tuple(pose_key(p) for p in poses)
-        pairs = PairState(s.n, len(keys) + PairState.SLOT_STEP) if self._pairs else None
+        pairs = PairState(s.n, len(keys) + PairState.SLOT_STEP, self._pages) if self._pairs else None
         cams = self.cameras(poses, keys)
         for key, pose, cam in zip(keys, poses, cams):
             if pairs is not None:
@@ -396,8 +399,10 @@ class Evaluator:
         stamp, loc, mark = self._pair_scratch()
         d_credit, d_partners = pair_delta(
             parent.raw_views,
-            pairs.slots,
-            pairs.pair_q,
+            pairs.pool.slot_pages,
+            pairs.pool.sum_pages,
+            pairs.page_of,
+            PAGE_SHIFT,
             pairs.shared,
             pairs.n_views,
             pairs.depth,

@@ -52,6 +52,7 @@ import numpy as np
 import numpy.typing as npt
 
 from voar.kernels._jit import jit
+from voar.kernels.pages import PAGE_SHIFT, SLOT_STEP, PagePool
 from voar.kernels.visibility import _bilinear, camera_axes
 
 if TYPE_CHECKING:
@@ -299,8 +300,10 @@ def add_pairs(
     handle: int,
     sign: int,
     views: npt.NDArray[np.int32],
-    slots: npt.NDArray[np.int16],
-    pair_q: npt.NDArray[np.int64],
+    slot_pages: npt.NDArray[np.int16],
+    sum_pages: npt.NDArray[np.int64],
+    page_of: npt.NDArray[np.int64],
+    shift: int,
     shared: npt.NDArray[np.int32],
     n_views: npt.NDArray[np.int64],
     depth: npt.NDArray[np.float64],
@@ -314,8 +317,10 @@ def add_pairs(
 ) -> None:
     """Add (sign 1) or remove (sign -1) camera ``handle``'s pairs on the samples it sees.
 
-    ``slots[i, :views[i]]`` are the handles of the cameras seeing sample i, ``views`` counted
-    before this change (the caller updates it after, and makes room for an addition).  Adding
+    Sample i's row of the tables (``voar.kernels.pages``: page ``page_of[i >> shift]``) holds
+    in slots[:views[i]] the handles of the cameras seeing it and in its sum pair_q[i];
+    ``views`` counted before this change (the caller updates it after, makes room for an
+    addition and owns the pages written).  Adding
     appends ``handle``; removing takes it out and moves the last handle into its place.
     shared[handle, b] counts the surface samples (positive ``weight``; privacy samples count
     toward no overlap) the two cameras share; for every other camera b that makes a
@@ -323,12 +328,14 @@ def add_pairs(
     first, and a removal decides before it uncounts), pair_q[i] changes by ``sign`` q.
     """
     n = cam_pos.shape[0]
+    mask = (1 << shift) - 1
     if sign > 0:
         for k in range(index.shape[0]):
             i = index[k]
             if weight[i] > 0.0:
+                slots = slot_pages[page_of[i >> shift], i & mask]
                 for s in range(views[i]):
-                    b = slots[i, s]
+                    b = slots[s]
                     shared[handle, b] += 1
                     shared[b, handle] += 1
     # The pair's gate and weights depend on the two cameras only: once per other camera.
@@ -343,22 +350,26 @@ def add_pairs(
         px, py, pz = xyz[i, 0], xyz[i, 1], xyz[i, 2]
         nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
         count = views[i]
+        page, row = page_of[i >> shift], i & mask
+        slots = slot_pages[page, row]
         own = -1
         for s in range(count):
-            b = slots[i, s]
+            b = slots[s]
             if b == handle and own < 0 and sign < 0:
                 own = s
                 continue
             if pair_w[b] > 0.0:
-                pair_q[i] += sign * pair_credit(px, py, pz, nx, ny, nz, cam_pos[handle], cam_pos[b], pair_w[b], axes_w[b], far, table)
+                sum_pages[page, row] += sign * pair_credit(
+                    px, py, pz, nx, ny, nz, cam_pos[handle], cam_pos[b], pair_w[b], axes_w[b], far, table
+                )
             if sign < 0 and weight[i] > 0.0:
                 shared[handle, b] -= 1
                 shared[b, handle] -= 1
         if sign > 0:
-            slots[i, count] = handle
+            slots[count] = handle
         else:
-            slots[i, own] = slots[i, count - 1]
-            slots[i, count - 1] = -1
+            slots[own] = slots[count - 1]
+            slots[count - 1] = -1
 
 
 @jit
@@ -468,8 +479,10 @@ def partner_totals(
 @jit
 def pair_delta(
     views: npt.NDArray[np.int32],
-    slots: npt.NDArray[np.int16],
-    pair_q: npt.NDArray[np.int64],
+    slot_pages: npt.NDArray[np.int16],
+    sum_pages: npt.NDArray[np.int64],
+    page_of: npt.NDArray[np.int64],
+    shift: int,
     shared: npt.NDArray[np.int32],
     n_views: npt.NDArray[np.int64],
     depth: npt.NDArray[np.float64],
@@ -506,6 +519,7 @@ def pair_delta(
     ``mark`` a value ``stamp`` does not yet hold.
     """
     n_h = cam_pos.shape[0]
+    mask = (1 << shift) - 1
     kr, ka = rem.shape[0], add_pos.shape[0]
     rem_j = np.full(n_h, -1, np.int64)
     for j in range(kr):
@@ -546,8 +560,9 @@ def pair_delta(
         for k in range(add_ptr[a], add_ptr[a + 1]):
             i = add_index[k]
             if weight[i] > 0.0:
+                slots = slot_pages[page_of[i >> shift], i & mask]
                 for s in range(views[i]):
-                    b = slots[i, s]
+                    b = slots[s]
                     if rem_j[b] < 0:
                         sh[a, b] += 1
                 t = loc[i]
@@ -587,14 +602,17 @@ def pair_delta(
         px, py, pz = xyz[i, 0], xyz[i, 1], xyz[i, 2]
         nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
         v = views[i]
+        page, row = page_of[i >> shift], i & mask
+        slots = slot_pages[page, row]
+        pair_q = sum_pages[page, row]
         gone = 0
         for s in range(v):
-            r = slots[i, s]
+            r = slots[s]
             j = rem_j[r]
             if j < 0:
                 continue
             for s2 in range(v):
-                b = slots[i, s2]
+                b = slots[s2]
                 # A pair of two leaving cameras is counted once, from the first of them.
                 if b == r or (rem_j[b] >= 0 and rem_j[b] < j):
                     continue
@@ -604,7 +622,7 @@ def pair_delta(
         for u in range(a_ptr[t], a_ptr[t + 1]):
             a = a_list[u]
             for s in range(v):
-                b = slots[i, s]
+                b = slots[s]
                 if rem_j[b] < 0 and pw_add[a, b] > 0.0:
                     came += pair_credit(px, py, pz, nx, ny, nz, add_pos[a], cam_pos[b], pw_add[a, b], aw_add[a, b], far, table)
             for u2 in range(u + 1, a_ptr[t + 1]):
@@ -613,7 +631,7 @@ def pair_delta(
                     came += pair_credit(px, py, pz, nx, ny, nz, add_pos[a], add_pos[c], pw_add[a, n_h + c], aw_add[a, n_h + c], far, table)
         w = weight[i]
         after_v = v - n_rem[t] + (a_ptr[t + 1] - a_ptr[t])
-        d_credit += credit_of(w, pair_q[i] - gone + came, after_v) - credit_of(w, pair_q[i], v)
+        d_credit += credit_of(w, pair_q - gone + came, after_v) - credit_of(w, pair_q, v)
     # Partners: the changed cameras' own, and the counts of the cameras they share samples with.
     d_count = np.zeros(n_h, np.int64)
     d_partners = 0
@@ -712,14 +730,16 @@ class PairState:
     built, then frozen in its ``NetworkState``.
 
     Cameras live in *handles*, rows of the small per-camera tables; ``handles`` maps each
-    camera's pose bytes to the handles holding it (a pose may appear twice).
+    camera's pose bytes to the handles holding it (a pose may appear twice).  The per-sample
+    rows (camera slots, pair sums) live in ``pool``'s pages (``voar.kernels.pages``), shared
+    with the networks this one was copied from until it writes them.
     """
 
-    SLOT_STEP = 8
+    SLOT_STEP = SLOT_STEP
 
-    def __init__(self, n_samples: int, n_handles: int) -> None:
-        self.slots = np.full((n_samples, self.SLOT_STEP), -1, np.int16)
-        self.pair_q = np.zeros(n_samples, np.int64)
+    def __init__(self, n_samples: int, n_handles: int, pool: PagePool | None = None) -> None:
+        self.pool = pool if pool is not None else PagePool(n_samples)
+        self.page_of = self.pool.table()
         self.shared = np.zeros((n_handles, n_handles), np.int32)
         self.cam_pos = np.zeros((n_handles, 3))
         self.cam_axes = np.zeros((n_handles, 9))
@@ -729,13 +749,37 @@ class PairState:
         self.active = np.zeros(n_handles, np.bool_)
         #: Every stereo partner of each camera, uncapped (``refresh_partners`` keeps it).
         self.pcount = np.zeros(n_handles, np.int64)
-        self.handles: dict[bytes, list[int]] = {}
+        self.handles: dict[bytes, tuple[int, ...]] = {}
+        self._rows: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __del__(self) -> None:
+        page_of = getattr(self, "page_of", None)
+        if page_of is not None:
+            self.pool.release(page_of)
+
+    @property
+    def slots(self) -> np.ndarray:
+        """(samples, width) int16: the handles of the cameras seeing each sample, -1 after."""
+        return self._plain()[0]
+
+    @property
+    def pair_q(self) -> np.ndarray:
+        """(samples,) int64: each sample's summed pair quality, in units of 2**-24."""
+        return self._plain()[1]
+
+    def _plain(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._rows is None:
+            self._rows = self.pool.gather(self.page_of)
+        return self._rows
 
     def copy(self) -> PairState:
         out = PairState.__new__(PairState)
-        for name in ("slots", "pair_q", "shared", "cam_pos", "cam_axes", "n_views", "depth", "sky", "active", "pcount"):
+        for name in ("shared", "cam_pos", "cam_axes", "n_views", "depth", "sky", "active", "pcount"):
             setattr(out, name, getattr(self, name).copy())
-        out.handles = {k: list(v) for k, v in self.handles.items()}
+        out.pool = self.pool
+        out.page_of = self.pool.share(self.page_of)
+        out.handles = dict(self.handles)
+        out._rows = None
         return out
 
     def _free_handle(self) -> int:
@@ -765,38 +809,43 @@ class PairState:
         self.sky[h] = cam.sky
         self.active[h] = True
         if cam.n:
-            need = int(views[cam.index].max()) + 1
-            if need > self.slots.shape[1]:
-                extra = -(-(need - self.slots.shape[1]) // self.SLOT_STEP) * self.SLOT_STEP
-                self.slots = np.pad(self.slots, ((0, 0), (0, extra)), constant_values=-1)
+            self.pool.widen(int(views[cam.index].max()) + 1)
         self._pairs(cam, h, 1, views, scene)
-        self.handles.setdefault(key, []).append(h)
+        self.handles[key] = self.handles.get(key, ()) + (h,)
 
     def _pairs(self, cam: CameraViews, h: int, sign: int, views: npt.NDArray[np.int32], scene: Scene) -> None:
         """``add_pairs`` of camera handle ``h`` on this state's tables."""
-        add_pairs(
-            cam.index,
-            h,
-            sign,
-            views,
-            self.slots,
-            self.pair_q,
-            self.shared,
-            self.n_views,
-            self.depth,
-            scene.xyz,
-            scene.normal,
-            scene.weight,
-            self.cam_pos,
-            self.cam_axes,
-            scene.far_m,
-            PARALLAX,
-        )
+        pool = self.pool
+        self._rows = None
+        with pool.lock:
+            pool.own(self.page_of, cam.index)
+            add_pairs(
+                cam.index,
+                h,
+                sign,
+                views,
+                pool.slot_pages,
+                pool.sum_pages,
+                self.page_of,
+                PAGE_SHIFT,
+                self.shared,
+                self.n_views,
+                self.depth,
+                scene.xyz,
+                scene.normal,
+                scene.weight,
+                self.cam_pos,
+                self.cam_axes,
+                scene.far_m,
+                PARALLAX,
+            )
 
     def remove(self, key: bytes, cam: CameraViews, views: npt.NDArray[np.int32], scene: Scene) -> None:
         """Remove one camera holding pose ``key``, before its views leave ``views``."""
-        h = self.handles[key].pop()
-        if not self.handles[key]:
+        *rest, h = self.handles[key]
+        if rest:
+            self.handles[key] = tuple(rest)
+        else:
             del self.handles[key]
         self._pairs(cam, h, -1, views, scene)
         self.active[h] = False

@@ -44,6 +44,9 @@ class BreedSettings(Protocol):
     def generations(self) -> int: ...
 
     @property
+    def schedule_generations(self) -> int: ...
+
+    @property
     def tournament(self) -> int: ...
 
     @property
@@ -60,6 +63,13 @@ class BreedSettings(Protocol):
 
     @property
     def exchange_radius_m(self) -> float: ...
+
+
+def schedule_span(settings: BreedSettings) -> int:
+    """Generations over which the mutation's steps narrow to nothing (Michalewicz's G): the
+    job's ``schedule_generations``, never past the cap; 0 there means the cap itself."""
+    span = settings.schedule_generations or settings.generations
+    return max(1, min(span, settings.generations))
 
 
 def uniforms_per_child(n_cam: int, k: int, cameras: int) -> int:
@@ -313,7 +323,8 @@ def breed_children(
     n_children, n_cam = settings.population, genomes.shape[1]
     cameras = min(settings.mutation_cameras, n_cam)
     u = rng.random((n_children, uniforms_per_child(n_cam, settings.tournament, cameras)))
-    a = (1.0 - min(generation, settings.generations) / settings.generations) ** settings.mutation_b
+    span = schedule_span(settings)
+    a = (1.0 - min(generation, span) / span) ** settings.mutation_b
     children = np.empty((n_children, n_cam, GENES))
     child_poses = np.empty((n_children, n_cam, GENES))
     changed = np.empty((n_children, n_cam), np.bool_)
