@@ -4,8 +4,10 @@ On the vendored Minnesota LiDAR DEM tiled 3 x 3 (mirrored, ``terrain.py``), squa
 6.25, 25 and 100 ha, DJI Phantom 4 RTK, nadir, 60-90 m AGL, 2 m cells, far limit 150 m, the
 default (reconstruction) objective: one island of 40 seeded with the standard grid at the
 size's photo count (64, 250, 1,000) and its perturbations, evolved in-process for
-``--generations`` generations.  Each child is scored from its mother's tables by what its
-changed cameras see, so the rate should hardly depend on the site's size: the target is at
+``--generations`` generations, with the job's defaults (the crossover's disc of one far
+limit).  Each child is scored from its mother's tables by what its changed cameras see, and a
+survivor's tables share its mother's pages but those it writes, so the rate should hardly
+depend on the site's size: the target is at
 least half the smallest site's rate at 1,000 photos.  Ratios (to the smallest site, same run)
 first, absolute figures second.
 

@@ -69,8 +69,10 @@ def test_a_flight_cap_gives_one_sortie_within_it(tmp_path):
     free = run_job(load_job(DEMO, FAST), store_root=tmp_path / "free").summary["route"]
     cap = round(0.8 * free["flight_time_s"] / 60.0, 1)
     # A fifth off the flight takes the search more than FAST's 40 generations: every photo is
-    # distinct, so none can be dropped after the search to shorten it.
-    capped_job = load_job(DEMO, [*FAST, f"route.max_flight_min={cap}", "optimizer.generations=150"])
+    # distinct, so none can be dropped after the search to shorten it.  The crossover's disc
+    # reorders a route more slowly than the line across the site (150 generations were enough
+    # for the line, 300 for the disc).
+    capped_job = load_job(DEMO, [*FAST, f"route.max_flight_min={cap}", "optimizer.generations=300"])
     capped = run_job(capped_job, store_root=tmp_path / "capped").summary["route"]
     assert capped["sorties"] == 1 and capped["flight_time_s"] <= cap * 60.0 and capped["max_flight_min"] == cap
 

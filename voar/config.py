@@ -177,8 +177,11 @@ class OptimizerSpec(_Section):
     mutation_cameras: int = Field(default=1, ge=1)
     crossover: Literal["exchange", "blend"] = "exchange"
     #: The exchange crossover passes the father's cameras within a disc of this radius (m)
-    #: about a random point; 0: those beyond a random line across the whole site.
-    exchange_radius_m: float = Field(default=0.0, ge=0)
+    #: about a random point; 0: those beyond a random line across the whole site (the
+    #: thesis').  Unset: the camera's far limit, so a child differs from its mother in the
+    #: cameras of one neighbourhood and costs what they see (on the demo the same score in
+    #: 80 % of the time, on synthetic-blocks in 56 %: docs/benchmarks.md).
+    exchange_radius_m: float | None = Field(default=None, ge=0)
     #: "greedy" skips the islands: the lazy greedy network alone, a quick preview.
     method: Literal["ga", "greedy"] = "ga"
     #: "greedy": islands start from the lazy greedy network and perturbations of it (the
@@ -391,6 +394,13 @@ class JobSpec(_Section):
     mission: MissionSpec = MissionSpec()
     privacy: PrivacySpec = PrivacySpec()
     store: StoreSpec = StoreSpec()
+
+    @model_validator(mode="after")
+    def _crossover_reach(self) -> JobSpec:
+        if self.optimizer.exchange_radius_m is not None:
+            return self
+        optimizer = self.optimizer.model_copy(update={"exchange_radius_m": self.camera.far_m})
+        return self.model_copy(update={"optimizer": optimizer})
 
 
 SECTIONS = {

@@ -347,7 +347,7 @@ def breed_children(
         settings.p_mutation,
         a,
         cameras,
-        float(settings.exchange_radius_m),
+        float(settings.exchange_radius_m or 0.0),
         t.heights_m,
         float(t.x0_m),
         float(t.y0_m),

@@ -61,7 +61,10 @@ class GASettings:
 
     @classmethod
     def from_spec(cls, spec: OptimizerSpec) -> GASettings:
-        return cls(**section_values(cls, spec))
+        values = section_values(cls, spec)
+        # Unset only outside a job (a job sets it to the camera's reach): the thesis' line.
+        values["exchange_radius_m"] = values["exchange_radius_m"] or 0.0
+        return cls(**values)
 
     def for_island(self, index: int) -> GASettings:
         """The settings island ``index`` evolves with: the job's own, or with
