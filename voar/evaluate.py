@@ -12,6 +12,7 @@ import numpy.typing as npt
 
 from voar.config import CameraSpec, FitnessSpec
 from voar.errors import ConfigError
+from voar.kernels import accuracy
 from voar.kernels import reconstruction as rc
 from voar.kernels.evaluator import Evaluator
 from voar.kernels.scene import Scene, scene_for
@@ -174,6 +175,7 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site: Site, pairs: r
         of_kind = site.samples.kind == kind
         if of_kind.any() and area[of_kind].sum() > 0:
             out[f"{name}_reconstructability"] = float((per_sample[of_kind] * area[of_kind]).sum() / area[of_kind].sum())
+    out.update(_predicted_errors(scene, site, pairs))
     active = np.flatnonzero(pairs.active)
     partners = pairs.partners()[active]
     out["photos_with_partner"] = float((partners >= 1).mean()) if active.size else 0.0
@@ -181,6 +183,38 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site: Site, pairs: r
     out["sky_share"] = float(pairs.sky[active].sum() / (rc.SKY_RAYS**2 * active.size)) if active.size else 0.0
     rotations = rc.overlap_rotations(pairs.active, pairs.shared, pairs.n_views, pairs.cam_axes)
     out["overlap_rotation_deg"] = float(np.median(rotations)) if rotations.size else float("nan")
+    return out
+
+
+def predicted_errors(scene: Scene, site: Site, pairs: rc.PairState) -> npt.NDArray[np.float64]:
+    """(n_samples,) each site sample's predicted error (m) along its normal, from its best
+    stereo pair (``voar.kernels.accuracy``); inf where no pair the objective counts sees it."""
+    slots = pairs.slots
+    views = (slots >= 0).sum(axis=1).astype(np.int32)
+    gate = accuracy.stereo_gates(pairs.active, pairs.shared, pairs.n_views, pairs.depth, pairs.cam_pos, pairs.cam_axes)
+    errors = accuracy.best_pair_errors(
+        views, slots, gate, pairs.cam_pos, scene.xyz, scene.normal, scene.pixel_pitch_over_focal, accuracy.SIGMA_PX
+    )
+    per_sample = np.empty(scene.n)
+    per_sample[scene.order] = errors
+    return per_sample[: site.samples.n]
+
+
+def _predicted_errors(scene: Scene, site: Site, pairs: rc.PairState) -> dict:
+    """Median and RMS of the predicted error over the samples with a pair, per surface class
+    and over all; the share of each class without one."""
+    errors = predicted_errors(scene, site, pairs)
+    out = {}
+    classes = ((None, ""), (KIND_GROUND, "ground_"), (KIND_ROOF, "roof_"), (KIND_WALL, "wall_"))
+    for kind, prefix in classes:
+        of_kind = np.ones(errors.shape[0], bool) if kind is None else site.samples.kind == kind
+        if not of_kind.any():
+            continue
+        paired = errors[of_kind][np.isfinite(errors[of_kind])]
+        out[f"{prefix}unpaired_share"] = float(1.0 - paired.size / of_kind.sum())
+        if paired.size:
+            out[f"{prefix}predicted_error_m"] = float(np.median(paired))
+            out[f"{prefix}predicted_rmse_m"] = float(np.sqrt(np.mean(paired**2)))
     return out
 
 
