@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from voar.kernels.accuracy import best_pair_errors, pair_error
+from voar.kernels.accuracy import INCIDENCE_FLOOR, best_pair_errors, pair_error
 
 IFOV = 1.0e-3  # rad per pixel
 SIGMA = 0.5  # px
@@ -20,20 +20,22 @@ def test_the_normal_case_is_the_photogrammetric_form():
     z, base = 40.0, 16.0
     a, b = np.array([-base / 2, 0.0, z]), np.array([base / 2, 0.0, z])
     e = pair_error(0.0, 0.0, 0.0, *UP, a, b, IFOV, SIGMA)
-    # By hand: both rays 41.23 m long, parallax 2 atan(8 / 40), the bisector on the normal.
+    # By hand: both rays 41.23 m long, parallax 2 atan(8 / 40), the bisector on the normal,
+    # each view at incidence atan(8 / 40).
     d = math.hypot(z, base / 2)
     alpha = 2.0 * math.atan((base / 2) / z)
-    assert e == pytest.approx(SIGMA * IFOV * d / math.sin(alpha), rel=1e-12)
+    assert e == pytest.approx(SIGMA * IFOV * d / math.sin(alpha) / (z / d), rel=1e-12)
     # The textbook sigma_Z = Z GSD sigma / B, GSD = Z IFOV, to first order in B / Z.
-    assert e == pytest.approx(z * (z * IFOV) * SIGMA / base, rel=0.1)
+    assert e == pytest.approx(z * (z * IFOV) * SIGMA / base, rel=0.15)
 
 
 def test_a_short_baseline_predicts_a_larger_error():
     a = np.array([0.0, 0.0, 40.0])
     errors = [pair_error(0.0, 0.0, 0.0, *UP, a, np.array([base, 0.0, 40.0]), IFOV, SIGMA) for base in (32.0, 16.0, 4.0, 1.0)]
     assert errors == sorted(errors)
-    # About 1 / B: a sixteenth of the baseline, some sixteen times the error.
-    assert errors[-1] / errors[1] == pytest.approx(16.0, rel=0.15)
+    # About 1 / B: a sixteenth of the baseline, some sixteen times the error (a little less,
+    # as the farther camera of the longer pair also sees the point more obliquely).
+    assert 12.0 < errors[-1] / errors[1] < 16.0
 
 
 def test_a_convergent_pair_on_a_wall_measures_along_the_wall_normal():
@@ -43,11 +45,13 @@ def test_a_convergent_pair_on_a_wall_measures_along_the_wall_normal():
     a = np.array([r * math.cos(math.pi / 4), r * math.sin(math.pi / 4), 0.0])
     b = np.array([r * math.cos(math.pi / 4), -r * math.sin(math.pi / 4), 0.0])
     e = pair_error(0.0, 0.0, 0.0, *normal, a, b, IFOV, SIGMA)
-    # Parallax 90 degrees, bisector on the normal: sigma ifov r / sin(90).
-    assert e == pytest.approx(SIGMA * IFOV * r, rel=1e-12)
-    # Seen from the side (bisector along the wall), the lateral error is what remains.
+    # Parallax 90 degrees, bisector on the normal, both views at 45 degrees' incidence:
+    # sigma ifov r / sin(90) / cos(45).
+    assert e == pytest.approx(SIGMA * IFOV * r / math.cos(math.pi / 4), rel=1e-12)
+    # Measured along a normal the views graze (bisector along the surface), the lateral error
+    # remains, divided by the incidence floor.
     side = pair_error(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, a, b, IFOV, SIGMA)
-    assert side == pytest.approx(SIGMA * IFOV * r, rel=1e-12)
+    assert side == pytest.approx(SIGMA * IFOV * r / INCIDENCE_FLOOR, rel=1e-12)
     grazing_a, grazing_b = np.array([20.0, 19.0, 0.0]), np.array([20.0, 21.0, 0.0])
     grazing = pair_error(0.0, 0.0, 0.0, 0.0, 1.0, 0.0, grazing_a, grazing_b, IFOV, SIGMA)
     assert grazing > 10 * e

@@ -12,7 +12,11 @@ is known to
 
 A model is judged by its distance to the true surface, along the normal n, so the error a pair
 predicts is that ellipse projected on n: sqrt((sigma_depth cos beta)^2 + (sigma_lateral
-sin beta)^2), beta the angle between the bisector and n.  A sample's predicted error is that of
+sin beta)^2), beta the angle between the bisector and n.  A matcher's window covers 1 / cos
+theta more surface in a view at incidence theta, so the whole is divided by the cosine of the
+more oblique view's incidence (at least INCIDENCE_FLOOR).  Without that factor the walls'
+predicted error was a sixth to a fifth of the judged one; with it, it is a third to a half,
+as on ground and roofs (a third to two thirds; docs/benchmarks.md).  A sample's predicted error is that of
 its best pair among those the reconstruction objective counts (``reconstruction.stereo_pair``),
 which is what a dense matcher that keeps each point's best depth delivers; a sample without
 such a pair has none (infinite).
@@ -31,6 +35,8 @@ from voar.kernels.reconstruction import stereo_pair
 #: Matching error of the dense step, in pixels (semi-global matching's sub-pixel disparities on
 #: textured ground are good to about half a pixel).
 SIGMA_PX = 0.5
+#: The least incidence cosine the error is divided by (a view at 84 degrees).
+INCIDENCE_FLOOR = 0.1
 
 
 @jit
@@ -47,7 +53,7 @@ def pair_error(
     sigma_px: float,
 ) -> float:
     """The error (m) along the normal of the point that cameras at ``a_pos`` and ``b_pos``
-    triangulate at (px, py, pz) with normal (nx, ny, nz) (module docstring)."""
+    triangulate at (px, py, pz) with unit normal (nx, ny, nz) (module docstring)."""
     ax, ay, az = a_pos[0] - px, a_pos[1] - py, a_pos[2] - pz
     bx, by, bz = b_pos[0] - px, b_pos[1] - py, b_pos[2] - pz
     da = math.sqrt(ax * ax + ay * ay + az * az)
@@ -66,7 +72,8 @@ def pair_error(
     cos_beta = abs(ux * nx + uy * ny + uz * nz) / u if u > 0.0 else 0.0
     cos_beta = min(cos_beta, 1.0)
     sin_beta = math.sqrt(1.0 - cos_beta * cos_beta)
-    return math.sqrt((depth * cos_beta) ** 2 + (lateral * sin_beta) ** 2)
+    incidence = max(min(ax * nx + ay * ny + az * nz, bx * nx + by * ny + bz * nz), INCIDENCE_FLOOR)
+    return math.sqrt((depth * cos_beta) ** 2 + (lateral * sin_beta) ** 2) / incidence
 
 
 @jit
