@@ -179,8 +179,8 @@ class OptimizerSpec(_Section):
     #: The exchange crossover passes the father's cameras within a disc of this radius (m)
     #: about a random point; 0: those beyond a random line across the whole site (the
     #: thesis').  Unset: the camera's far limit, so a child differs from its mother in the
-    #: cameras of one neighbourhood and costs what they see (on the demo the same score in
-    #: 80 % of the time, on synthetic-blocks in 56 %: docs/benchmarks.md).
+    #: cameras of one neighbourhood and costs what they see (on the demo 0.2 % less score in
+    #: 78 % of the search's time, on synthetic-blocks the same score in 56 %: docs/benchmarks.md).
     exchange_radius_m: float | None = Field(default=None, ge=0)
     #: "greedy" skips the islands: the lazy greedy network alone, a quick preview.
     method: Literal["ga", "greedy"] = "ga"
