@@ -18,6 +18,7 @@ from voar.config import NetworkSpec, OptimizerSpec, RouteSpec, SiteSpec
 from voar.errors import InfeasibleMission, SiteError
 from voar.optimize.breed import breed_children
 from voar.optimize.greedy import candidate_lattice
+from voar.optimize.island import GASettings
 from voar.optimize.problem import problem_for
 from voar.route.plan import plan_route
 from voar.site import build_site
@@ -173,7 +174,7 @@ def test_no_camera_stands_over_unknown_terrain(lake_site, pitch):
     # The compiled breeding kernel moves its mutated cameras the same way.
     genomes = np.stack([problem.clip(problem.random(rng)) for _ in range(16)])
     poses = np.stack([problem.decode(g) for g in genomes])
-    settings = OptimizerSpec(population=16, generations=10, mutation_cameras=40)
+    settings = GASettings.from_spec(OptimizerSpec(population=16, generations=10, mutation_cameras=40))
     for generation in range(5):
         children, child_poses, *_ = breed_children(rng, genomes, poses, rng.random(16), problem, settings, generation)
         assert not _over_unknown(site, children.reshape(-1, 5)[:, :2]).any()

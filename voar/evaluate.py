@@ -175,7 +175,7 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site: Site, pairs: r
         of_kind = site.samples.kind == kind
         if of_kind.any() and area[of_kind].sum() > 0:
             out[f"{name}_reconstructability"] = float((per_sample[of_kind] * area[of_kind]).sum() / area[of_kind].sum())
-    out.update(_predicted_errors(scene, site, pairs))
+    out.update(_predicted_error_metrics(scene, site, pairs))
     active = np.flatnonzero(pairs.active)
     partners = pairs.partners()[active]
     out["photos_with_partner"] = float((partners >= 1).mean()) if active.size else 0.0
@@ -200,7 +200,7 @@ def predicted_errors(scene: Scene, site: Site, pairs: rc.PairState) -> npt.NDArr
     return per_sample[: site.samples.n]
 
 
-def _predicted_errors(scene: Scene, site: Site, pairs: rc.PairState) -> dict:
+def _predicted_error_metrics(scene: Scene, site: Site, pairs: rc.PairState) -> dict:
     """Median and RMS of the predicted error over the samples with a pair, per surface class
     and over all; the share of each class without one."""
     errors = predicted_errors(scene, site, pairs)

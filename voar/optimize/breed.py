@@ -72,6 +72,13 @@ def schedule_span(settings: BreedSettings) -> int:
     return max(1, min(span, settings.generations))
 
 
+def step_scale(settings: BreedSettings, generation: int) -> float:
+    """Michalewicz's a = (1 - g / G)^b at ``generation``, G the ``schedule_span``: 1 at the
+    start, 0 once the schedule has ended."""
+    span = schedule_span(settings)
+    return (1.0 - min(generation, span) / span) ** settings.mutation_b
+
+
 def uniforms_per_child(n_cam: int, k: int, cameras: int) -> int:
     """Random numbers one child takes: two tournaments, the crossover's coin, region and two sets
     of keys, the mutation's coin, keys and two per gene of each mutated camera."""
@@ -323,8 +330,7 @@ def breed_children(
     n_children, n_cam = settings.population, genomes.shape[1]
     cameras = min(settings.mutation_cameras, n_cam)
     u = rng.random((n_children, uniforms_per_child(n_cam, settings.tournament, cameras)))
-    span = schedule_span(settings)
-    a = (1.0 - min(generation, span) / span) ** settings.mutation_b
+    a = step_scale(settings, generation)
     children = np.empty((n_children, n_cam, GENES))
     child_poses = np.empty((n_children, n_cam, GENES))
     changed = np.empty((n_children, n_cam), np.bool_)
@@ -347,7 +353,7 @@ def breed_children(
         settings.p_mutation,
         a,
         cameras,
-        float(settings.exchange_radius_m or 0.0),
+        float(settings.exchange_radius_m),
         t.heights_m,
         float(t.x0_m),
         float(t.y0_m),

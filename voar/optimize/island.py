@@ -21,7 +21,7 @@ import numpy.typing as npt
 from voar.config import section_values
 from voar.kernels.evaluator import Evaluator, NetworkState
 from voar.kernels.fitness import OBJECTIVE_COVERAGE, OBJECTIVE_RECONSTRUCTION, SCORE_SCALE, coverage_metrics
-from voar.optimize.breed import breed_children, schedule_span
+from voar.optimize.breed import breed_children, schedule_span, step_scale
 from voar.optimize.generation import PopulationCounts
 from voar.optimize.greedy import candidate_inverse, view_gains
 from voar.optimize.operators import CROSSOVERS, keep_distinct, nonuniform_mutation, redraw_repeats, survivors, tournament
@@ -471,7 +471,7 @@ class IslandRunner:
             short = self._short_samples(best_views)
             proposals = [self._aimed(rng, short[rng.integers(short.size)]) for _ in range(targeted)] if short.size else []
         span = problem.upper - problem.lower
-        shrink = max((1.0 - min(generation, schedule_span(s)) / schedule_span(s)) ** s.mutation_b, 0.1)
+        shrink = max(step_scale(s, generation), 0.1)
         while len(proposals) < s.local_search_proposals:
             step = rng.normal(0.0, 0.25, 5) * span * shrink
             proposals.append(problem.clip((genome[c] + np.where(problem.free, step, 0.0))[None])[0])
