@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tests.test_kernels import random_scene
-from voar.optimize.breed import breed_children, uniforms_per_child
+from voar.optimize.breed import breed_children, schedule_span, step_scale, uniforms_per_child
 from voar.optimize.island import GASettings
 from voar.optimize.problem import Problem
 
@@ -183,3 +183,12 @@ def test_a_mutation_snapped_onto_a_camera_gives_the_mothers_back(terrain):
     child, kept = keep_distinct(mutant, genomes[0], problem)
     assert _repeats(problem.decode(child)) == 0
     assert set(kept) < set(mutated) and np.all(child[kept] == mutant[kept])
+
+
+def test_the_steps_narrow_over_the_schedule_not_the_cap():
+    s = GASettings(generations=4000, schedule_generations=1000, mutation_b=3.0)
+    assert schedule_span(s) == 1000
+    assert step_scale(s, 0) == 1.0 and step_scale(s, 500) == pytest.approx(0.125) and step_scale(s, 1000) == step_scale(s, 3000) == 0.0
+    # 0 is the thesis' schedule, over the cap; a schedule never runs past the cap.
+    assert schedule_span(dataclasses.replace(s, schedule_generations=0)) == 4000
+    assert schedule_span(dataclasses.replace(s, generations=300)) == 300

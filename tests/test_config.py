@@ -103,3 +103,11 @@ def test_the_demo_job_is_valid():
 
     job = load_job(Path(__file__).parents[1] / "jobs" / "demo-mill.toml")
     assert job.spec.site.demo == "tintic-mill"
+
+
+def test_the_crossovers_disc_defaults_to_the_cameras_reach(tmp_path):
+    job = tmp_path / "job.toml"
+    job.write_text('[site]\ndemo = "tintic-mill"\n[camera]\nfar_m = 60.0\n', encoding="utf-8")
+    assert load_job(job).spec.optimizer.exchange_radius_m == 60.0
+    assert load_job(job, ["camera.far_m=30"]).spec.optimizer.exchange_radius_m == 30.0
+    assert load_job(job, ["optimizer.exchange_radius_m=0"]).spec.optimizer.exchange_radius_m == 0.0
