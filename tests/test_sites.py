@@ -11,6 +11,7 @@ EXPECT = {
     # name: (EPSG, height range inside which the grid must lie, must have walls)
     "tintic-mill": (32612, (1380.0, 1470.0), True),
     "synthetic-blocks": (32631, (7.0, 19.0), True),
+    "synthetic-inspection": (32632, (16.0, 38.0), True),
     "minnesota-lidar": (32615, (379.0, 411.0), False),
     "amsterdam-ahn3": (32631, (-2.0, 22.0), True),
     "jacksboro-srtm": (32616, (236.0, 1076.0), False),

@@ -565,7 +565,8 @@ class Accuracy:
     face : (n,) int64
         Nearest face of every point.
     kept : (n,) bool
-        Points whose nearest face is in the AOI: the ones the summary counts.
+        Points whose nearest face is in the AOI and of a measured class (not an occluder such
+        as a tree): the ones the summary counts.
     """
 
     summary: dict
@@ -578,7 +579,9 @@ class Accuracy:
 def accuracy(scene: TrueScene, points: np.ndarray, index: FaceIndex | None = None) -> Accuracy:
     """How far the reconstructed points lie from the true surface.
 
-    Points whose nearest face is outside the AOI are dropped (counted in ``n_dropped``).
+    Points whose nearest face is outside the AOI, or on an occluder (a tree: no surface the
+    survey is judged on), are dropped (counted in ``n_dropped``, the occluders' also in
+    ``n_on_occluders``): a point on a tree is neither an error nor a credit.
 
     Parameters
     ----------
@@ -593,7 +596,7 @@ def accuracy(scene: TrueScene, points: np.ndarray, index: FaceIndex | None = Non
     -------
     Accuracy
         Per-point arrays and ``summary``, a dict with ``n_input``, ``n_points`` (kept),
-        ``n_dropped``, and over the kept points ``mean_m``, ``median_m``, ``p95_m``, ``rms_m``
+        ``n_dropped``, ``n_on_occluders``, and over the kept points ``mean_m``, ``median_m``, ``p95_m``, ``rms_m``
         (unsigned distance) and ``interval95_m`` = [2.5th, 97.5th percentile] of the signed
         distance; ``by_class`` maps "ground", "roof", "wall" (class of the nearest face) to
         the same statistics.  With no points the statistics are ``None``.
@@ -603,12 +606,15 @@ def accuracy(scene: TrueScene, points: np.ndarray, index: FaceIndex | None = Non
         dist, signed, face = point_to_mesh(scene, pts, index)
     else:
         dist, signed, face = np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64)
-    kept = np.asarray(scene.in_aoi, dtype=bool)[face]
+    in_aoi = np.asarray(scene.in_aoi, dtype=bool)[face]
+    measured = scene.measured()[face]
+    kept = in_aoi & measured
     cls = np.asarray(scene.face_class)[face]
     summary = {
         "n_input": int(pts.shape[0]),
         **_distance_stats(dist[kept], signed[kept]),
         "n_dropped": int((~kept).sum()),
+        "n_on_occluders": int((in_aoi & ~measured).sum()),
         "by_class": {name: _distance_stats(dist[kept & (cls == code)], signed[kept & (cls == code)]) for code, name in CLASS_NAMES.items()},
     }
     return Accuracy(summary=summary, dist_m=dist, signed_m=signed, face=face, kept=kept)
@@ -641,7 +647,9 @@ def completeness(
 ) -> dict:
     """Share of the true surface in the AOI that has a reconstructed point nearby.
 
-    The surface of each class is sampled area-uniformly (every class with area gets at least
+    Only the measured classes count (``CLASS_NAMES``): an occluder's faces (a tree's) are
+    neither asked for nor, through ``point_class``, credited.  The surface of each class is
+    sampled area-uniformly (every class with area gets at least
     ``min(n_samples, MIN_CLASS_SAMPLES)`` samples, the rest shared by area, so thin wall
     surfaces are not left to chance); a sample is *complete* at a threshold when a
     reconstructed point lies within it, and with ``point_class`` a point of its own class.

@@ -18,7 +18,13 @@ from voar.site.samples import KIND_GROUND, KIND_NAMES, KIND_ROOF, KIND_WALL
 CLASS_GROUND = KIND_GROUND
 CLASS_ROOF = KIND_ROOF
 CLASS_WALL = KIND_WALL
+#: The classes a reconstruction is judged on (accuracy, completeness, visibility agreement).
 CLASS_NAMES = dict(KIND_NAMES)
+#: An occluder (a tree): rendered and in the way of every ray, but no surface the survey is
+#: judged on, so the measurement skips it.  The sampler sees only the DSM and may put roof
+#: and wall samples on a crown; the judge neither asks for the tree nor counts points on it.
+CLASS_TREE = 3
+OCCLUDER_NAMES = {CLASS_TREE: "tree"}
 
 
 @dataclass(frozen=True)
@@ -67,7 +73,8 @@ class TrueScene:
     faces : (f, 3) int32
         Vertex indices, counter-clockwise seen from outside (normals point out of the solid).
     face_class : (f,) int8
-        ``CLASS_GROUND``, ``CLASS_ROOF`` or ``CLASS_WALL``.
+        ``CLASS_GROUND``, ``CLASS_ROOF``, ``CLASS_WALL`` or, for an occluder that is not
+        measured, ``CLASS_TREE``.
     in_aoi : (f,) bool
         Whether the face's centroid lies inside the AOI (what completeness is counted over).
     elements : tuple of Element
@@ -97,6 +104,10 @@ class TrueScene:
             cached = n / np.where(length > 0, length, 1.0)[:, None]
             self.__dict__["_normals"] = cached
         return cached
+
+    def measured(self) -> np.ndarray:
+        """(f,) bool: faces of the classes a reconstruction is judged on (not occluders)."""
+        return np.isin(self.face_class, list(CLASS_NAMES))
 
     def face_areas(self) -> np.ndarray:
         """(f,) triangle areas, m^2."""

@@ -21,17 +21,17 @@ import numpy as np
 
 from voar.errors import SimulateError
 from voar.kernels.texture import solid_noise
-from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL
+from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_TREE, CLASS_WALL
 
 SKY_GREY = np.uint8(215)
 """Grey level of rays that hit nothing: a uniform, featureless sky."""
 
-#: Per-class albedo (reflectance of the mean texture), indexed by face class.
-ALBEDO = np.zeros(3)
-ALBEDO[[CLASS_GROUND, CLASS_ROOF, CLASS_WALL]] = (0.42, 0.55, 0.50)
+#: Per-class albedo (reflectance of the mean texture), indexed by face class; trees are darker.
+ALBEDO = np.zeros(4)
+ALBEDO[[CLASS_GROUND, CLASS_ROOF, CLASS_WALL, CLASS_TREE]] = (0.42, 0.55, 0.50, 0.30)
 #: Per-class gain on the noise (its standard deviation is about 0.1).
-CONTRAST = np.zeros(3)
-CONTRAST[[CLASS_GROUND, CLASS_ROOF, CLASS_WALL]] = (3.2, 2.6, 2.8)
+CONTRAST = np.zeros(4)
+CONTRAST[[CLASS_GROUND, CLASS_ROOF, CLASS_WALL, CLASS_TREE]] = (3.2, 2.6, 2.8, 3.4)
 AMBIENT = 0.3
 """Share of the light that reaches every surface whatever its orientation (sky light)."""
 EXPOSURE = 1.45
@@ -64,7 +64,7 @@ def shade(
     footprint_m : (n,) float64
         Pixel footprint on the surface at each hit, metres (distance * pixel angle / cos incidence).
     face_class : (n,) int8
-        ``CLASS_GROUND``, ``CLASS_ROOF`` or ``CLASS_WALL`` of the face hit.
+        ``CLASS_GROUND``, ``CLASS_ROOF``, ``CLASS_WALL`` or ``CLASS_TREE`` of the face hit.
     seed : int
         Texture pattern; use one seed for every image of a simulation.
     sun_azimuth_deg, sun_elevation_deg : float
@@ -84,7 +84,7 @@ def shade(
         raise SimulateError(f"face_class must be an ({n},) array, one class per hit, not shape {face_class.shape}.")
     if face_class.size and (face_class.min() < 0 or face_class.max() >= ALBEDO.size):
         raise SimulateError(
-            f"face_class holds {int(face_class.min())}..{int(face_class.max())}; classes are 0 (ground), 1 (roof) and 2 (wall)."
+            f"face_class holds {int(face_class.min())}..{int(face_class.max())}; classes are 0 (ground), 1 (roof), 2 (wall) and 3 (tree)."
         )
     if not -90.0 <= sun_elevation_deg <= 90.0:
         raise SimulateError(f"sun_elevation_deg must lie in [-90, 90], not {sun_elevation_deg!r}.")

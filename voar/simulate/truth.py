@@ -6,6 +6,9 @@
   retaining and free-standing walls as boxes, tanks as rings with their debris as a disc.
   The DSM the optimiser sees is rasterised from the same closed forms, so the DSM is derived
   from the truth and not the other way round.
+- ``synthetic-blocks`` and ``synthetic-inspection``: the same, from ``voar.site.blocks`` and
+  ``voar.site.inspection``; the inspection site's water tower stands on legs over open
+  ground and its trees are occluders (``CLASS_TREE``), which the measurement skips.
 - Any raster site: each DSM node becomes a flat pixel tilted with the local slope (steps left
   out of the slope, as the surface samples do), and neighbouring pixels are joined by vertical
   faces, so a step between nodes is a wall between them; the pixel corners are fitted to the
@@ -17,7 +20,7 @@ Meshes are tessellated to at most ``max_edge_m`` so that nearest-face searches s
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -26,13 +29,13 @@ import shapely
 from scipy import ndimage
 
 from voar.errors import SimulateError
-from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL, Element, TrueScene
+from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_TREE, CLASS_WALL, Element, TrueScene
 from voar.site.surface import step_surface, wall_step_m
 
 if TYPE_CHECKING:
     from voar.site import Site
 
-__all__ = ["true_scene", "mill_scene", "raster_scene"]
+__all__ = ["true_scene", "mill_scene", "blocks_scene", "inspection_scene", "raster_scene"]
 
 #: A mesh part: vertices (v, 3), triangles (f, 3), and the class of every face or one for all.
 _Part = tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], int | npt.NDArray[np.int8]]
@@ -47,6 +50,8 @@ def true_scene(site: Site, *, wall_slope_deg: float = 50.0, ground_cell_m: float
         return mill_scene(site, ground_cell_m=ground_cell_m, max_edge_m=max_edge_m)
     if site.name == "synthetic-blocks" and site.dem_source.startswith("built-in"):
         return blocks_scene(site, ground_cell_m=ground_cell_m, max_edge_m=max_edge_m)
+    if site.name == "synthetic-inspection" and site.dem_source.startswith("built-in"):
+        return inspection_scene(site, ground_cell_m=ground_cell_m, max_edge_m=max_edge_m)
     return raster_scene(site, wall_slope_deg=wall_slope_deg)
 
 
@@ -62,16 +67,7 @@ def blocks_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 
         raise SimulateError(
             f"The blocks' geometry is in {BLOCKS_CRS} but the site's frame is EPSG:{site.frame.epsg}: simulate the built-in site as it is."
         )
-    t = site.terrain
-    ny, nx = t.shape
-    x0, y1 = t.x0_m, t.y0_m
-    x1, y0 = t.x0_m + t.cell_m * (nx - 1), t.y0_m - t.cell_m * (ny - 1)
-    xs = np.arange(x0, x1 + ground_cell_m / 2, ground_cell_m)
-    ys = np.arange(y0, y1 + ground_cell_m / 2, ground_cell_m)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    # (x, y) ordering: d/dx x d/dy points up.
-    ground = np.stack([gx, gy, blocks_ground(gx, gy)], axis=-1)
-    parts: list[_Part] = [(*_grid_mesh(ground), CLASS_GROUND)]
+    parts: list[_Part] = [_heightfield(site, blocks_ground, ground_cell_m)]
     for feat in blocks_features():
         cx, cy = feat["centre"]
         bottom = feat["base_m"] - 3.0  # below the hills' swell under its footprint
@@ -86,6 +82,145 @@ def blocks_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 
             roof_v, roof_f, _ = _disc(cx, cy, r, feat["top_m"], max_edge_m)
             parts.append((roof_v, roof_f, CLASS_ROOF))
     return _assemble(parts, site.aoi_local, [], "synthetic-blocks geometry (voar.site.blocks)")
+
+
+def _heightfield(site: Site, ground: Callable[[np.ndarray, np.ndarray], np.ndarray], cell_m: float) -> _Part:
+    """The bare ground ``ground(x, y)`` as a ``cell_m`` heightfield over the site's terrain extent."""
+    t = site.terrain
+    ny, nx = t.shape
+    x0, y1 = t.x0_m, t.y0_m
+    x1, y0 = t.x0_m + t.cell_m * (nx - 1), t.y0_m - t.cell_m * (ny - 1)
+    xs = np.arange(x0, x1 + cell_m / 2, cell_m)
+    ys = np.arange(y0, y1 + cell_m / 2, cell_m)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    # (x, y) ordering: d/dx x d/dy points up.
+    return (*_grid_mesh(np.stack([gx, gy, ground(gx, gy)], axis=-1)), CLASS_GROUND)
+
+
+# --- the synthetic inspection site ------------------------------------------------------
+
+
+def inspection_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
+    """Exact mesh of ``synthetic-inspection`` from ``voar.site.inspection``'s closed forms.
+
+    The ground is a fine heightfield; the block a ring of walls outside and round the
+    courtyard under a flat roof; the water tower a closed tank (its underside a wall-class
+    face: part of the structure, seen only from below) on four square legs over open
+    ground; each tree a square trunk under a closed spheroid crown, of ``CLASS_TREE``: it
+    blocks rays and is rendered, but the measurement skips it.
+    """
+    from voar.site.inspection import INSPECTION_CRS, inspection_features, inspection_ground
+
+    if f"EPSG:{site.frame.epsg}" != INSPECTION_CRS:
+        raise SimulateError(
+            f"The inspection site's geometry is in {INSPECTION_CRS} but the site's frame is EPSG:{site.frame.epsg}: "
+            "simulate the built-in site as it is."
+        )
+    parts: list[_Part] = [_heightfield(site, inspection_ground, ground_cell_m)]
+    for feat in inspection_features():
+        parts.extend(inspection_meshes(feat, max_edge_m))
+    return _assemble(parts, site.aoi_local, [], "synthetic-inspection geometry (voar.site.inspection)")
+
+
+def inspection_meshes(feat: dict[str, Any], max_edge_m: float = 0.5) -> list[_Part]:
+    """Solids of one ``inspection_features`` entry, buried 3 m below the ground at its centre
+    (below the swells under its footprint)."""
+    cx, cy = feat["centre"]
+    bottom = feat["base_m"] - 3.0
+    if feat["kind"] == "building":
+        return list(
+            _courtyard_block(
+                cx,
+                cy,
+                feat["bearing_deg"],
+                (feat["length_m"], feat["width_m"]),
+                (feat["court_length_m"], feat["court_width_m"]),
+                bottom,
+                feat["top_m"],
+                max_edge_m,
+            )
+        )
+    if feat["kind"] == "water-tower":
+        out = list(_closed_cylinder(cx, cy, feat["diameter_m"] / 2.0, feat["tank_bottom_m"], feat["top_m"], max_edge_m))
+        side = feat["leg_side_m"]
+        for lx, ly in feat["legs"]:
+            # A leg's top meets the tank's underside: its walls only.
+            out.extend(list(_box(lx, ly, 0.0, side, side, bottom, feat["tank_bottom_m"], max_edge_m))[1:])
+        return out
+    if feat["kind"] == "tree":
+        side = feat["trunk_side_m"]
+        trunk = [(v, f, CLASS_TREE) for v, f, _ in list(_box(cx, cy, 0.0, side, side, bottom, feat["crown_centre_m"], max_edge_m))[1:]]
+        a = feat["crown_diameter_m"] / 2.0
+        crown = _spheroid(cx, cy, feat["crown_centre_m"], a, feat["crown_half_depth_m"], max_edge_m)
+        return [*trunk, (*crown, CLASS_TREE)]
+    raise SimulateError(f"An inspection feature of kind {feat['kind']!r} has no mesh: kinds are building, water-tower and tree.")
+
+
+def _courtyard_block(
+    cx: float,
+    cy: float,
+    angle_deg: float,
+    outer: tuple[float, float],
+    court: tuple[float, float],
+    z0: float,
+    z1: float,
+    max_edge: float,
+) -> Iterator[_Part]:
+    """A flat-roofed block round a central courtyard open to the sky.
+
+    ``outer`` and ``court`` are (length along ``angle_deg``, width across).  The outer walls
+    face out, the courtyard's walls face into the courtyard, and the roof is the ring between
+    them in four pieces; no bottom (the block stands on the ground mesh, buried to ``z0``).
+    """
+    (length, width), (c_length, c_width) = outer, court
+    if not (0.0 < c_length < length and 0.0 < c_width < width):
+        raise SimulateError(f"A courtyard of {c_length:g} x {c_width:g} m does not fit inside a {length:g} x {width:g} m block.")
+    b = math.radians(angle_deg)
+    a = np.array([math.sin(b), math.cos(b), 0.0])  # along
+    c = np.array([math.cos(b), -math.sin(b), 0.0])  # across, right of a
+    centre = np.array([cx, cy, z1])
+    # The outer box's walls as they are; the roof not (it would cover the courtyard).
+    yield from list(_box(cx, cy, angle_deg, length, width, z0, z1, max_edge))[1:]
+    for verts, faces, cls in list(_box(cx, cy, angle_deg, c_length, c_width, z0, z1, max_edge))[1:]:
+        yield verts, faces[:, [0, 2, 1]], cls  # turned round: they face into the courtyard
+    # The roof: the two full-width ends along the long axis, then the two sides between them.
+    for a0, a1, c0, c1 in (
+        (-length / 2, -c_length / 2, -width / 2, width / 2),
+        (c_length / 2, length / 2, -width / 2, width / 2),
+        (-c_length / 2, c_length / 2, -width / 2, -c_width / 2),
+        (-c_length / 2, c_length / 2, c_width / 2, width / 2),
+    ):
+        lo = centre + a0 * a + c0 * c
+        yield (*_parallelogram(lo, (c1 - c0) * c, (a1 - a0) * a, max_edge), CLASS_ROOF)  # c x a = +z
+
+
+def _closed_cylinder(cx: float, cy: float, radius: float, z0: float, z1: float, max_edge: float) -> Iterator[_Part]:
+    """A closed upright cylinder: side (wall), top (roof) and underside (wall, facing down)."""
+    phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
+    z = np.linspace(z0, z1, max(1, math.ceil((z1 - z0) / max_edge)) + 1)
+    side = np.stack(np.broadcast_arrays(cx + radius * np.cos(phi)[:, None], cy + radius * np.sin(phi)[:, None], z[None, :]), axis=-1)
+    yield (*_grid_mesh(side), CLASS_WALL)  # (phi, z) ordering: normals out of the axis
+    top_v, top_f, _ = _disc(cx, cy, radius, z1, max_edge)
+    yield top_v, top_f, CLASS_ROOF
+    under_v, under_f, _ = _disc(cx, cy, radius, z0, max_edge)
+    yield under_v, under_f[:, [0, 2, 1]], CLASS_WALL
+
+
+def _spheroid(
+    cx: float, cy: float, cz: float, radius: float, half_height: float, max_edge: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """A closed spheroid (a tree's crown): horizontal radius ``radius``, vertical semi-axis
+    ``half_height``, in rings of at most ``max_edge`` from pole to pole; normals out."""
+    phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
+    n_theta = max(2, math.ceil(0.5 * math.pi * (radius + half_height) / max_edge))
+    theta = np.linspace(0.0, math.pi, n_theta + 1)  # from the top pole down
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    pts = np.stack(
+        np.broadcast_arrays(cx + radius * st * np.cos(phi)[None, :], cy + radius * st * np.sin(phi)[None, :], cz + half_height * ct),
+        axis=-1,
+    )
+    # (theta, phi) ordering: d/dtheta (down) x d/dphi (east) points out.
+    return _grid_mesh(pts)
 
 
 # --- the mill ----------------------------------------------------------------------------
@@ -227,9 +362,13 @@ def _disc(cx: float, cy: float, radius: float, z: float, max_edge: float) -> _Pa
 def _parallelogram(
     origin: npt.NDArray[np.float64], e1: npt.NDArray[np.float64], e2: npt.NDArray[np.float64], max_edge: float
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
-    """origin + a e1 + b e2 for a, b in [0, 1], tessellated; normals along e1 x e2."""
-    n1 = max(1, math.ceil(np.linalg.norm(e1) / max_edge))
-    n2 = max(1, math.ceil(np.linalg.norm(e2) / max_edge))
+    """origin + a e1 + b e2 for a, b in [0, 1], tessellated; normals along e1 x e2.
+
+    A side a whole number of ``max_edge`` long (up to rounding in a turned vector's length)
+    gets exactly that many pieces, so the pieces of faces that meet along it line up.
+    """
+    n1 = max(1, math.ceil(np.linalg.norm(e1) / max_edge - 1e-9))
+    n2 = max(1, math.ceil(np.linalg.norm(e2) / max_edge - 1e-9))
     a = np.linspace(0.0, 1.0, n1 + 1)[:, None, None]
     b = np.linspace(0.0, 1.0, n2 + 1)[None, :, None]
     return _grid_mesh(origin + a * e1 + b * e2)

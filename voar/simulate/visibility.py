@@ -54,9 +54,13 @@ def true_points(
     the wall's on nine in ten crossings, so the leeway loses no true face; with 8 sectors and
     45 degrees a sample beside a corner could take the other wall's face, 88 degrees off.
 
+    Only faces of the measured classes are candidates: an occluder (a tree's crown, which the
+    DSM holds as a roof with walls round it) is no surface the survey is judged on, so the
+    samples the DSM puts on it find nothing within reach.
+
     Returns (points (n, 3), face (n,), ok (n,) bool): ``ok`` is False for a sample farther
     than ``reach_m`` from any such face (a phantom of the DSM, e.g. a thin wall's top spread
-    over a whole cell); such samples are counted apart and left out.
+    over a whole cell, or a tree's crown); such samples are counted apart and left out.
     """
     from voar.simulate.measure import closest_point_on_triangles, point_to_mesh
 
@@ -66,7 +70,9 @@ def true_points(
     face = np.zeros(n, np.int64)
     dist = np.full(n, np.inf)
     fn = scene.face_normals()
+    measured = scene.measured()
     for rows, faces in _facing_groups(normal, fn, scene.face_class == CLASS_WALL):
+        faces = faces[measured[faces]]
         if rows.size == 0 or faces.size == 0:
             continue
         sub = dataclasses.replace(scene, faces=scene.faces[faces], face_class=scene.face_class[faces], in_aoi=scene.in_aoi[faces])

@@ -1,8 +1,9 @@
-"""Built-in sites: the synthetic Tintic mill (demo and benchmark) and three vendored real rasters.
+"""Built-in sites: the synthetic Tintic mill (demo and benchmark), two synthetic test scenes
+(``synthetic-blocks``, ``synthetic-inspection``) and three vendored real rasters.
 
 The real rasters and their AOIs live in ``voar/site/data/`` with their attribution
-(``ATTRIBUTION.md``).  The mill is generated in code at 0.25 m and goes through the same
-loader as any user's GeoTIFF, so the demo exercises the real reprojection path.
+(``ATTRIBUTION.md``).  The mill and the synthetic scenes are generated in code at 0.25 m and go
+through the same loader as any user's GeoTIFF, so the demo exercises the real reprojection path.
 """
 
 from __future__ import annotations
@@ -77,6 +78,14 @@ def _blocks_dem() -> Iterator[Any]:
         yield ds
 
 
+@contextlib.contextmanager
+def _inspection_dem() -> Iterator[Any]:
+    from voar.site.inspection import inspection_dsm
+
+    with _memory_dem(*inspection_dsm(cell_m=0.25)) as ds:
+        yield ds
+
+
 def blocks_aoi_lonlat() -> shapely.Polygon:
     """The synthetic blocks' AOI in WGS84 lon/lat."""
     from pyproj import Transformer
@@ -85,6 +94,16 @@ def blocks_aoi_lonlat() -> shapely.Polygon:
 
     to_lonlat = Transformer.from_crs(BLOCKS_CRS, "EPSG:4326", always_xy=True)
     return shapely.transform(blocks_aoi_utm(), lambda xy: np.column_stack(to_lonlat.transform(xy[:, 0], xy[:, 1])))
+
+
+def inspection_aoi_lonlat() -> shapely.Polygon:
+    """The synthetic inspection site's AOI in WGS84 lon/lat."""
+    from pyproj import Transformer
+
+    from voar.site.inspection import INSPECTION_CRS, inspection_aoi_utm
+
+    to_lonlat = Transformer.from_crs(INSPECTION_CRS, "EPSG:4326", always_xy=True)
+    return shapely.transform(inspection_aoi_utm(), lambda xy: np.column_stack(to_lonlat.transform(xy[:, 0], xy[:, 1])))
 
 
 def mill_aoi_lonlat() -> shapely.Polygon:
@@ -117,6 +136,15 @@ BUILTIN_SITES: dict[str, BuiltinSite] = {
             margin_m=40.0,
             origin="generated in code (voar.site.blocks)",
             open_dem=_blocks_dem,
+        ),
+        BuiltinSite(
+            name="synthetic-inspection",
+            description="Synthetic swells with a 13.5 m block round an open courtyard, a water tower "
+            "(7 m tank on legs, 15.5 m high) and trees beside them (tall structures, blocked wall views)",
+            cell_m=0.5,
+            margin_m=40.0,
+            origin="generated in code (voar.site.inspection)",
+            open_dem=_inspection_dem,
         ),
         BuiltinSite(
             name="minnesota-lidar",
@@ -165,6 +193,8 @@ def builtin_aoi(site: BuiltinSite) -> Aoi:
 
     if site.aoi_path is None and site.name == "synthetic-blocks":
         return Aoi(polygon=blocks_aoi_lonlat(), name=site.name, source="voar.site.blocks", note="built-in AOI")
+    if site.aoi_path is None and site.name == "synthetic-inspection":
+        return Aoi(polygon=inspection_aoi_lonlat(), name=site.name, source="voar.site.inspection", note="built-in AOI")
     if site.aoi_path is None:
         return Aoi(polygon=mill_aoi_lonlat(), name=site.name, source="voar.site.mill", note="built-in AOI")
     return load_aoi(_data_file(site.aoi_path))
