@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 
 from voar.config import SiteSpec
 from voar.simulate.scene import CLASS_GROUND, CLASS_NAMES, CLASS_ROOF, CLASS_TREE, CLASS_WALL
+from voar.simulate.truth import FOOT_M
 from voar.site import build_site
 from voar.site.inspection import (
     INSPECTION_CRS,
@@ -245,10 +246,34 @@ def test_the_tank_and_the_crowns_are_closed_and_the_block_is_closed_above_ground
     verts, label, faces = _welded(parts)
     open_edges, duplicated = _open_edges(faces)
     assert not duplicated
-    # Open only along its buried foot: the walls' bottom edges, outside and round the courtyard.
-    z = verts[_representatives(label), 2]
-    bottom = block["base_m"] - 3.0
-    assert open_edges and all(abs(z[i] - bottom) < 1e-9 and abs(z[j] - bottom) < 1e-9 for i, j in open_edges)
+    # Open only along its foot, just below the ground: the walls' bottom edges, outside and
+    # round the courtyard.
+    p = verts[_representatives(label)] + origin
+    foot = inspection_ground(p[:, 0], p[:, 1]) - FOOT_M
+    assert open_edges and all(abs(p[i, 2] - foot[i]) < 1e-9 and abs(p[j, 2] - foot[j]) < 1e-9 for i, j in open_edges)
+
+
+def test_the_judge_asks_for_the_surface_a_camera_could_see(truth):
+    """No buried wall and no ground under the block's roof: the measured areas are the
+    visible surface's, in closed form."""
+    areas = truth.face_areas()
+    measured = truth.in_aoi & truth.measured()
+    block, tower = _feature("building"), _feature("water-tower")
+    height = block["top_m"] - block["base_m"]
+    perimeter = 2 * (block["length_m"] + block["width_m"] + block["court_length_m"] + block["court_width_m"])
+    r = tower["diameter_m"] / 2
+    tank = 2 * math.pi * r * (tower["top_m"] - tower["tank_bottom_m"]) + math.pi * r * r
+    legs = 4 * 4 * tower["leg_side_m"] * (tower["tank_bottom_m"] - tower["base_m"])
+    wall = areas[measured & (truth.face_class == CLASS_WALL)].sum()
+    # The walls stand on swells (their height varies by decimetres) and reach 5 cm below them.
+    assert wall == pytest.approx(perimeter * height + tank + legs, rel=0.01)
+    roof = areas[measured & (truth.face_class == CLASS_ROOF)].sum()
+    footprint = block["length_m"] * block["width_m"] - block["court_length_m"] * block["court_width_m"]
+    assert roof == pytest.approx(footprint + math.pi * r * r, rel=2e-3)
+    ground = areas[measured & (truth.face_class == CLASS_GROUND)].sum()
+    # The AOI less the block's footprint, but for the half-cells its walls cross, a little
+    # more for the swells' slope.
+    assert ground == pytest.approx(120.0 * 100.0 - footprint, rel=0.01)
 
 
 def test_trees_block_wall_views(caster):

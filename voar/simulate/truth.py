@@ -108,23 +108,52 @@ def inspection_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: floa
     face: part of the structure, seen only from below) on four square legs over open
     ground; each tree a square trunk under a closed spheroid crown, of ``CLASS_TREE``: it
     blocks rays and is rendered, but the measurement skips it.
+
+    Completeness counts every face in the AOI, so the scene holds no surface a camera could
+    never see: walls, legs and trunks stop ``FOOT_M`` below the ground, and the ground inside
+    the block (under its roof) is left out, but for the cells its walls cross.
     """
-    from voar.site.inspection import INSPECTION_CRS, inspection_features, inspection_ground
+    from voar.site.inspection import INSPECTION_CRS, building_frame, inspection_features, inspection_ground
 
     if f"EPSG:{site.frame.epsg}" != INSPECTION_CRS:
         raise SimulateError(
             f"The inspection site's geometry is in {INSPECTION_CRS} but the site's frame is EPSG:{site.frame.epsg}: "
             "simulate the built-in site as it is."
         )
-    parts: list[_Part] = [_heightfield(site, inspection_ground, ground_cell_m)]
+    verts, faces, cls = _heightfield(site, inspection_ground, ground_cell_m)
+    for feat in inspection_features():
+        if feat["kind"] == "building":
+            along, across = building_frame(feat, verts[:, 0], verts[:, 1])
+            solid = (np.abs(along) < feat["length_m"] / 2) & (np.abs(across) < feat["width_m"] / 2)
+            solid &= (np.abs(along) > feat["court_length_m"] / 2) | (np.abs(across) > feat["court_width_m"] / 2)
+            faces = faces[~solid[faces].all(axis=1)]
+    parts: list[_Part] = [(verts, faces, cls)]
     for feat in inspection_features():
         parts.extend(inspection_meshes(feat, max_edge_m))
     return _assemble(parts, site.aoi_local, [], "synthetic-inspection geometry (voar.site.inspection)")
 
 
+#: How far the inspection site's walls, legs and trunks reach below the ground: below the
+#: 0.5 m heightfield (within millimetres of the closed form), so they meet it without a gap,
+#: and no deeper, so the judge does not ask for buried wall.
+FOOT_M = 0.05
+
+
 def inspection_meshes(feat: dict[str, Any], max_edge_m: float = 0.5) -> list[_Part]:
-    """Solids of one ``inspection_features`` entry, buried 3 m below the ground at its centre
-    (below the swells under its footprint)."""
+    """Solids of one ``inspection_features`` entry; what stands on the ground reaches
+    ``FOOT_M`` below it (built from 3 m below its centre's ground, then cut to that)."""
+    from voar.site.inspection import inspection_ground
+
+    out = []
+    for verts, faces, cls in _inspection_solids(feat, max_edge_m):
+        verts = verts.copy()
+        # Vertical faces keep their plane; the rows below the foot collapse and are dropped.
+        verts[:, 2] = np.maximum(verts[:, 2], inspection_ground(verts[:, 0], verts[:, 1]) - FOOT_M)
+        out.append((verts, faces, cls))
+    return out
+
+
+def _inspection_solids(feat: dict[str, Any], max_edge_m: float) -> list[_Part]:
     cx, cy = feat["centre"]
     bottom = feat["base_m"] - 3.0
     if feat["kind"] == "building":
