@@ -248,7 +248,9 @@ def test_a_plan_leads_with_the_objective_it_optimised(tmp_path, cli, monkeypatch
     assert re.search(r"predicted reconstructable ground \d+\.\d%, roofs \d+\.\d%, walls \d+\.\d%; functional coverage \d+\.\d%$", first)
     assert "4 of at most 4 generations (ran to the generation cap)" in out
     table = [line.split()[0] for line in lines if re.match(r"  \S", line)]
-    assert table[:5] == ["score", "ground", "roofs", "walls", "functional"]
+    # Each class's predicted completeness, then its predicted error.
+    assert table[:8] == ["score", "ground", "ground", "roofs", "roofs", "walls", "walls", "functional"]
+    assert re.search(r"  walls predicted error, median +\d+\.\d cm +(\d+\.\d cm|-)\n", out)
     run_dir = Path(lines[-1].split(" -> ")[1])
     page = (run_dir / "report.html").read_text(encoding="utf-8")
     lead = page[page.index('id="summary"') :]

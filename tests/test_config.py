@@ -111,3 +111,30 @@ def test_the_crossovers_disc_defaults_to_the_cameras_reach(tmp_path):
     assert load_job(job).spec.optimizer.exchange_radius_m == 60.0
     assert load_job(job, ["camera.far_m=30"]).spec.optimizer.exchange_radius_m == 30.0
     assert load_job(job, ["optimizer.exchange_radius_m=0"]).spec.optimizer.exchange_radius_m == 0.0
+
+
+def test_the_gsd_asked_sets_the_far_limit_and_the_grids_height(tmp_path):
+    from voar.camera import get_camera
+    from voar.grid import standard_grid
+    from voar.inputs import camera_for, grid_spec_for, site_for
+
+    job = load_job_text(tmp_path, '[site]\ndemo = "tintic-mill"\n[camera]\nmodel = "dji-phantom-4-rtk"\n[network]\ngsd_cm = 2.0\n')
+    camera = get_camera("dji-phantom-4-rtk")
+    # 2 cm/px is pixel pitch x distance / focal length: the far limit is where it is reached.
+    expected = 0.02 * camera.focal_mm / camera.pixel_pitch_mm
+    assert job.spec.camera.far_m == pytest.approx(expected)
+    assert job.spec.optimizer.exchange_radius_m == pytest.approx(expected)
+    grid = standard_grid(site_for(job), camera_for(job), grid_spec_for(job), job.spec.network)
+    assert grid.altitude_agl_m == pytest.approx(expected)
+    assert camera.gsd_m(grid.altitude_agl_m) == pytest.approx(0.02)
+    # A far limit given as well caps it; a far limit the GSD puts before near is refused.
+    capped = load_job_text(tmp_path, '[site]\ndemo = "tintic-mill"\n[camera]\nfar_m = 30.0\n[network]\ngsd_cm = 10.0\n')
+    assert capped.spec.camera.far_m == 30.0
+    with pytest.raises(ConfigError, match=r"network\.gsd_cm = 0\.01 puts the far limit at 0\.\d+ m, not beyond camera\.near_m"):
+        load_job_text(tmp_path, '[site]\ndemo = "tintic-mill"\n[network]\ngsd_cm = 0.01\n')
+
+
+def load_job_text(tmp_path, text):
+    path = tmp_path / "job.toml"
+    path.write_text(text, encoding="utf-8")
+    return load_job(path)

@@ -386,3 +386,23 @@ def test_no_photo_in_the_aoi_is_refused():
     aoi = shapely.MultiPolygon([shapely.box(X0, Y0, X0 + 4, Y0 + 100), shapely.box(X0 + 16, Y0, X0 + 20, Y0 + 100)])
     with pytest.raises(ConfigError, match="No grid photo falls inside the AOI"):
         grid(synthetic_site(aoi), altitude_agl_m=50.0, angle_deg=0.0)
+
+
+def test_every_view_that_counts_meets_the_gsd_asked(mill, gopro, tmp_path):
+    from voar.config import load_job
+    from voar.evaluate import evaluate
+
+    path = tmp_path / "job.toml"
+    path.write_text('[site]\ndemo = "tintic-mill"\n[network]\ngsd_cm = 1.2\n', encoding="utf-8")
+    spec = load_job(path).spec
+    # Photos from 15 to 60 m above the ground: the upper ones are coarser than 1.2 cm/px everywhere.
+    low, high = grid(mill, gopro, altitude_agl_m=15.0), grid(mill, gopro, altitude_agl_m=60.0)
+    poses = np.vstack([low.poses, high.poses])
+    result = evaluate(mill, gopro, poses, spec.fitness, spec.camera)
+    assert result.view_gsd_m.size and result.view_gsd_m.max() <= 0.012 + 1e-12
+    assert np.nanmax(result.best_gsd_m) <= 0.012 + 1e-12
+    high_cameras = np.arange(len(low.poses), len(poses))
+    assert not np.isin(result.view_camera, high_cameras).any()
+    # Without the GSD asked, the 45 m far limit lets the upper photos' coarser views count.
+    loose = evaluate(mill, gopro, poses, spec.fitness, load_job(path, ["network.gsd_cm=5"]).spec.camera)
+    assert loose.view_gsd_m.max() > 0.012

@@ -104,3 +104,27 @@ def test_voar_grid_flies_the_orbits_and_refuses_a_bad_count(cli, tmp_path):
     assert (poses["pitch_deg"] > -90).sum() == 24  # three structures, 8 photos each
     code, _, err = cli("grid", job, "--obliques", "-3", "--poses-out", tmp_path / "bad.csv")
     assert code == 2 and not (tmp_path / "bad.csv").exists()
+
+
+def test_the_five_direction_grid_sees_each_grid_point_straight_down_and_from_four_sides(blocks):
+    from voar.kernels.reference import camera_axes
+    from voar.obliques import five_direction_grid
+
+    plan = five_direction_grid(blocks, CAMERA, GridSpec(photos=60), NET)
+    assert plan.poses.shape == (60, 5)
+    nadir, oblique = plan.poses[::5], plan.poses.reshape(12, 5, 5)[:, 1:].reshape(-1, 5)
+    assert (nadir[:, 4] == -90.0).all()
+    # Each oblique looks at its nadir photo's ground point from one side, 45 degrees down on flat ground.
+    target = np.repeat(np.column_stack([nadir[:, :2], blocks.terrain.height_at(nadir[:, 0], nadir[:, 1])]), 4, axis=0)
+    to_target = target - oblique[:, :3]
+    to_target /= np.linalg.norm(to_target, axis=1, keepdims=True)
+    axes = np.array([camera_axes(yaw, pitch)[0] for yaw, pitch in oblique[:, 3:]])
+    assert (np.einsum("ij,ij->i", axes, to_target) > np.cos(np.radians(0.5))).all()
+    over_flat = blocks.terrain.height_at(oblique[:, 0], oblique[:, 1]) < 0.5
+    assert np.allclose(oblique[over_flat, 4], -45.0, atol=0.5)
+    turns = (plan.poses.reshape(12, 5, 5)[:, 1:, 3] - nadir[:, 3:4]) % 360.0
+    assert np.allclose(turns, [0.0, 90.0, 180.0, 270.0])
+    # A count that is not a multiple of five drops the last points' obliques, never a nadir photo.
+    odd = five_direction_grid(blocks, CAMERA, GridSpec(photos=62), NET)
+    points = standard_grid(blocks, CAMERA, GridSpec(photos=13), NET).poses.shape[0]
+    assert odd.poses.shape[0] == 62 and (odd.poses[:, 4] == -90.0).sum() == points >= 13

@@ -104,9 +104,17 @@ def simulated(small_site):
     return store, run_id, json.loads(out), _cli
 
 
-def test_quick_simulation_reconstructs_both_networks_close_to_the_truth(simulated):
+def test_quick_simulation_reconstructs_every_network_close_to_the_truth(simulated):
+    from voar.simulate.baselines import NETWORK_LABELS
+
     store, run_id, report, _ = simulated
-    assert set(report["networks"]) == {"plan", "grid"}
+    assert list(report["networks"]) == list(NETWORK_LABELS)
+    nets = report["networks"]
+    # The greedy network at the plan's photo count.  The grids as near it as their height
+    # limit allows: below 24 m this small AOI needs 24 grid points, so the oblique grid keeps
+    # only their nadir photos, and the count says so.
+    assert nets["greedy"]["photos"] == nets["plan"]["photos"] == 20
+    assert nets["grid"]["photos"] == nets["oblique-grid"]["photos"] == 24
     for label, net in report["networks"].items():
         assert net["aligned"], label
         assert net["registered"] >= 0.9 * net["photos"], label
@@ -116,8 +124,8 @@ def test_quick_simulation_reconstructs_both_networks_close_to_the_truth(simulate
         comp = net["completeness"]
         assert comp["20cm"] > 0.5, (label, comp)
         # The grid's nadir overlap covers the roof.  The short coverage-objective plan reaches
-        # 20-60 % of it as its samples change (the objective's weakness, issue 19), so only
-        # the grid's roof is held to a bound here.
+        # 20-60 % of it as its samples change (that objective is blind to stereo pairs), so
+        # only the grid's roof is held to a bound here.
         if label == "grid":
             assert comp["by_class"]["roof"]["20cm"] > 0.85, comp["by_class"]["roof"]
         assert net["camera_centre_error_m"]["mean"] < 0.1
@@ -135,7 +143,7 @@ def test_simulation_files_and_store_table(simulated):
     saved = json.loads((folder / "simulate.json").read_text())
     assert saved["networks"]["plan"]["accuracy"] == report["networks"]["plan"]["accuracy"]
     assert saved["versions"]["pycolmap"] and saved["profile"]["name"] == "quick"
-    for label in ("plan", "grid"):
+    for label in report["networks"]:
         assert (folder / label / "error-map.png").read_bytes()[:4] == b"\x89PNG"
         dense = read_ply(folder / label / "dense.ply")
         assert dense.shape == (report["networks"][label]["dense_points"], 3)
@@ -147,7 +155,7 @@ def test_simulation_files_and_store_table(simulated):
     table = RunStore(store).table("simulate", run_id)
     rows = table.to_pylist()
     model = [r for r in rows if r["row"] == "model"]
-    assert {(r["network"], r["item"]) for r in model} == {(n, c) for n in ("plan", "grid") for c in ("all", "ground", "roof", "wall")}
+    assert {(r["network"], r["item"]) for r in model} == {(n, c) for n in report["networks"] for c in ("all", "ground", "roof", "wall")}
     plan_all = next(r for r in model if r["network"] == "plan" and r["item"] == "all")
     assert plan_all["mean_m"] == pytest.approx(report["networks"]["plan"]["accuracy"]["mean_m"])
     assert any(f.startswith("simulate/") for f in RunStore(store).run(run_id)["files"])

@@ -312,7 +312,6 @@ def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, oblique
     from voar.evaluate import evaluate as run_evaluate
     from voar.grid import standard_grid
     from voar.inputs import camera_for, grid_spec_for, site_for
-    from voar.kernels.scene import far_limit_m
     from voar.obliques import grid_with_obliques
     from voar.poses import write_poses
 
@@ -320,8 +319,7 @@ def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, oblique
     camera = camera_for(job)
     site = site_for(job)
     if obliques:
-        far = far_limit_m(camera, job.spec.camera.far_m, job.spec.camera.target_gsd_m)
-        plan = grid_with_obliques(site, camera, grid_spec_for(job), job.spec.network, per_structure=obliques, far_m=far)
+        plan = grid_with_obliques(site, camera, grid_spec_for(job), job.spec.network, per_structure=obliques, far_m=job.spec.camera.far_m)
     else:
         plan = standard_grid(site, camera, grid_spec_for(job), job.spec.network)
     result = run_evaluate(site, camera, plan.poses, job.spec.fitness, job.spec.camera)
@@ -559,10 +557,16 @@ def audit(run_id: str, store_path: Path, as_json: bool) -> None:
 @click.option(
     "--store", "store_path", default="runs", show_default=True, type=click.Path(path_type=Path), help="The run store (store.path)."
 )
+@click.option(
+    "--against",
+    default="grid,oblique-grid,greedy",
+    show_default=True,
+    help="The baselines judged beside the plan, at its photo count: grid (nadir), oblique-grid (five directions), greedy.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @json_option
-def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: Path, quiet: bool, as_json: bool) -> None:
-    """Fly a run's network and its grid in a virtual camera, reconstruct both with COLMAP, measure them against the truth."""
+def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: Path, against: str, quiet: bool, as_json: bool) -> None:
+    """Fly a run's network and its baselines in a virtual camera, reconstruct each with COLMAP, measure them against the truth."""
     from voar.progress import StageProgress
     from voar.simulate.profiles import get_profile
     from voar.simulate.run import simulate_run
@@ -570,9 +574,10 @@ def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: 
 
     profile = get_profile(profile_name)
     store = RunStore(store_path)
+    networks = ["plan", *(k.strip() for k in against.split(",") if k.strip())]
     with StageProgress(enabled=not quiet) as bar:
         report, folder = simulate_run(
-            store, run_id, profile, bar=bar, say=_err if not quiet else (lambda m: None), visibility_only=visibility_only
+            store, run_id, profile, bar=bar, say=_err if not quiet else (lambda m: None), visibility_only=visibility_only, networks=networks
         )
     if as_json:
         _print_json(report)
@@ -583,9 +588,11 @@ def simulate(run_id: str, profile_name: str, visibility_only: bool, store_path: 
 
 
 def _print_simulation(report: dict) -> None:
+    from voar.simulate.baselines import NETWORK_NAMES
+
     nets = report["networks"]
     labels = list(nets)
-    click.echo(f"{'':<30}" + "".join(f"{('optimised' if k == 'plan' else 'standard grid'):>16}" for k in labels))
+    click.echo(f"{'':<30}" + "".join(f"{NETWORK_NAMES.get(k, k):>16}" for k in labels))
 
     def row(label: str, fn: Callable[..., str]) -> None:
         click.echo(f"  {label:<28}" + "".join(f"{fn(nets[k]):>16}" for k in labels))
@@ -596,7 +603,16 @@ def _print_simulation(report: dict) -> None:
     def cm(v: float | None) -> str:
         return "-" if v is None else f"{100 * v:.1f} cm"
 
+    def of_class(r: dict, cls: str) -> tuple[dict, dict]:
+        return (r["completeness"]["by_class"].get(cls) or {}), (r["accuracy"].get("by_class", {}).get(cls) or {})
+
     row("photos", lambda r: str(r["photos"]))
+    if not report["visibility_only"]:
+        # What a surveyor asks first: how much of each surface the model holds, and how well.
+        for cls in ("ground", "roof", "wall"):
+            row(f"{cls}: complete within 10 cm", lambda r, cls=cls: pct(of_class(r, cls)[0].get("10cm")))
+            row(f"{cls}: error median / RMS", lambda r, cls=cls: _median_rms(of_class(r, cls)[1]))
+        row("all: error median / RMS", lambda r: _median_rms(r["accuracy"]))
     for name in ("ground", "roof", "straight wall", "oblique wall"):
         row(f"visibility agrees, {name}", lambda r, name=name: pct(r["visibility"]["by_class"][name]["agreement"]))
     if report["visibility_only"]:
@@ -613,8 +629,6 @@ def _print_simulation(report: dict) -> None:
             else f"{100 * r['accuracy']['interval95_m'][0]:+.1f}/{100 * r['accuracy']['interval95_m'][1]:+.1f}"
         ),
     )
-    for cls in ("ground", "roof", "wall"):
-        row(f"complete 10 cm, {cls}", lambda r, cls=cls: pct((r["completeness"]["by_class"].get(cls) or {}).get("10cm")))
     row(
         "complete 5/10/20 cm, all",
         lambda r: (
@@ -631,6 +645,12 @@ def _print_simulation(report: dict) -> None:
 
         truth = next(x for x in nets[labels[0]]["elements"] if x["name"] == name)["truth_m"]
         row(f"{name} ({100 * truth:.0f} cm)", err)
+
+
+def _median_rms(stats: dict) -> str:
+    if stats.get("median_m") is None:
+        return "-"
+    return f"{100 * stats['median_m']:.1f} / {100 * stats['rms_m']:.1f} cm"
 
 
 def privacy_line(p: dict) -> str:

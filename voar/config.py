@@ -71,8 +71,10 @@ class CameraSpec(_Section):
     model: str = "gopro-hero3-black-12mp"
     custom: CustomCameraSpec | None = None
     near_m: float = Field(default=2.0, ge=0)
+    #: The farthest a view may be from a sample and still count, metres.  With
+    #: ``network.gsd_cm`` it is the distance at which the camera's GSD reaches that value,
+    #: or this one if given and nearer.
     far_m: float = Field(default=45.0, gt=0)
-    target_gsd_m: float | None = Field(default=None, gt=0)
 
     @model_validator(mode="after")
     def _near_below_far(self) -> CameraSpec:
@@ -85,6 +87,11 @@ class NetworkSpec(_Section):
     """The camera network to optimise: photo count and where photos may be taken."""
 
     photos: int = Field(default=80, ge=1, le=100_000)
+    #: The coarsest ground sample distance a view may have to count, cm/px (on a plane
+    #: facing the camera, as ground stations state it for nadir photos): the far limit
+    #: follows from it and the camera (``camera.far_m`` then caps it only if given), and the
+    #: grid it is compared with flies at the height giving it.  Unset: ``camera.far_m``.
+    gsd_cm: float | None = Field(default=None, gt=0, le=1000)
     min_agl_m: float = Field(default=10.0, ge=0)
     max_agl_m: float = Field(default=45.0, gt=0)
     ceiling_agl_m: float = Field(default=120.0, gt=0)
@@ -394,6 +401,25 @@ class JobSpec(_Section):
     mission: MissionSpec = MissionSpec()
     privacy: PrivacySpec = PrivacySpec()
     store: StoreSpec = StoreSpec()
+
+    @model_validator(mode="after")
+    def _far_from_gsd(self) -> JobSpec:
+        # Validators run in order: the crossover's reach below follows the far limit set here.
+        if self.network.gsd_cm is None:
+            return self
+        from voar.camera import custom_camera, get_camera
+
+        cam = self.camera
+        optics = custom_camera(**cam.custom.model_dump()) if cam.custom is not None else get_camera(cam.model)
+        far = float(optics.distance_for_gsd_m(self.network.gsd_cm / 100.0))
+        if "far_m" in cam.model_fields_set:
+            far = min(far, cam.far_m)
+        if far <= cam.near_m:
+            raise ValueError(
+                f"network.gsd_cm = {self.network.gsd_cm:g} puts the far limit at {far:.2f} m, not beyond camera.near_m = {cam.near_m:g} m:"
+                " allow a coarser GSD or a shorter near distance"
+            )
+        return self.model_copy(update={"camera": cam.model_copy(update={"far_m": far})})
 
     @model_validator(mode="after")
     def _crossover_reach(self) -> JobSpec:

@@ -131,6 +131,10 @@ def evaluate(
     metrics["photos"] = int(len(poses))
     metrics["mean_views"] = float(views.mean())
     metrics["median_gsd_m"] = float(np.nanmedian(best)) if np.isfinite(best).any() else float("nan")
+    for kind, name in ((KIND_GROUND, "ground"), (KIND_ROOF, "roof"), (KIND_WALL, "wall")):
+        seen_of_kind = (site.samples.kind == kind) & np.isfinite(best)
+        if seen_of_kind.any():
+            metrics[f"{name}_median_gsd_m"] = float(np.median(best[seen_of_kind]))
     metrics["far_m"] = scene.far_m
     if n > n_site:
         metrics["private_points_seen"] = private_seen

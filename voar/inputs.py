@@ -65,8 +65,11 @@ def site_for(job: Job) -> Site:
 
 
 def grid_spec_for(job: Job) -> GridSpec:
-    """The job's grid settings, with the photo count defaulting to the network's."""
+    """The job's grid settings: unless the grid's height is given, it flies at the height
+    giving ``network.gsd_cm`` if the job sets one, else with the network's photo count."""
     spec = job.spec.grid
     if spec.photos is None and spec.altitude_agl_m is None and spec.gsd_m is None:
+        if job.spec.network.gsd_cm is not None:
+            return spec.model_copy(update={"gsd_m": job.spec.network.gsd_cm / 100.0})
         return spec.model_copy(update={"photos": job.spec.network.photos})
     return spec

@@ -1,6 +1,11 @@
-"""The grid with obliques: the survey a careful pilot flies over a site with structures.
+"""The grids with obliques: the surveys a careful pilot flies over a site with structures.
 
-A nadir lawn-mower grid (``voar.grid``) takes most of the photos; the rest are an orbit of
+``five_direction_grid`` is the oblique survey ground stations fly (DJI's Smart Oblique, the
+five-camera rigs): at each point of a nadir grid one nadir photo and four obliques, 45 degrees
+down, looking along and across the lines from each side at that point's ground, so every
+part of the site is seen straight down and from four sides.
+
+``grid_with_obliques`` is the orbit survey: a nadir lawn-mower grid (``voar.grid``) takes most of the photos; the rest are an orbit of
 ``per_structure`` oblique photos (45 degrees down, evenly round) about each of the site's
 largest structures, looking at its centre from the grid's range.  At a given photo count the
 grid gives up what the orbits take, so the two compare at equal photos with the optimiser.
@@ -29,6 +34,8 @@ if TYPE_CHECKING:
     from voar.site import Site
 
 OBLIQUE_PITCH_DEG = -45.0
+#: The five directions: nadir, then obliques facing along the line, right, back and left.
+FIVE_DIRECTIONS = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,3 +131,52 @@ def grid_with_obliques(
         line=np.concatenate([grid.line, np.full(len(obliques), -1, np.int32)]),
         notes=notes,
     )
+
+
+def five_direction_grid(site: Site, camera: Camera, spec: GridSpec, network: NetworkSpec) -> GridPlan:
+    """A nadir grid whose every point is photographed straight down and from four sides.
+
+    ``spec`` is the job's grid section with ``photos`` (the total, as the optimiser's) or a
+    height.  The nadir grid gets a fifth of the photos and fixes the height; each oblique is
+    taken from that height above its target, 45 degrees down towards the nadir photo's ground
+    point, from along the line ahead, behind and to either side (as a five-lens rig or a
+    gimbal turning at each point).  With a photo count that is not a multiple of five, the
+    obliques of the last points are left out to match it.
+    """
+    total = spec.photos
+    nadir_spec = spec if total is None else spec.model_copy(update={"photos": max(1, -(-int(total) // FIVE_DIRECTIONS))})
+    grid = standard_grid(site, camera, nadir_spec, network)
+    n_points = grid.poses.shape[0]
+    keep = n_points * FIVE_DIRECTIONS if total is None else int(total)
+    ground = site.terrain.height_at(grid.poses[:, 0], grid.poses[:, 1])
+    agl = grid.poses[:, 2] - ground
+    tilt = math.radians(-OBLIQUE_PITCH_DEG)
+    top = min(network.max_agl_m, network.ceiling_agl_m)
+    poses, lines = [], []
+    for k in range(n_points):
+        x, y, z, yaw, _ = grid.poses[k]
+        poses.append(grid.poses[k])
+        lines.append(grid.line[k])
+        horiz = agl[k] / math.tan(tilt)
+        for turn in (0.0, 90.0, 180.0, 270.0):
+            facing = math.radians(yaw + turn)
+            # Stand back from the target against the facing direction, at the nadir's height above it.
+            cx, cy = x - horiz * math.sin(facing), y - horiz * math.cos(facing)
+            below = float(site.terrain.height_at(np.array([cx]), np.array([cy]))[0])
+            cz = min(max(z, below + network.min_agl_m), below + max(top, agl[k]))
+            pitch = -math.degrees(math.atan2(cz - ground[k], horiz))
+            poses.append((cx, cy, cz, math.degrees(facing) % 360.0, max(pitch, camera.gimbal_pitch_min_deg)))
+            lines.append(grid.line[k])
+    out = np.asarray(poses, dtype=np.float64)
+    line = np.asarray(lines, np.int32)
+    if keep < out.shape[0]:
+        # Leave out the last points' obliques (never a nadir photo) to match the count.
+        drop = out.shape[0] - keep
+        oblique_rows = np.flatnonzero(np.arange(out.shape[0]) % FIVE_DIRECTIONS != 0)
+        mask = np.ones(out.shape[0], bool)
+        mask[oblique_rows[-drop:]] = False
+        out, line = out[mask], line[mask]
+    notes = grid.notes + (
+        f"{n_points} grid points, each photographed nadir and from four sides {-OBLIQUE_PITCH_DEG:g} deg down (five directions): {out.shape[0]} photos",
+    )
+    return dataclasses.replace(grid, poses=out, line=line, notes=notes)

@@ -185,13 +185,6 @@ class Scene:
         return cached
 
 
-def far_limit_m(camera: Camera, far_m: float, target_gsd_m: float | None) -> float:
-    """The far plane: the job's limit, or the distance giving the target GSD if nearer (eq. 3.1)."""
-    if target_gsd_m is None:
-        return float(far_m)
-    return float(min(far_m, camera.distance_for_gsd_m(target_gsd_m)))
-
-
 def build_scene(
     samples: SceneSamples,
     terrain: TerrainGrid,
@@ -199,7 +192,6 @@ def build_scene(
     *,
     near_m: float = 2.0,
     far_m: float = 45.0,
-    target_gsd_m: float | None = None,
     max_incidence_deg: float = 70.0,
     sectors: int = 5,
     min_views: int = 3,
@@ -226,12 +218,9 @@ def build_scene(
     terrain's step surface (``Site.surface``); without one it is built with the default wall
     slope.
     """
-    far = far_limit_m(camera, far_m, target_gsd_m)
+    far = float(far_m)
     if far <= near_m:
-        raise CameraError(
-            f"The far limit {far:.2f} m (from camera.far_m and camera.target_gsd_m) is not beyond "
-            f"camera.near_m = {near_m:g} m: allow a coarser GSD or a shorter near distance."
-        )
+        raise CameraError(f"The far limit {far:.2f} m is not beyond camera.near_m = {near_m:g} m: give a shorter near distance.")
     area = np.ascontiguousarray(samples.area_m2, dtype=np.float64)
     weight = area / area.mean() if area.size else area.copy()
     if weights is not None:
@@ -341,7 +330,6 @@ def scene_for(
         camera,
         near_m=camera_spec.near_m,
         far_m=camera_spec.far_m,
-        target_gsd_m=camera_spec.target_gsd_m,
         max_incidence_deg=fitness_spec.max_incidence_deg,
         sectors=fitness_spec.sectors,
         min_views=fitness_spec.min_views,

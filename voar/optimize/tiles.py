@@ -249,7 +249,6 @@ def context_for(job: Job, site: Site, camera: Camera, scene: Scene, problem: Pro
     scene_args = {
         "near_m": spec.camera.near_m,
         "far_m": spec.camera.far_m,
-        "target_gsd_m": spec.camera.target_gsd_m,
         "max_incidence_deg": fit.max_incidence_deg,
         "sectors": fit.sectors,
         "min_views": fit.min_views,

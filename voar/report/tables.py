@@ -19,6 +19,10 @@ def _pct(v: float) -> str:
     return f"{100 * v:.1f}%"
 
 
+def _cm(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f} cm"
+
+
 def objective_line(summary: dict, objective: str) -> str:
     """The sentence a run leads with: the objective it optimised and what that gives, beside
     functional coverage: under the reconstruction objective, the surface it predicts a model
@@ -55,6 +59,9 @@ def objective_rows(summary: dict, objective: str) -> list[tuple[str, str, str]]:
             name = f"{key}_reconstructability"
             if name in m:
                 rows.append((f"{label} reconstructable", _pct(m[name]), _pct(g[name])))
+            name = f"{key}_predicted_error_m"
+            if name in m:
+                rows.append((f"{label} predicted error, median", _cm(m.get(name)), _cm(g.get(name))))
     rows.append(("functional coverage", _pct(m["functional_coverage"]), _pct(g["functional_coverage"])))
     return rows
 
@@ -73,6 +80,10 @@ def comparison_rows(summary: dict, objective: str) -> list[tuple[str, str, str]]
         rows.append(("walls reconstructable", _pct(m["wall_reconstructability"]), _pct(g["wall_reconstructability"])))
     rows.append(("photos with a stereo partner", f"{100 * m['photos_with_partner']:.0f}%", f"{100 * g['photos_with_partner']:.0f}%"))
     rows.append(("median best GSD", f"{100 * m['median_gsd_m']:.2f} cm", f"{100 * g['median_gsd_m']:.2f} cm"))
+    for key, label in SURFACE_CLASSES:
+        name = f"{key}_median_gsd_m"
+        if name in m and name in g:
+            rows.append((f"  {label}", f"{100 * m[name]:.2f} cm", f"{100 * g[name]:.2f} cm"))
     r, gr = summary["route"], summary["grid"]["route"]
     rows.append(("sorties", f"{r['sorties']}", f"{gr['sorties']}"))
     rows.append(("flight time", f"{r['flight_time_s'] / 60:.1f} min", f"{gr['flight_time_s'] / 60:.1f} min"))

@@ -14,7 +14,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, SupportsFloat
@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, Protocol, SupportsFloat
 import numpy as np
 
 from voar.errors import SimulateError, StoreError
+from voar.simulate.baselines import NETWORK_LABELS, NETWORK_NAMES
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -38,7 +39,8 @@ if TYPE_CHECKING:
 
 __all__ = ["simulate_run", "simulate_network", "NETWORKS"]
 
-#: The networks simulated side by side: the run's optimised network and its standard grid.
+#: The networks a run holds: its optimised network and its standard grid.  The other
+#: baselines (``voar.simulate.baselines``) are planned when simulated, at the plan's count.
 NETWORKS = (("plan", "network.parquet"), ("grid", "grid.csv"))
 VERSIONED = ("pycolmap", "opencv-python-headless", "embreex", "numpy", "voar")
 
@@ -99,8 +101,10 @@ def simulate_run(
     bar: _Bar | None = None,
     say: Callable[[str], object] = lambda msg: None,
     visibility_only: bool = False,
+    networks: Sequence[str] = NETWORK_LABELS,
 ) -> tuple[dict[str, Any], Path | None]:
-    """Simulate a recorded run's network and grid; returns (simulate.json contents, folder).
+    """Simulate a recorded run's network beside its baselines (``networks``, of
+    ``NETWORK_LABELS``, the plan always first); returns (simulate.json contents, folder).
 
     ``visibility_only`` runs just the visibility check and writes nothing (folder None).
     """
@@ -110,7 +114,10 @@ def simulate_run(
     from voar.versions import package_versions
 
     _check_optional()
-    job, site, camera, networks = load_run(store, run_id)
+    unknown = [k for k in networks if k not in NETWORK_LABELS]
+    if unknown:
+        raise SimulateError(f"Unknown network '{unknown[0]}' to simulate: choose among {', '.join(NETWORK_LABELS)}.")
+    job, site, camera, held = load_run(store, run_id)
     run_dir = store.run_dir(run_id)
     seed = int(job.spec.optimizer.seed)
     started = time.perf_counter()
@@ -137,8 +144,9 @@ def simulate_run(
         caster = RayCaster(truth)
         kernel_scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
         tell(f"true scene: {truth.source}, {truth.n_faces:,} faces ({time.perf_counter() - t:.1f} s)")
+        flown = judged_networks(job, site, camera, kernel_scene, held, networks, tell)
         results = {}
-        for label, poses in networks.items():
+        for label, poses in flown.items():
             results[label] = simulate_network(
                 label,
                 poses,
@@ -178,6 +186,33 @@ def simulate_run(
         if not log_file.closed:
             log_file.close()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def judged_networks(
+    job: Job,
+    site: Site,
+    camera: Camera,
+    scene: Scene,
+    held: dict[str, np.ndarray],
+    networks: Sequence[str],
+    say: Callable[[str], object] = lambda m: None,
+) -> dict[str, np.ndarray]:
+    """{label: poses} of the plan and the asked baselines, each at the plan's photo count."""
+    from voar.simulate.baselines import greedy_network, nadir_grid, oblique_grid
+
+    photos = held["plan"].shape[0]
+    plans = {
+        "grid": lambda: nadir_grid(job, site, camera, photos, held["grid"]),
+        "oblique-grid": lambda: oblique_grid(job, site, camera, photos),
+        "greedy": lambda: greedy_network(job, site, camera, scene, photos),
+    }
+    out = {"plan": held["plan"]}
+    for label in NETWORK_LABELS[1:]:
+        if label in networks:
+            t = time.perf_counter()
+            out[label] = plans[label]()
+            say(f"{NETWORK_NAMES[label]}: {out[label].shape[0]} photos ({time.perf_counter() - t:.1f} s)")
+    return out
 
 
 def simulate_network(
@@ -318,8 +353,7 @@ def simulate_network(
     if model.shape[0]:
         from voar.plots.simulate import plot_error_map
 
-        name = {"plan": "Optimised network", "grid": "Standard grid"}.get(label, label)
-        title = f"{name}: {n} photos, {sparse.n_registered} registered, {'dense' if dense.shape[0] else 'sparse'} model"
+        title = f"{NETWORK_NAMES.get(label, label).capitalize()}: {n} photos, {sparse.n_registered} registered, {'dense' if dense.shape[0] else 'sparse'} model"
         plot_error_map(model[acc.kept], acc.dist_m[acc.kept], site.aoi_local, out_dir / "error-map.png", title=title)
     _done(bar, 1)
     timings["measure"] = time.perf_counter() - t
