@@ -22,7 +22,7 @@ from voar.report.page import SECTIONS
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 SMALL = ["--set", "optimizer.generations=10", "--set", "site.cell_m=3", "--set", "network.photos=30"]
 #: What the page may not miss, the privacy and tiles sections aside (this job has no zones and one tile).
-EXPECTED = [sid for sid, _ in SECTIONS if sid not in ("privacy", "tiles")]
+EXPECTED = [sid for sid, _ in SECTIONS if sid not in ("privacy", "tiles", "simulation")]
 
 
 @pytest.fixture(scope="module")

@@ -159,6 +159,10 @@ def test_simulation_files_and_store_table(simulated):
     plan_all = next(r for r in model if r["network"] == "plan" and r["item"] == "all")
     assert plan_all["mean_m"] == pytest.approx(report["networks"]["plan"]["accuracy"]["mean_m"])
     assert any(f.startswith("simulate/") for f in RunStore(store).run(run_id)["files"])
+    # The run's report now shows each network's judged model.
+    page = (Path(store) / run_id / "report.html").read_text(encoding="utf-8")
+    section = page[page.index('id="simulation"') :]
+    assert all(name in section for name in ("nadir grid", "oblique grid", "greedy", "wall: error median / RMS"))
 
 
 def test_shuffled_camera_centres_do_not_reconstruct_the_truth(small_site, simulated):

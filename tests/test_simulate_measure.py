@@ -555,3 +555,35 @@ def test_error_map_writes_a_png(tmp_path, monkeypatch):
     with pytest.raises(SimulateError, match="dist_m"):
         plot_error_map(pts, dist[:-1], aoi, tmp_path / "bad.png", "")
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_a_planted_offset_per_class_is_what_the_judge_reports_for_that_class(block_scene):
+    """A model whose ground lies 2 cm high, its roof 4 cm low and its wall 7 cm out: each
+    class's median and RMS error are its own offset, and completeness at 5 cm keeps the
+    ground and the roof but not the wall, while at 10 cm it keeps all three."""
+
+    def lattice(u0, u1, v0, v1, step=0.04):
+        u, v = np.meshgrid(np.arange(u0 + step / 2, u1, step), np.arange(v0 + step / 2, v1, step))
+        return u.ravel(), v.ravel()
+
+    # Points 4 cm apart: every true sample is within 3 cm of one across the surface.
+    gx, gy = lattice(0.0, 20.0, 0.0, 20.0)
+    # Off the roof's footprint and the wall's: those points belong to the ground's class.
+    off = ~((np.abs(gx - 10.0) < 2.3) & (np.abs(gy - 10.0) < 2.3)) & ~((np.abs(gy - 15.0) < 0.3) & (gx > 1.7) & (gx < 10.3))
+    ground = np.column_stack([gx[off], gy[off], np.full(off.sum(), 0.02)])
+    rx, ry = lattice(8.0, 12.0, 8.0, 12.0)
+    roof = np.column_stack([rx, ry, np.full(rx.size, 2.96)])
+    wx, wz = lattice(2.0, 10.0, 0.0, 2.0)
+    wall = np.column_stack([wx, np.full(wx.size, 15.07), wz])
+    model = np.concatenate([ground, roof, wall])
+    result = accuracy(block_scene, model)
+    for name, offset in (("ground", 0.02), ("roof", 0.04), ("wall", 0.07)):
+        stats = result.summary["by_class"][name]
+        assert stats["median_m"] == pytest.approx(offset, abs=1e-9), name
+        assert stats["rms_m"] == pytest.approx(offset, rel=0.01), name
+    comp = completeness(block_scene, model, n_samples=20_000, seed=3, point_class=np.asarray(block_scene.face_class)[result.face])
+    by = comp["by_class"]
+    # The ground under the floating roof and the strips left bare beside it and the wall (6 %
+    # of the ground) hold no point.
+    assert 0.92 < by["ground"]["5cm"] <= by["ground"]["10cm"] < 0.96
+    assert by["roof"]["5cm"] > 0.97 and by["wall"]["5cm"] == 0.0 and by["roof"]["10cm"] > 0.97 and by["wall"]["10cm"] > 0.97

@@ -95,6 +95,9 @@ def build_report(run_dir: Path, summary: dict, site: Site, camera: Camera, job: 
     page.add("plan3d", figure(figures.plan_3d(site, camera, poses, paths, home, labels), "plan3d-figure", order=1))
     page.add("qa", _qa(site, evaluation, spec.fitness.min_views, run_dir))
     page.add("comparison", _comparison(summary, spec, run_dir))
+    simulated = run_dir / "simulate" / "simulate.json"
+    if simulated.is_file():
+        page.add("simulation", _simulation(json.loads(simulated.read_text(encoding="utf-8")), run_dir / "simulate"))
     if "tiles" in summary:
         page.add("tiles", _tiles(summary["tiles"], run_dir))
     page.add("sorties", _sorties(site, mission, paths, summary, spec, run_dir))
@@ -210,6 +213,42 @@ def _gsd_png(site: Site, best_gsd_m: npt.NDArray[np.float64]) -> bytes:
         return figure_png(fig)
     finally:
         plt.close(fig)
+
+
+def _simulation(report: dict, folder: Path) -> str:
+    """Each network's model per surface class: completeness within 10 cm, median and RMS error."""
+    from voar.simulate.baselines import NETWORK_NAMES
+
+    def stats(net: dict, cls: str) -> list[str]:
+        comp = (net.get("completeness", {}).get("by_class", {}).get(cls)) or {}
+        acc = net.get("accuracy", {}).get("by_class", {}).get(cls) or {}
+        share = "-" if comp.get("10cm") is None else f"{100 * comp['10cm']:.1f}%"
+        error = "-" if acc.get("median_m") is None else f"{100 * acc['median_m']:.1f} / {100 * acc['rms_m']:.1f} cm"
+        return [share, error]
+
+    header = ["network", "photos", "registered"]
+    for cls in ("ground", "roof", "wall"):
+        header += [f"{cls}: complete ≤10 cm", f"{cls}: error median / RMS"]
+    rows = []
+    for label, net in report["networks"].items():
+        row = [NETWORK_NAMES.get(label, label), str(net["photos"]), str(net.get("registered", "-"))]
+        for cls in ("ground", "roof", "wall"):
+            row += stats(net, cls)
+        rows.append(row)
+    profile = report.get("profile", {}).get("name", "")
+    out = paragraph(
+        f"Each network flown in a virtual camera over the true scene ({report.get('truth', {}).get('source', '')}), "
+        f"reconstructed with COLMAP and dense stereo, and measured against it ({profile} profile): the share of each "
+        "surface with a model point within 10 cm, and how far the model's points lie from it. The baselines fly the "
+        "plan's photo count."
+    )
+    out += table(header, rows, numeric=set(range(1, len(header))))
+    maps = "".join(
+        picture(_read(folder / label / "error-map.png"), f"{NETWORK_NAMES.get(label, label)}: error map")
+        for label in report["networks"]
+        if (folder / label / "error-map.png").is_file()
+    )
+    return out + maps
 
 
 def _comparison(summary: dict, spec: JobSpec, run_dir: Path) -> str:

@@ -22,13 +22,15 @@ from typing import IO, TYPE_CHECKING, Protocol
 if TYPE_CHECKING:
     import plotly.graph_objects as go
 
-#: (id, title) of every section, in page order; a run without privacy zones omits "privacy", an untiled one "tiles".
+#: (id, title) of every section, in page order; a run without privacy zones omits "privacy", an
+#: untiled one "tiles", one not simulated (``voar simulate``) "simulation".
 SECTIONS = (
     ("summary", "Summary"),
     ("site", "Site"),
     ("plan3d", "3D plan"),
     ("qa", "Coverage check before flight"),
     ("comparison", "Optimised network and standard grid"),
+    ("simulation", "The model a virtual survey gives, beside the baselines"),
     ("tiles", "Tiles and seams"),
     ("sorties", "Sorties"),
     ("privacy", "Privacy"),

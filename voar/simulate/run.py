@@ -180,6 +180,10 @@ def simulate_run(
         log_file.close()
         target = _swap_in(tmp, run_dir / "simulate")
         store.add_table(run_id, "simulate", table_rows(report))
+        if (run_dir / "report.html").is_file():
+            from voar.report import report_run
+
+            report_run(store, run_id)  # the page the surveyor sends now shows the judged models
         store.update_files(run_id, [str(p.relative_to(run_dir)) for p in run_dir.rglob("*") if p.is_file() and not _hidden(p, run_dir)])
         return report, target
     finally:
