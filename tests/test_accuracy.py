@@ -1,6 +1,6 @@
 """Predicted depth error against hand-worked pairs: the normal case (and the textbook
-Z GSD sigma / B it reduces to), a short baseline, a convergent pair on a wall, and the pairs
-the objective does not count."""
+Z GSD sigma / B it reduces to), a short baseline, a convergent pair on a wall; the partners a
+reference photo is matched with, and a sample's error over its references."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from voar.kernels.accuracy import INCIDENCE_FLOOR, best_pair_errors, pair_error
+from voar.kernels.accuracy import INCIDENCE_FLOOR, pair_error, reference_errors, reference_partners
 
 IFOV = 1.0e-3  # rad per pixel
 SIGMA = 0.5  # px
@@ -57,20 +57,54 @@ def test_a_convergent_pair_on_a_wall_measures_along_the_wall_normal():
     assert grazing > 10 * e
 
 
-def test_a_sample_takes_its_best_counted_pair_and_none_without_one():
-    cams = np.array([[-8.0, 0.0, 40.0], [8.0, 0.0, 40.0], [0.5, 0.0, 40.0], [30.0, 0.0, 40.0]])
+def _nadir_axes(n):
+    from voar.kernels.reference import camera_axes
+
+    return np.tile(camera_axes(0.0, -90.0).ravel(), (n, 1))
+
+
+def test_a_reference_takes_the_overlapping_partners_nearest_the_preferred_baseline():
+    # Five nadir photos 40 m up on a line: baselines 8 m (0.2 of the depth), 0.5 m (too short
+    # for the stereo step), 30 m and 16 m; the last shares too little of photo 0's view.
+    cams = np.array([[0.0, 0.0, 40.0], [8.0, 0.0, 40.0], [0.5, 0.0, 40.0], [30.0, 0.0, 40.0], [16.0, 0.0, 40.0]])
+    n_views = np.full(5, 100, np.int64)
+    shared = np.full((5, 5), 80, np.int32)
+    shared[0, 4] = shared[4, 0] = 20
+    partners = reference_partners(np.ones(5, np.bool_), shared, n_views, np.full(5, 40.0), cams, _nadir_axes(5))
+    # By hand for photo 0: photo 1 ranks 0.8 (1 - |0.2 - 0.2|), photo 3 0.8 (1 - |0.75 - 0.2|) = 0.36.
+    assert partners[0].tolist() == [1, 3]
+    # Photo 1's candidates: 0 and 4 at 8 m (0.8 each), 2 at 7.5 m, 3 at 22 m: the two at 0.2 first.
+    assert set(partners[1].tolist()) == {0, 4}
+    alone = reference_partners(np.array([True, False, False, False, False]), shared, n_views, np.full(5, 40.0), cams, _nadir_axes(5))
+    assert alone[0].tolist() == [-1, -1]
+
+
+def test_a_samples_error_is_the_rms_over_its_references_of_their_two_pairs():
+    cams = np.array([[-8.0, 0.0, 40.0], [0.0, 0.0, 40.0], [8.0, 0.0, 40.0], [30.0, 0.0, 40.0]])
+    partners = np.array([[1, 2], [0, 2], [1, 0], [2, -1]])
     xyz = np.zeros((3, 3))
     normal = np.tile(UP, (3, 1))
-    slots = np.array([[0, 1, 2, 3], [0, 2, -1, -1], [3, -1, -1, -1]], np.int16)
-    views = np.array([4, 2, 1], np.int32)
-    gate = np.zeros((4, 4), np.bool_)
-    for x, y in ((0, 1), (0, 2), (1, 3)):
-        gate[x, y] = gate[y, x] = True
-    errors = best_pair_errors(views, slots, gate, cams, xyz, normal, IFOV, SIGMA)
-    by_hand = [pair_error(0.0, 0.0, 0.0, *UP, cams[x], cams[y], IFOV, SIGMA) for x, y in ((0, 1), (0, 2), (1, 3))]
-    assert errors[0] == pytest.approx(min(by_hand), rel=1e-12)  # pair (0, 3) is not counted
-    assert errors[1] == pytest.approx(by_hand[1], rel=1e-12)
-    assert math.isinf(errors[2])
+    # Sample 0 seen by all four; sample 1 by 0 and 1 only (no reference sees both partners);
+    # sample 2 by 0, 1 and 2.
+    slots = np.array([[0, 1, 2, 3], [0, 1, -1, -1], [2, 1, 0, -1]], np.int16)
+    views = np.array([4, 2, 3], np.int32)
+    errors = reference_errors(views, slots, partners, cams, xyz, normal, IFOV, SIGMA)
+
+    def pair(x, y):
+        return pair_error(0.0, 0.0, 0.0, *UP, cams[x], cams[y], IFOV, SIGMA)
+
+    # Each reference keeps the mean of its two pairs' depths: error sqrt(e1^2 + e2^2) / 2.
+    refs = [(pair(0, 1) ** 2 + pair(0, 2) ** 2) / 4, (pair(1, 0) ** 2 + pair(1, 2) ** 2) / 4, (pair(2, 1) ** 2 + pair(2, 0) ** 2) / 4]
+    assert errors[0] == pytest.approx(math.sqrt(sum(refs) / 3), rel=1e-12)  # photo 3 has one partner
+    assert math.isinf(errors[1])
+    assert errors[2] == pytest.approx(errors[0], rel=1e-12)
+    # A network of near-duplicates predicts worse than one of 0.2-baseline neighbours, although
+    # both hold the same widest pair.
+    close = np.array([[-8.0, 0.0, 40.0], [-7.0, 0.0, 40.0], [8.0, 0.0, 40.0], [7.0, 0.0, 40.0]])
+    near = reference_errors(
+        np.array([4], np.int32), slots[:1], np.array([[1, 3], [0, 2], [3, 1], [2, 0]]), close, xyz[:1], normal[:1], IFOV, SIGMA
+    )
+    assert near[0] > 2.0 * errors[0]
 
 
 def test_a_networks_predicted_errors_follow_its_cameras_views():
@@ -80,7 +114,7 @@ def test_a_networks_predicted_errors_follow_its_cameras_views():
     from voar.evaluate import predicted_errors
     from voar.kernels.accuracy import SIGMA_PX
     from voar.kernels.evaluator import Evaluator
-    from voar.kernels.reconstruction import stereo_pair
+    from voar.kernels.reconstruction import STEREO_AXES_DEG, STEREO_BEST_BASE_DEPTH, stereo_from
 
     scene, terrain = _scene(2)
     rng = np.random.default_rng(2)
@@ -94,19 +128,38 @@ def test_a_networks_predicted_errors_follow_its_cameras_views():
             n = scene.n
 
     got = predicted_errors(scene, _Site, p)
+    handles = [h for hs in p.handles.values() for h in hs]
+    partners = {}
+    for a in handles:
+        ranked = []
+        for b in handles:
+            axes_ok = p.cam_axes[a, :3] @ p.cam_axes[b, :3] >= math.cos(math.radians(STEREO_AXES_DEG))
+            if (
+                b != a
+                and p.shared[a, b] > 0
+                and axes_ok
+                and stereo_from(p.cam_pos[a], p.cam_axes[a], p.n_views[a], p.depth[a], p.cam_pos[b], p.shared[a, b])
+            ):
+                ratio = np.linalg.norm(p.cam_pos[b] - p.cam_pos[a]) / p.depth[a]
+                ranked.append((p.shared[a, b] / p.n_views[a] * (1 - abs(ratio - STEREO_BEST_BASE_DEPTH)), b))
+        partners[a] = [b for _, b in sorted(ranked, key=lambda r: -r[0])[:2]]
     seen: dict[int, list[int]] = {}
-    for key, handles in p.handles.items():
+    for key, hs in p.handles.items():
         cam = Evaluator(scene).camera(np.frombuffer(key, np.float64))
         for i in cam.index:
-            seen.setdefault(int(i), []).extend(handles)
+            seen.setdefault(int(i), []).extend(hs)
     want = np.full(scene.n, np.inf)
     for i, hs in seen.items():
-        for x in range(len(hs)):
-            for y in range(x + 1, len(hs)):
-                a, b = hs[x], hs[y]
-                if stereo_pair(a, b, p.shared[a, b], p.n_views, p.depth, p.cam_pos, p.cam_axes):
-                    e = pair_error(*scene.xyz[i], *scene.normal[i], p.cam_pos[a], p.cam_pos[b], scene.pixel_pitch_over_focal, SIGMA_PX)
-                    want[i] = min(want[i], e)
+        refs = []
+        for a in hs:
+            if len(partners[a]) == 2 and all(b in hs for b in partners[a]):
+                e = [
+                    pair_error(*scene.xyz[i], *scene.normal[i], p.cam_pos[a], p.cam_pos[b], scene.pixel_pitch_over_focal, SIGMA_PX)
+                    for b in partners[a]
+                ]
+                refs.append((e[0] ** 2 + e[1] ** 2) / 4)
+        if refs:
+            want[i] = math.sqrt(sum(refs) / len(refs))
     in_site_order = np.empty(scene.n)
     in_site_order[scene.order] = want
     assert np.isfinite(want).sum() > 100

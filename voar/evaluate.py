@@ -191,13 +191,13 @@ def reconstruction_metrics(scene: Scene, poses: np.ndarray, site: Site, pairs: r
 
 
 def predicted_errors(scene: Scene, site: Site, pairs: rc.PairState) -> npt.NDArray[np.float64]:
-    """(n_samples,) each site sample's predicted error (m) along its normal, from its best
-    stereo pair (``voar.kernels.accuracy``); inf where no pair the objective counts sees it."""
+    """(n_samples,) each site sample's predicted error (m) along its normal, from the stereo
+    pairs multi-view stereo would match for it (``voar.kernels.accuracy``); inf where none."""
     slots = pairs.slots
     views = (slots >= 0).sum(axis=1).astype(np.int32)
-    gate = accuracy.stereo_gates(pairs.active, pairs.shared, pairs.n_views, pairs.depth, pairs.cam_pos, pairs.cam_axes)
-    errors = accuracy.best_pair_errors(
-        views, slots, gate, pairs.cam_pos, scene.xyz, scene.normal, scene.pixel_pitch_over_focal, accuracy.SIGMA_PX
+    partners = accuracy.reference_partners(pairs.active, pairs.shared, pairs.n_views, pairs.depth, pairs.cam_pos, pairs.cam_axes)
+    errors = accuracy.reference_errors(
+        views, slots, partners, pairs.cam_pos, scene.xyz, scene.normal, scene.pixel_pitch_over_focal, accuracy.SIGMA_PX
     )
     per_sample = np.empty(scene.n)
     per_sample[scene.order] = errors

@@ -96,6 +96,10 @@ WALL_NZ = 0.1
 STEREO_BASE_DEPTH = (0.05, 1.0)
 STEREO_ALONG_AXIS = 0.7
 STEREO_OVERLAP = 0.3
+#: Of a reference's possible partners the stereo step takes those sharing most of its view at
+#: a baseline nearest this share of its depth (``voar.simulate.dense``; COLMAP's PatchMatch
+#: ranks its source images by shared points and triangulation angle alike).
+STEREO_BEST_BASE_DEPTH = 0.2
 PARTNER_OVERLAP = 0.6
 PARTNER_CONVERGENCE_DEG = 30.0
 PARTNER_ROTATION_DEG = 15.0
@@ -178,7 +182,7 @@ def pair_weight(
 
 
 @jit
-def _stereo_from(
+def stereo_from(
     r_pos: npt.NDArray[np.float64],
     r_axes: npt.NDArray[np.float64],
     r_views: int,
@@ -214,7 +218,7 @@ def stereo_pair_of(
     (see STEREO_AXES_DEG)."""
     if a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2] < math.cos(math.radians(STEREO_AXES_DEG)):
         return False
-    return _stereo_from(a_pos, a_axes, a_views, a_depth, b_pos, shared) or _stereo_from(b_pos, b_axes, b_views, b_depth, a_pos, shared)
+    return stereo_from(a_pos, a_axes, a_views, a_depth, b_pos, shared) or stereo_from(b_pos, b_axes, b_views, b_depth, a_pos, shared)
 
 
 @jit
