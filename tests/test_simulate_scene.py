@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 
 pytest.importorskip("embreex")
 
@@ -13,7 +14,7 @@ from voar.config import job_from_text  # noqa: E402
 from voar.kernels.reference import camera_axes  # noqa: E402
 from voar.simulate.render import RayCaster, intrinsics_for, pixel_rays, world_to_camera  # noqa: E402
 from voar.simulate.scene import CLASS_GROUND, CLASS_ROOF, CLASS_WALL  # noqa: E402
-from voar.simulate.truth import raster_scene, true_scene  # noqa: E402
+from voar.simulate.truth import FOOT_M, RING_SEGMENTS, raster_scene, true_scene  # noqa: E402
 from voar.site.mill import mill_heights  # noqa: E402
 
 
@@ -69,6 +70,172 @@ def test_mill_scene_classes_normals_and_elements(mill_truth):
     near &= centroid[:, 2] > wall.base_m + 0.1
     out = centroid[near, :2] - np.asarray(wall.centre_xy)
     assert np.all(np.einsum("ij,ij->i", out, normals[near, :2]) > 0)
+
+
+# --- the judge asks only for surface a camera could see ------------------------------------
+
+
+@pytest.fixture(scope="module")
+def blocks_truth():
+    from voar.config import SiteSpec
+    from voar.site import build_site
+
+    return true_scene(build_site(SiteSpec(demo="synthetic-blocks")))
+
+
+def _rectangle(cx, cy, bearing_deg, length, width):
+    """A footprint ``length`` along ``bearing_deg`` and ``width`` across it, shapely."""
+    b = math.radians(bearing_deg)
+    a, c = np.array([math.sin(b), math.cos(b)]), np.array([math.cos(b), -math.sin(b)])
+    return shapely.Polygon(
+        [np.array([cx, cy]) + sl * length / 2 * a + sw * width / 2 * c for sl, sw in ((-1, -1), (-1, 1), (1, 1), (1, -1))]
+    )
+
+
+def _wall_foot_gaps(scene, floor):
+    """(n,) m: each measured wall face's lowest point less ``floor(x, y)`` 2 cm in front of that
+    point and 2 cm in along the face (where the surface the face stands on is)."""
+    wall = np.flatnonzero(scene.in_aoi & scene.measured() & (scene.face_class == CLASS_WALL))
+    tri = scene.vertices[scene.faces[wall]]
+    low = tri[np.arange(wall.size), tri[:, :, 2].argmin(axis=1)]
+    out = scene.face_normals()[wall, :2]
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    along = tri[:, :, :2].mean(axis=1) - low[:, :2]
+    along -= np.einsum("ij,ij->i", along, out)[:, None] * out
+    along /= np.maximum(np.linalg.norm(along, axis=1, keepdims=True), 1e-9)
+    probe = low[:, :2] + 0.02 * (out + along)
+    return low[:, 2] - floor(probe[:, 0], probe[:, 1])
+
+
+def _ground_under(scene, tops):
+    """(n,) m^2: how much of each measured ground face lies under the solid tops, seen from
+    above; the tops shrunk by 3 mm, as the truth draws a circle as its inscribed 96-gon."""
+    ground = np.flatnonzero(scene.in_aoi & scene.measured() & (scene.face_class == CLASS_GROUND))
+    tri = scene.vertices[scene.faces[ground]][:, :, :2]
+    origin = tri.reshape(-1, 2).mean(axis=0)  # areas of 0.1 m^2 at UTM coordinates lose digits
+    tops = [shapely.buffer(shapely.transform(t, lambda xy: xy - origin), -0.003) for t in tops]
+    tri = tri - origin
+    reach = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max()  # a face meeting a top lies within this of it
+    under = np.zeros(ground.size)
+    for t in tops:
+        near = np.flatnonzero(shapely.contains_xy(t.buffer(reach), tri[:, 0, 0], tri[:, 0, 1]))
+        under[near] += shapely.area(shapely.intersection(shapely.polygons(tri[near]), t))
+    return under
+
+
+def test_mill_judge_asks_for_the_surface_a_camera_could_see(mill_truth):
+    """No buried wall, no riser behind a retaining wall and no ground under a solid top or
+    inside a tank under its debris: every wall reaches ``FOOT_M`` below the ground or debris
+    in front of it, a retaining wall's face on its riser below the lower bench, and the
+    measured wall is the visible structures' and the risers' beyond them, in closed form."""
+    from voar.site.mill import MILL_STEP_LINES_S, mill_features, mill_from_slope_frame, mill_ground, mill_to_slope_frame
+
+    truth = mill_truth
+    feats = mill_features()
+    tanks = [f for f in feats if f["kind"] == "tank"]
+
+    def floor(x, y):
+        """The bare ground, or inside a tank its floor as the DSM has it (debris or ground)."""
+        z = mill_ground(x, y)
+        for f in tanks:
+            inside = np.hypot(x - f["centre"][0], y - f["centre"][1]) < f["diameter_m"] / 2 - f["thickness_m"]
+            z = np.where(inside, mill_heights(x, y), z)
+        return z
+
+    gaps = _wall_foot_gaps(truth, floor)
+    assert gaps.min() > -0.1 and gaps.min() == pytest.approx(-FOOT_M, abs=5e-3)
+    tops = []
+    for f in feats:
+        if f["kind"] == "tank":
+            centre, r_out = shapely.Point(f["centre"]), f["diameter_m"] / 2
+            tops.append(centre.buffer(r_out, quad_segs=64).difference(centre.buffer(r_out - f["thickness_m"], quad_segs=64)))
+        else:
+            tops.append(_rectangle(*f["centre"], f["angle_deg"], f["length_m"], f["thickness_m"]))
+    under = _ground_under(truth, tops)
+    assert under.max() < 1e-6 and under.sum() < 1e-4
+    # Inside a tank the floor is counted once: its debris (a 96-gon seen from above), not the
+    # ground below it too.
+    areas = truth.face_areas()
+    measured = truth.in_aoi & truth.measured()
+    centroid = truth.vertices[truth.faces].mean(axis=1)
+    seen_from_above = areas * np.abs(truth.face_normals()[:, 2])
+    n = RING_SEGMENTS
+    for f in tanks:
+        r_in = f["diameter_m"] / 2 - f["thickness_m"]
+        inside = measured & (truth.face_class == CLASS_GROUND) & (np.hypot(*(centroid[:, :2] - f["centre"]).T) < r_in)
+        assert seen_from_above[inside].sum() == pytest.approx(0.5 * n * r_in * r_in * math.sin(2 * math.pi / n), rel=1e-9), f["name"]
+    # The walls: each structure's faces from FOOT_M below its floor to its top (a retaining
+    # wall's downhill face from the lower bench, its uphill face and ends from the upper; a
+    # tank's inner face from its debris), and the risers where the benches blend out beyond
+    # the retaining walls' ends.
+    ring = lambda r: 2 * n * r * math.sin(math.pi / n)  # noqa: E731 - a 96-gon's perimeter
+    expect = 0.0
+    for f in feats:
+        height = f["top_m"] - f["base_m"]
+        if f["kind"] == "tank":
+            r_out = f["diameter_m"] / 2
+            expect += ring(r_out) * (height + FOOT_M) + ring(r_out - f["thickness_m"]) * (height - f["fill_m"] + FOOT_M)
+        elif f["kind"] == "terrace-wall":
+            s, u = mill_to_slope_frame(*f["centre"])
+            parapet = f["top_m"] - float(mill_ground(*mill_from_slope_frame(s + f["thickness_m"] / 2 + 0.01, u)))
+            expect += f["length_m"] * (height + FOOT_M) + (f["length_m"] + 2 * f["thickness_m"]) * (parapet + FOOT_M)
+        else:
+            expect += 2 * (f["length_m"] + f["thickness_m"]) * (height + FOOT_M)
+    du = 0.005
+    u = np.concatenate([np.arange(-70.0, -48.0, du), np.arange(48.0, 70.0, du)]) + du / 2
+    for s in MILL_STEP_LINES_S:
+        step = mill_ground(*mill_from_slope_frame(s + 1e-6, u)) - mill_ground(*mill_from_slope_frame(s - 1e-6, u))
+        expect += np.abs(step).sum() * du
+    wall = areas[measured & (truth.face_class == CLASS_WALL)].sum()
+    assert wall == pytest.approx(expect, rel=0.01)
+
+
+def test_blocks_judge_asks_for_the_surface_a_camera_could_see(blocks_truth):
+    """No buried wall and no ground under a roof: every wall reaches ``FOOT_M`` below the
+    hills it stands on and no deeper, the ground stops at the walls, and the measured areas
+    are the visible surface's, in closed form."""
+    from voar.site.blocks import SIZE, blocks_features, blocks_ground
+
+    truth = blocks_truth
+    gaps = _wall_foot_gaps(truth, blocks_ground)
+    assert gaps.min() > -0.1 and gaps.min() == pytest.approx(-FOOT_M, abs=5e-3)
+    buildings = [f for f in blocks_features() if f["kind"] == "building"]
+    (tank,) = (f for f in blocks_features() if f["kind"] == "tank")
+    tops = [_rectangle(*f["centre"], f["bearing_deg"], f["side_m"], f["side_m"]) for f in buildings]
+    tops.append(shapely.Point(tank["centre"]).buffer(tank["diameter_m"] / 2, quad_segs=64))
+    under = _ground_under(truth, tops)
+    assert under.max() < 1e-6 and under.sum() < 1e-4
+    # The areas: the tank a 96-gon, the walls on swells (their height varies by decimetres).
+    r = tank["diameter_m"] / 2
+    n = RING_SEGMENTS
+    ring_length, ring_area = 2 * n * r * math.sin(math.pi / n), 0.5 * n * r * r * math.sin(2 * math.pi / n)
+    areas = truth.face_areas()
+    measured = truth.in_aoi & truth.measured()
+    roof = areas[measured & (truth.face_class == CLASS_ROOF)].sum()
+    footprint = sum(f["side_m"] ** 2 for f in buildings) + ring_area
+    assert roof == pytest.approx(footprint, rel=1e-9)
+    wall = areas[measured & (truth.face_class == CLASS_WALL)].sum()
+    sides = [(4 * f["side_m"], f["top_m"] - f["base_m"]) for f in buildings] + [(ring_length, tank["top_m"] - tank["base_m"])]
+    assert wall == pytest.approx(sum(length * (height + FOOT_M) for length, height in sides), rel=0.01)
+    ground = areas[measured & (truth.face_class == CLASS_GROUND)].sum()
+    # The AOI less the footprints, and a tenth of a percent more for the hills' slope.
+    assert ground == pytest.approx(SIZE[0] * SIZE[1] - footprint, rel=2e-3)
+
+
+def test_blocks_truth_seen_from_above_is_its_dsm_with_the_ground_cut_out(blocks_truth):
+    """Straight down, the cut ground and the walls' feet leave no hole: every ray meets the
+    surface the DSM is rasterised from."""
+    from voar.site.blocks import blocks_aoi_utm, blocks_heights
+
+    rng = np.random.default_rng(2)
+    x0, y0, x1, y1 = blocks_aoi_utm().bounds
+    x, y = rng.uniform(x0, x1, 100_000), rng.uniform(y0, y1, 100_000)
+    z, face = _heights_from_above(RayCaster(blocks_truth), x, y)
+    assert (face >= 0).all()
+    err = np.abs(z - blocks_heights(x, y))
+    # Rays on the very edge of a roof (a polygonal tank, a box edge) may land either side.
+    assert np.percentile(err, 99.9) < 0.01
+    assert (err > 0.05).mean() < 1e-3
 
 
 def test_raster_step_mesh_holds_every_node_and_stands_walls_half_way():

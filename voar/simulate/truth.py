@@ -14,6 +14,11 @@
   faces, so a step between nodes is a wall between them; the pixel corners are fitted to the
   steps around them, so a wall runs along its own bearing rather than as a staircase.
 
+In the three built-in scenes the judge asks for no surface a camera could never see: every
+wall stops ``FOOT_M`` below the ground (or debris) in front of it, and the ground under a
+solid top is left out, cut along the top's outline (the inspection site's: left out but for
+the cells its walls cross).
+
 Meshes are tessellated to at most ``max_edge_m`` so that nearest-face searches stay local.
 """
 
@@ -43,6 +48,12 @@ _Part = tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], int | npt.NDArray[
 #: Segments around a tank: chord error 2.4 mm on the 8.88 m vessels.
 RING_SEGMENTS = 96
 
+#: How far the built-in scenes' walls (and the inspection site's legs and trunks) reach below
+#: the ground they stand on: below the 0.5 m heightfield (within millimetres of the closed
+#: form), so they meet it without a gap, and no deeper, so the judge does not ask for buried
+#: wall.
+FOOT_M = 0.05
+
 
 def true_scene(site: Site, *, wall_slope_deg: float = 50.0, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
     """The true scene of ``site``: the mill's geometry for ``tintic-mill``, else the DSM's step mesh."""
@@ -60,28 +71,39 @@ def true_scene(site: Site, *, wall_slope_deg: float = 50.0, ground_cell_m: float
 
 def blocks_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.5) -> TrueScene:
     """Exact mesh of ``synthetic-blocks``: the hills as a fine heightfield, each building a
-    box and the tank a closed cylinder, all from ``voar.site.blocks``' closed forms."""
+    box and the tank a closed cylinder, all from ``voar.site.blocks``' closed forms.
+
+    Completeness counts every face in the AOI, so the scene holds no surface a camera could
+    never see: the walls stop ``FOOT_M`` below the ground they stand on (``_stand``), and the
+    ground is cut out under each roof along its outline (``_cut_out``).
+    """
     from voar.site.blocks import BLOCKS_CRS, blocks_features, blocks_ground
 
     if f"EPSG:{site.frame.epsg}" != BLOCKS_CRS:
         raise SimulateError(
             f"The blocks' geometry is in {BLOCKS_CRS} but the site's frame is EPSG:{site.frame.epsg}: simulate the built-in site as it is."
         )
-    parts: list[_Part] = [_heightfield(site, blocks_ground, ground_cell_m)]
+    parts: list[_Part] = []
+    outlines = []
     for feat in blocks_features():
         cx, cy = feat["centre"]
-        bottom = feat["base_m"] - 3.0  # below the hills' swell under its footprint
+        bottom = feat["base_m"] - 3.0  # below the hills' swell under its footprint, then cut to the foot
         if feat["kind"] == "building":
-            parts.extend(_box(cx, cy, feat["bearing_deg"], feat["side_m"], feat["side_m"], bottom, feat["top_m"], max_edge_m))
+            roof, *walls = _box(cx, cy, feat["bearing_deg"], feat["side_m"], feat["side_m"], bottom, feat["top_m"], max_edge_m)
+            outlines.append(_box_outline(cx, cy, feat["bearing_deg"], feat["side_m"], feat["side_m"]))
         else:
             r = feat["diameter_m"] / 2.0
             phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
             z = np.linspace(bottom, feat["top_m"], max(1, math.ceil((feat["top_m"] - bottom) / max_edge_m)) + 1)
             side = np.stack(np.broadcast_arrays(cx + r * np.cos(phi)[:, None], cy + r * np.sin(phi)[:, None], z[None, :]), axis=-1)
-            parts.append((*_grid_mesh(side), CLASS_WALL))
+            walls = [(*_grid_mesh(side), CLASS_WALL)]
             roof_v, roof_f, _ = _disc(cx, cy, r, feat["top_m"], max_edge_m)
-            parts.append((roof_v, roof_f, CLASS_ROOF))
-    return _assemble(parts, site.aoi_local, [], "synthetic-blocks geometry (voar.site.blocks)")
+            roof = (roof_v, roof_f, CLASS_ROOF)
+            outlines.append(_ring_outline(cx, cy, r))
+        parts.append(roof)
+        parts.extend(_stand(wall, blocks_ground) for wall in walls)
+    ground = _cut_out(_heightfield(site, blocks_ground, ground_cell_m), outlines)
+    return _assemble([ground, *parts], site.aoi_local, [], "synthetic-blocks geometry (voar.site.blocks)")
 
 
 def _heightfield(site: Site, ground: Callable[[np.ndarray, np.ndarray], np.ndarray], cell_m: float) -> _Part:
@@ -131,12 +153,6 @@ def inspection_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: floa
     for feat in inspection_features():
         parts.extend(inspection_meshes(feat, max_edge_m))
     return _assemble(parts, site.aoi_local, [], "synthetic-inspection geometry (voar.site.inspection)")
-
-
-#: How far the inspection site's walls, legs and trunks reach below the ground: below the
-#: 0.5 m heightfield (within millimetres of the closed form), so they meet it without a gap,
-#: and no deeper, so the judge does not ask for buried wall.
-FOOT_M = 0.05
 
 
 def inspection_meshes(feat: dict[str, Any], max_edge_m: float = 0.5) -> list[_Part]:
@@ -260,6 +276,12 @@ def mill_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.
 
     The ground is smooth between risers (undulations of 8.5 m wavelength and more), so a
     0.5 m heightfield is within a millimetre of it; the risers and all concrete are exact.
+
+    Completeness counts every face in the AOI, so the scene holds no surface a camera could
+    never see: every wall and ring stops ``FOOT_M`` below the ground in front of it (a
+    retaining wall's face on its riser below the lower bench, a tank's inner face below its
+    debris), and the ground is cut out under every solid top and inside every tank, whose
+    floor is the debris (``_cut_out``); the risers behind the retaining walls go with it.
     """
     from voar.site.mill import MILL_CRS, mill_features
 
@@ -270,13 +292,16 @@ def mill_scene(site: Site, *, ground_cell_m: float = 0.5, max_edge_m: float = 0.
     t = site.terrain
     ny, nx = t.shape
     rect = (t.x0_m, t.y0_m - t.cell_m * (ny - 1), t.x0_m + t.cell_m * (nx - 1), t.y0_m)
-    parts: list[_Part] = [_mill_ground(rect, ground_cell_m)]
+    parts: list[_Part] = []
+    outlines = []
     elements = []
     for feat in mill_features():
         parts.extend(_feature_meshes(feat, max_edge_m))
+        outlines.append(_feature_outline(feat))
         if feat["kind"] in ("wall", "stem-wall", "tank") and feat["truth_cm"] is not None:
             elements.append(_element(feat))
-    return _assemble(parts, site.aoi_local, elements, "tintic-mill geometry (voar.site.mill)")
+    ground = _cut_out(_mill_ground(rect, ground_cell_m), outlines)
+    return _assemble([ground, *parts], site.aoi_local, elements, "tintic-mill geometry (voar.site.mill)")
 
 
 def _mill_ground(
@@ -308,21 +333,44 @@ def _mill_ground(
 
 
 def _feature_meshes(feat: dict[str, Any], max_edge_m: float) -> list[_Part]:
-    """Solids of one ``mill_features`` entry: (verts, faces, classes) per surface kind."""
+    """Solids of one ``mill_features`` entry, (verts, faces, class) per surface kind; their
+    walls reach ``FOOT_M`` below the ground or debris in front of them (``_stand``)."""
+    from voar.site.mill import mill_ground
+
     cx, cy = feat["centre"]
     base = feat["base_m"]
     top = feat["top_m"]
-    # Buried a metre below the ground beside it, so the solid meets the ground everywhere.
+    # Built from a metre below the ground beside it (a terrace wall: below its lower bench),
+    # deep enough for every point of its foot, then cut to the foot.
     bottom = base - 1.0
     if feat["kind"] == "terrace-wall":
         bottom = feat["top_m"] - feat["height_m"] - 1.0
     if feat["kind"] == "tank":
         r_out = feat["diameter_m"] / 2.0
         r_in = r_out - feat["thickness_m"]
-        out = list(_ring(cx, cy, r_in, r_out, bottom, top, max_edge_m))
-        out.append(_disc(cx, cy, r_in, base + feat["fill_m"], max_edge_m))
+        debris = base + feat["fill_m"]
+
+        def floor(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            """The ground outside the ring, the debris (or the ground above it) inside."""
+            ground = mill_ground(x, y)
+            return np.where(np.hypot(x - cx, y - cy) < r_in, np.maximum(ground, debris), ground)
+
+        out = [_stand(part, floor) if part[2] == CLASS_WALL else part for part in _ring(cx, cy, r_in, r_out, bottom, top, max_edge_m)]
+        # The floor, as the DSM has it: the debris, or the ground where it stands higher.
+        disc_v, disc_f, disc_c = _disc(cx, cy, r_in, debris, max_edge_m)
+        disc_v[:, 2] = np.maximum(debris, mill_ground(disc_v[:, 0], disc_v[:, 1]))
+        out.append((disc_v, disc_f, disc_c))
         return out
-    return list(_box(cx, cy, feat["angle_deg"], feat["length_m"], feat["thickness_m"], bottom, top, max_edge_m))
+    roof, *walls = _box(cx, cy, feat["angle_deg"], feat["length_m"], feat["thickness_m"], bottom, top, max_edge_m)
+    return [roof, *(_stand(wall, mill_ground) for wall in walls)]
+
+
+def _feature_outline(feat: dict[str, Any]) -> shapely.Polygon:
+    """What one ``mill_features`` entry covers seen from above: a box, or a tank's outer ring."""
+    cx, cy = feat["centre"]
+    if feat["kind"] == "tank":
+        return _ring_outline(cx, cy, feat["diameter_m"] / 2.0)
+    return _box_outline(cx, cy, feat["angle_deg"], feat["length_m"], feat["thickness_m"])
 
 
 def _element(feat: dict[str, Any]) -> Element:
@@ -358,6 +406,22 @@ def _box(cx: float, cy: float, angle_deg: float, length: float, thickness: float
     yield (*top, CLASS_ROOF)
     for verts, faces in sides:
         yield verts, faces, CLASS_WALL
+
+
+def _box_outline(cx: float, cy: float, angle_deg: float, length: float, thickness: float) -> shapely.Polygon:
+    """The footprint of ``_box``, corner for corner (the same arithmetic), in (x, y)."""
+    b = math.radians(angle_deg)
+    a = np.array([math.sin(b), math.cos(b)])
+    c = np.array([math.cos(b), -math.sin(b)])
+    la, tc = length * a, thickness * c
+    lo = np.array([cx, cy]) - la / 2 - tc / 2
+    return shapely.Polygon([lo, lo + tc, lo + tc + la, lo + la])
+
+
+def _ring_outline(cx: float, cy: float, radius: float) -> shapely.Polygon:
+    """The polygon of ``RING_SEGMENTS`` sides that a ring or cylinder's outer wall stands on."""
+    phi = np.linspace(0.0, 2.0 * math.pi, RING_SEGMENTS + 1)
+    return shapely.Polygon(np.column_stack([cx + radius * np.cos(phi), cy + radius * np.sin(phi)]))
 
 
 def _ring(cx: float, cy: float, r_in: float, r_out: float, z0: float, z1: float, max_edge: float) -> Iterator[_Part]:
@@ -507,6 +571,124 @@ def _skirts(
 
 
 # --- assembly ----------------------------------------------------------------------------
+
+
+#: A solid's wall reaches ``FOOT_M`` below its floor; the floor is looked up ``_PROBE_M`` in
+#: front of the face and in from its ends, so a face standing on a step takes its own side.
+_PROBE_M = 0.01
+
+
+def _stand(part: _Part, floor: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> _Part:
+    """A solid's wall ``part`` cut to reach ``FOOT_M`` below the floor it stands on, no deeper.
+
+    Each vertex rises to at least ``floor(x, y) - FOOT_M``, the floor taken ``_PROBE_M`` in
+    front of the face (along the vertex's mean normal) and ``_PROBE_M`` along the face towards
+    the part's middle: so a retaining wall's face on a riser stands on the lower bench in
+    front of it and the wall's ends on the upper bench beside them, and a tank's inner face
+    on its debris.  Vertical faces keep their plane; the rows below the foot collapse to
+    nothing and are dropped on assembly (``_assemble``), as in ``inspection_meshes``.
+    """
+    verts, faces, cls = part
+    normals = _normals(verts, faces)
+    out = np.zeros((verts.shape[0], 2))
+    np.add.at(out, faces.ravel(), np.repeat(normals[:, :2], 3, axis=0))
+    out /= np.maximum(np.linalg.norm(out, axis=1), 1e-12)[:, None]
+    to_middle = 0.5 * (verts[:, :2].min(axis=0) + verts[:, :2].max(axis=0)) - verts[:, :2]
+    along = to_middle - np.einsum("ij,ij->i", to_middle, out)[:, None] * out
+    length = np.linalg.norm(along, axis=1)
+    # A flat face's middle lies along it; a ring's lies behind its faces, on the axis, and
+    # its vertices (as the middle column of a flat face) take the floor straight in front.
+    inward = (length > 0.5 * np.linalg.norm(to_middle, axis=1)) & (length > 1e-6)
+    along = np.where(inward[:, None], along / np.maximum(length, 1e-12)[:, None], 0.0)
+    probe = verts[:, :2] + _PROBE_M * (out + along)
+    # One foot a column: the vertices above one another, whose mean normals differ a little
+    # at the rows that end the face, must not fold a sliver of it over where they collapse.
+    _, column = np.unique(verts[:, :2], axis=0, return_inverse=True)
+    foot = np.full(column.max(initial=-1) + 1, -np.inf)
+    np.maximum.at(foot, column, floor(probe[:, 0], probe[:, 1]) - FOOT_M)
+    stood = verts.copy()
+    stood[:, 2] = np.maximum(verts[:, 2], foot[column])
+    return stood, faces, cls
+
+
+#: A ground face with less than this share of its area under a top is kept whole, and one
+#: with less than this share outside it dropped whole: outlines on the grid's own lines.
+_CUT_SHARE = 1e-6
+
+
+def _cut_out(part: _Part, outlines: Sequence[shapely.Geometry]) -> _Part:
+    """The ground ``part`` less what lies under the structures' solid tops (``outlines``, x-y).
+
+    A face inside an outline is dropped and one an outline crosses is cut along it, its rest
+    triangulated again in the face's own plane, so the ground stops at the foot of every
+    wall and none is left under a top, under thin walls included (which no 0.5 m cell fits
+    inside).  A steep face (a riser of the mill's benches, two micrometres across) is
+    dropped whole where its centroid lies within a millimetre of an outline: a retaining
+    wall stands on it, and the wall's own face is the surface there.
+    """
+    verts, faces, part_cls = part
+    cls = np.broadcast_to(np.asarray(part_cls, np.int8), (faces.shape[0],))
+    if not outlines:
+        return part
+    # Shapely in offsets from the middle: at UTM coordinates a 0.1 m^2 face's area loses digits.
+    origin = verts[:, :2].mean(axis=0)
+    solid = shapely.union_all([shapely.transform(o, lambda xy: xy - origin) for o in outlines])
+    xy = verts[:, :2] - origin
+    tri = xy[faces]
+    reach = float(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max())
+    near = shapely.contains_xy(shapely.buffer(solid, reach + 1e-6), xy[:, 0], xy[:, 1])
+    cand = np.flatnonzero(near[faces].any(axis=1))
+    steep = np.abs(_normals(verts, faces[cand])[:, 2]) < 0.5
+    centroid = tri[cand].mean(axis=1)
+    drop = steep & shapely.contains_xy(shapely.buffer(solid, 1e-3), centroid[:, 0], centroid[:, 1])
+    flat = cand[~steep]
+    # Each face against the disjoint pieces of the union it meets, one small overlay a pair.
+    tops = shapely.get_parts(solid)
+    shapely.prepare(tops)
+    polys = shapely.polygons(tri[flat])
+    area = shapely.area(polys)
+    pf, pt = shapely.STRtree(tops).query(polys, predicate="intersects")
+    inside = shapely.contains(tops[pt], polys[pf])
+    shared = np.where(inside, area[pf], 0.0)
+    shared[~inside] = shapely.area(shapely.intersection(polys[pf[~inside]], tops[pt[~inside]]))
+    under = np.bincount(pf, weights=shared, minlength=flat.size)
+    crossed = (under > _CUT_SHARE * area) & (area - under > _CUT_SHARE * area)
+    gone = np.zeros(faces.shape[0], bool)
+    gone[cand[drop]] = True
+    gone[flat[under >= (1.0 - _CUT_SHARE) * area]] = True
+    gone[flat[crossed]] = True
+    # The rest of each crossed face, less every piece it meets in turn, in triangles.
+    rest = polys.copy()
+    for f, t in _in_turn(pf[crossed[pf]], pt[crossed[pf]]):
+        rest[f] = shapely.difference(rest[f], tops[t])
+    pieces, which = shapely.get_parts(shapely.constrained_delaunay_triangles(rest[crossed]), return_index=True)
+    src = faces[flat[crossed][which]]
+    new_cls = cls[flat[crossed][which]]
+    p2 = shapely.get_coordinates(pieces).reshape(-1, 4, 2)[:, :3]
+    # Lifted onto the face's own plane: barycentric coordinates in its x-y triangle.
+    a = xy[src[:, 0]]
+    m = np.stack([xy[src[:, 1]] - a, xy[src[:, 2]] - a], axis=2)  # (k, xy, edge)
+    bary = np.linalg.solve(m, np.swapaxes(p2 - a[:, None, :], 1, 2))  # (k, edge, point)
+    z = verts[src[:, 0], 2][:, None] + np.einsum("kep,ke->kp", bary, verts[src[:, 1:], 2] - verts[src[:, :1], 2])
+    new = np.concatenate([p2 + origin, z[..., None]], axis=2)
+    e1, e2 = new[:, 1, :2] - new[:, 0, :2], new[:, 2, :2] - new[:, 0, :2]
+    turned = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0  # the ground faces up: counter-clockwise from above
+    new[turned] = new[turned][:, [0, 2, 1]]
+    return (
+        np.concatenate([verts, new.reshape(-1, 3)]),
+        np.concatenate([faces[~gone], verts.shape[0] + np.arange(3 * new.shape[0]).reshape(-1, 3)]),
+        np.concatenate([cls[~gone], new_cls]).astype(np.int8),
+    )
+
+
+def _in_turn(first: npt.NDArray[np.intp], second: npt.NDArray[np.intp]) -> Iterator[tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]]:
+    """Pairs (first, second) in rounds, each ``first`` at most once a round, in order."""
+    order = np.argsort(first, kind="stable")
+    first, second = first[order], second[order]
+    start = np.searchsorted(first, first, side="left")
+    rank = np.arange(first.size) - start
+    for r in range(int(rank.max(initial=-1)) + 1):
+        yield first[rank == r], second[rank == r]
 
 
 def _normals(verts: npt.NDArray[np.float64], faces: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
