@@ -94,19 +94,26 @@ def print_scene(name: str, rows: dict[str, dict]) -> dict[str, bool]:
             ratio = plan[c][key] / best
             verdict[f"{c} {key} error {ratio:.2f}x the best baseline's (<= 1.2)"] = ratio <= 1.2
     for c in CLASSES:
-        judged = np.array([v[c]["median"] for v in rows.values()], float)
-        predicted = np.array([v[c]["predicted_median"] or np.nan for v in rows.values()], float)
+        judged = np.array([np.nan if v[c]["median"] is None else v[c]["median"] for v in rows.values()], float)
+        predicted = np.array([np.nan if v[c]["predicted_median"] is None else v[c]["predicted_median"] for v in rows.values()], float)
         worst = float(np.nanmax(np.abs(predicted / judged - 1.0)))
         verdict[f"{c} predicted median error within {100 * worst:.0f} % of the judged (<= 30 %)"] = worst <= 0.3
     labels = list(rows)
+
+    def rho(xs: list, ys: list) -> float:
+        x = np.array([np.nan if v is None else v for v in xs], float)
+        y = np.array([np.nan if v is None else v for v in ys], float)
+        keep = np.isfinite(x) & np.isfinite(y)
+        return float(spearmanr(x[keep], y[keep]).statistic) if keep.sum() >= 3 else float("nan")
+
     if len(labels) >= 3:
         for c in CLASSES:
-            rho = spearmanr([rows[k][c]["predicted_complete"] for k in labels], [rows[k][c]["complete"] for k in labels]).statistic
-            verdict[f"{c}: predicted completeness ranks the networks as the judge, rho {rho:.2f} (>= 0.8)"] = rho >= 0.8 - 1e-9
-            rho = spearmanr([rows[k][c]["predicted_median"] for k in labels], [rows[k][c]["median"] for k in labels]).statistic
-            verdict[f"{c}: predicted error ranks the networks as the judge, rho {rho:.2f} (>= 0.8)"] = rho >= 0.8 - 1e-9
-        rho = spearmanr([rows[k]["score"] for k in labels], [rows[k]["complete_all"] for k in labels]).statistic
-        verdict[f"the score ranks the networks as the model's completeness, rho {rho:.2f} (>= 0.8)"] = rho >= 0.8 - 1e-9
+            r = rho([rows[k][c]["predicted_complete"] for k in labels], [rows[k][c]["complete"] for k in labels])
+            verdict[f"{c}: predicted completeness ranks the networks as the judge, rho {r:.2f} (>= 0.8)"] = r >= 0.8 - 1e-9
+            r = rho([rows[k][c]["predicted_median"] for k in labels], [rows[k][c]["median"] for k in labels])
+            verdict[f"{c}: predicted error ranks the networks as the judge, rho {r:.2f} (>= 0.8)"] = r >= 0.8 - 1e-9
+        r = rho([rows[k]["score"] for k in labels], [rows[k]["complete_all"] for k in labels])
+        verdict[f"the score ranks the networks as the model's completeness, rho {r:.2f} (>= 0.8)"] = r >= 0.8 - 1e-9
     print()
     for what, ok in verdict.items():
         print(f"- {'met' if ok else 'NOT met'}: {what}")

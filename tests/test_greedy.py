@@ -333,7 +333,7 @@ def test_the_network_grown_in_place_holds_the_evaluators_counts(objective, seed)
         p, n = state.pairs, len(order)
         assert np.array_equal(net.pair_q, p.pair_q) and (p.pair_q > 0).sum() > 50
         assert np.array_equal(net.n_views[:n], p.n_views[:n]) and np.array_equal(net.depth[:n], p.depth[:n])
-        assert np.array_equal(net.partner_counts[:n], p.partners()[:n]) and net.partner_sum == int(p.partners().sum()) > 0
+        assert np.array_equal(net.partner_counts[:n], p.partner_counts()[:n]) and net.partner_sum == int(p.partners().sum()) > 0
         assert net.sky_sum == int(p.sky.sum()) and np.array_equal(net.value, surface_credits(p.pair_q, scene.weight))
         # The same handles on every sample, perhaps in another order.
         width = max(net.slots.shape[1], p.slots.shape[1])

@@ -155,6 +155,26 @@ def test_stereo_partners_need_overlap_and_the_same_heading():
     assert ev.state(far_apart).pairs.partners().sum() == 0
 
 
+def test_a_photo_crowding_another_counts_against_both():
+    """Two photos 2.5 m apart at 25 m (a tenth of the depth) are each other's crowders: the
+    stereo step would pair them before a partner at a fifth of the depth, and measure depth
+    poorly.  Each loses what a partner gives, the score falls, and the NumPy twin agrees."""
+    from voar.kernels.reference import reconstruction_score
+
+    scene = _flat_scene()
+    ev = Evaluator(scene)
+    strip = np.array([[40, 60, 25, 90, -90], [50, 60, 25, 90, -90], [60, 60, 25, 90, -90]], dtype=np.float64)
+    crowded = np.vstack([strip, [[52.5, 60, 25, 90, -90]]])
+    # Photo 1 keeps its two partners and one crowder; photo 3 has partners 0 and 2 and crowder 1.
+    assert list(ev.state(crowded).pairs.partner_counts()[:4]) == [2, 1, 2, 1]
+    apart = np.vstack([strip, [[55, 60, 25, 90, -90]]])  # 5 m: a fifth of the depth from photo 1
+    assert ev.state(apart).pairs.partners()[3] == 2
+    for net in (crowded, apart):
+        assert ev.state(net).score == pytest.approx(reconstruction_score(scene, net), rel=1e-9)
+    close = np.array([[50, 60, 25, 90, -90], [52.5, 60, 25, 90, -90]], dtype=np.float64)
+    assert list(ev.state(close).pairs.partners()[:2]) == [-1, -1]
+
+
 def test_photos_of_the_sky_are_charged():
     scene = _flat_scene()
     ev = Evaluator(scene)

@@ -33,7 +33,11 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   good pair is worth most, the next few still count.
 - per photo, credit for up to two *stereo partners*: photos sharing at least
   ``PARTNER_OVERLAP`` of its samples, optical axes within ``PARTNER_CONVERGENCE_DEG``, in-plane
-  rotation within ``PARTNER_ROTATION_DEG`` and baseline / depth in ``PARTNER_BASE_DEPTH``.
+  rotation within ``PARTNER_ROTATION_DEG`` and baseline / depth in ``PARTNER_BASE_DEPTH``; and
+  a charge, as much again, for up to two *crowders*, photos that would be partners but at a
+  baseline of ``CROWD_BASE_DEPTH`` of the depth: the stereo step pairs a photo with the
+  neighbours it overlaps most, and so short a pair measures depth poorly (the predicted depth
+  error, ``voar.kernels.accuracy``, and the judge's error both follow those pairs).
 - per photo, a charge for the share of its image that sees nothing of the site (sky, or
   terrain beyond twice the far limit), from a ``SKY_RAYS`` x ``SKY_RAYS`` grid of rays.
 
@@ -103,7 +107,14 @@ STEREO_BEST_BASE_DEPTH = 0.2
 PARTNER_OVERLAP = 0.6
 PARTNER_CONVERGENCE_DEG = 30.0
 PARTNER_ROTATION_DEG = 15.0
-PARTNER_BASE_DEPTH = (0.05, 0.7)
+PARTNER_BASE_DEPTH = (0.15, 0.7)
+#: A photo that shares as much with another whose baseline is 0.05-0.15 of its depth has a
+#: *crowder*: the stereo step would take it as a partner (it ranks overlap first), and a pair
+#: that short measures depth three to ten times worse than one at a fifth of the depth.  Each
+#: crowder counts against the photo's partners (``partner_value``).
+CROWD_BASE_DEPTH = (0.05, 0.15)
+#: A photo's partner count, partners less crowders, is held within [-PARTNER_CAP, PARTNER_CAP].
+PARTNER_CAP = 2
 #: Weight of the partner term and of the sky charge, as shares of the surface's total weight
 #: spread over the photos: every photo with two partners adds PARTNER_WEIGHT / n_cam of it.
 PARTNER_WEIGHT = 0.05
@@ -430,7 +441,7 @@ def surface_credits(pair_q: npt.NDArray[np.int64], weight: npt.NDArray[np.float6
 
 
 @jit
-def is_partner(
+def partner_value(
     a_pos: npt.NDArray[np.float64],
     a_axes: npt.NDArray[np.float64],
     a_views: int,
@@ -438,19 +449,29 @@ def is_partner(
     b_pos: npt.NDArray[np.float64],
     b_axes: npt.NDArray[np.float64],
     shared: int,
-) -> bool:
-    """Whether the photo at ``b_pos`` is a stereo partner of photo a (module docstring), the
-    two sharing ``shared`` samples."""
+) -> int:
+    """What the photo at ``b_pos`` adds to photo a's partner count (module docstring), the two
+    sharing ``shared`` samples: 1 for a stereo partner, -1 for a crowder, else 0."""
     if a_views == 0 or shared < PARTNER_OVERLAP * a_views:
-        return False
+        return 0
     if a_axes[0] * b_axes[0] + a_axes[1] * b_axes[1] + a_axes[2] * b_axes[2] < math.cos(math.radians(PARTNER_CONVERGENCE_DEG)):
-        return False
+        return 0
     if in_plane_rotation(a_axes, b_axes) > math.radians(PARTNER_ROTATION_DEG):
-        return False
+        return 0
     dx, dy, dz = b_pos[0] - a_pos[0], b_pos[1] - a_pos[1], b_pos[2] - a_pos[2]
     ratio = math.sqrt(dx * dx + dy * dy + dz * dz) / max(a_depth, 1e-9)
     lo, hi = PARTNER_BASE_DEPTH
-    return lo <= ratio <= hi
+    if lo <= ratio <= hi:
+        return 1
+    if CROWD_BASE_DEPTH[0] <= ratio < CROWD_BASE_DEPTH[1]:
+        return -1
+    return 0
+
+
+@jit
+def partner_credit(count: int) -> int:
+    """A photo's partner term from its count of partners less crowders."""
+    return max(min(count, PARTNER_CAP), -PARTNER_CAP)
 
 
 @jit
@@ -464,8 +485,9 @@ def partner_totals(
     handles: npt.NDArray[np.int64],
     out: npt.NDArray[np.int64],
 ) -> None:
-    """out[h] = every stereo partner of camera h, uncapped, for the ``handles`` listed (the
-    partner term caps each at 2; ``pair_delta`` needs the count behind the cap)."""
+    """out[h] = camera h's stereo partners less its crowders, uncapped, for the ``handles``
+    listed (the partner term holds each within PARTNER_CAP; ``pair_delta`` needs the count
+    behind the cap)."""
     n = active.shape[0]
     for t in range(handles.shape[0]):
         a = handles[t]
@@ -475,8 +497,7 @@ def partner_totals(
         found = 0
         for b in range(n):
             if b != a and active[b] and shared[a, b] > 0:
-                if is_partner(cam_pos[a], cam_axes[a], n_views[a], depth[a], cam_pos[b], cam_axes[b], shared[a, b]):
-                    found += 1
+                found += partner_value(cam_pos[a], cam_axes[a], n_views[a], depth[a], cam_pos[b], cam_axes[b], shared[a, b])
         out[a] = found
 
 
@@ -641,27 +662,25 @@ def pair_delta(
     d_partners = 0
     for j in range(kr):
         r = rem[j]
-        d_partners -= min(pcount[r], 2)
+        d_partners -= partner_credit(pcount[r])
         for b in range(n_h):
             if rem_j[b] < 0 and active[b] and shared[r, b] > 0:
-                if is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], cam_pos[r], cam_axes[r], shared[b, r]):
-                    d_count[b] -= 1
+                d_count[b] -= partner_value(cam_pos[b], cam_axes[b], n_views[b], depth[b], cam_pos[r], cam_axes[r], shared[b, r])
     for a in range(ka):
         own = 0
         for b in range(n_h):
             if sh[a, b] > 0:
-                if add_views[a] > 0 and is_partner(add_pos[a], add_axes[a], add_views[a], add_depth[a], cam_pos[b], cam_axes[b], sh[a, b]):
-                    own += 1
-                if n_views[b] > 0 and is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], add_pos[a], add_axes[a], sh[a, b]):
-                    d_count[b] += 1
+                if add_views[a] > 0:
+                    own += partner_value(add_pos[a], add_axes[a], add_views[a], add_depth[a], cam_pos[b], cam_axes[b], sh[a, b])
+                if n_views[b] > 0:
+                    d_count[b] += partner_value(cam_pos[b], cam_axes[b], n_views[b], depth[b], add_pos[a], add_axes[a], sh[a, b])
         for c in range(ka):
             if c != a and sh[a, n_h + c] > 0 and add_views[a] > 0:
-                if is_partner(add_pos[a], add_axes[a], add_views[a], add_depth[a], add_pos[c], add_axes[c], sh[a, n_h + c]):
-                    own += 1
-        d_partners += min(own, 2)
+                own += partner_value(add_pos[a], add_axes[a], add_views[a], add_depth[a], add_pos[c], add_axes[c], sh[a, n_h + c])
+        d_partners += partner_credit(own)
     for b in range(n_h):
         if d_count[b] != 0:
-            d_partners += min(pcount[b] + d_count[b], 2) - min(pcount[b], 2)
+            d_partners += partner_credit(pcount[b] + d_count[b]) - partner_credit(pcount[b])
     return d_credit, d_partners
 
 
@@ -862,14 +881,18 @@ class PairState:
         partner_totals(self.active, self.shared, self.n_views, self.depth, self.cam_pos, self.cam_axes, which, self.pcount)
 
     def partner_sum(self) -> int:
-        """The partner term's count: each active camera's partners, capped at 2."""
-        return int(np.minimum(self.pcount[self.active], 2).sum())
+        """The partner term's count: each active camera's partners less crowders, within PARTNER_CAP."""
+        return int(np.clip(self.pcount[self.active], -PARTNER_CAP, PARTNER_CAP).sum())
 
-    def partners(self) -> np.ndarray:
-        """(handles,) stereo partners of each camera, capped at 2 (0 for free handles)."""
+    def partner_counts(self) -> np.ndarray:
+        """(handles,) each camera's stereo partners less its crowders, uncapped (0 for free handles)."""
         out = np.zeros(self.active.shape[0], np.int64)
         partner_totals(self.active, self.shared, self.n_views, self.depth, self.cam_pos, self.cam_axes, np.flatnonzero(self.active), out)
-        return np.minimum(out, 2)
+        return out
+
+    def partners(self) -> np.ndarray:
+        """(handles,) each camera's stereo partners less its crowders, within PARTNER_CAP."""
+        return np.clip(self.partner_counts(), -PARTNER_CAP, PARTNER_CAP)
 
 
 def total_weight(scene: Scene) -> float:

@@ -543,7 +543,9 @@ def reconstruction_score(scene: Scene, poses: npt.ArrayLike) -> float:
             ratio = np.linalg.norm(poses[b, :3] - poses[a, :3]) / max(depth, 1e-9)
             if rc.PARTNER_BASE_DEPTH[0] <= ratio <= rc.PARTNER_BASE_DEPTH[1]:
                 found += 1
-        partners += min(found, 2)
+            elif rc.CROWD_BASE_DEPTH[0] <= ratio < rc.CROWD_BASE_DEPTH[1]:
+                found -= 1
+        partners += max(min(found, rc.PARTNER_CAP), -rc.PARTNER_CAP)
     sky = sum(_sky_misses(scene, p) for p in poses)
     weight = scene.weight[scene.weight > 0].sum()
     total += rc.PARTNER_WEIGHT * weight / n_cam * partners / 2.0

@@ -500,21 +500,25 @@ def _pair_gain_core(
                 delta += rc.credit_of(w, pair_q[i] + add, 1) - value[i]
         elif w < 0.0 and views[i] == 0:
             delta += rc.credit_of(w, 0, 1)
-    # Partners are counted up to two, so the order the cameras are met in does not matter.
+    # Counts are summed before they are capped, so the order the cameras are met in does not matter.
     own = 0
     given = 0
     for t in range(m):
         b = touched[t]
-        if own < 2 and rc.is_partner(c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], shared_c[b]):
-            own += 1
-        if partners[b] < 2 and rc.is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], c_pos, c_axes, shared_c[b]):
-            given += 1
+        own += rc.partner_value(c_pos, c_axes, c_views, c_depth, cam_pos[b], cam_axes[b], shared_c[b])
+        v = rc.partner_value(cam_pos[b], cam_axes[b], n_views[b], depth[b], c_pos, c_axes, shared_c[b])
+        if v != 0:
+            given += rc.partner_credit(partners[b] + v) - rc.partner_credit(partners[b])
         shared_c[b] = 0
         pair_w[b] = 0.0
         axes_w[b] = 0.0
     rays = rc.SKY_RAYS * rc.SKY_RAYS
     before = (rc.PARTNER_WEIGHT * partner_sum / 2.0 - rc.SKY_WEIGHT * sky_sum / rays) * total_w / n_cam if n_cam else 0.0
-    after = (rc.PARTNER_WEIGHT * (partner_sum + own + given) / 2.0 - rc.SKY_WEIGHT * (sky_sum + sky_c) / rays) * total_w / (n_cam + 1)
+    after = (
+        (rc.PARTNER_WEIGHT * (partner_sum + rc.partner_credit(own) + given) / 2.0 - rc.SKY_WEIGHT * (sky_sum + sky_c) / rays)
+        * total_w
+        / (n_cam + 1)
+    )
     return delta / rc.CREDIT_SCALE + after - before
 
 
@@ -705,10 +709,10 @@ def _grow_pairs(
     axes_w: npt.NDArray[np.float64],
 ) -> int:
     """Add camera handle ``h`` (its row of the per-camera tables filled) to the pair sums,
-    the slots and the partner counts, as ``reconstruction.add_pairs`` and
-    ``reconstruction.PairState.partners`` would leave them, without a matrix of every pair's
+    the slots and the partner counts (uncapped), as ``reconstruction.add_pairs`` and
+    ``reconstruction.PairState.partner_counts`` would leave them, without a matrix of every pair's
     overlap: only the cameras sharing samples with it change.  Returns the change of the
-    partner counts' sum.  ``views`` are counted before this camera (the caller adds it after);
+    partner term's (capped) sum.  ``views`` are counted before this camera (the caller adds it after);
     ``value`` follows ``pair_q`` (``pair_gain``)."""
     m = 0
     for k in range(index.shape[0]):
@@ -753,16 +757,16 @@ def _grow_pairs(
     given = 0
     for t in range(m):
         b = touched[t]
-        if own < 2 and rc.is_partner(cam_pos[h], cam_axes[h], n_views[h], depth[h], cam_pos[b], cam_axes[b], shared_c[b]):
-            own += 1
-        if partners[b] < 2 and rc.is_partner(cam_pos[b], cam_axes[b], n_views[b], depth[b], cam_pos[h], cam_axes[h], shared_c[b]):
-            partners[b] += 1
-            given += 1
+        own += rc.partner_value(cam_pos[h], cam_axes[h], n_views[h], depth[h], cam_pos[b], cam_axes[b], shared_c[b])
+        v = rc.partner_value(cam_pos[b], cam_axes[b], n_views[b], depth[b], cam_pos[h], cam_axes[h], shared_c[b])
+        if v != 0:
+            given += rc.partner_credit(partners[b] + v) - rc.partner_credit(partners[b])
+            partners[b] += v
         shared_c[b] = 0
         pair_w[b] = 0.0
         axes_w[b] = 0.0
     partners[h] = own
-    return own + given
+    return rc.partner_credit(own) + given
 
 
 @jit
@@ -817,8 +821,8 @@ class GrowingNetwork:
         self._scratch = (np.zeros(cap, np.int64), np.empty(cap, np.int64), np.zeros(cap), np.zeros(cap))
 
     def partners(self) -> npt.NDArray[np.int64]:
-        """(capacity,) stereo partners of each photo, capped at 2 (``PairState.partners``)."""
-        return self.partner_counts
+        """(capacity,) each photo's partners less crowders, capped (``PairState.partners``)."""
+        return np.clip(self.partner_counts, -rc.PARTNER_CAP, rc.PARTNER_CAP)
 
     def add(self, cands: Candidates, c: int, axes: npt.NDArray[np.float64]) -> None:
         """Add candidate ``c`` (its camera axes ``axes``)."""
@@ -914,8 +918,8 @@ class Gains:
                 self.values = state.value
             else:
                 self.values = rc.surface_credits(state.pairs.pair_q, self.scene.weight)
-                self.partners = state.pairs.partners()
-                self.partner_sum = int(self.partners.sum())
+                self.partners = state.pairs.partner_counts()
+                self.partner_sum = int(np.clip(self.partners, -rc.PARTNER_CAP, rc.PARTNER_CAP).sum())
                 self.sky_sum = int(state.pairs.sky.sum())
 
     def of(self, c: int) -> tuple[float, float]:
