@@ -230,6 +230,8 @@ def test_simulate_bad_input_exits_2_and_changes_nothing(simulated, tmp_path):
     assert code == 2 and "huge" in err
     code, out, err = cli("simulate", run_id, "--store", tmp_path / "empty")
     assert code == 2 and "Traceback" not in err
+    code, out, err = cli("simulate", run_id, "--store", store, "--against", "grid,orbits")
+    assert code == 2 and "Unknown network 'orbits'" in err and "oblique-grid" in err and len(err.strip().splitlines()) == 1
     assert sorted(str(p) for p in Path(store).rglob("*")) == before
 
 
