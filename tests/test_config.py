@@ -132,6 +132,9 @@ def test_the_gsd_asked_sets_the_far_limit_and_the_grids_height(tmp_path):
     assert capped.spec.camera.far_m == 30.0
     with pytest.raises(ConfigError, match=r"network\.gsd_cm = 0\.01 puts the far limit at 0\.\d+ m, not beyond camera\.near_m"):
         load_job_text(tmp_path, '[site]\ndemo = "tintic-mill"\n[network]\ngsd_cm = 0.01\n')
+    # An unknown camera is said once, as without a GSD.
+    with pytest.raises(ConfigError, match=r"Unknown camera 'no-such-cam'.*custom camera\.$"):
+        load_job_text(tmp_path, '[site]\ndemo = "tintic-mill"\n[camera]\nmodel = "no-such-cam"\n[network]\ngsd_cm = 2\n')
 
 
 def load_job_text(tmp_path, text):

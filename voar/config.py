@@ -408,9 +408,13 @@ class JobSpec(_Section):
         if self.network.gsd_cm is None:
             return self
         from voar.camera import custom_camera, get_camera
+        from voar.errors import CameraError
 
         cam = self.camera
-        optics = custom_camera(**cam.custom.model_dump()) if cam.custom is not None else get_camera(cam.model)
+        try:
+            optics = custom_camera(**cam.custom.model_dump()) if cam.custom is not None else get_camera(cam.model)
+        except CameraError as exc:
+            raise ValueError(str(exc).rstrip(".")) from exc  # the message gains its full stop where it is reported
         far = float(optics.distance_for_gsd_m(self.network.gsd_cm / 100.0))
         if "far_m" in cam.model_fields_set:
             far = min(far, cam.far_m)
