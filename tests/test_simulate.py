@@ -115,6 +115,8 @@ def test_quick_simulation_reconstructs_every_network_close_to_the_truth(simulate
     # only their nadir photos, and the count says so.
     assert nets["greedy"]["photos"] == nets["plan"]["photos"] == 20
     assert nets["grid"]["photos"] == nets["oblique-grid"]["photos"] == 24
+    # The same photos are simulated once: the oblique grid takes the nadir grid's model.
+    assert nets["oblique-grid"]["same_as"] == "grid" and nets["oblique-grid"]["accuracy"] == nets["grid"]["accuracy"]
     for label, net in report["networks"].items():
         assert net["aligned"], label
         assert net["registered"] >= 0.9 * net["photos"], label

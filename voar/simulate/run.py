@@ -145,8 +145,21 @@ def simulate_run(
         kernel_scene = scene_for(site, camera, job.spec.camera, job.spec.fitness)
         tell(f"true scene: {truth.source}, {truth.n_faces:,} faces ({time.perf_counter() - t:.1f} s)")
         flown = judged_networks(job, site, camera, kernel_scene, held, networks, tell)
-        results = {}
+        results: dict[str, dict[str, Any]] = {}
+        flown_as: dict[bytes, str] = {}
         for label, poses in flown.items():
+            # The same poses give the same model (the simulation is seeded): a baseline that
+            # comes out as another network (the oblique grid with no room for its obliques)
+            # takes that network's result and files.
+            key = np.ascontiguousarray(poses, dtype=np.float64).tobytes()
+            if key in flown_as:
+                same = flown_as[key]
+                results[label] = {**results[same], "same_as": same}
+                if (tmp / same).is_dir():
+                    shutil.copytree(tmp / same, tmp / label)
+                tell(f"{NETWORK_NAMES.get(label, label)}: the same photos as the {NETWORK_NAMES.get(same, same)}, its model taken")
+                continue
+            flown_as[key] = label
             results[label] = simulate_network(
                 label,
                 poses,
