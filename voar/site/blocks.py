@@ -10,6 +10,7 @@ meshes the same closed forms as its truth (``voar.simulate.truth.blocks_scene``)
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -74,12 +75,21 @@ def blocks_heights(x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
 
 def blocks_dsm(cell_m: float = 0.25, margin_m: float = 50.0) -> tuple[np.ndarray, Affine, str]:
     """(heights (ny, nx) float32 north-up, transform, CRS) of the site at cell centres."""
-    minx, miny, maxx, maxy = blocks_aoi_utm().bounds
+    dsm, transform = rasterised(blocks_heights, blocks_aoi_utm().bounds, cell_m, margin_m)
+    return dsm, transform, BLOCKS_CRS
+
+
+def rasterised(
+    heights: Callable[[np.ndarray, np.ndarray], np.ndarray], bounds: tuple[float, float, float, float], cell_m: float, margin_m: float
+) -> tuple[np.ndarray, Affine]:
+    """(heights (ny, nx) float32 north-up, transform) of a closed-form surface at the centres of
+    ``cell_m`` cells covering ``bounds`` plus ``margin_m``, on a grid aligned to the cell size."""
+    minx, miny, maxx, maxy = bounds
     west = math.floor((minx - margin_m) / cell_m) * cell_m
     north = math.ceil((maxy + margin_m) / cell_m) * cell_m
     nx = int(round((math.ceil((maxx + margin_m) / cell_m) * cell_m - west) / cell_m))
     ny = int(round((north - math.floor((miny - margin_m) / cell_m) * cell_m) / cell_m))
     xc = west + (np.arange(nx) + 0.5) * cell_m
     yc = north - (np.arange(ny) + 0.5) * cell_m
-    dsm = blocks_heights(xc[np.newaxis, :], yc[:, np.newaxis]).astype(np.float32)
-    return dsm, Affine(cell_m, 0.0, west, 0.0, -cell_m, north), BLOCKS_CRS
+    dsm = heights(xc[np.newaxis, :], yc[:, np.newaxis]).astype(np.float32)
+    return dsm, Affine(cell_m, 0.0, west, 0.0, -cell_m, north)

@@ -156,12 +156,7 @@ def inspection_heights(x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
 
 def inspection_dsm(cell_m: float = 0.25, margin_m: float = 50.0) -> tuple[np.ndarray, Affine, str]:
     """(heights (ny, nx) float32 north-up, transform, CRS) of the site at cell centres."""
-    minx, miny, maxx, maxy = inspection_aoi_utm().bounds
-    west = math.floor((minx - margin_m) / cell_m) * cell_m
-    north = math.ceil((maxy + margin_m) / cell_m) * cell_m
-    nx = int(round((math.ceil((maxx + margin_m) / cell_m) * cell_m - west) / cell_m))
-    ny = int(round((north - math.floor((miny - margin_m) / cell_m) * cell_m) / cell_m))
-    xc = west + (np.arange(nx) + 0.5) * cell_m
-    yc = north - (np.arange(ny) + 0.5) * cell_m
-    dsm = inspection_heights(xc[np.newaxis, :], yc[:, np.newaxis]).astype(np.float32)
-    return dsm, Affine(cell_m, 0.0, west, 0.0, -cell_m, north), INSPECTION_CRS
+    from voar.site.blocks import rasterised
+
+    dsm, transform = rasterised(inspection_heights, inspection_aoi_utm().bounds, cell_m, margin_m)
+    return dsm, transform, INSPECTION_CRS
