@@ -175,6 +175,26 @@ def test_a_photo_crowding_another_counts_against_both():
     assert list(ev.state(close).pairs.partners()[:2]) == [-1, -1]
 
 
+def test_a_pair_that_crowds_its_samples_takes_from_them():
+    """Rays meeting at under CROWD_PARALLAX_DEG measure depth several times worse than wider
+    ones, and the stereo step would match them first: such a pair takes from the samples it
+    crowds, a wider pair adds to them, and the NumPy twin agrees."""
+    from voar.kernels.reference import reconstruction_score
+
+    scene = _flat_scene()
+    # 25 m up: photos 2.5 m apart meet the ground at under 5.7 degrees, 8 m apart at 18 degrees
+    # below them and at more than 8.5 degrees over most of what they share.
+    assert _pair_sum(scene, [[50, 60, 25, 90, -90], [52.5, 60, 25, 90, -90]]) < 0
+    assert _pair_sum(scene, [[50, 60, 25, 90, -90], [58, 60, 25, 90, -90]]) > 0
+    strip = np.array([[45, 60, 25, 90, -90], [55, 60, 25, 90, -90], [65, 60, 25, 90, -90]], dtype=np.float64)
+    crowded = np.vstack([strip, [[57.5, 60, 25, 90, -90]]])
+    spread = np.vstack([strip, [[75, 60, 25, 90, -90]]])
+    ev = Evaluator(scene)
+    assert ev.state(crowded).score < ev.state(spread).score
+    for net in (strip, crowded, spread):
+        assert ev.state(net).score == pytest.approx(reconstruction_score(scene, net), rel=1e-9)
+
+
 def test_photos_of_the_sky_are_charged():
     scene = _flat_scene()
     ev = Evaluator(scene)
@@ -283,7 +303,7 @@ def test_pairs_the_stereo_step_would_not_match_earn_nothing(case, pair):
     scene = _flat_scene(n=241)
     assert _pair_sum(scene, pair) == 0.0, case
     inside = (
-        [[120, 120, 25, 90, -90], [125, 120, 25, 90, -90]],
+        [[120, 120, 25, 90, -90], [128, 120, 25, 90, -90]],
         [[104, 120, 25, 90, -76], [136, 120, 25, 270, -76]],
         [[112, 120, 25, 90, -90], [138, 120, 25, 90, -90]],
     )

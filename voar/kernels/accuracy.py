@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from voar.kernels._jit import jit
-from voar.kernels.reconstruction import STEREO_AXES_DEG, STEREO_BEST_BASE_DEPTH, stereo_from
+from voar.kernels.reconstruction import STEREO_AXES_DEG, STEREO_BEST_BASE_DEPTH, STEREO_MIN_BASE_DEPTH, stereo_from
 
 #: Matching error of the dense step, in pixels (semi-global matching's sub-pixel disparities on
 #: textured ground are good to about half a pixel).
@@ -113,6 +113,8 @@ def reference_partners(
                 continue
             dx, dy, dz = cam_pos[b, 0] - cam_pos[a, 0], cam_pos[b, 1] - cam_pos[a, 1], cam_pos[b, 2] - cam_pos[a, 2]
             ratio = math.sqrt(dx * dx + dy * dy + dz * dz) / depth[a]
+            if ratio < STEREO_MIN_BASE_DEPTH:
+                continue
             rank = shared[a, b] / n_views[a] * (1.0 - abs(ratio - STEREO_BEST_BASE_DEPTH))
             if rank > first:
                 second, out[a, 1] = first, out[a, 0]

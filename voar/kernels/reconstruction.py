@@ -29,8 +29,11 @@ at all, and a dense matcher needs partners it can rectify.  So this objective sc
   in them (without it the coverage plans' walls, seen by converging obliques, scored above
   networks whose walls the model reconstructs better).  Only a ``stereo_pair``, two photos a dense
   matcher would rectify and match (axes, baseline and overlap as the stereo step picks its
-  partners), earns q at all.  A sample earns w_i ``sample_value(h_i)``, concave: the first
-  good pair is worth most, the next few still count.
+  partners), earns q at all; and where its rays meet a sample at under ``CROWD_PARALLAX_DEG``
+  it *crowds* that sample and takes ``CROWD_CHARGE`` from it instead: the stereo step would
+  match it there (it ranks partners by overlap before baseline), and so narrow a parallax
+  measures depth several times worse.  A sample earns w_i ``sample_value(h_i)`` (nothing while
+  h_i <= 0), concave: the first good pair is worth most, the next few still count.
 - per photo, credit for up to two *stereo partners*: photos sharing at least
   ``PARTNER_OVERLAP`` of its samples, optical axes within ``PARTNER_CONVERGENCE_DEG``, in-plane
   rotation within ``PARTNER_ROTATION_DEG`` and baseline / depth in ``PARTNER_BASE_DEPTH``; and
@@ -97,7 +100,13 @@ STEREO_AXES_DEG = 30.0
 BASELINE_ZERO_DEG = 40.0
 #: Samples whose normal's vertical component is below WALL_NZ are walls (``axes_weight``).
 WALL_NZ = 0.1
-STEREO_BASE_DEPTH = (0.05, 1.0)
+#: The stereo step takes partners from a twentieth of the depth; the gate starts lower, at
+#: 0.03, because its depth is the mean over the samples a photo sees and the stereo step's the
+#: median over its sparse points: a pair the stereo step would take must not slip out of the
+#: gate and escape the crowding charge (CROWD_PARALLAX_DEG) by that difference.
+STEREO_BASE_DEPTH = (0.03, 1.0)
+#: The least baseline / depth the stereo step takes a partner at (``Profile.min_base_ratio``).
+STEREO_MIN_BASE_DEPTH = 0.05
 STEREO_ALONG_AXIS = 0.7
 STEREO_OVERLAP = 0.3
 #: Of a reference's possible partners the stereo step takes those sharing most of its view at
@@ -115,6 +124,17 @@ PARTNER_BASE_DEPTH = (0.15, 0.7)
 CROWD_BASE_DEPTH = (0.05, 0.15)
 #: A photo's partner count, partners less crowders, is held within [-PARTNER_CAP, PARTNER_CAP].
 PARTNER_CAP = 2
+#: Where a stereo pair's rays meet a sample at under CROWD_PARALLAX_DEG (a baseline of about
+#: 0.15 of the distance) the pair crowds it, and takes CROWD_CHARGE times its incidence and
+#: geometry weights from the sample's reconstructability: the stereo step ranks partners by
+#: overlap before baseline, so it would match such a pair before a wider one, and measure the
+#: sample three to ten times worse (on synthetic-blocks, a reference photo whose nearer partner
+#: was under 0.15 of the depth gave a median error of 8.8 cm, one at 0.35-0.5 gave 2.9 cm).
+#: The charge is heavier than a good pair's credit (about 0.3): a near-duplicate of a photo
+#: with many partners would otherwise still pay for itself in redundancy.
+CROWD_PARALLAX_DEG = 8.5
+CROWD_CHARGE = 1.0
+COS_CROWD = math.cos(math.radians(CROWD_PARALLAX_DEG))
 #: Weight of the partner term and of the sky charge, as shares of the surface's total weight
 #: spread over the photos: every photo with two partners adds PARTNER_WEIGHT / n_cam of it.
 PARTNER_WEIGHT = 0.05
@@ -297,15 +317,18 @@ def pair_credit(
     if da <= 0.0 or db <= 0.0:
         return 0
     cos_alpha = (ax * bx + ay * by + az * bz) / (da * db)
-    w13 = parallax_weight(cos_alpha, table)
-    sin_alpha = math.sqrt(max(1.0 - cos_alpha * cos_alpha, 1e-12))
-    w2 = 1.0 - min(max(da, db) * SIN_ALPHA1 / (far * sin_alpha), 1.0)
     cos_a = (nx * ax + ny * ay + nz * az) / da
     cos_b = (nx * bx + ny * by + nz * bz) / db
     cos_t = max(min(cos_a, cos_b), 0.0)
-    q = w13 * w2 * cos_t * pair_w
-    if abs(nz) < WALL_NZ:
-        q *= axes_w
+    if cos_alpha > COS_CROWD:
+        q = -CROWD_CHARGE * cos_t * pair_w
+    else:
+        w13 = parallax_weight(cos_alpha, table)
+        sin_alpha = math.sqrt(max(1.0 - cos_alpha * cos_alpha, 1e-12))
+        w2 = 1.0 - min(max(da, db) * SIN_ALPHA1 / (far * sin_alpha), 1.0)
+        q = w13 * w2 * cos_t * pair_w
+        if abs(nz) < WALL_NZ:
+            q *= axes_w
     return int(math.floor(q * Q_SCALE + 0.5))
 
 

@@ -615,7 +615,10 @@ def _pair_q(
     rot = _ramp(kappa, rc.ROT_FREE_DEG, rc.ROT_ZERO_DEG, rc.ROT_FLOOR)
     mean_axis, base = a_axes[0] + b_axes[0], b - a
     out_of_plane = math.degrees(math.asin(min(abs(float(base @ mean_axis)) / float(np.linalg.norm(mean_axis) * np.linalg.norm(base)), 1.0)))
-    q = w13 * w2 * cos_t * rot * _ramp(out_of_plane, 0.0, rc.BASELINE_ZERO_DEG, 0.0)
+    geometry = rot * _ramp(out_of_plane, 0.0, rc.BASELINE_ZERO_DEG, 0.0)
+    if cos_alpha > rc.COS_CROWD:
+        return -rc.CROWD_CHARGE * cos_t * geometry  # a crowding pair (``reconstruction.CROWD_PARALLAX_DEG``)
+    q = w13 * w2 * cos_t * geometry
     if abs(float(normal[2])) < rc.WALL_NZ:
         axes_deg = math.degrees(math.acos(min(max(float(a_axes[0] @ b_axes[0]), -1.0), 1.0)))
         q *= _ramp(axes_deg, 0.0, rc.STEREO_AXES_DEG, 0.0)

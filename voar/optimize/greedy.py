@@ -496,7 +496,7 @@ def _pair_gain_core(
                         far,
                         table,
                     )
-            if add > 0:
+            if add != 0:
                 delta += rc.credit_of(w, pair_q[i] + add, 1) - value[i]
         elif w < 0.0 and views[i] == 0:
             delta += rc.credit_of(w, 0, 1)
