@@ -125,7 +125,7 @@ def main() -> None:
     ap.add_argument("--store", action="append", required=True, help="the run store of the run that follows; once per run")
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--json", help="also write every figure to this file")
-    args = ap.parse_args()
+    args = ap.parse_intermixed_args()  # --store S1 RUN1 --store S2 RUN2
     if len(args.store) not in (1, len(args.runs)):
         ap.error("give one --store for all runs, or one per run")
     stores = args.store * len(args.runs) if len(args.store) == 1 else args.store
