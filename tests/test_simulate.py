@@ -268,39 +268,41 @@ def test_visibility_only_reports_and_leaves_the_simulation_in_place(simulated):
     assert {str(p): p.stat().st_mtime_ns for p in Path(store).rglob("*")} == before
 
 
-def test_each_reference_photos_depth_maps_measure_the_true_depth(small_site, simulated):
+def test_each_reference_photos_depth_maps_measure_the_true_depth(simulated):
     """The dense step's hooks show every reference photo's partners and depth maps; those
-    maps, read along the SfM camera's pixel rays, give the depth of the true surface."""
-    from voar.kernels.scene import scene_for
+    maps, read along the SfM camera's pixel rays, give the depth of the true surface.
+
+    The dense step runs again on the grid's simulated model (its aligned COLMAP model read
+    back, its photos rendered again: both as the simulation made them), not on a second
+    simulation of the grid."""
+    from voar.simulate.baselines import nadir_grid
+    from voar.simulate.dense import dense_points
     from voar.simulate.profiles import get_profile
-    from voar.simulate.render import RayCaster, intrinsics_for
-    from voar.simulate.run import load_run, simulate_network
+    from voar.simulate.render import RayCaster, intrinsics_for, render_photo
+    from voar.simulate.run import load_run, photo_names
+    from voar.simulate.sfm import read_sparse
     from voar.simulate.truth import true_scene
     from voar.store import RunStore
 
-    store, run_id, _, _ = simulated
+    store, run_id, report, _ = simulated
     job, site, camera, networks = load_run(RunStore(store), run_id)
     truth = true_scene(site)
     caster = RayCaster(truth)
     profile = get_profile("quick")
-    seen, refs = {}, {}
-    simulate_network(
-        "grid",
-        networks["grid"],
-        site=site,
-        camera=camera,
-        truth=truth,
-        caster=caster,
-        kernel_scene=scene_for(site, camera, job.spec.camera, job.spec.fitness),
-        profile=profile,
-        out_dir=Path(small_site[0]) / "hooks",
-        seed=3,
-        on_sparse=lambda s: seen.update(sparse=s),
-        on_reference=lambda i, used, depths: refs.update({i: (used, depths)}),
-    )
-    sparse = seen["sparse"]
-    assert refs and set(refs) <= set(np.flatnonzero(sparse.registered).tolist())
+    seed = int(job.spec.optimizer.seed)
+    # The grid as the simulation flew it: at the plan's photo count.
+    poses = nadir_grid(job, site, camera, networks["plan"].shape[0], networks["grid"])
+    grid = report["networks"]["grid"]
+    assert poses.shape[0] == grid["photos"]
+    sparse = read_sparse(Path(store) / run_id / "simulate" / "grid" / "colmap", photo_names(poses.shape[0]), caster.origin)
+    assert sparse.aligned and sparse.n_registered == grid["registered"] and sparse.points.shape[0] == grid["sparse_points"]
     intr = intrinsics_for(camera, profile.width_px)
+    images = [render_photo(caster, pose, intr, seed=seed) for pose in poses]
+    refs = {}
+    dense = dense_points(images, sparse, intr, profile, on_reference=lambda i, used, depths: refs.update({i: (used, depths)}))
+    # The same photos and model give the simulation's own dense cloud.
+    assert dense.shape[0] == grid["dense_points"]
+    assert refs and set(refs) <= set(np.flatnonzero(sparse.registered).tolist())
     k = intr.matrix * np.array([[profile.dense_scale], [profile.dense_scale], [1.0]])
     checked = 0
     for i, (used, depths) in refs.items():

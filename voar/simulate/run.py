@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from voar.site import Site
     from voar.store import RunStore
 
-__all__ = ["simulate_run", "simulate_network", "NETWORKS"]
+__all__ = ["simulate_run", "simulate_network", "photo_names", "NETWORKS"]
 
 #: The networks a run holds: its optimised network and its standard grid.  The other
 #: baselines (``voar.simulate.baselines``) are planned when simulated, at the plan's count.
@@ -286,7 +286,7 @@ def simulate_network(
     thumbs_dir = out_dir / "thumbnails"
     images_dir.mkdir()
     thumbs_dir.mkdir()
-    names = [f"photo-{i:03d}.png" for i in range(n)]
+    names = photo_names(n)
     images = []
     t = time.perf_counter()
     _stage(bar, f"{label}: rendering {n} photos at {intr.width}x{intr.height}", n)
@@ -399,6 +399,11 @@ def simulate_network(
         }
     )
     return result
+
+
+def photo_names(n: int) -> list[str]:
+    """The file names of a network's ``n`` renders, in pose order (COLMAP's image names)."""
+    return [f"photo-{i:03d}.png" for i in range(n)]
 
 
 def table_rows(report: dict[str, Any]) -> pa.Table:

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from voar.simulate.profiles import Profile
     from voar.simulate.render import Intrinsics
 
-__all__ = ["Sparse", "image_pairs", "run_sfm"]
+__all__ = ["Sparse", "image_pairs", "read_sparse", "run_sfm"]
 
 
 @dataclass(frozen=True)
@@ -220,6 +220,35 @@ def run_sfm(
         notes.append(
             f"The model ({len(reg_names)} photos) could not be aligned to the planned camera centres, so it is not in the site's frame."
         )
+    return _sparse_from(rec, names, origin, len(models), len(pairs), aligned, notes)
+
+
+def read_sparse(work_dir: Path, names: list[str], origin: np.ndarray) -> Sparse:
+    """The aligned model ``run_sfm`` left in ``work_dir`` (a simulated network's ``colmap``
+    folder), read back: the dense step can be run again on it without redoing SfM.
+
+    ``names`` and ``origin`` are those given to ``run_sfm``.
+    """
+    pycolmap = _pycolmap()
+    work_dir = Path(work_dir)
+    if not (work_dir / "aligned").is_dir():
+        raise SimulateError(
+            f"{work_dir} holds no aligned model (the reconstruction was not aligned, or this is not a COLMAP folder of voar simulate)."
+        )
+    rec = pycolmap.Reconstruction(work_dir / "aligned")
+    models = sum(1 for p in (work_dir / "sparse").iterdir() if p.is_dir()) if (work_dir / "sparse").is_dir() else 1
+    pairs_path = work_dir / "pairs.txt"
+    pairs = len(pairs_path.read_text(encoding="utf-8").splitlines()) if pairs_path.is_file() else 0
+    return _sparse_from(rec, names, origin, models, pairs, True, [])
+
+
+def _sparse_from(rec: Any, names: list[str], origin: np.ndarray, models: int, pairs: int, aligned: bool, notes: list) -> Sparse:
+    """A ``Sparse`` of a pycolmap reconstruction made in the frame shifted to ``origin``."""
+    n = len(names)
+    index = {name: i for i, name in enumerate(names)}
+    registered = np.zeros(n, bool)
+    rotation = np.full((n, 3, 3), np.nan)
+    centre = np.full((n, 3), np.nan)
     for img in rec.images.values():
         if not img.has_pose:
             continue
@@ -231,7 +260,7 @@ def run_sfm(
     pts = rec.points3D
     points = np.array([p.xyz for p in pts.values()], dtype=np.float64).reshape(-1, 3) + origin
     errors = np.array([p.error for p in pts.values()], dtype=np.float64)
-    return Sparse(names, registered, rotation, centre, points, errors, len(models), len(pairs), aligned, notes)
+    return Sparse(names, registered, rotation, centre, points, errors, models, pairs, aligned, notes)
 
 
 def _log_to(pycolmap: ModuleType, path: Path) -> None:
