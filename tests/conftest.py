@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 
 # Ray on this machine stays on loopback: with this set (before Ray is imported) a local Ray
 # instance takes 127.0.0.1 as its node's address, where Ray 2.61 would otherwise resolve
@@ -74,6 +75,32 @@ def run_cli_module(args):
 @pytest.fixture
 def cli(capsys):
     return lambda *args: run_cli(args, capsys)
+
+
+@pytest.fixture
+def beside(tmp_path):
+    """Commands run beside the test: ``done = beside(cmd)`` starts one (its output kept in
+    files), ``code, out, err = done()`` waits for it.  Any still running when the test ends is
+    killed."""
+    procs = []
+
+    def start(cmd):
+        out_path, err_path = tmp_path / f"beside-{len(procs)}.out", tmp_path / f"beside-{len(procs)}.err"
+        with open(out_path, "w") as out, open(err_path, "w") as err:
+            proc = subprocess.Popen([str(c) for c in cmd], stdout=out, stderr=err)
+        procs.append(proc)
+
+        def done(timeout_s: float = 600):
+            code = proc.wait(timeout=timeout_s)
+            return code, out_path.read_text(), err_path.read_text()
+
+        return done
+
+    yield start
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 __all__ = ["Affine", "DATA", "write_geotiff", "write_geojson_polygon", "write_job", "run_cli", "run_cli_module"]

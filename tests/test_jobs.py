@@ -25,8 +25,16 @@ from voar.jobs.local_head import local_head as start_head
 ROOT = Path(__file__).parents[1]
 DEMO = ROOT / "jobs" / "demo-mill.toml"
 FAST = ["site.cell_m=3", "optimizer.generations=10", "network.photos=30"]
-#: Long enough (40 epochs) to kill a worker in the middle, short enough for the suite.
-KILL = ["site.cell_m=3", "network.photos=30", "optimizer.generations=200", "optimizer.migration_interval=5", "optimizer.islands=2"]
+#: Long enough (40 epochs) to kill a worker in the middle, short enough for the suite; from the
+#: thesis' random start, so the job is its islands' search (the greedy seed is the driver's alone).
+KILL = [
+    "site.cell_m=3",
+    "network.photos=30",
+    "optimizer.generations=200",
+    "optimizer.migration_interval=5",
+    "optimizer.islands=2",
+    'optimizer.init="random"',
+]
 
 
 @contextlib.contextmanager
@@ -72,14 +80,19 @@ def poll(predicate, timeout_s: float, every_s: float = 0.2, what: str = "the con
     raise AssertionError(f"{what} did not happen within {timeout_s:.0f} s")
 
 
-def reference_poses(overrides, store: Path) -> np.ndarray:
-    """The champion's poses of an uninterrupted run of the same job, planned here on the
-    in-process backend into ``store`` (same seed, same result)."""
-    from voar.config import load_job
-    from voar.pipeline import run_job
-
-    result = run_job(load_job(DEMO, [*overrides, 'optimizer.backend="inprocess"']), store_root=store)
-    return stored_poses(store, result.summary["run_id"])
+def reference_cmd(overrides, store: Path) -> list:
+    """``voar plan`` of an uninterrupted run of the same job on the in-process backend, into
+    ``store`` (same seed, same result)."""
+    return [
+        sys.executable,
+        "-m",
+        "voar.cli",
+        "plan",
+        DEMO,
+        "--quiet",
+        "--json",
+        *sets([*overrides, 'optimizer.backend="inprocess"', f'store.path="{store}"']),
+    ]
 
 
 def stored_poses(store: Path, run_id: str) -> np.ndarray:
@@ -92,11 +105,14 @@ def stored_poses(store: Path, run_id: str) -> np.ndarray:
 # ------------------------------------------------------------------------------ tests
 
 
-def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_champion(head_and_dir, tmp_path, capsys):
+def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_champion(head_and_dir, tmp_path, capsys, beside):
     from ray.util.state import list_actors
 
     from voar.jobs import queue
 
+    # The uninterrupted run the champion is checked against plans beside the job (on the
+    # cores the job's start and its waits leave free).
+    reference = beside(reference_cmd(KILL, tmp_path / "reference"))
     head, head_dir = head_and_dir
     store = tmp_path / "store"
     marker = head_dir / "pwned"
@@ -148,7 +164,9 @@ def test_a_job_outlives_its_submitter_survives_a_killed_worker_and_keeps_its_cha
     assert not marker.exists()
 
     # The killed island redid its epoch from the checkpoint: the champion is an uninterrupted run's.
-    expected = reference_poses(KILL, tmp_path / "reference")
+    code, out, err = reference()
+    assert code == 0, err
+    expected = stored_poses(tmp_path / "reference", json.loads(out)["run_id"])
     assert np.array_equal(stored_poses(store, run_id), expected)
 
     from voar.store import RunStore

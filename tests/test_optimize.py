@@ -327,11 +327,10 @@ def _checkpoint_generation(path: Path) -> int:
     return data["islands"][0].generation
 
 
-def test_a_killed_run_resumes_to_the_same_champion(tmp_path):
-    straight = subprocess.run(_plan_cmd(tmp_path / "a"), capture_output=True, text=True, timeout=600)
-    assert straight.returncode == 0, straight.stderr
-    expected = json.loads(straight.stdout)
-
+def test_a_killed_run_resumes_to_the_same_champion(tmp_path, beside):
+    # The uninterrupted run plans beside the killed and resumed one: each takes one core (the
+    # in-process backend), and the same job gives the same champion however it is timed.
+    straight = beside(_plan_cmd(tmp_path / "a"))
     store = tmp_path / "b"
     proc = subprocess.Popen(_plan_cmd(store), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.monotonic() + 300
@@ -352,6 +351,9 @@ def test_a_killed_run_resumes_to_the_same_champion(tmp_path):
     resumed = subprocess.run(_plan_cmd(store, "--resume", str(checkpoint.parent)), capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr
     got = json.loads(resumed.stdout)
+    code, out, err = straight()
+    assert code == 0, err
+    expected = json.loads(out)
     assert got["metrics"]["score"] == expected["metrics"]["score"]
     # The stall rule's window reaches back before the kill: the resumed run stops where the other did.
     assert (got["optimizer"]["stopped"], got["optimizer"]["generations"]) == (
