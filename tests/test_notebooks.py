@@ -24,13 +24,14 @@ def sweep_store(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("nb")
     store = tmp / "store"
     # Two photo counts (the trade-off), two seeds at one of them (the spread), 1 and 2 islands
-    # (convergence, islands against wall time), migration every 4 generations.
+    # (convergence, islands against wall time), migration every 4 generations; the thesis'
+    # random start, so a run is its search (the greedy seed would take longer than it).
     (tmp / "tiny.toml").write_text(
         f"""[sweep]
 name = "nb"
 job = "{DEMO}"
 mode = "list"
-set = ["site.cell_m=3", "optimizer.generations=12", "optimizer.migration_interval=4", 'store.path="{store}"']
+set = ["site.cell_m=3", "optimizer.generations=12", "optimizer.migration_interval=4", 'optimizer.init="random"', 'store.path="{store}"']
 
 [vary]
 network.photos = [20, 20, 30]

@@ -15,7 +15,9 @@ from test_jobs import local_head, poll, run_voar
 
 ROOT = Path(__file__).parents[1]
 DEMO = ROOT / "jobs" / "demo-mill.toml"
-TINY = ["site.cell_m=3", "optimizer.generations=10"]
+# Runs of a few seconds: what these tests check is the sweep around them.  A coarse raster, ten
+# generations, and the thesis' random start (the greedy seed would take longer than the search).
+TINY = ["site.cell_m=3", "optimizer.generations=10", 'optimizer.init="random"']
 
 
 @pytest.fixture(scope="module")
