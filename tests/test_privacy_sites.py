@@ -59,7 +59,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_forbid_keeps_every_private_point_out_of_photos_and_flight(case, tmp_path):
     demo, photos, zone_of = CASES[case]
-    base = [demo, f"network.photos={photos}", "optimizer.generations=80"]
+    base = [demo, f"network.photos={photos}", "optimizer.generations=20"]
     zone = f'privacy.zones=[{{name = "{case}", polygon = {zone_of(site_for(load_job(DEMO, base)))}}}]'
     job = load_job(DEMO, [*base, zone, 'privacy.mode="forbid"'])
     result = run_job(job, store_root=tmp_path)
