@@ -92,21 +92,47 @@ pid=$!
 echo "$pid" >"$pidfile"
 
 address="http://127.0.0.1:$dashboard_port"
-for _ in $(seq 1 60); do
-    if ! kill -0 "$pid" 2>/dev/null; then
-        echo "start-local.sh: the Ray head exited while starting; its log ($log) ends:" >&2
-        tail -n 20 "$log" >&2
-        rm -f "$pidfile"
-        exit 1
-    fi
-    # Ray's own client: it speaks the dashboard's token authentication, which plain HTTP would not.
-    if env -u RAY_ADDRESS -u RAY_API_SERVER_ADDRESS "$python" -c 'import sys; from ray.job_submission import JobSubmissionClient; JobSubmissionClient(sys.argv[1])' "$address" >/dev/null 2>&1; then
-        echo "$address" >"$dir/address"
-        echo "Ray head running (pid $pid, $cpus CPUs, logs in $dir)."
-        echo "export RAY_ADDRESS=$address"
-        exit 0
-    fi
-    sleep 1
-done
+# Ask the Jobs API until it answers, with Ray's own client (it speaks the dashboard's token
+# authentication, which plain HTTP would not), from one Python process: importing Ray takes
+# seconds, more than asking does, so it is imported once and not on every try.
+# Exit status: 0 answered, 3 the head exited, 4 no Ray client, 1 no answer within 60 s.
+set +e
+env -u RAY_ADDRESS -u RAY_API_SERVER_ADDRESS "$python" -c '
+import os, sys, time
+try:
+    from ray.job_submission import JobSubmissionClient
+except ImportError:
+    sys.exit(4)
+address, pid = sys.argv[1], int(sys.argv[2])
+deadline = time.monotonic() + 60
+while time.monotonic() < deadline:
+    try:
+        os.kill(pid, 0)
+    except OSError:
+        sys.exit(3)
+    try:
+        JobSubmissionClient(address)
+        sys.exit(0)
+    except Exception:
+        time.sleep(0.2)
+sys.exit(1)' "$address" "$pid" >/dev/null 2>&1
+answered=$?
+set -e
+if [[ "$answered" == 0 ]]; then
+    echo "$address" >"$dir/address"
+    echo "Ray head running (pid $pid, $cpus CPUs, logs in $dir)."
+    echo "export RAY_ADDRESS=$address"
+    exit 0
+fi
+if [[ "$answered" == 4 ]]; then
+    echo "start-local.sh: $python cannot import Ray's job client (ray.job_submission): pip install 'ray[default]'" >&2
+    exit 2
+fi
+if ! kill -0 "$pid" 2>/dev/null; then
+    echo "start-local.sh: the Ray head exited while starting; its log ($log) ends:" >&2
+    tail -n 20 "$log" >&2
+    rm -f "$pidfile"
+    exit 1
+fi
 echo "start-local.sh: the Ray head did not answer at $address within 60 s; see $log" >&2
 exit 1
