@@ -274,12 +274,26 @@ def _photos_per_segment(length_m: np.ndarray, photo_spacing_m: float | np.ndarra
 
 
 def _pass_count(p: _Pass, line_spacing_m: np.ndarray, photo_spacing_m: np.ndarray) -> np.ndarray:
-    """Photo count of one pass at each of several spacings (one clipping call for all)."""
-    offsets = [p.line_offsets_m(s) for s in line_spacing_m]
+    """Photo count of one pass at each of several spacings (one clipping call for all).
+
+    Spacings with the same line spacing fly the same lines (a front overlap moves photos
+    along them only), so each distinct line spacing's lines are clipped once and their
+    segments shared."""
+    line_spacing_m = np.asarray(line_spacing_m, np.float64)
+    photo_spacing_m = np.asarray(photo_spacing_m, np.float64)
+    distinct, which = np.unique(line_spacing_m, return_inverse=True)
+    offsets = [p.line_offsets_m(s) for s in distinct]
     owner = np.repeat(np.arange(len(offsets)), [o.size for o in offsets])
     line, u0, u1 = p.segments(np.concatenate(offsets))
-    per_seg = _photos_per_segment(u1 - u0, photo_spacing_m[owner[line]])
-    return np.bincount(owner[line], weights=per_seg, minlength=len(offsets)).astype(np.int64)
+    seg_owner = owner[line]  # nondecreasing: segments come sorted by line, lines by owner
+    first = np.searchsorted(seg_owner, np.arange(distinct.size), side="left")
+    n_seg = np.searchsorted(seg_owner, np.arange(distinct.size), side="right") - first
+    # Every spacing takes its line spacing's segments, in their order.
+    taken = n_seg[which]
+    spacing = np.repeat(np.arange(line_spacing_m.size), taken)
+    seg = np.repeat(first[which], taken) + np.arange(spacing.size) - np.repeat(np.cumsum(taken) - taken, taken)
+    per_seg = _photos_per_segment((u1 - u0)[seg], photo_spacing_m[spacing])
+    return np.bincount(spacing, weights=per_seg, minlength=line_spacing_m.size).astype(np.int64)
 
 
 def _pass_photos(
@@ -455,10 +469,12 @@ def standard_grid(site: Site, camera: Camera, spec: GridSpec, network: NetworkSp
 
     front, side = float(spec.front_overlap), float(spec.side_overlap)
 
-    def counts(altitudes_m: np.ndarray, front: float | np.ndarray = front, side: float = side) -> np.ndarray:
-        """Photo count at each altitude (and front overlap: a scalar, or one per altitude)."""
-        altitudes_m, fronts = np.broadcast_arrays(np.asarray(altitudes_m, dtype=float), np.asarray(front, dtype=float))
-        spacing = np.array([grid_spacing_m(camera, h, f, side) for h, f in zip(altitudes_m, fronts)])
+    def counts(altitudes_m: np.ndarray, front: float | np.ndarray = front, side: float | np.ndarray = side) -> np.ndarray:
+        """Photo count at each altitude (and overlaps: scalars, or one per altitude)."""
+        altitudes_m, fronts, sides = np.broadcast_arrays(
+            np.asarray(altitudes_m, dtype=float), np.asarray(front, dtype=float), np.asarray(side, dtype=float)
+        )
+        spacing = np.array([grid_spacing_m(camera, h, f, s) for h, f, s in zip(altitudes_m, fronts, sides)])
         return np.asarray(sum(_pass_count(p, spacing[:, 1], spacing[:, 0]) for p in passes))
 
     if spec.altitude_agl_m is not None:
@@ -479,7 +495,7 @@ def standard_grid(site: Site, camera: Camera, spec: GridSpec, network: NetworkSp
             # Even at the highest allowed altitude the grid takes too many photos: thin the
             # overlaps by a common factor, as a surveyor with a photo budget would.
             factors = np.linspace(1.0, 0.0, 101)
-            n_thin = np.array([counts(scan[-1:], front * f, side * f)[0] for f in factors])
+            n_thin = counts(np.full(factors.size, scan[-1]), front * factors, side * factors)  # one clipping for all
             pick = int(np.argmin(np.abs(n_thin - spec.photos)))
             front, side = front * factors[pick], side * factors[pick]
             notes.append(
