@@ -31,6 +31,8 @@ UTM = "EPSG:32612"
 LAKE_R = 40.0
 LAKE_OFFSET = (-15.0, 10.0)
 
+CAMERA = get_camera("gopro-hero3-black-12mp")
+
 
 def _centre_utm():
     return Transformer.from_crs("EPSG:4326", UTM, always_xy=True).transform(*CENTRE)
@@ -197,7 +199,7 @@ def test_legs_over_unknown_terrain_climb_or_are_refused(lake_site):
     xy = np.array([[lx - LAKE_R - 4, ly], [lx + LAKE_R + 4, ly], [lx + LAKE_R + 4, ly - 20]])
     poses = np.column_stack([xy, site.terrain.height_at(xy[:, 0], xy[:, 1]) + 15.0, np.zeros(3), np.full(3, -90.0)])
     spec = RouteSpec(unknown_clearance_m=25.0)
-    route = plan_route(site, poses, spec, NetworkSpec(max_agl_m=80.0, ceiling_agl_m=120.0))
+    route = plan_route(site, poses, spec, NetworkSpec(max_agl_m=80.0, ceiling_agl_m=120.0), CAMERA)
     lake_top = float(site.terrain.heights_m[site.terrain.state == UNKNOWN].max())
     crossing = 0
     for a, b in _legs(route):
@@ -210,7 +212,7 @@ def test_legs_over_unknown_terrain_climb_or_are_refused(lake_site):
     assert crossing > 0
     assert any("do not know" in n or "does not know" in n for n in route.notes)
     with pytest.raises(InfeasibleMission, match='route.unknown_terrain = "climb"'):
-        plan_route(site, poses, RouteSpec(unknown_terrain="refuse"), NetworkSpec(max_agl_m=80.0, ceiling_agl_m=120.0))
+        plan_route(site, poses, RouteSpec(unknown_terrain="refuse"), NetworkSpec(max_agl_m=80.0, ceiling_agl_m=120.0), CAMERA)
 
 
 def test_plan_with_exclude_reports_coverage_of_the_known_area(tmp_path, cli, monkeypatch):

@@ -207,15 +207,20 @@ def test_waypoints_round_trip_through_pymavlink(mission, spec, tmp_path):
     assert photos == 30
 
 
-def _shot_waits(rows: list[Row], takeoff_heading: float, settle_s: float) -> list[tuple[float, float]]:
+def _shot_waits(rows: list[Row], takeoff_heading: float, settle_s: float, gimbal_rate_dps: float) -> list[tuple[float, float]]:
     """(turn the aircraft needs, seconds it waits) before each shot of a loaded ArduPilot sortie.
 
     Walks the items as ArduCopter with ``WP_YAW_BEHAVIOR = 0`` flies them: the heading is the
-    take-off heading (NaN: not known, so any) until a ``CONDITION_YAW`` turns it, and a shot fires
-    once the ``NAV_DELAY`` after its ``CONDITION_YAW`` has run.
+    take-off heading (NaN: not known, so any) until a ``CONDITION_YAW`` turns it, the gimbal's
+    pitch is unknown until a gimbal item sets it, and a shot fires once the ``NAV_DELAY``
+    after its ``CONDITION_YAW`` has run.  The turn is the longer of the heading's and the pitch's.
     """
-    heading, out = takeoff_heading, []
+    heading, pitch, out = takeoff_heading, math.nan, []
     for k, row in enumerate(rows):
+        if row.command == M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+            tilt = 0.0 if math.isnan(pitch) else abs(row.params[0] - pitch)
+            pitch = row.params[0]
+            continue
         if row.command != M.MAV_CMD_CONDITION_YAW:
             continue
         target, rate = row.params[0], row.params[1]
@@ -226,7 +231,8 @@ def _shot_waits(rows: list[Row], takeoff_heading: float, settle_s: float) -> lis
             continue  # a transit turn (privacy): no shot waits on it
         delay = rows[k + 1]
         assert delay.command == M.MAV_CMD_NAV_DELAY
-        out.append((settle_s + turn / rate, delay.params[0]))
+        # The gimbal manager keeps whole degrees: up to a degree of pitch between two of them.
+        out.append((settle_s + max(turn / rate, tilt / gimbal_rate_dps), delay.params[0]))
     return out
 
 
@@ -256,6 +262,7 @@ def test_every_shot_waits_for_the_turn_it_needs(takeoff_heading, tmp_path):
                 built.takeoff_heading_deg,
                 built.settle_s,
                 built.yaw_rate_dps,
+                gimbal_rate_dps=built.gimbal_rate_dps,
             )
             for s in built.sorties
         ),
@@ -265,11 +272,10 @@ def test_every_shot_waits_for_the_turn_it_needs(takeoff_heading, tmp_path):
         out.mkdir()
         shots = 0
         for sortie, path in zip(mission.sorties, write_waypoints(mission, MissionSpec(), out)):
-            waits = _shot_waits(rows_from_pymavlink(path), takeoff_heading, route.settle_s)
+            waits = _shot_waits(rows_from_pymavlink(path), takeoff_heading, route.settle_s, mission.gimbal_rate_dps)
             assert len(waits) == len(sortie.photos)
             for needed, waited in waits:
-                assert waited >= needed - 0.01
-                assert waited == pytest.approx(needed, abs=0.01)
+                assert waited == pytest.approx(needed, abs=1.0 / mission.gimbal_rate_dps + 0.01)
             shots += len(waits)
         assert shots == sum(len(s.photos) for s in mission.sorties) > 0
 
@@ -536,25 +542,25 @@ def test_upload_retries_when_the_vehicle_drops_messages(mission):
 
 
 def test_upload_refused_by_the_vehicle(mission):
-    with vehicle("--reject", "MAV_MISSION_UNSUPPORTED", "--reject-seq", "3") as address:
+    with vehicle("--reject", "MAV_MISSION_UNSUPPORTED", "--reject-seq", "4") as address:
         with pytest.raises(UploadError) as info:
             upload_sortie(mission, MissionSpec(), 1, address, **FAST)
     message = str(info.value)
-    assert "item 3 (MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW)" in message and "MAV_MISSION_UNSUPPORTED" in message
+    assert "item 4 (MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW)" in message and "MAV_MISSION_UNSUPPORTED" in message
     assert address in message and one_sentence(message)
 
 
 def test_nan_param_refused_as_ardupilot_does(mission):
     items = mission_items(mission, mission.sortie(1), MissionSpec())
-    items[3].param2 = math.nan  # the gimbal's yaw
+    items[4].param2 = math.nan  # the gimbal's yaw
     with vehicle() as address:
-        with pytest.raises(UploadError, match="item 3 .*MAV_MISSION_INVALID_PARAM2"):
+        with pytest.raises(UploadError, match="item 4 .*MAV_MISSION_INVALID_PARAM2"):
             upload_items(items, address, autopilot="ardupilot", **FAST)
 
 
 def test_read_back_difference_names_the_item(mission):
-    with vehicle("--corrupt-seq", "5") as address:
-        with pytest.raises(UploadError, match=r"^Item 5 \(MAV_CMD_NAV_DELAY\) read back .* \(param1 "):
+    with vehicle("--corrupt-seq", "6") as address:
+        with pytest.raises(UploadError, match=r"^Item 6 \(MAV_CMD_NAV_DELAY\) read back .* \(param1 "):
             upload_sortie(mission, MissionSpec(), 1, address, **FAST)
 
 

@@ -25,7 +25,7 @@ def ridge_mission(route_spec=RouteSpec(battery_min=3.0, reserve_pct=0.0)):
     site = flat_site(ridge=30.0)
     poses = photos(site, 24, seed=3)
     poses[:, 4] = np.linspace(-90.0, -40.0, len(poses))
-    route = plan_route(site, poses, route_spec, NetworkSpec())
+    route = plan_route(site, poses, route_spec, NetworkSpec(), CAMERA)
     mission = build_mission(site, CAMERA, poses, route, route_spec, MissionSpec(), "run-1", "ridge")
     return site, poses, route, mission
 
@@ -66,7 +66,7 @@ def test_transit_corners_over_the_ridge_carry_no_pose():
     assert sum(len(s.items) for s in mission.sorties) == sum(len(s.path) - 4 for s in route.sorties)
 
 
-def test_turn_time_is_settle_plus_the_shortest_yaw_turn():
+def test_turn_time_is_settle_plus_the_longer_of_the_yaw_and_pitch_turns():
     _, _, _, mission = ridge_mission()
     spec = RouteSpec()
     for sortie in mission.sorties:
@@ -75,7 +75,8 @@ def test_turn_time_is_settle_plus_the_shortest_yaw_turn():
         assert shots[0].turn_s == pytest.approx(spec.settle_s + 180.0 / spec.yaw_rate_dps)
         for a, b in zip(shots[:-1], shots[1:]):
             turn = abs((b.yaw_deg - a.yaw_deg + 180.0) % 360.0 - 180.0)
-            assert b.turn_s == pytest.approx(spec.settle_s + turn / spec.yaw_rate_dps)
+            tilt = abs(b.pitch_deg - a.pitch_deg)
+            assert b.turn_s == pytest.approx(spec.settle_s + max(turn / spec.yaw_rate_dps, tilt / spec.gimbal_rate_dps))
             assert b.hold_s == spec.hold_s
 
 
@@ -86,7 +87,7 @@ def test_first_photo_turns_from_the_take_off_heading_and_the_route_counts_it():
     for sortie, planned in zip(mission.sorties, route.sorties):
         first = sortie.photos[0]
         turn = abs((first.yaw_deg - 350.0 + 180.0) % 360.0 - 180.0)
-        assert first.turn_s == pytest.approx(spec.settle_s + turn / spec.yaw_rate_dps)
+        assert first.turn_s == pytest.approx(spec.settle_s + turn / spec.yaw_rate_dps)  # no pitch turn from the ground
         # The flight-time model holds the same turn: the first photo is done when the route says.
         assert planned.arrival_s[1] - planned.arrival_s[0] >= first.turn_s + first.hold_s - 1e-9
     assert mission.takeoff_heading_deg == 350.0 and math.isnan(unknown.takeoff_heading_deg)
@@ -99,7 +100,7 @@ def test_photo_turns_follow_the_stowed_transit_heading():
     _, _, _, mission = ridge_mission()
     sortie = mission.sorties[0]
     # Unchanged headings: re-timing changes nothing.
-    same = with_photo_turns(sortie, math.nan, mission.settle_s, mission.yaw_rate_dps)
+    same = with_photo_turns(sortie, math.nan, mission.settle_s, mission.yaw_rate_dps, gimbal_rate_dps=mission.gimbal_rate_dps)
     assert same == sortie
     photos = [i for i, item in enumerate(sortie.items) if item.is_photo]
     stow = sortie.items[photos[0]].yaw_deg + 90.0
@@ -110,11 +111,13 @@ def test_photo_turns_follow_the_stowed_transit_heading():
         math.nan,
         mission.settle_s,
         mission.yaw_rate_dps,
+        gimbal_rate_dps=mission.gimbal_rate_dps,
     )
     first, second = stowed.items[photos[0]], stowed.items[photos[1]]
     assert first.turn_s == pytest.approx(mission.settle_s)  # the start pose is the first photo's heading
-    turn = abs((second.yaw_deg - stow + 180.0) % 360.0 - 180.0)
-    assert second.turn_s == pytest.approx(mission.settle_s + turn / mission.yaw_rate_dps)
+    turn = abs((second.yaw_deg - stow + 180.0) % 360.0 - 180.0) / mission.yaw_rate_dps
+    tilt = abs(second.pitch_deg - 0.0) / mission.gimbal_rate_dps  # from the stowed pitch
+    assert second.turn_s == pytest.approx(mission.settle_s + max(turn, tilt))
     # Later photos arrive later by what the delays grew, and the sortie lasts that much longer.
     grown = sum(b.turn_s - a.turn_s for a, b in zip(sortie.items, stowed.items))
     assert stowed.time_s == pytest.approx(sortie.time_s + grown)
@@ -151,7 +154,7 @@ def test_a_pitch_outside_the_gimbal_is_refused():
     site = flat_site()
     poses = photos(site, 4)
     poses[2, 4] = 20.0  # the Mavic 3 Enterprise tilts up to +35 deg, so this one is fine
-    route = plan_route(site, poses, RouteSpec(), NetworkSpec())
+    route = plan_route(site, poses, RouteSpec(), NetworkSpec(), CAMERA)
     build_mission(site, CAMERA, poses, route, RouteSpec(), MissionSpec(), "r", "n")
     narrow = dataclasses.replace(CAMERA, gimbal_pitch_max_deg=0.0)
     with pytest.raises(MissionError, match="Photo 2 in sortie 1 has gimbal pitch 20.0 deg") as info:

@@ -73,7 +73,7 @@ def looking_east(site, n=6, x=85.0, agl=20.0):
 
 
 def fly(site, job, poses, camera=GOPRO):
-    route = plan_route(site, poses, job.spec.route, job.spec.network)
+    route = plan_route(site, poses, job.spec.route, job.spec.network, get_camera(job.spec.camera.model))
     return build_mission(site, camera, poses, route, job.spec.route, MissionSpec(), "r", "t")
 
 
@@ -198,8 +198,11 @@ def test_transit_is_checked_at_least_once_per_second():
     positions = transit_positions(points, model, 1.0)
     gaps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
     assert positions[0].tolist() == points[0].tolist() and positions[-1].tolist() == points[-1].tolist()
-    assert gaps[:10].max() <= 4.0 + 1e-9 and gaps[10:].max() <= 2.0 + 1e-9
-    assert len(positions) == 1 + 10 + 5
+    # At least one position per second of flight, so none further apart than a second at full speed.
+    level, climb = (float(model.straight_s(a[None], b[None])[0]) for a, b in zip(points[:-1], points[1:]))
+    assert level > 10.0 and climb == 5.0  # the level leg speeds up and slows down
+    assert len(positions) == 1 + np.ceil(level) + 5
+    assert gaps[: int(np.ceil(level))].max() <= 4.0 + 1e-9 and gaps[int(np.ceil(level)) :].max() <= 2.0 + 1e-9
 
 
 def test_transit_views_are_violations_too():
@@ -285,15 +288,15 @@ def test_forbid_routes_fly_around_the_zone_or_over_it_as_high_as_asked():
     privacy = privacy_setup(job, site, GOPRO)
     zone = privacy.private_local()
     poses = np.array([[X0 + 55.0, Y0 + 40.0, 1420.0, 0.0, -90.0], [X0 + 55.0, Y0 + 120.0, 1420.0, 180.0, -90.0]])
-    straight = plan_route(site, poses, job.spec.route, job.spec.network)
-    around = plan_route(site, poses, job.spec.route, job.spec.network, avoid=zone)
+    straight = plan_route(site, poses, job.spec.route, job.spec.network, get_camera(job.spec.camera.model))
+    around = plan_route(site, poses, job.spec.route, job.spec.network, get_camera(job.spec.camera.model), avoid=zone)
     over_line = lambda path: shapely.intersection(shapely.LineString(path[:, :2]), zone).length  # noqa: E731
     assert over_line(straight.sorties[0].path) > 30.0
     inside = shapely.intersection(shapely.LineString(around.sorties[0].path[:, :2]), zone)
     assert inside.length - shapely.intersection(inside, zone.boundary).length < 1e-6
     assert around.time_s > straight.time_s and any("go around private zones" in n for n in around.notes)
     # Allowed over it, the legs cross 60 m above the ground.
-    high = plan_route(site, poses, job.spec.route, job.spec.network, over=zone, over_agl_m=60.0)
+    high = plan_route(site, poses, job.spec.route, job.spec.network, get_camera(job.spec.camera.model), over=zone, over_agl_m=60.0)
     path = high.sorties[0].path
     for a, b in zip(path[:-1], path[1:]):
         if over_line(np.array([a, b])) > 0:

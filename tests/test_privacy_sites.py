@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import shapely
 
+from voar.camera import get_camera
 from voar.config import load_job
 from voar.inputs import camera_for, site_for
 from voar.kernels import reference
@@ -80,7 +81,7 @@ def test_forbid_keeps_every_private_point_out_of_photos_and_flight(case, tmp_pat
         assert reference.camera_views(scene, pose)[0].size == 0
     assert not shapely.intersects_xy(zones, poses[:, 0], poses[:, 1]).any()
     # The flight, every half second, with the pose the camera holds there.
-    model = FlightModel.from_spec(job.spec.route)
+    model = FlightModel.from_spec(job.spec.route, get_camera(job.spec.camera.model))
     checks = 0
     for hop in mission_hops(site, mission):
         for x, y, z in transit_positions(hop.points, model, 0.5):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import shapely
 
+from voar.camera import get_camera
 from voar.config import NetworkSpec, RouteSpec
 from voar.errors import InfeasibleMission
 from voar.route.flight import FlightModel, leg_clearance
@@ -17,6 +18,8 @@ from voar.site.samples import make_samples
 from voar.site.terrain import TerrainGrid
 
 X0, Y0 = 426_000.0, 4_423_000.0
+
+CAMERA = get_camera("gopro-hero3-black-12mp")
 
 
 def flat_site(n=201, z=1400.0, ridge=None) -> Site:
@@ -45,15 +48,62 @@ def photos(site, n, agl=20.0, seed=0):
     return np.column_stack([x, y, site.terrain.height_at(x, y) + agl, rng.uniform(0, 360, n), np.full(n, -90.0)])
 
 
-def test_straight_legs_fly_both_axes_at_once_with_asymmetric_rates():
-    m = FlightModel(speed_mps=5.0, climb_mps=2.0, descent_mps=1.0)
+def test_a_speed_change_takes_the_s_curve_time():
+    from voar.kernels.flight import ramp_m, ramp_s
+
+    # a = 2.5 m/s/s, jerk 1 m/s/s/s: full acceleration is reached from a change of a^2 / j = 6.25 m/s.
+    assert ramp_s(4.0, 2.5, 1.0) == pytest.approx(2.0 * np.sqrt(4.0))  # too small to reach it
+    assert ramp_s(10.0, 2.5, 1.0) == pytest.approx(10.0 / 2.5 + 2.5)
+    assert ramp_m(0.0, 4.0, 2.5, 1.0) == pytest.approx(0.5 * 4.0 * 4.0)  # 8 m at a mean of 2 m/s
+
+
+def test_hand_worked_legs_stopped_passed_through_short_and_climbing():
+    m = FlightModel(speed_mps=4.0, climb_mps=2.0, descent_mps=1.0, accel_mps2=2.5, jerk_mps3=1.0)
     a = np.array([0.0, 0.0, 100.0])
-    assert m.straight_s(a, a + [50.0, 0, 0]) == pytest.approx(10.0)
-    assert m.straight_s(a, a + [10.0, 0, 40.0]) == pytest.approx(20.0)  # climb-limited
-    assert m.straight_s(a, a + [10.0, 0, -40.0]) == pytest.approx(40.0)  # descent-limited
-    assert m.straight_s(a, a + [30.0, 40.0, 0]) == pytest.approx(10.0)
-    assert m.lifted_s(a, a + [50.0, 0, 0], np.array(120.0)) == pytest.approx(20 / 2 + 10 + 20 / 1)
-    assert m.photo_s(350.0, 10.0) == pytest.approx(m.hold_s + m.settle_s + 20 / m.yaw_rate_dps)
+    # Stop to stop over 100 m: 4 s and 8 m to reach 4 m/s, the same to stop, 84 m at 4 m/s.
+    assert m.straight_s(a, a + [100.0, 0, 0]) == pytest.approx(4.0 + 21.0 + 4.0)
+    # Passing through both ends at 4 m/s: no speed change at all.
+    assert m.straight_s(a, a + [100.0, 0, 0], 4.0, 4.0) == pytest.approx(25.0)
+    # 4 m stop to stop never reaches 4 m/s: it peaks at v with 2 v^1.5 = 4 m, after 2 sqrt(v) s.
+    peak = 2.0 ** (2.0 / 3.0)
+    assert m.straight_s(a, a + [4.0, 0, 0]) == pytest.approx(4.0 * np.sqrt(peak), rel=1e-6)
+    # Horizontal and vertical at once: the climb (40 m at 2 m/s) is the longer.
+    assert m.straight_s(a, a + [10.0, 0, 40.0]) == pytest.approx(20.0)
+    assert m.straight_s(a, a + [10.0, 0, -40.0]) == pytest.approx(40.0)
+    # Lifted: climb 20 m, 50 m stop to stop at 4 m/s (4 + 8.5 + 4 s), descend 20 m.
+    assert m.lifted_s(a, a + [50.0, 0, 0], np.array(120.0)) == pytest.approx(20 / 2 + (8.0 + 34.0 / 4.0) + 20 / 1)
+
+
+def test_a_photo_is_taken_on_the_move_only_when_its_turn_fits_the_leg():
+    m = FlightModel(speed_mps=4.0, yaw_rate_dps=60.0, gimbal_rate_dps=30.0, settle_s=1.0, hold_s=2.0, photos_on_the_move=True)
+    a, b = np.array([0.0, 0.0, 50.0]), np.array([40.0, 0.0, 50.0])
+    # The same pose: on the move, 40 m at 4 m/s, no wait (the leg is longer than the 2 s interval).
+    leg, there, stops = m.photo_arcs(a, b, 4.0, 4.0, m.turn_s(90.0, 90.0, -90.0, -90.0))
+    assert (float(leg), float(there), bool(stops)) == pytest.approx((10.0, 0.0, False))
+    # 20 degrees of yaw (1/3 s) and 60 of pitch (2 s) turn together in 2 s; with the settle, 3 s < 10 s.
+    turn = m.turn_s(350.0, 10.0, -90.0, -30.0)
+    assert float(turn) == pytest.approx(2.0)
+    assert not bool(m.photo_arcs(a, b, 4.0, 4.0, turn)[2])
+    # 4 m apart the same turn does not fit: brake, turn, settle, hold, and half a speed change to regain 4 m/s.
+    near = np.array([4.0, 0.0, 50.0])
+    leg, there, stops = m.photo_arcs(a, near, 4.0, 4.0, turn)
+    assert bool(stops)
+    assert float(leg) == pytest.approx(float(m.straight_s(a, near, 4.0, 0.0)))
+    assert float(there) == pytest.approx(0.5 * 4.0 + 2.0 + 1.0 + 2.0)  # ramp_s(4) = 4 s
+    # 4 m apart and no turn: on the move, but the camera needs its 2 s between photos.
+    leg, there, stops = m.photo_arcs(a, near, 4.0, 4.0, 0.0)
+    assert (float(leg), float(there), bool(stops)) == pytest.approx((1.0, 1.0, False))
+    # With photos on the move off, every photo stops.
+    still = FlightModel(speed_mps=4.0, photos_on_the_move=False)
+    assert bool(still.photo_arcs(a, b, 4.0, 4.0, 0.0)[2])
+
+
+def test_the_pass_speed_keeps_motion_blur_within_its_share_of_a_pixel():
+    m = FlightModel.from_spec(RouteSpec(speed_mps=10.0, exposure_s=1 / 500, blur_px=0.5), CAMERA)
+    gsd = CAMERA.gsd_m(20.0)  # 1.12 cm at 20 m
+    assert float(m.pass_speed(20.0)) == pytest.approx(0.5 * gsd * 500)  # 2.8 m/s
+    assert float(m.pass_speed(20.0)) * (1 / 500) == pytest.approx(0.5 * gsd)
+    assert float(m.pass_speed(1000.0)) == 10.0  # high up, the cruise speed
 
 
 def test_leg_clearance_over_flat_ground():
@@ -68,7 +118,7 @@ def test_a_leg_over_a_ridge_is_lifted_and_the_flight_keeps_its_clearance():
     site = flat_site(ridge=30.0)
     poses = np.array([[X0 + 40, Y0 + 100, 1420.0, 0, -90], [X0 + 160, Y0 + 100, 1420.0, 0, -90], [X0 + 40, Y0 + 120, 1420.0, 0, -90]])
     spec = RouteSpec(min_clearance_m=5.0, home=None)
-    route = plan_route(site, poses, spec, NetworkSpec())
+    route = plan_route(site, poses, spec, NetworkSpec(), CAMERA)
     assert route.min_clearance_m >= 5.0 - 1e-6
     path = np.vstack([s.path for s in route.sorties])
     assert path[:, 2].max() >= 1400 + 30 + 5 - 1e-6  # climbed over the ridge
@@ -81,15 +131,15 @@ def test_a_leg_over_a_ridge_is_lifted_and_the_flight_keeps_its_clearance():
 def test_batteries_and_waypoint_limits_split_the_flight():
     site = flat_site()
     poses = photos(site, 24)
-    one = plan_route(site, poses, RouteSpec(battery_min=60.0), NetworkSpec())
+    one = plan_route(site, poses, RouteSpec(battery_min=60.0), NetworkSpec(), CAMERA)
     assert len(one.sorties) == 1
     assert sorted(one.sorties[0].photos.tolist()) == list(range(24))
     small = RouteSpec(battery_min=4.0, reserve_pct=10.0)
-    split = plan_route(site, poses, small, NetworkSpec())
+    split = plan_route(site, poses, small, NetworkSpec(), CAMERA)
     assert len(split.sorties) >= 2
     assert all(s.time_s <= split.battery_s + 1e-6 for s in split.sorties)
     assert sorted(np.concatenate([s.photos for s in split.sorties]).tolist()) == list(range(24))
-    capped = plan_route(site, poses, RouteSpec(battery_min=60.0, max_waypoints=5), NetworkSpec())
+    capped = plan_route(site, poses, RouteSpec(battery_min=60.0, max_waypoints=5), NetworkSpec(), CAMERA)
     assert all(len(s.photos) <= 5 for s in capped.sorties) and len(capped.sorties) >= 5
     # Planned arrival times increase along each sortie and stay within it.
     for s in capped.sorties:
@@ -100,8 +150,8 @@ def test_same_inputs_same_sorties():
     site = flat_site()
     poses = photos(site, 30, seed=3)
     spec = RouteSpec(battery_min=3.0, reserve_pct=0.0)
-    a = plan_route(site, poses, spec, NetworkSpec())
-    b = plan_route(site, poses, spec, NetworkSpec())
+    a = plan_route(site, poses, spec, NetworkSpec(), CAMERA)
+    b = plan_route(site, poses, spec, NetworkSpec(), CAMERA)
     assert [s.photos.tolist() for s in a.sorties] == [s.photos.tolist() for s in b.sorties]
 
 
@@ -109,20 +159,20 @@ def test_a_photo_no_battery_reaches_is_named():
     site = flat_site()
     poses = photos(site, 5)
     with pytest.raises(InfeasibleMission, match=r"Photo \d+ \(.*\) needs .* min"):
-        plan_route(site, poses, RouteSpec(battery_min=0.2, reserve_pct=0.0), NetworkSpec())
+        plan_route(site, poses, RouteSpec(battery_min=0.2, reserve_pct=0.0), NetworkSpec(), CAMERA)
 
 
 def test_home_outside_the_terrain_is_refused():
     site = flat_site()
     with pytest.raises(InfeasibleMission, match="outside the terrain"):
-        plan_route(site, photos(site, 3), RouteSpec(home=[10.0, 10.0]), NetworkSpec())
+        plan_route(site, photos(site, 3), RouteSpec(home=[10.0, 10.0]), NetworkSpec(), CAMERA)
 
 
 def test_ceiling_along_lifted_legs_is_checked():
     site = flat_site(ridge=100.0)
     poses = np.array([[X0 + 40, Y0 + 100, 1420.0, 0, -90], [X0 + 160, Y0 + 100, 1420.0, 0, -90]])
     with pytest.raises(InfeasibleMission, match="ceiling"):
-        plan_route(site, poses, RouteSpec(min_clearance_m=30.0), NetworkSpec(ceiling_agl_m=120.0))
+        plan_route(site, poses, RouteSpec(min_clearance_m=30.0), NetworkSpec(ceiling_agl_m=120.0), CAMERA)
 
 
 def test_sorties_that_cannot_fit_the_battery_are_a_clear_error():
@@ -137,16 +187,46 @@ def test_sorties_that_cannot_fit_the_battery_are_a_clear_error():
         solve_sorties(cost, 60.0, 2)
 
 
-def flown_time_s(route, poses, spec):
-    """A sortie's time rebuilt from its flown path alone: every segment at the flight model's
-    rates (lifted legs' climb, traverse and descent are segments of their own), plus each
-    photo's hold, settle and turn."""
-    model = FlightModel.from_spec(spec)
+def flown_time_s(route, poses, spec, site):
+    """A sortie's time rebuilt from its flown path alone: a straight leg to a photo by the
+    model's photo arc from the previous photo's speed, a lifted leg by its climb, level
+    traverse and descent as segments of their own and a stop at the photo, and the return home."""
+    from voar.kernels.flight import ramp_s
+
+    model = FlightModel.from_spec(spec, CAMERA)
+    agl = poses[:, 2] - site.terrain.height_at(poses[:, 0], poses[:, 1])
+    speed = model.pass_speed(agl)
     times = []
     for s in route.sorties:
-        legs = float(model.straight_s(s.path[:-1], s.path[1:]).sum())
-        yaws = np.concatenate([[np.nan], poses[s.photos, 3]])
-        times.append(legs + float(model.photo_s(yaws[:-1], yaws[1:]).sum()))
+        order = [-1, *s.photos.tolist()]
+        t, k = spec.min_clearance_m / model.climb_mps + spec.min_clearance_m / model.descent_mps, 2
+        for i, j in [*zip(order[:-1], order[1:]), (order[-1], -1)]:
+            target = s.path[1] if j < 0 else poses[j, :3]
+            legs = [s.path[k - 1]]
+            while not np.allclose(s.path[k], target):
+                legs.append(s.path[k])
+                k += 1
+            legs.append(s.path[k])
+            k += 1
+            v_from = 0.0 if i < 0 else float(speed[i])
+            if j < 0 and len(legs) == 2:
+                t += float(model.straight_s(legs[0], legs[1], v_from, 0.0))
+            elif len(legs) == 2:
+                yaw0, pitch0 = (np.nan, np.nan) if i < 0 else (poses[i, 3], poses[i, 4])
+                turn = float(model.turn_s(yaw0, poses[j, 3], pitch0, poses[j, 4]))
+                leg, there, _ = model.photo_arcs(legs[0], legs[1], v_from, float(speed[j]), turn)
+                t += float(leg) + float(there)
+            else:
+                pts = np.array(legs)
+                for p, q in zip(pts[:-1], pts[1:]):
+                    dz = q[2] - p[2]
+                    flat = np.hypot(*(q[:2] - p[:2]))
+                    t += model.level_s(flat) if flat > 1e-9 else (dz / model.climb_mps if dz > 0 else -dz / model.descent_mps)
+                if j >= 0:
+                    yaw0, pitch0 = (np.nan, np.nan) if i < 0 else (poses[i, 3], poses[i, 4])
+                    turn = float(model.turn_s(yaw0, poses[j, 3], pitch0, poses[j, 4]))
+                    t += 0.5 * ramp_s(float(speed[j]), model.accel_mps2, model.jerk_mps3) + turn + model.settle_s + model.hold_s
+        times.append(t)
     return np.array(times)
 
 
@@ -154,7 +234,7 @@ def test_the_sparse_graph_routes_every_photo_once_over_checked_legs_within_batte
     site = flat_site(ridge=30.0)
     poses = photos(site, 60, seed=5)
     spec = RouteSpec(dense_max_photos=0, candidate_legs=6, battery_min=4.0, reserve_pct=0.0, max_waypoints=12)
-    route = plan_route(site, poses, spec, NetworkSpec())
+    route = plan_route(site, poses, spec, NetworkSpec(), CAMERA)
     visited = np.concatenate([s.photos for s in route.sorties])
     assert sorted(visited.tolist()) == list(range(60))
     assert all(len(s.photos) <= 12 for s in route.sorties)
@@ -164,7 +244,7 @@ def test_the_sparse_graph_routes_every_photo_once_over_checked_legs_within_batte
         clear, _, _ = leg_clearance(site.terrain, s.path[1:-2], s.path[2:-1], 0.25)
         assert clear.min() >= 5.0 - 1e-6
     # Sortie times are the real legs' times, lifts over the ridge included.
-    np.testing.assert_allclose([s.time_s for s in route.sorties], flown_time_s(route, poses, spec), rtol=1e-9)
+    np.testing.assert_allclose([s.time_s for s in route.sorties], flown_time_s(route, poses, spec, site), rtol=1e-9)
     assert 0 < route.legs_checked < 61 * 60 and any("route.candidate_legs" in note for note in route.notes)
 
 
@@ -172,8 +252,8 @@ def test_the_sparse_graph_routes_every_photo_once_over_checked_legs_within_batte
 def test_the_sparse_route_is_within_a_few_percent_of_the_dense_one(battery_min):
     site = flat_site(ridge=30.0)
     poses = photos(site, 40, seed=1)
-    dense = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0), NetworkSpec())
-    sparse = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0, dense_max_photos=0), NetworkSpec())
+    dense = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0), NetworkSpec(), CAMERA)
+    sparse = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0, dense_max_photos=0), NetworkSpec(), CAMERA)
     assert dense.legs_checked == 41 * 40 and sparse.legs_checked < dense.legs_checked / 2
     assert sparse.time_s <= 1.03 * dense.time_s
     assert (len(sparse.sorties) == 1) == (battery_min == 60.0)
@@ -183,7 +263,7 @@ def test_the_same_network_gives_the_same_sparse_route():
     site = flat_site(ridge=30.0)
     poses = photos(site, 40, seed=11)
     spec = RouteSpec(dense_max_photos=0, battery_min=3.0, reserve_pct=0.0)
-    a, b = (plan_route(site, poses, spec, NetworkSpec()) for _ in range(2))
+    a, b = (plan_route(site, poses, spec, NetworkSpec(), CAMERA) for _ in range(2))
     assert [s.photos.tolist() for s in a.sorties] == [s.photos.tolist() for s in b.sorties]
     assert a.time_s == b.time_s
 
@@ -207,7 +287,7 @@ def test_a_candidate_graph_of_apart_groups_is_joined_and_still_routed():
     assert connected_components(graph, directed=False)[0] == 1
     assert ((i[photo_legs] <= 15) != (j[photo_legs] <= 15)).sum() == 2  # one link between the groups, both ways
     # k = 3 alone would leave the groups apart: each photo's 3 nearest are in its own group.
-    route = plan_route(site, poses, RouteSpec(dense_max_photos=0, candidate_legs=3, battery_min=60.0), NetworkSpec())
+    route = plan_route(site, poses, RouteSpec(dense_max_photos=0, candidate_legs=3, battery_min=60.0), NetworkSpec(), CAMERA)
     assert len(route.sorties) == 1 and sorted(route.sorties[0].photos.tolist()) == list(range(30))
 
 
@@ -256,14 +336,14 @@ def test_a_leg_off_the_candidate_graph_that_the_route_flies_is_checked_and_lifte
     spec = RouteSpec(dense_max_photos=0, candidate_legs=2, battery_min=60.0)
     nodes = np.vstack([choose_home(site, poses, spec) + [0, 0, spec.min_clearance_m], poses[:, :3]])
     graph = set(zip(*(ix.tolist() for ix in candidate_legs(nodes, 2))))
-    route = plan_route(site, poses, spec, NetworkSpec())
+    route = plan_route(site, poses, spec, NetworkSpec(), CAMERA)
     assert len(route.sorties) == 1 and sorted(route.sorties[0].photos.tolist()) == list(range(len(xy)))
     seq = [0, *(route.sorties[0].photos + 1).tolist(), 0]
     off = [leg for leg in zip(seq[:-1], seq[1:]) if leg not in graph]
     assert off and route.legs_checked == len(graph) + len(off)
     clear, _, _ = leg_clearance(site.terrain, route.sorties[0].path[1:-2], route.sorties[0].path[2:-1], 0.25)
     assert clear.min() >= 5.0 - 1e-6
-    np.testing.assert_allclose([route.time_s], flown_time_s(route, poses, spec), rtol=1e-9)
+    np.testing.assert_allclose([route.time_s], flown_time_s(route, poses, spec, site), rtol=1e-9)
 
 
 def test_the_sparse_route_flies_around_a_zone_it_must_keep_off():
@@ -273,7 +353,7 @@ def test_the_sparse_route_flies_around_a_zone_it_must_keep_off():
     zone = shapely.box(X0 + 95, Y0 + 10, X0 + 105, Y0 + 190)  # across the whole AOI: some leg must go round
     poses = photos(site, 60, seed=9)
     poses = poses[~shapely.intersects_xy(zone.buffer(3.0), poses[:, 0], poses[:, 1])]
-    route = plan_route(site, poses, RouteSpec(dense_max_photos=0, battery_min=60.0), NetworkSpec(), avoid=zone)
+    route = plan_route(site, poses, RouteSpec(dense_max_photos=0, battery_min=60.0), NetworkSpec(), CAMERA, avoid=zone)
     assert sorted(np.concatenate([s.photos for s in route.sorties]).tolist()) == list(range(len(poses)))
     for s in route.sorties:
         assert not Detours(zone).over(s.path[:-1], s.path[1:]).any()

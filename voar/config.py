@@ -245,16 +245,42 @@ class TilesSpec(_Section):
 
 
 class RouteSpec(_Section):
-    """Flight route, timing model and sorties."""
+    """Flight route, timing model and sorties.
 
+    The aircraft's values (speeds, rates, battery, photo interval, exposure, hold) default
+    from the camera's aircraft profile (``voar.aircraft``); a value set here overrides it.
+    Without a profile they are VOAR's conservative defaults: 4 m/s, a stop at every photo.
+    """
+
+    #: Mission speed between and through photos, m/s.
     speed_mps: float = Field(default=4.0, gt=0, le=40)
     climb_mps: float = Field(default=2.5, gt=0, le=20)
     descent_mps: float = Field(default=1.5, gt=0, le=20)
     yaw_rate_dps: float = Field(default=60.0, gt=0)
+    #: Gimbal pitch rate, degrees per second.
+    gimbal_rate_dps: float = Field(default=30.0, gt=0)
+    #: Horizontal acceleration and jerk of the waypoint controller (ArduPilot's WPNAV_ACCEL
+    #: and WPNAV_JERK), m/s/s and m/s/s/s.
+    accel_mps2: float = Field(default=2.5, gt=0, le=20)
+    jerk_mps3: float = Field(default=1.0, gt=0, le=50)
+    #: Gimbal settle after a turn, before a photo, seconds.
     settle_s: float = Field(default=1.0, ge=0)
+    #: Time held still at a stopped photo while the exposure completes, seconds.
     hold_s: float = Field(default=4.0, ge=0)
+    #: Take a photo without stopping when the gimbal and heading can turn to it on the way
+    #: from the previous one.
+    photos_on_the_move: bool = False
+    #: Shortest time between two photos, seconds.
+    photo_interval_s: float = Field(default=2.0, gt=0)
+    #: Shutter time, seconds, and the motion blur a photo on the move may have, in pixels of
+    #: its GSD: the speed through it is at most blur_px * GSD / exposure_s.
+    exposure_s: float = Field(default=0.002, gt=0, le=1)
+    blur_px: float = Field(default=0.5, gt=0, le=10)
+    #: The aircraft profile the unset values came from ("" when the camera has none).
+    aircraft: str = ""
     home: list[float] | None = None
     solver: Literal["ortools", "fast-tsp", "auto", "thesis-ga", "exact"] = "ortools"
+    #: Flight time per battery before the reserve, minutes.
     battery_min: float = Field(default=20.0, gt=0)
     reserve_pct: float = Field(default=20.0, ge=0, lt=100)
     max_waypoints: int = Field(default=0, ge=0)
@@ -426,11 +452,44 @@ class JobSpec(_Section):
         return self.model_copy(update={"camera": cam.model_copy(update={"far_m": far})})
 
     @model_validator(mode="after")
+    def _route_from_aircraft(self) -> JobSpec:
+        # The camera's aircraft fills every [route] value the job leaves unset.
+        from voar.aircraft import aircraft_for, route_defaults
+
+        route = self.route
+        drone = "" if self.camera.custom is not None else _catalog_drone(self.camera.model)
+        values, aircraft = route_defaults(drone)
+        update: dict[str, Any] = {k: v for k, v in values.items() if k not in route.model_fields_set}
+        if "aircraft" not in route.model_fields_set:
+            update["aircraft"] = aircraft.name
+        profile = aircraft_for(route.aircraft if "aircraft" in route.model_fields_set else drone)
+        if profile is not None and "speed_mps" in route.model_fields_set and route.speed_mps > profile.max_mps + 1e-9:
+            raise ValueError(
+                f"route.speed_mps = {route.speed_mps:g} is above the {profile.name}'s top speed of {profile.max_mps:g} m/s: lower it"
+            )
+        if not update:
+            return self
+        resolved = route.model_copy(update=update)
+        RouteSpec.model_validate(resolved.model_dump())  # the battery's checks, on the values the aircraft set
+        return self.model_copy(update={"route": resolved})
+
+    @model_validator(mode="after")
     def _crossover_reach(self) -> JobSpec:
         if self.optimizer.exchange_radius_m is not None:
             return self
         optimizer = self.optimizer.model_copy(update={"exchange_radius_m": self.camera.far_m})
         return self.model_copy(update={"optimizer": optimizer})
+
+
+def _catalog_drone(model: str) -> str:
+    """The aircraft a catalog camera is flown on ("" for a name the catalog lacks: its own
+    check reports that)."""
+    from voar.camera import CameraError, get_camera
+
+    try:
+        return get_camera(model).drone
+    except CameraError:
+        return ""
 
 
 SECTIONS = {

@@ -47,7 +47,7 @@ def load_inputs(job: Job, say: Callable[[str], object] | None = None) -> Inputs:
     privacy = privacy_setup(job, site, camera)
     scene = scene_for(site, camera, spec.camera, spec.fitness, weights=privacy.weights, **privacy.scene_args)
     problem = problem_for(site, camera, spec.network, spec.fitness.objective)
-    problem = dataclasses.replace(problem, flight=flight_term_for(site, scene, spec))
+    problem = dataclasses.replace(problem, flight=flight_term_for(site, scene, spec, camera))
     return Inputs(site=site, camera=camera, privacy=privacy, scene=scene, problem=problem)
 
 

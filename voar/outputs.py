@@ -90,7 +90,7 @@ def run_summary(
         "metrics": plan.evaluation.metrics,
         "route": {
             **route_summary(flight.route),
-            "estimated_flight_time_s": flight_estimate_for(site, spec.route).of(plan.poses),
+            "estimated_flight_time_s": flight_estimate_for(site, spec.route, inputs.camera).of(plan.poses),
             "max_flight_min": spec.route.max_flight_min,
         },
         "first_generation_metrics": plan.first_evaluation.metrics,

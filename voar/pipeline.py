@@ -98,7 +98,7 @@ def run_job(
     with clock("grid"):
         base = baseline(inputs.site, inputs.camera, inputs.scene, grid_spec_for(job), spec)
     store = RunStore(Path(store_root if store_root is not None else spec.store.path))
-    check_reachable(inputs.site, spec.route, spec.network, route_args(inputs.privacy).get("avoid"))
+    check_reachable(inputs.site, spec.route, spec.network, inputs.camera, route_args(inputs.privacy).get("avoid"))
     tile_grid_for(job, inputs.site, inputs.scene)  # a tile side too narrow is refused before any file is written
     with open_backend(job, inputs.scene, inputs.problem) as backend:
         run_id, work, resuming = _run_dir(job, store.root, resume_dir, run_id)
@@ -189,7 +189,7 @@ def _fly(
 
     spec = job.spec
     with clock("route"):
-        route, grid_route = plan_routes(inputs.site, plan.poses, base.plan.poses, spec, route_args(inputs.privacy))
+        route, grid_route = plan_routes(inputs.site, plan.poses, base.plan.poses, spec, inputs.camera, route_args(inputs.privacy))
     with clock("privacy"):
         mission = build_mission(inputs.site, inputs.camera, plan.poses, route, spec.route, spec.mission, run_id, spec.name)
         mission, audit = guard_mission(inputs.site, inputs.camera, spec, mission, plan.poses, inputs.privacy)

@@ -26,44 +26,133 @@ from voar.kernels._jit import jit
 MAX_PASSES = 50
 
 
+#: Layout of the ``params`` array the kernels take (``FlightModel.params``).
+SPEED, CLIMB, DESCENT, YAW_RATE, GIMBAL_RATE, ACCEL, JERK, SETTLE, HOLD, INTERVAL, ON_THE_MOVE, HOME_YAW = range(12)
+N_PARAMS = 12
+
+
+@jit
+def ramp_s(dv: float, accel: float, jerk: float) -> float:
+    """Seconds to change speed by ``dv`` (m/s) with acceleration and jerk limited, as an
+    S-curve waypoint controller does: ``dv / accel + accel / jerk`` once full acceleration is
+    reached, ``2 sqrt(dv / jerk)`` for a change too small to reach it."""
+    if dv <= 0.0:
+        return 0.0
+    if dv >= accel * accel / jerk:
+        return dv / accel + accel / jerk
+    return 2.0 * math.sqrt(dv / jerk)
+
+
+@jit
+def ramp_m(v0: float, v1: float, accel: float, jerk: float) -> float:
+    """Metres flown while changing speed from v0 to v1 (the S-curve is symmetric: the mean speed
+    is the mean of the two)."""
+    return 0.5 * (v0 + v1) * ramp_s(abs(v1 - v0), accel, jerk)
+
+
+@jit
+def horizontal_s(d: float, v0: float, v1: float, vmax: float, accel: float, jerk: float) -> float:
+    """Seconds to fly ``d`` metres entering at ``v0`` and leaving at ``v1``, no faster than
+    ``vmax``: up to the fastest speed the distance allows, then down."""
+    if d <= 0.0:
+        return 0.0
+    v0, v1 = min(v0, vmax), min(v1, vmax)
+    full = ramp_m(v0, vmax, accel, jerk) + ramp_m(vmax, v1, accel, jerk)
+    if full <= d:
+        return ramp_s(vmax - v0, accel, jerk) + ramp_s(vmax - v1, accel, jerk) + (d - full) / vmax
+    lo = max(v0, v1)
+    if ramp_m(v0, lo, accel, jerk) + ramp_m(lo, v1, accel, jerk) >= d:
+        # Too short to even reach the faster end's speed: the speed changes evenly along it.
+        return 2.0 * d / (v0 + v1)
+    hi = vmax
+    for _ in range(40):  # the peak speed, by bisection
+        mid = 0.5 * (lo + hi)
+        if ramp_m(v0, mid, accel, jerk) + ramp_m(mid, v1, accel, jerk) > d:
+            hi = mid
+        else:
+            lo = mid
+    return ramp_s(lo - v0, accel, jerk) + ramp_s(lo - v1, accel, jerk)
+
+
+@jit
+def leg_s(d: float, dz: float, v0: float, v1: float, vmax: float, params: npt.NDArray[np.float64]) -> float:
+    """A straight leg: ``d`` metres horizontally and ``dz`` vertically flown together, each
+    within its own limits, entering at ``v0`` and leaving at ``v1``, no faster than ``vmax``."""
+    horizontal = horizontal_s(d, v0, v1, vmax, params[ACCEL], params[JERK])
+    vertical = dz / params[CLIMB] if dz >= 0.0 else -dz / params[DESCENT]
+    return max(horizontal, vertical)
+
+
+@jit
+def turn_s(yaw0: float, yaw1: float, pitch0: float, pitch1: float, params: npt.NDArray[np.float64]) -> float:
+    """Seconds to turn the heading and the gimbal from one photo's pose to the next (both at
+    once); from a heading not known (NaN), the longest turn there is, 180 degrees."""
+    if math.isnan(yaw0):
+        yaw = 180.0
+    else:
+        yaw = abs((yaw1 - yaw0 + 180.0) % 360.0 - 180.0)
+    pitch = 0.0 if math.isnan(pitch0) else abs(pitch1 - pitch0)
+    return max(yaw / params[YAW_RATE], pitch / params[GIMBAL_RATE])
+
+
+@jit
+def photo_arc_s(d: float, dz: float, v_from: float, v_to: float, turn: float, params: npt.NDArray[np.float64]) -> tuple[float, float, bool]:
+    """The leg to a photo and the time spent there: (leg seconds, seconds at the photo, stops).
+
+    ``v_from`` is the speed the aircraft leaves the previous node at (0 at home, that photo's
+    pass speed otherwise), ``v_to`` the speed a photo on the move is passed at.  With
+    ``route.photos_on_the_move`` the photo is taken without stopping when there is no turn, or
+    the turn and the gimbal's settle fit in the leg flown at ``v_to``: then the leg is flown at
+    that speed and the photo only waits for the camera's interval.  Otherwise the aircraft flies
+    the leg at cruise speed and stops: it brakes to the photo, turns, settles and holds, and
+    regains ``v_to`` after it (half a speed change lost, charged here).
+    """
+    if params[ON_THE_MOVE] > 0.0 and v_to > 0.0:
+        moving = leg_s(d, dz, v_from, v_to, v_to, params)
+        if turn <= 0.0 or turn + params[SETTLE] <= moving:
+            return moving, max(params[INTERVAL] - moving, 0.0), False
+    leg = leg_s(d, dz, v_from, 0.0, params[SPEED], params)
+    there = 0.5 * ramp_s(v_to, params[ACCEL], params[JERK]) + turn + params[SETTLE] + params[HOLD]
+    return leg, there, True
+
+
 @jit
 def leg_costs(
-    pos: npt.NDArray[np.float64], yaw: npt.NDArray[np.float64], home: npt.NDArray[np.float64], params: npt.NDArray[np.float64]
+    pos: npt.NDArray[np.float64],
+    yaw: npt.NDArray[np.float64],
+    pitch: npt.NDArray[np.float64],
+    v_pass: npt.NDArray[np.float64],
+    home: npt.NDArray[np.float64],
+    params: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
-    """(n + 1, n + 1) seconds of flying from node i to node j and, for a photo j, the work there.
+    """(n + 1, n + 1) seconds of flying from node i to node j and, for a photo j, its time there.
 
-    Node 0 is home at take-off height, nodes 1..n the photos.  ``params``: speed, climb rate,
-    descent rate, yaw rate, photo time (hold + settle), home heading (NaN: the longest turn).
+    Node 0 is home at take-off height (speed 0), nodes 1..n the photos, each passed at
+    ``v_pass`` when taken on the move.  ``params``: the ``FlightModel.params`` layout.
     """
     n = pos.shape[0]
-    speed, climb, descent, yaw_rate, photo_s, home_yaw = params[0], params[1], params[2], params[3], params[4], params[5]
     m = n + 1
     x = np.empty(m)
     y = np.empty(m)
     z = np.empty(m)
     h = np.empty(m)
-    x[0], y[0], z[0], h[0] = home[0], home[1], home[2], home_yaw
+    p = np.empty(m)
+    v = np.empty(m)
+    x[0], y[0], z[0], h[0], p[0], v[0] = home[0], home[1], home[2], params[HOME_YAW], math.nan, 0.0
     for i in range(n):
         x[i + 1], y[i + 1], z[i + 1] = pos[i, 0], pos[i, 1], pos[i, 2]
-        h[i + 1] = yaw[i] % 360.0
-    if not math.isnan(h[0]):
-        h[0] = h[0] % 360.0
+        h[i + 1], p[i + 1], v[i + 1] = yaw[i], pitch[i], v_pass[i]
     cost = np.zeros((m, m))
     for i in range(m):
-        for j in range(i + 1, m):
-            horizontal = math.sqrt((x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2) / speed
-            dz = z[j] - z[i]
-            up = max(horizontal, dz / climb) if dz >= 0.0 else max(horizontal, -dz / descent)
-            down = max(horizontal, dz / descent) if dz >= 0.0 else max(horizontal, -dz / climb)
-            if math.isnan(h[i]):
-                turn = 180.0
+        for j in range(m):
+            if i == j:
+                continue
+            d = math.sqrt((x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2)
+            if j == 0:
+                cost[i, j] = leg_s(d, z[j] - z[i], v[i], 0.0, params[SPEED], params)
             else:
-                turn = abs(h[j] - h[i])
-                if turn > 180.0:
-                    turn = 360.0 - turn
-            work = photo_s + turn / yaw_rate
-            cost[i, j] = up + work  # j is a photo (j > i >= 0)
-            cost[j, i] = down + (work if i > 0 else 0.0)
+                leg, there, _ = photo_arc_s(d, z[j] - z[i], v[i], v[j], turn_s(h[i], h[j], p[i], p[j], params), params)
+                cost[i, j] = leg + there
     return cost
 
 
@@ -131,25 +220,80 @@ def tour_time(tour: npt.NDArray[np.int64], cost: npt.NDArray[np.float64]) -> flo
 def flight_estimate_s(
     pos: npt.NDArray[np.float64],
     yaw: npt.NDArray[np.float64],
+    pitch: npt.NDArray[np.float64],
+    v_pass: npt.NDArray[np.float64],
     home: npt.NDArray[np.float64],
     params: npt.NDArray[np.float64],
     fixed_s: float,
 ) -> float:
-    """Estimated flight time of photos at ``pos`` (n, 3) with headings ``yaw`` (n,), from and
-    to ``home`` (3,), seconds; ``fixed_s`` is the take-off and the landing."""
+    """Estimated flight time of photos at ``pos`` (n, 3) with headings ``yaw`` and gimbal
+    pitches ``pitch`` (n,), passed at ``v_pass`` (n,) m/s on the move, from and to ``home``
+    (3,), seconds; ``fixed_s`` is the take-off and the landing."""
     if pos.shape[0] == 0:
         return 0.0
-    cost = leg_costs(pos, yaw, home, params)
+    cost = leg_costs(pos, yaw, pitch, v_pass, home, params)
     tour = two_opt(nearest_neighbour(cost), cost)
     return tour_time(tour, cost) + fixed_s
 
 
 @jit
 def flight_estimates_s(
-    poses: npt.NDArray[np.float64], home: npt.NDArray[np.float64], params: npt.NDArray[np.float64], fixed_s: float
+    poses: npt.NDArray[np.float64],
+    v_pass: npt.NDArray[np.float64],
+    home: npt.NDArray[np.float64],
+    params: npt.NDArray[np.float64],
+    fixed_s: float,
 ) -> npt.NDArray[np.float64]:
-    """``flight_estimate_s`` of each network of ``poses`` (k, n, 5)."""
+    """``flight_estimate_s`` of each network of ``poses`` (k, n, 5), passed at ``v_pass`` (k, n)."""
     out = np.empty(poses.shape[0])
     for k in range(poses.shape[0]):
-        out[k] = flight_estimate_s(poses[k, :, :3], poses[k, :, 3], home, params, fixed_s)
+        out[k] = flight_estimate_s(poses[k, :, :3], poses[k, :, 3], poses[k, :, 4], v_pass[k], home, params, fixed_s)
+    return out
+
+
+@jit
+def photo_arcs_s(
+    d: npt.NDArray[np.float64],
+    dz: npt.NDArray[np.float64],
+    v_from: npt.NDArray[np.float64],
+    v_to: npt.NDArray[np.float64],
+    turn: npt.NDArray[np.float64],
+    params: npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """``photo_arc_s`` of many legs (flat arrays)."""
+    k = d.shape[0]
+    leg, there, stops = np.empty(k), np.empty(k), np.empty(k, np.bool_)
+    for q in range(k):
+        leg[q], there[q], stops[q] = photo_arc_s(d[q], dz[q], v_from[q], v_to[q], turn[q], params)
+    return leg, there, stops
+
+
+@jit
+def legs_s(
+    d: npt.NDArray[np.float64],
+    dz: npt.NDArray[np.float64],
+    v0: npt.NDArray[np.float64],
+    v1: npt.NDArray[np.float64],
+    vmax: npt.NDArray[np.float64],
+    params: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
+    """``leg_s`` of many legs (flat arrays)."""
+    out = np.empty(d.shape[0])
+    for q in range(d.shape[0]):
+        out[q] = leg_s(d[q], dz[q], v0[q], v1[q], vmax[q], params)
+    return out
+
+
+@jit
+def turns_s(
+    yaw0: npt.NDArray[np.float64],
+    yaw1: npt.NDArray[np.float64],
+    pitch0: npt.NDArray[np.float64],
+    pitch1: npt.NDArray[np.float64],
+    params: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
+    """``turn_s`` of many pose pairs (flat arrays)."""
+    out = np.empty(yaw0.shape[0])
+    for q in range(yaw0.shape[0]):
+        out[q] = turn_s(yaw0[q], yaw1[q], pitch0[q], pitch1[q], params)
     return out

@@ -660,30 +660,84 @@ def _sky_misses(scene: Scene, pose: npt.NDArray[np.float64]) -> int:
     return misses
 
 
+def _ramp_s(dv: float, accel: float, jerk: float) -> float:
+    # An S-curve: jerk up to full acceleration, hold it, jerk down; or a jerk-only triangle.
+    if dv <= 0.0:
+        return 0.0
+    t_jerk = accel / jerk
+    if dv >= accel * t_jerk:
+        return 2.0 * t_jerk + (dv - accel * t_jerk) / accel
+    return 2.0 * math.sqrt(dv / jerk)
+
+
+def _horizontal_s(d: float, v0: float, v1: float, vmax: float, accel: float, jerk: float) -> float:
+    from scipy.optimize import brentq
+
+    if d <= 0.0:
+        return 0.0
+    v0, v1 = min(v0, vmax), min(v1, vmax)
+
+    def span(vp: float) -> float:
+        return 0.5 * (v0 + vp) * _ramp_s(vp - v0, accel, jerk) + 0.5 * (vp + v1) * _ramp_s(vp - v1, accel, jerk)
+
+    if span(vmax) <= d:
+        return _ramp_s(vmax - v0, accel, jerk) + _ramp_s(vmax - v1, accel, jerk) + (d - span(vmax)) / vmax
+    lo = max(v0, v1)
+    if span(lo) >= d:
+        return 2.0 * d / (v0 + v1)
+    peak = brentq(lambda vp: span(vp) - d, lo, vmax, xtol=1e-13)
+    return _ramp_s(peak - v0, accel, jerk) + _ramp_s(peak - v1, accel, jerk)
+
+
 def flight_estimate_s(
     pos: npt.NDArray[np.float64],
     yaw: npt.NDArray[np.float64],
+    pitch: npt.NDArray[np.float64],
+    v_pass: npt.NDArray[np.float64],
     home: npt.NDArray[np.float64],
     params: npt.NDArray[np.float64],
     fixed_s: float,
 ) -> float:
-    """``voar.kernels.flight.flight_estimate_s`` in NumPy: the leg costs as whole arrays, the
-    nearest-neighbour tour and the 2-opt passes written out plainly."""
+    """``voar.kernels.flight.flight_estimate_s`` in Python: the S-curve's peak speed found by a
+    root finder, the photo rule written out per arc, the nearest-neighbour tour and the 2-opt
+    passes written out plainly."""
+    from voar.kernels import flight as k
+
     pos, yaw = np.asarray(pos, float), np.asarray(yaw, float)
     if len(pos) == 0:
         return 0.0
-    speed, climb, descent, yaw_rate, photo_s, home_yaw = (float(v) for v in params)
+    p = [float(v) for v in params]
+    accel, jerk = p[k.ACCEL], p[k.JERK]
     nodes = np.vstack([np.asarray(home, float)[None], pos])
-    heading = np.concatenate([[home_yaw], yaw])
-    d = nodes[None, :, :] - nodes[:, None, :]
-    horizontal = np.hypot(d[..., 0], d[..., 1]) / speed
-    vertical = np.where(d[..., 2] >= 0, d[..., 2] / climb, -d[..., 2] / descent)
-    turn = np.abs((heading[None, :] - heading[:, None] + 180.0) % 360.0 - 180.0)
-    turn = np.where(np.isnan(turn), 180.0, turn)
-    cost = np.maximum(horizontal, vertical)
-    cost[:, 1:] += photo_s + turn[:, 1:] / yaw_rate
-    np.fill_diagonal(cost, 0.0)
+    heading = np.concatenate([[p[k.HOME_YAW]], yaw])
+    tilt = np.concatenate([[np.nan], np.asarray(pitch, float)])
+    speed = np.concatenate([[0.0], np.asarray(v_pass, float)])
     m = len(nodes)
+
+    def leg(i: int, j: int, v0: float, v1: float, vmax: float) -> float:
+        d = math.hypot(nodes[j, 0] - nodes[i, 0], nodes[j, 1] - nodes[i, 1])
+        dz = nodes[j, 2] - nodes[i, 2]
+        vertical = dz / p[k.CLIMB] if dz >= 0 else -dz / p[k.DESCENT]
+        return max(_horizontal_s(d, v0, v1, vmax, accel, jerk), vertical)
+
+    cost = np.zeros((m, m))
+    for i in range(m):
+        for j in range(m):
+            if i == j:
+                continue
+            if j == 0:
+                cost[i, j] = leg(i, j, speed[i], 0.0, p[k.SPEED])
+                continue
+            yaw_turn = 180.0 if math.isnan(heading[i]) else abs((heading[j] - heading[i] + 180.0) % 360.0 - 180.0)
+            pitch_turn = 0.0 if math.isnan(tilt[i]) else abs(tilt[j] - tilt[i])
+            turn = max(yaw_turn / p[k.YAW_RATE], pitch_turn / p[k.GIMBAL_RATE])
+            on_the_move = p[k.ON_THE_MOVE] > 0 and speed[j] > 0
+            moving = leg(i, j, speed[i], speed[j], speed[j]) if on_the_move else math.inf
+            if on_the_move and (turn <= 0 or turn + p[k.SETTLE] <= moving):
+                cost[i, j] = max(moving, p[k.INTERVAL])
+            else:
+                stop = 0.5 * _ramp_s(speed[j], accel, jerk) + turn + p[k.SETTLE] + p[k.HOLD]
+                cost[i, j] = leg(i, j, speed[i], 0.0, p[k.SPEED]) + stop
     tour = [0]
     left = set(range(1, m))
     while left:
@@ -695,12 +749,12 @@ def flight_estimate_s(
     for _ in range(50):
         improved = False
         for i in range(m - 1):
-            for k in range(i + 2, m):
-                a, b, c, e = tour[i], tour[i + 1], tour[k], tour[(k + 1) % m]
+            for kk in range(i + 2, m):
+                a, b, c, e = tour[i], tour[i + 1], tour[kk], tour[(kk + 1) % m]
                 if e == a:
                     continue
                 if sym[a, c] + sym[b, e] < sym[a, b] + sym[c, e] - 1e-9:
-                    tour[i + 1 : k + 1] = tour[i + 1 : k + 1][::-1]
+                    tour[i + 1 : kk + 1] = tour[i + 1 : kk + 1][::-1]
                     improved = True
         if not improved:
             break

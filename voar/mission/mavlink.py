@@ -142,14 +142,24 @@ def mission_items(mission: Mission, sortie: SortieMission, spec: MissionSpec) ->
     items.append(_item(mavlink2.MAV_CMD_NAV_TAKEOFF, frame, p4=first_heading if px4 else 0.0, lat=home_lat, lon=home_lon, z=climb_z))
     if stowed_start and not px4:
         items.append(_yaw(sortie.start_yaw_deg, mission.yaw_rate_dps))
-    shots = 0
-    for item, heading in zip(sortie.items, headings):
+    shots, speed, held = 0, math.nan, carried_poses(sortie)
+    for k, (item, heading) in enumerate(zip(sortie.items, headings)):
+        # DO items after a NAV item run as it completes: the leg to this waypoint starts at its
+        # speed, and a photo taken on the move has its pose set on the way to it.
+        leg_speed = item.speed_mps if math.isfinite(item.speed_mps) else mission.speed_mps
+        if round(leg_speed, 2) != round(speed, 2):
+            items.append(_speed(leg_speed))
+            speed = leg_speed
+        if item.on_the_move and _pose_changes(sortie, k, held):
+            items.append(_gimbal_item(item, spec))
+            if not px4:
+                items.append(_yaw(item.yaw_deg, mission.yaw_rate_dps))
         items.append(
             _item(mavlink2.MAV_CMD_NAV_WAYPOINT, frame, p4=heading if px4 else 0.0, lat=item.lat, lon=item.lon, z=getattr(item, altitude))
         )
         if item.is_photo:
             shots += 1
-            items += _photo_items(item, shots, mission.yaw_rate_dps, spec)
+            items += _shutter(shots, spec) if item.on_the_move else _photo_items(item, shots, mission.yaw_rate_dps, spec)
             if math.isfinite(item.transit_pitch_deg):
                 # Privacy forbid mode: turn the camera away for the flight to the next waypoint.
                 items.append(_gimbal(item.transit_pitch_deg, item.transit_yaw_deg, spec))
@@ -246,14 +256,34 @@ def _photo_items(item: MissionItem, shot: int, yaw_rate_dps: float, spec: Missio
         # At the planned rate, so the turn takes the turn_s the route allowed for it.
         items.append(_yaw(item.yaw_deg, yaw_rate_dps))
     items += _delay(item.turn_s)
+    items += _shutter(shot, spec)
+    items += _delay(item.hold_s)
+    return items
+
+
+def _shutter(shot: int, spec: MissionSpec) -> list[MissionItemInt]:
     if spec.camera_command == "image-start-capture":
         # All cameras, no interval, one image; param4 numbers the shots so a resent command
         # cannot take the same picture twice.
-        items.append(_item(mavlink2.MAV_CMD_IMAGE_START_CAPTURE, p3=1.0, p4=float(shot)))
-    else:
-        items.append(_item(mavlink2.MAV_CMD_DO_DIGICAM_CONTROL, x=1))  # x = shoot command 1: take a picture
-    items += _delay(item.hold_s)
-    return items
+        return [_item(mavlink2.MAV_CMD_IMAGE_START_CAPTURE, p3=1.0, p4=float(shot))]
+    return [_item(mavlink2.MAV_CMD_DO_DIGICAM_CONTROL, x=1)]  # x = shoot command 1: take a picture
+
+
+def _speed(speed_mps: float) -> MissionItemInt:
+    # Ground speed (param1 = 1), throttle unchanged (param3 = -1), absolute (param4 = 0).
+    return _item(mavlink2.MAV_CMD_DO_CHANGE_SPEED, p1=1.0, p2=round(float(speed_mps), 2), p3=-1.0)
+
+
+def _pose_changes(sortie: SortieMission, k: int, held: list[tuple[float, float]]) -> bool:
+    """Whether the camera must turn for item ``k``: its pose differs from the one ``held``
+    (``carried_poses``) before it."""
+    if k == 0:
+        return True
+    before, item = held[k - 1], sortie.items[k]
+    previous = next((i for i in reversed(sortie.items[:k]) if i.is_photo), None)
+    if previous is not None and math.isfinite(previous.transit_pitch_deg):
+        return True
+    return abs(((item.yaw_deg - before[0]) + 180.0) % 360.0 - 180.0) > 0.01 or abs(item.pitch_deg - before[1]) > 0.01
 
 
 def _gimbal_item(item: MissionItem, spec: MissionSpec) -> MissionItemInt:

@@ -81,6 +81,11 @@ class MissionItem:
     #: the gimbal away in transit); NaN = keep this photo's pose.
     transit_yaw_deg: float = math.nan
     transit_pitch_deg: float = math.nan
+    #: Taken without stopping (``route.photos_on_the_move``): no turn, no hold, the shutter
+    #: fires as the aircraft passes.
+    on_the_move: bool = False
+    #: Speed the leg to this waypoint is flown at, m/s; NaN = the mission's ``speed_mps``.
+    speed_mps: float = math.nan
 
     @property
     def is_photo(self) -> bool:
@@ -133,6 +138,9 @@ class Mission:
     sorties: tuple[SortieMission, ...] = ()
     #: Gimbal settle before each photo (``route.settle_s``), part of every photo's ``turn_s``.
     settle_s: float = 1.0
+    #: Gimbal pitch rate (``route.gimbal_rate_dps``): a stopped photo's turn is the longer of
+    #: the heading's and the gimbal's.
+    gimbal_rate_dps: float = math.inf
     #: Heading of the aircraft on the ground at take-off (``route.takeoff_heading_deg``); NaN =
     #: not known, so the first photo of a sortie waits for a 180-degree turn.
     takeoff_heading_deg: float = math.nan
@@ -208,30 +216,31 @@ def build_mission(
         lon, lat = frame.to_lonlat(points[:, 0], points[:, 1])
         ground = terrain.height_at(points[:, 0], points[:, 1])
         items = []
-        photo_iter = iter(zip(sortie.photos.tolist(), sortie.arrival_s.tolist()))
+        stops = sortie.stops.tolist() if len(sortie.stops) else [True] * len(sortie.photos)
+        speeds = sortie.speed_mps.tolist() if len(sortie.speed_mps) else [route_spec.speed_mps] * len(sortie.photos)
+        photo_iter = iter(zip(sortie.photos.tolist(), sortie.arrival_s.tolist(), stops, speeds))
         pending = next(photo_iter, None)
         t_last = 0.0
         for p, point in enumerate(points):
             is_photo = pending is not None and np.allclose(point, poses[pending[0], :3], atol=1e-6)
             if is_photo:
                 assert pending is not None  # is_photo says so
-                cam, arrival = pending
+                cam, arrival, stop, speed = pending
                 # turn_s is set by with_photo_turns below, from the heading the aircraft has.
-                items.append(
-                    _item(
-                        lat[p],
-                        lon[p],
-                        point[2],
-                        home_ground,
-                        ground[p],
-                        cam,
-                        float(poses[cam, 3]) % 360.0,
-                        float(poses[cam, 4]),
-                        0.0,
-                        route_spec.hold_s,
-                        arrival,
-                    )
+                item = _item(
+                    lat[p],
+                    lon[p],
+                    point[2],
+                    home_ground,
+                    ground[p],
+                    cam,
+                    float(poses[cam, 3]) % 360.0,
+                    float(poses[cam, 4]),
+                    0.0,
+                    route_spec.hold_s if stop else 0.0,
+                    arrival,
                 )
+                items.append(dataclasses.replace(item, on_the_move=not stop, speed_mps=float(speed)))
                 t_last = arrival
                 pending = next(photo_iter, None)
             else:
@@ -240,7 +249,11 @@ def build_mission(
             raise RuntimeError(f"Sortie {k} does not pass photo {pending[0]}: the route was built for other poses.")
         planned = SortieMission(index=k + 1, items=tuple(items), time_s=sortie.time_s, distance_m=sortie.distance_m)
         # The route's timings already hold these turns: only the items' delays are filled in.
-        sorties.append(with_photo_turns(planned, takeoff_heading, route_spec.settle_s, yaw_rate, retime=False))
+        sorties.append(
+            with_photo_turns(
+                planned, takeoff_heading, route_spec.settle_s, yaw_rate, retime=False, gimbal_rate_dps=route_spec.gimbal_rate_dps
+            )
+        )
 
     mission = Mission(
         name=name,
@@ -262,6 +275,7 @@ def build_mission(
         footprints=_footprints(site, camera, poses),
         sorties=tuple(sorties),
         settle_s=float(route_spec.settle_s),
+        gimbal_rate_dps=float(route_spec.gimbal_rate_dps),
         takeoff_heading_deg=takeoff_heading,
     )
     check_photo_pitch(mission)
@@ -269,24 +283,37 @@ def build_mission(
 
 
 def with_photo_turns(
-    sortie: SortieMission, takeoff_heading_deg: float, settle_s: float, yaw_rate_dps: float, retime: bool = True
+    sortie: SortieMission,
+    takeoff_heading_deg: float,
+    settle_s: float,
+    yaw_rate_dps: float,
+    retime: bool = True,
+    gimbal_rate_dps: float = math.inf,
 ) -> SortieMission:
-    """The sortie with each photo's ``turn_s`` from the heading the aircraft really has there.
+    """The sortie with each stopped photo's ``turn_s`` from the pose the aircraft really has there.
 
-    That heading is the previous photo's, or the transit heading the camera was turned to after
-    it (privacy forbid mode); before the first photo, the sortie's start heading or else the
-    take-off heading, and where that is not known (NaN) the photo waits for a 180-degree turn.
-    ``retime`` shifts the arrival times and the sortie's time by the delays that changed.
+    That pose is the previous photo's, or the transit pose the camera was turned to after it
+    (privacy forbid mode); before the first photo, the sortie's start pose or else the take-off
+    heading, and where that is not known (NaN) the photo waits for a 180-degree turn.  The turn
+    is the longer of the heading's (at ``yaw_rate_dps``) and the gimbal pitch's (at
+    ``gimbal_rate_dps``), plus ``settle_s``; a photo on the move has none.  ``retime`` shifts
+    the arrival times and the sortie's time by the delays that changed.
     """
     heading = sortie.start_yaw_deg if math.isfinite(sortie.start_yaw_deg) else takeoff_heading_deg
+    pitch = sortie.start_pitch_deg
     shift, items = 0.0, []
     for item in sortie.items:
         item = dataclasses.replace(item, arrival_s=item.arrival_s + shift) if retime else item
         if item.is_photo:
-            turn_s = settle_s + float(turn_deg(heading, item.yaw_deg)) / yaw_rate_dps
+            if item.on_the_move:
+                turn_s = 0.0
+            else:
+                pitch_turn = 0.0 if not math.isfinite(pitch) else abs(item.pitch_deg - pitch) / gimbal_rate_dps
+                turn_s = settle_s + max(float(turn_deg(heading, item.yaw_deg)) / yaw_rate_dps, pitch_turn)
             shift += turn_s - item.turn_s
             item = dataclasses.replace(item, turn_s=turn_s)
             heading = item.transit_yaw_deg if math.isfinite(item.transit_yaw_deg) else item.yaw_deg
+            pitch = item.transit_pitch_deg if math.isfinite(item.transit_pitch_deg) else item.pitch_deg
         items.append(item)
     time_s = sortie.time_s + shift if retime else sortie.time_s
     return dataclasses.replace(sortie, items=tuple(items), time_s=time_s)

@@ -22,6 +22,7 @@ import numpy as np
 from voar.route.estimate import FlightEstimate, flight_estimate_for
 
 if TYPE_CHECKING:
+    from voar.camera import Camera
     from voar.config import JobSpec
     from voar.kernels.scene import Scene
     from voar.site import Site
@@ -48,7 +49,7 @@ class FlightTerm:
         return self.per_s * t + self.over_per_s * np.maximum(t - self.cap_s, 0.0)
 
 
-def flight_term_for(site: Site, scene: Scene, spec: JobSpec) -> FlightTerm | None:
+def flight_term_for(site: Site, scene: Scene, spec: JobSpec, camera: Camera) -> FlightTerm | None:
     """The job's flight term, or None when neither ``fitness.flight_weight`` nor
     ``route.max_flight_min`` asks for one (the search then scores coverage alone)."""
     weight, cap = spec.fitness.flight_weight, spec.route.max_flight_min
@@ -58,7 +59,7 @@ def flight_term_for(site: Site, scene: Scene, spec: JobSpec) -> FlightTerm | Non
         weight = CAP_FLIGHT_WEIGHT
     total = float(scene.weight[scene.weight > 0].sum())
     return FlightTerm(
-        estimate=flight_estimate_for(site, spec.route),
+        estimate=flight_estimate_for(site, spec.route, camera),
         per_s=weight * total / 60.0,
         cap_s=math.inf if cap is None else CAP_SHARE * cap * 60.0,
         over_per_s=OVER_CAP_WEIGHT * total / 60.0,

@@ -210,7 +210,7 @@ def audit_mission(
     ``zones`` (the job's) give the overflight figures; ``scene``, the samples' ``privacy_scene``
     if the caller holds it."""
     scene = scene if scene is not None else privacy_scene(site, camera, spec, samples)
-    model = FlightModel.from_spec(spec.route)
+    model = FlightModel.from_spec(spec.route, camera)
     nearest = np.full(samples.n, np.inf)
     by_photo = {}
     for i, pose in enumerate(poses):
@@ -259,7 +259,7 @@ def stow_transit(
     private point.  ``scene``: the samples' ``privacy_scene``, if the caller holds it.
     """
     scene = scene if scene is not None else privacy_scene(site, camera, spec, samples)
-    model = FlightModel.from_spec(spec.route)
+    model = FlightModel.from_spec(spec.route, camera)
     pitch = camera.gimbal_pitch_max_deg
     chosen = {}
     for hop in mission_hops(site, mission):

@@ -19,15 +19,19 @@ from voar.kernels.flight import flight_estimates_s
 from voar.route.flight import FlightModel
 
 if TYPE_CHECKING:
+    from voar.camera import Camera
     from voar.config import RouteSpec
     from voar.site import Site
+    from voar.site.terrain import TerrainGrid
 
 
 @dataclass(frozen=True)
 class FlightEstimate:
     home: np.ndarray  # (3,) local, at take-off height
-    params: np.ndarray  # speed, climb, descent, yaw rate, photo time, home heading
+    model: FlightModel
+    params: np.ndarray  # the kernels' layout (``FlightModel.params``)
     fixed_s: float  # take-off and landing
+    terrain: TerrainGrid  # for each photo's height above the ground, which sets its pass speed
 
     def of(self, poses: np.ndarray) -> float:
         """Estimated flight time of one network (n, 5), seconds."""
@@ -35,21 +39,25 @@ class FlightEstimate:
 
     def of_many(self, poses: np.ndarray) -> np.ndarray:
         """Estimated flight time of each network of ``poses`` (k, n, 5), seconds."""
-        return flight_estimates_s(np.ascontiguousarray(poses, dtype=np.float64), self.home, self.params, self.fixed_s)
+        poses = np.ascontiguousarray(poses, dtype=np.float64)
+        agl = poses[..., 2] - self.terrain.height_at(poses[..., 0], poses[..., 1])
+        v_pass = np.ascontiguousarray(self.model.pass_speed(agl))
+        return flight_estimates_s(poses, v_pass, self.home, self.params, self.fixed_s)
 
 
-def flight_estimate_for(site: Site, route_spec: RouteSpec) -> FlightEstimate:
-    """The estimate for a job's site and ``[route]``."""
+def flight_estimate_for(site: Site, route_spec: RouteSpec, camera: Camera) -> FlightEstimate:
+    """The estimate for a job's site, ``[route]`` and camera."""
     from voar.route.plan import choose_home
 
-    model = FlightModel.from_spec(route_spec)
+    model = FlightModel.from_spec(route_spec, camera)
     centre = site.aoi_local.centroid
     home = choose_home(site, np.array([[centre.x, centre.y, 0.0, 0.0, -90.0]]), route_spec)
     clearance = route_spec.min_clearance_m
     heading = np.nan if route_spec.takeoff_heading_deg is None else float(route_spec.takeoff_heading_deg)
-    params = np.array([model.speed_mps, model.climb_mps, model.descent_mps, model.yaw_rate_dps, model.hold_s + model.settle_s, heading])
     return FlightEstimate(
         home=np.array([home[0], home[1], home[2] + clearance]),
-        params=params,
+        model=model,
+        params=model.params(heading),
         fixed_s=clearance / model.climb_mps + clearance / model.descent_mps,
+        terrain=site.terrain,
     )

@@ -1,14 +1,27 @@
-"""Flight-time model and terrain clearance of straight legs.
+"""The flight-time model, and terrain clearance of straight legs.
 
-Timing: a multirotor flies horizontally and vertically at once, each up to its own limit, so a
-straight leg takes max(horizontal / speed, climb / climb rate) or max(horizontal / speed,
-drop / descent rate) — the way ArduPilot's and PX4's waypoint controllers scale their speeds.
+One model times every flight VOAR reports or optimises: the route's order and sorties, the
+search's flight term (``voar.kernels.flight``, the same functions compiled), the missions'
+arrival times and the report.  A multirotor flies horizontally and vertically at once, each up
+to its own limit, as ArduPilot's and PX4's waypoint controllers do; horizontally it speeds up
+and slows down along an S-curve with the controller's acceleration and jerk limits
+(``route.accel_mps2``, ``route.jerk_mps3``).
+
+At a photo the aircraft either flies through or stops (``voar.kernels.flight.photo_arc_s``):
+
+- **on the move** (``route.photos_on_the_move``), when the heading and gimbal turn from the
+  previous photo, with the gimbal's settle, fit in the leg: the leg is flown at the photo's
+  pass speed, at most ``route.speed_mps`` and at most ``blur_px * GSD / exposure_s``, the speed
+  at which the image smears ``route.blur_px`` pixels of the GSD at the photo's height over the
+  ground during the exposure; and photos come no faster than ``route.photo_interval_s``;
+- **stopped**, otherwise: the leg at ``route.speed_mps``, braking to the photo, then the turn
+  (heading at ``yaw_rate_dps`` and gimbal at ``gimbal_rate_dps`` together), ``settle_s`` and
+  ``hold_s``; at the first photo of a sortie the turn is from the take-off heading
+  (``route.takeoff_heading_deg``), and when that is not known, the longest turn there is.
+
 A leg that would pass closer to the DSM than ``min_clearance_m`` is lifted: the aircraft climbs
 vertically first to the lowest safe altitude over the whole leg, traverses level, then descends
-to the waypoint; its time is the sum of the three parts.  At each photo it holds ``hold_s``,
-waits ``settle_s`` for the gimbal and turns its yaw at ``yaw_rate_dps``; at the first photo of a
-sortie the turn is from the take-off heading (``route.takeoff_heading_deg``), and when that is not
-known, the longest turn there is.
+to the waypoint; its time is the sum of the three parts.
 """
 
 from __future__ import annotations
@@ -20,9 +33,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from voar.config import section_values
+from voar.kernels import flight as kernel
 
 if TYPE_CHECKING:
+    from voar.camera import Camera
     from voar.config import RouteSpec
     from voar.site.terrain import TerrainGrid
 
@@ -33,28 +47,75 @@ class FlightModel:
     climb_mps: float = 2.5
     descent_mps: float = 1.5
     yaw_rate_dps: float = 60.0
+    gimbal_rate_dps: float = 30.0
+    accel_mps2: float = 2.5
+    jerk_mps3: float = 1.0
     settle_s: float = 1.0
     hold_s: float = 4.0
+    photos_on_the_move: bool = False
+    photo_interval_s: float = 2.0
+    exposure_s: float = 0.002
+    blur_px: float = 0.5
+    #: Metres of GSD per metre of distance: the camera's pixel pitch over its focal length.
+    gsd_per_m: float = 0.0
 
     @classmethod
-    def from_spec(cls, route: RouteSpec) -> FlightModel:
-        return cls(**section_values(cls, route))
+    def from_spec(cls, route: RouteSpec, camera: Camera) -> FlightModel:
+        values = {name: getattr(route, name) for name in cls.__dataclass_fields__ if name != "gsd_per_m"}
+        return cls(**values, gsd_per_m=float(camera.gsd_m(1.0)))
 
-    def straight_s(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Time of straight legs a -> b (..., 3), horizontal and vertical flown together."""
-        horizontal = np.hypot(b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]) / self.speed_mps
+    def params(self, home_yaw_deg: float = np.nan) -> npt.NDArray[np.float64]:
+        """The kernels' ``params`` array (``voar.kernels.flight``'s layout)."""
+        p = np.empty(kernel.N_PARAMS)
+        p[kernel.SPEED], p[kernel.CLIMB], p[kernel.DESCENT] = self.speed_mps, self.climb_mps, self.descent_mps
+        p[kernel.YAW_RATE], p[kernel.GIMBAL_RATE] = self.yaw_rate_dps, self.gimbal_rate_dps
+        p[kernel.ACCEL], p[kernel.JERK] = self.accel_mps2, self.jerk_mps3
+        p[kernel.SETTLE], p[kernel.HOLD], p[kernel.INTERVAL] = self.settle_s, self.hold_s, self.photo_interval_s
+        p[kernel.ON_THE_MOVE] = 1.0 if self.photos_on_the_move else 0.0
+        p[kernel.HOME_YAW] = home_yaw_deg
+        return p
+
+    def pass_speed(self, agl_m: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Speed (m/s) a photo on the move is passed at, ``agl_m`` above the ground: cruise, or
+        slower where the exposure would smear more than ``blur_px`` of the GSD there."""
+        gsd = self.gsd_per_m * np.maximum(np.asarray(agl_m, dtype=np.float64), 0.0)
+        return np.minimum(self.speed_mps, self.blur_px * gsd / self.exposure_s)
+
+    def straight_s(self, a: np.ndarray, b: np.ndarray, v0: npt.ArrayLike = 0.0, v1: npt.ArrayLike = 0.0) -> np.ndarray:
+        """Time of straight legs a -> b (..., 3) at cruise speed, entering at ``v0`` and leaving at ``v1``."""
+        d = np.hypot(b[..., 0] - a[..., 0], b[..., 1] - a[..., 1])
         dz = b[..., 2] - a[..., 2]
-        vertical = np.where(dz >= 0, dz / self.climb_mps, -dz / self.descent_mps)
-        return np.maximum(horizontal, vertical)
+        shape = np.broadcast_shapes(d.shape, np.shape(v0), np.shape(v1))
+        flat = [np.ascontiguousarray(np.broadcast_to(x, shape), dtype=np.float64).ravel() for x in (d, dz, v0, v1)]
+        vmax = np.full(flat[0].shape, self.speed_mps)
+        return kernel.legs_s(*flat, vmax, self.params()).reshape(shape)
 
     def lifted_s(self, a: np.ndarray, b: np.ndarray, z_safe: np.ndarray) -> np.ndarray:
-        """Climb to ``z_safe`` over a, traverse level, descend to b."""
-        horizontal = np.hypot(b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]) / self.speed_mps
-        return (z_safe - a[..., 2]) / self.climb_mps + horizontal + (z_safe - b[..., 2]) / self.descent_mps
+        """Climb to ``z_safe`` over a, traverse level, descend to b (stopped at both corners)."""
+        level_a = np.concatenate([a[..., :2], np.asarray(z_safe)[..., None]], axis=-1)
+        level_b = np.concatenate([b[..., :2], np.asarray(z_safe)[..., None]], axis=-1)
+        return (z_safe - a[..., 2]) / self.climb_mps + self.straight_s(level_a, level_b) + (z_safe - b[..., 2]) / self.descent_mps
 
-    def photo_s(self, yaw_from_deg: npt.ArrayLike, yaw_to_deg: npt.ArrayLike) -> np.ndarray:
-        """Hold, gimbal settle and the yaw turn at a photo waypoint (``turn_deg``)."""
-        return self.hold_s + self.settle_s + turn_deg(yaw_from_deg, yaw_to_deg) / self.yaw_rate_dps
+    def level_s(self, distance_m: float) -> float:
+        """A level leg of ``distance_m`` from a stop to a stop."""
+        return float(kernel.horizontal_s(distance_m, 0.0, 0.0, self.speed_mps, self.accel_mps2, self.jerk_mps3))
+
+    def turn_s(self, yaw0: npt.ArrayLike, yaw1: npt.ArrayLike, pitch0: npt.ArrayLike, pitch1: npt.ArrayLike) -> np.ndarray:
+        """Heading and gimbal turn between poses (NaN heading: the longest turn), seconds."""
+        arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (yaw0, yaw1, pitch0, pitch1)))
+        flat = [np.ascontiguousarray(x).ravel() for x in arrays]
+        return kernel.turns_s(*flat, self.params()).reshape(arrays[0].shape)
+
+    def photo_arcs(
+        self, a: np.ndarray, b: np.ndarray, v_from: npt.ArrayLike, v_to: npt.ArrayLike, turn: npt.ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(leg s, s at the photo, stops) of straight legs a -> b to photos (``photo_arc_s``)."""
+        d = np.hypot(b[..., 0] - a[..., 0], b[..., 1] - a[..., 1])
+        dz = b[..., 2] - a[..., 2]
+        shape = np.broadcast_shapes(d.shape, np.shape(v_from), np.shape(v_to), np.shape(turn))
+        flat = [np.ascontiguousarray(np.broadcast_to(x, shape), dtype=np.float64).ravel() for x in (d, dz, v_from, v_to, turn)]
+        leg, there, stops = kernel.photo_arcs_s(*flat, self.params())
+        return leg.reshape(shape), there.reshape(shape), stops.reshape(shape)
 
 
 def turn_deg(yaw_from_deg: npt.ArrayLike, yaw_to_deg: npt.ArrayLike) -> npt.NDArray[np.float64]:

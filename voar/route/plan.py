@@ -1,9 +1,11 @@
 """From a camera network to a flyable plan: home, leg costs with clearance, order, sorties.
 
 Node 0 is home (the take-off point, ``min_clearance_m`` above the ground there; take-off and
-landing are vertical), nodes 1..n the photos.  The cost of arc i -> j is the leg's flight time
-(lifted over terrain where needed, see ``flight``) plus, for a photo j, its hold, gimbal settle
-and yaw turn; arcs from and to home also carry the take-off and the landing.  The order is a
+landing are vertical), nodes 1..n the photos.  The cost of arc i -> j is the flight-time
+model's (``flight``): the leg (lifted over terrain where needed) and, for a photo j, the time
+there, which depends on the leg: a photo the heading and gimbal can turn to on the way is
+taken on the move, another one stops the aircraft.  Arcs from and to home also carry the
+take-off and the landing.  The order is a
 tour solve when one battery and the waypoint limit allow a single sortie, else a vehicle-routing
 solve with a time dimension (battery) and a count dimension (waypoints), both with OR-Tools.
 
@@ -35,6 +37,7 @@ from voar.route.detour import Detours
 from voar.route.flight import FlightModel, leg_clearance, unknown_clearance
 
 if TYPE_CHECKING:
+    from voar.camera import Camera
     from voar.config import JobSpec, NetworkSpec, RouteSpec
     from voar.site import Site
 
@@ -45,7 +48,9 @@ class Sortie:
 
     ``path`` is (k, 3): home on the ground, home at clearance height, every waypoint (lifted
     legs add their climb and descent corners), home at clearance height, home on the ground.
-    ``arrival_s`` is the planned arrival time at each photo since take-off.
+    ``arrival_s`` is the planned arrival time at each photo since take-off, ``stops`` whether
+    the aircraft stops there (else the photo is taken on the move), ``speed_mps`` the speed
+    the leg to each photo is flown at.
     """
 
     photos: np.ndarray
@@ -53,6 +58,8 @@ class Sortie:
     arrival_s: np.ndarray
     time_s: float
     distance_m: float
+    stops: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    speed_mps: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -110,6 +117,7 @@ def plan_route(
     poses: npt.NDArray[np.float64],
     route_spec: RouteSpec,
     network_spec: NetworkSpec,
+    camera: Camera,
     seed: int = 0,
     avoid: shapely.Geometry | None = None,
     over: shapely.Geometry | None = None,
@@ -123,29 +131,30 @@ def plan_route(
     """
     from voar.route.sorties import solve_sorties
 
-    model = FlightModel.from_spec(route_spec)
+    model = FlightModel.from_spec(route_spec, camera)
     clearance = route_spec.min_clearance_m
     home = choose_home(site, poses, route_spec, avoid)
     home_air = home + [0.0, 0.0, clearance]
     nodes = np.vstack([home_air, poses[:, :3]])
     takeoff_heading = np.nan if route_spec.takeoff_heading_deg is None else route_spec.takeoff_heading_deg
     yaw = np.concatenate([[takeoff_heading], poses[:, 3]])
+    pitch = np.concatenate([[np.nan], poses[:, 4]])
+    agl = poses[:, 2] - site.terrain.height_at(poses[:, 0], poses[:, 1])
+    speed = np.concatenate([[0.0], model.pass_speed(agl)])
     n = len(nodes)
     sparse = len(poses) > route_spec.dense_max_photos
-    legs = _Legs(site, nodes, model, route_spec, avoid, over, over_agl_m)
+    legs = _Legs(site, nodes, speed, model, route_spec, avoid, over, over_agl_m)
     if sparse:
         legs.check(*candidate_legs(nodes, route_spec.candidate_legs))
     else:
         legs.check(np.repeat(np.arange(n), n), np.tile(np.arange(n), n))
-    travel, lift_z, via = legs.travel, legs.lift_z, legs.via
-    np.fill_diagonal(travel, 0.0)
-
-    photo = np.zeros((n, n))
+    lift_z, via = legs.lift_z, legs.via
     # From home the aircraft turns from its take-off heading (the longest turn if not known).
-    photo[:, 1:] = model.photo_s(yaw[:, None], yaw[None, 1:])
+    turn = model.turn_s(yaw[:, None], yaw[None, :], pitch[:, None], pitch[None, :])
     takeoff_s = clearance / model.climb_mps
     landing_s = clearance / model.descent_mps
-    cost = _costs(travel, photo, takeoff_s, landing_s)
+    arcs = legs.arcs(turn)
+    cost = _costs(arcs, takeoff_s, landing_s)
 
     battery_s = route_spec.battery_min * 60.0 * (1.0 - route_spec.reserve_pct / 100.0)
     if route_spec.max_flight_min is not None:
@@ -159,13 +168,14 @@ def plan_route(
             f"more than the usable battery of {battery_s / 60:.1f} min: move home closer, raise route.battery_min or lower route.reserve_pct."
         )
     if sparse:
-        orders = _solve_sparse(legs, photo, takeoff_s, landing_s, battery_s, route_spec, seed)
-        cost = _costs(legs.travel, photo, takeoff_s, landing_s)
+        orders = _solve_sparse(legs, turn, takeoff_s, landing_s, battery_s, route_spec, seed)
+        arcs = legs.arcs(turn)
+        cost = _costs(arcs, takeoff_s, landing_s)
     else:
         orders = solve_sorties(cost, battery_s, route_spec.max_waypoints, route_spec.solver, seed)
     if route_spec.unknown_terrain == "refuse":
         _refuse_unknown_legs(site, orders, legs.over_unknown, nodes)
-    sorties = [_sortie(order, nodes, home, cost, photo, lift_z, via) for order in orders]
+    sorties = [_sortie(order, nodes, home, cost, arcs, lift_z, via) for order in orders]
     # Clearance and ceiling over what is really flown (vertical take-off and landing excluded).
     flown_min, flown_max = math.inf, -math.inf
     for s in sorties:
@@ -181,6 +191,12 @@ def plan_route(
         f"home {'from route.home' if route_spec.home else 'on the AOI edge nearest the photos'}",
         f"{int(legs.lifted.sum())} of {int(legs.checked.sum()) - n} candidate legs needed lifting over terrain",
     ]
+    stopped = sum(int(s.stops.sum()) for s in sorties)
+    notes.append(
+        f"{len(poses) - stopped} of {len(poses)} photos taken on the move"
+        if route_spec.photos_on_the_move
+        else f"the aircraft stops at every photo (route.photos_on_the_move = false{'' if route_spec.aircraft else ', no aircraft profile'})"
+    )
     if sparse:
         notes.append(
             f"{len(poses)} photos are more than route.dense_max_photos = {route_spec.dense_max_photos}: the route was solved over "
@@ -227,6 +243,7 @@ class _Legs:
         self,
         site: Site,
         nodes: npt.NDArray[np.float64],
+        speed: npt.NDArray[np.float64],
         model: FlightModel,
         route_spec: RouteSpec,
         avoid: shapely.Geometry | None,
@@ -234,11 +251,14 @@ class _Legs:
         over_agl_m: float | None,
     ) -> None:
         n = len(nodes)
-        self.site, self.nodes, self.model, self.spec = site, nodes, model, route_spec
+        self.site, self.nodes, self.speed, self.model, self.spec = site, nodes, speed, model, route_spec
         self.avoid = Detours(avoid) if avoid is not None else None
         self.over = Detours(over) if over is not None and over_agl_m is not None else None
         self.over_agl_m = over_agl_m
-        self.travel = model.straight_s(nodes[:, None, :], nodes[None, :, :])
+        # Stop to stop at cruise speed: what a lifted or detoured leg starts from, and a lower
+        # bound on none of the photo arcs (those are recomputed in ``arcs``).
+        self.travel = model.straight_s(nodes[:, None, :], nodes[None, :, :], speed[:, None], 0.0)
+        np.fill_diagonal(self.travel, 0.0)
         self.lift_z = np.full((n, n), np.nan)
         self.lifted = np.zeros((n, n), dtype=bool)
         self.over_unknown = np.zeros((n, n), dtype=bool)
@@ -252,7 +272,7 @@ class _Legs:
         a, b = self.nodes[i], self.nodes[j]
         step = site.terrain.cell_m
         min_clear, max_ground, _ = leg_clearance(site.terrain, a, b, step)
-        straight = model.straight_s(a, b)
+        straight = model.straight_s(a, b, self.speed[i], 0.0)
         z_safe = np.maximum(max_ground + clearance, np.maximum(a[:, 2], b[:, 2]))
         lifted = min_clear < clearance - 1e-9
         unknown_clear, unknown_top = unknown_clearance(site.terrain, a, b, step)
@@ -275,6 +295,44 @@ class _Legs:
         if self.avoid is not None:
             off = i != j
             self.via.update(_detour_legs(site, self.avoid, self.nodes, i[off], j[off], self.travel, self.lift_z, model, clearance))
+
+    def arcs(self, turn: npt.NDArray[np.float64]) -> _Arcs:
+        """The arcs over the legs as checked so far, ``turn`` (n, n) the pose turns."""
+        return _legs_arcs(self, turn)
+
+
+@dataclass(frozen=True)
+class _Arcs:
+    """Per arc i -> j (n, n): the leg's seconds, the seconds at photo j, whether j stops the
+    aircraft, and the speed the leg is flown at."""
+
+    leg: npt.NDArray[np.float64]
+    there: npt.NDArray[np.float64]
+    stops: npt.NDArray[np.bool_]
+    speed: npt.NDArray[np.float64]
+
+
+def _legs_arcs(legs: _Legs, turn: npt.NDArray[np.float64]) -> _Arcs:
+    model, nodes, v = legs.model, legs.nodes, legs.speed
+    leg, there, stops = model.photo_arcs(nodes[:, None, :], nodes[None, :, :], v[:, None], v[None, :], turn)
+    # A lifted or detoured leg ends in a vertical descent: the photo after it is a stop.
+    bent = np.isfinite(legs.lift_z)
+    stop_there = 0.5 * _ramp(model, v)[None, :] + turn + model.settle_s + model.hold_s
+    leg = np.where(bent, legs.travel, leg)
+    there = np.where(bent, stop_there, there)
+    stops = stops | bent
+    leg[:, 0], there[:, 0], stops[:, 0] = legs.travel[:, 0], 0.0, False
+    np.fill_diagonal(leg, 0.0)
+    np.fill_diagonal(there, 0.0)
+    speed = np.where(stops, model.speed_mps, v[None, :])
+    speed[:, 0] = model.speed_mps
+    return _Arcs(leg=leg, there=there, stops=stops, speed=speed)
+
+
+def _ramp(model: FlightModel, v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    from voar.kernels.flight import ramp_s
+
+    return np.array([ramp_s(float(x), model.accel_mps2, model.jerk_mps3) for x in v])
 
 
 def candidate_legs(nodes: npt.NDArray[np.float64], k: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
@@ -317,9 +375,9 @@ def candidate_legs(nodes: npt.NDArray[np.float64], k: int) -> tuple[npt.NDArray[
     return i, j
 
 
-def _costs(travel: npt.NDArray[np.float64], photo: npt.NDArray[np.float64], takeoff_s: float, landing_s: float) -> npt.NDArray[np.float64]:
-    """Arc costs (n, n): the leg, the photo's hold, settle and turn, take-off and landing at home."""
-    cost = travel + photo
+def _costs(arcs: _Arcs, takeoff_s: float, landing_s: float) -> npt.NDArray[np.float64]:
+    """Arc costs (n, n): the leg, the time at the photo, take-off and landing at home."""
+    cost = arcs.leg + arcs.there
     cost[0, 1:] += takeoff_s
     cost[1:, 0] += landing_s
     np.fill_diagonal(cost, 0.0)
@@ -328,7 +386,7 @@ def _costs(travel: npt.NDArray[np.float64], photo: npt.NDArray[np.float64], take
 
 def _solve_sparse(
     legs: _Legs,
-    photo: npt.NDArray[np.float64],
+    turn: npt.NDArray[np.float64],
     takeoff_s: float,
     landing_s: float,
     battery_s: float,
@@ -342,14 +400,14 @@ def _solve_sparse(
     limit = route_spec.max_waypoints if route_spec.max_waypoints > 0 else len(legs.nodes) - 1
     for _ in range(SPARSE_ROUNDS):
         candidate = legs.checked.copy()
-        cost = _costs(legs.travel, photo, takeoff_s, landing_s)
+        cost = _costs(legs.arcs(turn), takeoff_s, landing_s)
         orders = solve_sparse_sorties(cost, candidate, battery_s, route_spec.max_waypoints, route_spec.solver, seed)
         flown = np.array([(i, j) for order in orders for i, j in zip([0, *order], [*order, 0])], dtype=np.intp)
         off = flown[~legs.checked[flown[:, 0], flown[:, 1]]]
         if len(off) == 0:
             return orders
         legs.check(off[:, 0], off[:, 1])
-        cost = _costs(legs.travel, photo, takeoff_s, landing_s)
+        cost = _costs(legs.arcs(turn), takeoff_s, landing_s)
         if all(len(o) <= limit and math.fsum(cost[[0, *o], [*o, 0]].tolist()) <= battery_s for o in orders):
             return orders
     raise RuntimeError(f"The sparse route still flies legs off its candidate graph that break a battery after {SPARSE_ROUNDS} rounds.")
@@ -409,7 +467,7 @@ def _detour_legs(
         z = max(float(ground.max()) + clearance, nodes[i, 2], nodes[j, 2])
         if np.isfinite(lift_z[i, j]):
             z = max(z, float(lift_z[i, j]))
-        horizontal = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) / model.speed_mps
+        horizontal = model.level_s(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()))
         travel[i, j] = (z - nodes[i, 2]) / model.climb_mps + horizontal + (z - nodes[j, 2]) / model.descent_mps
         lift_z[i, j] = z
         via[(i, j)] = np.column_stack([corners, np.full(len(corners), z)])
@@ -421,7 +479,7 @@ def _sortie(
     nodes: npt.NDArray[np.float64],
     home: npt.NDArray[np.float64],
     cost: npt.NDArray[np.float64],
-    photo: npt.NDArray[np.float64],
+    arcs: _Arcs,
     lift_z: npt.NDArray[np.float64],
     via: Mapping[tuple[int, int], npt.NDArray[np.float64]] | None = None,
 ) -> Sortie:
@@ -444,24 +502,33 @@ def _sortie(
             points.append(np.array([nodes[j, 0], nodes[j, 1], z]))
         points.append(nodes[j])
         if j != 0:
-            arrival.append(t + cost[i, j] - photo[i, j])
+            arrival.append(t + cost[i, j] - arcs.there[i, j])
         t += cost[i, j]
     points.append(home)
     path = np.array(points)
     distance = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    into = (np.asarray(seq[:-2], dtype=np.intp), np.asarray(seq[1:-1], dtype=np.intp))
     return Sortie(
-        photos=np.asarray(order, dtype=np.int64) - 1, path=path, arrival_s=np.array(arrival), time_s=float(t), distance_m=distance
+        photos=np.asarray(order, dtype=np.int64) - 1,
+        path=path,
+        arrival_s=np.array(arrival),
+        time_s=float(t),
+        distance_m=distance,
+        stops=arcs.stops[into],
+        speed_mps=arcs.speed[into],
     )
 
 
-def check_reachable(site: Site, route_spec: RouteSpec, network_spec: NetworkSpec, avoid: shapely.Geometry | None = None) -> None:
+def check_reachable(
+    site: Site, route_spec: RouteSpec, network_spec: NetworkSpec, camera: Camera, avoid: shapely.Geometry | None = None
+) -> None:
     """Refuse, before any optimisation, a battery that cannot reach the far corners of the site,
     or a ``route.home`` inside the zones ``avoid``.
 
     Home is ``route.home`` or the AOI edge point nearest the AOI's centre; each corner of the
     AOI's bounding box at the highest allowed photo height must be reachable and left again.
     """
-    model = FlightModel.from_spec(route_spec)
+    model = FlightModel.from_spec(route_spec, camera)
     centre = site.aoi_local.centroid
     fake = np.array([[centre.x, centre.y, 0.0, 0.0, -90.0]])
     home = choose_home(site, fake, route_spec, avoid) + [0.0, 0.0, route_spec.min_clearance_m]
@@ -481,9 +548,14 @@ def check_reachable(site: Site, route_spec: RouteSpec, network_spec: NetworkSpec
 
 
 def plan_routes(
-    site: Site, poses: npt.NDArray[np.float64], grid_poses: npt.NDArray[np.float64], spec: JobSpec, privacy_args: dict
+    site: Site,
+    poses: npt.NDArray[np.float64],
+    grid_poses: npt.NDArray[np.float64],
+    spec: JobSpec,
+    camera: Camera,
+    privacy_args: dict,
 ) -> tuple[Route, Route]:
     """Route stage: the network's route (around or over private zones as ``privacy_args``
     say) and the standard grid's, with the job's seed."""
-    route = plan_route(site, poses, spec.route, spec.network, seed=spec.optimizer.seed, **privacy_args)
-    return route, plan_route(site, grid_poses, spec.route, spec.network, seed=spec.optimizer.seed)
+    route = plan_route(site, poses, spec.route, spec.network, camera, seed=spec.optimizer.seed, **privacy_args)
+    return route, plan_route(site, grid_poses, spec.route, spec.network, camera, seed=spec.optimizer.seed)
