@@ -46,6 +46,7 @@ def route_summary(route: Route) -> dict:
     return {
         "sorties": len(route.sorties),
         "flight_time_s": route.time_s,
+        "photos_on_the_move": int(sum(int((~s.stops).sum()) for s in route.sorties)),
         "distance_m": route.distance_m,
         "min_clearance_m": route.min_clearance_m,
         "max_agl_m": route.max_agl_m,

@@ -12,7 +12,8 @@ Every waypoint stops (curve size 0) and gives the gimbal pitch with "interpolate
 pitch moves smoothly along each leg and transit corners keep the previous photo's pose.  A photo
 waypoint runs, in order: rotate aircraft (4) to its heading, tilt camera (5) to its pitch, stay
 (0) for ``turn_s + hold_s`` (in milliseconds, split in parts of at most 32,767 ms, DJI's limit)
-and take photo (1).  Unused action slots are ``-1,0`` and unused intervals ``-1``, as Litchi
+and take photo (1); a photo taken on the move has no stay, and its waypoint the pass speed
+(Litchi's Straight Lines mode still halts at each waypoint for a moment to run the actions).  Unused action slots are ``-1,0`` and unused intervals ``-1``, as Litchi
 writes them.
 
 Altitude.  ``relative`` writes ``alt_rel_m`` with altitude mode 0 (above the take-off point's
@@ -139,7 +140,7 @@ def _rows(mission: Mission, sortie: SortieMission, frame: str) -> list[list]:
                 _num(pitch),
             ]
             + [value for slot in slots for value in slot]
-            + [mode, _num(mission.speed_mps), 0, 0, 0, 0, -1, -1]
+            + [mode, _num(item.speed_mps if math.isfinite(item.speed_mps) else mission.speed_mps), 0, 0, 0, 0, -1, -1]
         )
         previous_yaw = yaw
     return rows

@@ -27,9 +27,11 @@ Heights.  Only VOAR's ``relative`` frame can be written:
 Each photo waypoint carries one action group, triggered on ``reachPoint``, with ``rotateYaw``
 (the aircraft carries the camera's heading), ``gimbalRotate`` (absolute pitch), ``hover`` for
 ``turn_s + hold_s`` and ``takePhoto`` (file suffix ``photoNNN``, the camera's index in the
-network).  Transit corners have no actions and keep the previous heading and pitch.  The aircraft
-stops at every waypoint (``toPointAndStopWithDiscontinuityCurvature``: straight legs, as VOAR
-planned them), climbs to ``takeOffSecurityHeight`` (VOAR's take-off clearance) before the first
+network).  A photo taken on the move (``route.photos_on_the_move``) is passed through
+(``toPointAndPassWithContinuityCurvature`` on a straight leg) at its pass speed, with
+``gimbalRotate`` and ``takePhoto`` only.  Transit corners have no actions and keep the previous
+heading and pitch.  The aircraft stops at every other waypoint
+(``toPointAndStopWithDiscontinuityCurvature``: straight legs, as VOAR planned them), climbs to ``takeOffSecurityHeight`` (VOAR's take-off clearance) before the first
 one, goes home at the end, and goes home if the remote controller's signal is lost.
 """
 
@@ -251,14 +253,20 @@ def _placemark(
         _leaf(placemark, "height", item.alt_rel_m)
         _leaf(placemark, "useGlobalHeight", 0)
         _leaf(placemark, "useGlobalSpeed", 0)
-    _leaf(placemark, "waypointSpeed", float(mission.speed_mps))
+    speed = item.speed_mps if math.isfinite(item.speed_mps) else mission.speed_mps
+    _leaf(placemark, "waypointSpeed", float(round(speed, 2)))
     if not executable:
         _leaf(placemark, "useGlobalHeadingParam", 0)
     _waypoint_heading(placemark, yaw)
     if not executable:
         _leaf(placemark, "useGlobalTurnParam", 0)
     turn = _node(placemark, "waypointTurnParam")
-    _leaf(turn, "waypointTurnMode", "toPointAndStopWithDiscontinuityCurvature")
+    # A photo on the move is passed through on the straight line; every other waypoint stops.
+    _leaf(
+        turn,
+        "waypointTurnMode",
+        "toPointAndPassWithContinuityCurvature" if item.on_the_move else "toPointAndStopWithDiscontinuityCurvature",
+    )
     _leaf(turn, "waypointTurnDampingDist", 0)
     _leaf(placemark, "useStraightLine", 1)
     if not executable:
@@ -332,6 +340,10 @@ def _photo_actions(placemark: etree._Element, group_id: int, index: int, item: M
     if item.turn_s + item.hold_s <= 0.0:
         # WPML wants a positive hover time; with nothing to wait for there is no hover.
         del actions[2]
+    if item.on_the_move:
+        # Passed through: the heading turns smoothly along the leg (smoothTransition), so no
+        # rotateYaw, which would make the aircraft turn in place.
+        del actions[0]
     for action_id, (func, params) in enumerate(actions):
         action = _node(group, "action")
         _leaf(action, "actionId", action_id)
