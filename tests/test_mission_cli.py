@@ -24,7 +24,7 @@ FAST = [
     "--set",
     "network.photos=30",
     "--set",
-    "route.battery_min=4",
+    "route.battery_min=2.5",
     "--set",
     'network.pitch="nadir"',
 ]
