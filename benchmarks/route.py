@@ -23,12 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
+from voar.camera import get_camera
 from voar.config import load_job
 from voar.grid import standard_grid
 from voar.inputs import camera_for, grid_spec_for, site_for
 from voar.route.plan import plan_route
 
 DEMO = Path(__file__).parents[1] / "jobs" / "demo-mill.toml"
+#: The camera of the survey-scale routes (the scale benchmarks' survey drone).
+SURVEY_CAMERA = get_camera("dji-phantom-4-rtk")
 
 
 def optimised_network(job, site, camera):
@@ -123,7 +126,7 @@ def survey(photo_counts: list[int], dense_up_to: int) -> None:
                 continue
             spec = RouteSpec(dense_max_photos=n if kind == "dense" else 0)
             t0, c0 = time.perf_counter(), time.process_time()
-            route = plan_route(site, poses, spec, network)
+            route = plan_route(site, poses, spec, network, SURVEY_CAMERA)
             rows[n, kind] = (route, time.perf_counter() - t0, time.process_time() - c0)
     print(
         f"survey: {site.aoi_local.area / 1e6:.2f} km2, DSM relief {np.ptp(site.terrain.heights_m):.0f} m, photos 60 m above ground; "
@@ -145,7 +148,7 @@ def survey(photo_counts: list[int], dense_up_to: int) -> None:
     n = max(photo_counts)
     spec = load_job(DEMO).spec
     t0, c0 = time.perf_counter(), time.process_time()
-    plan_routes(site, survey_photos(site, n), survey_photos(site, n, agl_m=80.0), spec, {})
+    plan_routes(site, survey_photos(site, n), survey_photos(site, n, agl_m=80.0), spec, SURVEY_CAMERA, {})
     print(
         f"\nroute stage (plan_routes: {n} photos at 60 m and a grid of {n} at 80 m, the demo job's route settings): "
         f"{time.process_time() - c0:.2f}s CPU, {time.perf_counter() - t0:.2f}s wall"
@@ -172,10 +175,10 @@ def main() -> None:
     for solver in ("ortools", "thesis-ga"):
         spec = job.spec.route.model_copy(update={"solver": solver, "battery_min": 1000.0})  # one tour: compare orderings
         t0 = time.perf_counter()
-        route = plan_route(site, poses, spec, job.spec.network)
+        route = plan_route(site, poses, spec, job.spec.network, camera)
         rows[solver] = (route, time.perf_counter() - t0)
-    plan = plan_route(site, poses, job.spec.route, job.spec.network)
-    grid_plan = plan_route(site, grid.poses, job.spec.route, job.spec.network)
+    plan = plan_route(site, poses, job.spec.route, job.spec.network, camera)
+    grid_plan = plan_route(site, grid.poses, job.spec.route, job.spec.network, camera)
 
     ort, ga = rows["ortools"][0], rows["thesis-ga"][0]
     print(

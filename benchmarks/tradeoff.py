@@ -50,7 +50,7 @@ def estimate_errors(store: Path) -> dict:
     for name, base in SITES.items():
         job = load_job(DEMO, base)
         site, camera = site_for(job), camera_for(job)
-        estimate = flight_estimate_for(site, job.spec.route)
+        estimate = flight_estimate_for(site, job.spec.route, camera)
         problem = problem_for(site, camera, job.spec.network, job.spec.fitness.objective)
         rng = np.random.default_rng(0)
         networks = {}
@@ -73,7 +73,7 @@ def estimate_errors(store: Path) -> dict:
             networks[label] = result.poses
         errors = {}
         for label, poses in networks.items():
-            route = plan_route(site, poses, job.spec.route, job.spec.network)
+            route = plan_route(site, poses, job.spec.route, job.spec.network, camera)
             errors[label] = (estimate.of(poses) - route.time_s) / route.time_s
         out[name] = errors
         print(f"  ... estimate on {name} done", flush=True)
@@ -137,19 +137,19 @@ def main() -> None:
 
 def estimate_time_us() -> float:
     from voar.kernels.flight import flight_estimates_s
+    from voar.route.flight import FlightModel
 
     rng = np.random.default_rng(0)
     poses = np.zeros((40, 80, 5))
     poses[..., :2] = rng.uniform(0, 200, (40, 80, 2))
     poses[..., 2] = rng.uniform(10, 40, (40, 80))
     poses[..., 3] = rng.uniform(0, 360, (40, 80))
-    home, params = (
-        np.array([0.0, 0.0, 5.0]),
-        np.array([4.0, 2.5, 1.5, 60.0, 5.0, np.nan]),
-    )
-    flight_estimates_s(poses[:2], home, params, 10.0)
+    poses[..., 4] = rng.uniform(-90, -30, (40, 80))
+    v_pass = np.full((40, 80), 4.0)
+    home, params = np.array([0.0, 0.0, 5.0]), FlightModel(photos_on_the_move=True).params()
+    flight_estimates_s(poses[:2], v_pass[:2], home, params, 10.0)
     t0 = time.perf_counter()
-    flight_estimates_s(poses, home, params, 10.0)
+    flight_estimates_s(poses, v_pass, home, params, 10.0)
     return (time.perf_counter() - t0) / 40 * 1e6
 
 

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 from test_mission_formats import actions_of, on_camera, placemarks, read_kmz, read_litchi, wtext
-from test_mission_mavlink import rows_from_pymavlink
+from test_mission_mavlink import assert_same_rows, mavsdk_importer, rows_from_items, rows_from_mavsdk, rows_from_pymavlink  # noqa: F401 (a fixture)
 from test_route import X0, Y0, flat_site
 
 from voar.aircraft import AIRCRAFT
 from voar.camera import get_camera
 from voar.config import MissionSpec, NetworkSpec, RouteSpec
 from voar.mission.litchi import ACTION_STAY, write_litchi
-from voar.mission.mavlink import write_waypoints
+from voar.mission.mavlink import mission_items, write_waypoints
 from voar.mission.model import build_mission
 from voar.mission.wpml import write_wpml
 from voar.route.plan import plan_route
@@ -122,6 +122,17 @@ def test_mavlink_photos_on_the_move_fire_at_the_waypoint_without_delays(planned,
         k = waypoints[i]
         before = [r.command for r in rows[waypoints[i - 1] + 1 : k]]
         assert M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW in before and M.MAV_CMD_CONDITION_YAW in before
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_mavlink_photos_on_the_move_round_trip_through_mavsdk(planned, mavsdk_importer, autopilot, tmp_path):  # noqa: F811
+    mission = planned[3]
+    spec = MissionSpec(autopilot=autopilot)
+    (path,) = write_waypoints(mission, spec, tmp_path)
+    loaded = rows_from_mavsdk(mavsdk_importer[autopilot].import_mission_planner_mission(str(path)).mission_items)
+    ours = rows_from_items(mission_items(mission, mission.sorties[0], spec))
+    assert_same_rows(loaded[1:] if autopilot == "ardupilot" else loaded, ours)  # MAVSDK adds home in front for ArduPilot
+    assert any(r.command == M.MAV_CMD_DO_CHANGE_SPEED for r in loaded)
 
 
 def test_wpml_passes_through_photos_on_the_move_by_djis_rules(planned, tmp_path):

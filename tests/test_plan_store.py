@@ -18,7 +18,7 @@ def planned(tmp_path_factory):
 
     store = tmp_path_factory.mktemp("planned") / "store"
     code, out, err = run_cli_module(
-        ["plan", DEMO, "--quiet", "--json", *FAST, "--set", f'store.path="{store}"', "--set", "route.battery_min=4"]
+        ["plan", DEMO, "--quiet", "--json", *FAST, "--set", f'store.path="{store}"', "--set", "route.battery_min=2.5"]
     )
     assert code == 0, err
     return store, json.loads(out)
@@ -27,7 +27,7 @@ def planned(tmp_path_factory):
 def test_plan_routes_into_sorties_and_records_the_run(planned, cli):
     store, summary = planned
     route = summary["route"]
-    assert route["sorties"] >= 2  # 4-minute batteries cannot fly 30 photos at once
+    assert route["sorties"] >= 2  # 2.5-minute batteries cannot fly 30 photos at once
     assert route["min_clearance_m"] >= 5.0 - 1e-6
     assert route["flight_time_s"] > 0 and summary["grid"]["route"]["flight_time_s"] > 0
     run_dir = Path(summary["run_dir"])

@@ -312,6 +312,8 @@ class RouteSpec(_Section):
 
     @model_validator(mode="after")
     def _one_battery(self) -> RouteSpec:
+        if "battery_min" not in self.model_fields_set and not self.aircraft:
+            return self  # the job checks it again once the aircraft has set the battery
         usable = self.battery_min * (1.0 - self.reserve_pct / 100.0)
         if self.max_flight_min is not None and self.max_flight_min > usable + 1e-9:
             raise ValueError(
@@ -470,7 +472,7 @@ class JobSpec(_Section):
         if not update:
             return self
         resolved = route.model_copy(update=update)
-        RouteSpec.model_validate(resolved.model_dump())  # the battery's checks, on the values the aircraft set
+        resolved = RouteSpec.model_validate(resolved.model_dump())  # the battery's checks, on the values the aircraft set
         return self.model_copy(update={"route": resolved})
 
     @model_validator(mode="after")
