@@ -86,9 +86,9 @@ class FlightModel:
         d = np.hypot(b[..., 0] - a[..., 0], b[..., 1] - a[..., 1])
         dz = b[..., 2] - a[..., 2]
         shape = np.broadcast_shapes(d.shape, np.shape(v0), np.shape(v1))
-        flat = [np.ascontiguousarray(np.broadcast_to(x, shape), dtype=np.float64).ravel() for x in (d, dz, v0, v1)]
-        vmax = np.full(flat[0].shape, self.speed_mps)
-        return kernel.legs_s(*flat, vmax, self.params()).reshape(shape)
+        d_, dz_, v0_, v1_ = (_flat(x, shape) for x in (d, dz, v0, v1))
+        vmax = np.full(d_.shape, self.speed_mps)
+        return kernel.legs_s(d_, dz_, v0_, v1_, vmax, self.params()).reshape(shape)
 
     def lifted_s(self, a: np.ndarray, b: np.ndarray, z_safe: np.ndarray) -> np.ndarray:
         """Climb to ``z_safe`` over a, traverse level, descend to b (stopped at both corners)."""
@@ -102,9 +102,9 @@ class FlightModel:
 
     def turn_s(self, yaw0: npt.ArrayLike, yaw1: npt.ArrayLike, pitch0: npt.ArrayLike, pitch1: npt.ArrayLike) -> np.ndarray:
         """Heading and gimbal turn between poses (NaN heading: the longest turn), seconds."""
-        arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (yaw0, yaw1, pitch0, pitch1)))
-        flat = [np.ascontiguousarray(x).ravel() for x in arrays]
-        return kernel.turns_s(*flat, self.params()).reshape(arrays[0].shape)
+        shape = np.broadcast_shapes(*(np.shape(x) for x in (yaw0, yaw1, pitch0, pitch1)))
+        y0, y1, p0, p1 = (_flat(x, shape) for x in (yaw0, yaw1, pitch0, pitch1))
+        return kernel.turns_s(y0, y1, p0, p1, self.params()).reshape(shape)
 
     def photo_arcs(
         self, a: np.ndarray, b: np.ndarray, v_from: npt.ArrayLike, v_to: npt.ArrayLike, turn: npt.ArrayLike
@@ -113,9 +113,14 @@ class FlightModel:
         d = np.hypot(b[..., 0] - a[..., 0], b[..., 1] - a[..., 1])
         dz = b[..., 2] - a[..., 2]
         shape = np.broadcast_shapes(d.shape, np.shape(v_from), np.shape(v_to), np.shape(turn))
-        flat = [np.ascontiguousarray(np.broadcast_to(x, shape), dtype=np.float64).ravel() for x in (d, dz, v_from, v_to, turn)]
-        leg, there, stops = kernel.photo_arcs_s(*flat, self.params())
+        d_, dz_, v0_, v1_, turn_ = (_flat(x, shape) for x in (d, dz, v_from, v_to, turn))
+        leg, there, stops = kernel.photo_arcs_s(d_, dz_, v0_, v1_, turn_, self.params())
         return leg.reshape(shape), there.reshape(shape), stops.reshape(shape)
+
+
+def _flat(x: npt.ArrayLike, shape: tuple[int, ...]) -> npt.NDArray[np.float64]:
+    """``x`` broadcast to ``shape`` as a contiguous flat float64 array (the kernels' input)."""
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), shape)).ravel()
 
 
 def turn_deg(yaw_from_deg: npt.ArrayLike, yaw_to_deg: npt.ArrayLike) -> npt.NDArray[np.float64]:
