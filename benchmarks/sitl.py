@@ -97,21 +97,26 @@ def start_sitl(binary: Path, defaults: Path, params: dict, mission: Mission, spe
     return subprocess.Popen(cmd, cwd=work, stdout=log, stderr=subprocess.STDOUT)
 
 
+#: Parameters read only at boot, so stored in the EEPROM before the flight's boot: the file
+#: storage for long missions (the simulated board's own holds about 130 items), the camera
+#: trigger and the gimbal.
+BOOT_PARAMS = {"BRD_SD_MISSION": 64, "CAM1_TYPE": 1, "MNT1_TYPE": 1}
+
+
 def with_mission_storage(binary: Path, defaults: Path, mission: Mission, speedup: float, work: Path) -> None:
-    """Boot SITL twice before the flight: the simulated board's own storage holds about 130
-    mission items, and the file storage ``BRD_SD_MISSION`` adds is attached only at a boot that
-    finds the parameter stored (the first boot stores it) and takes missions only at a boot that
-    finds its file (the second boot writes it)."""
+    """Boot SITL twice before the flight: the first boot stores ``BOOT_PARAMS``, the second
+    finds ``BRD_SD_MISSION`` stored and writes the storage file, which the flight's boot finds."""
     for boot in range(2):
         proc = start_sitl(binary, defaults, {}, mission, speedup, work)
         try:
             link = connect(CONTROL)
             if boot == 0:
-                link.mav.param_set_send(
-                    link.target_system, link.target_component, b"BRD_SD_MISSION", 64, mavutil.mavlink.MAV_PARAM_TYPE_INT16
-                )
-                if link.recv_match(type="PARAM_VALUE", blocking=True, timeout=10) is None:
-                    raise SystemExit("SITL did not take BRD_SD_MISSION")
+                for name, value in BOOT_PARAMS.items():
+                    link.mav.param_set_send(
+                        link.target_system, link.target_component, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_INT16
+                    )
+                    if link.recv_match(type="PARAM_VALUE", blocking=True, timeout=10) is None:
+                        raise SystemExit(f"SITL did not take {name}")
             time.sleep(3.0)  # the parameter, then the storage file, are written
             link.close()
         finally:
@@ -133,6 +138,16 @@ def connect(address: str, timeout_s: float = 60.0):
         if time.monotonic() > deadline:
             raise SystemExit(f"no heartbeat from SITL at {address}")
         time.sleep(1.0)
+
+
+def armed(link, wait_s: float = 4.0) -> bool:
+    """Whether the vehicle's heartbeats say it is armed, within ``wait_s``."""
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end:
+        beat = link.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+        if beat is not None and beat.get_srcComponent() == 1 and beat.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+            return True
+    return False
 
 
 def command(link, cmd: int, *params: float) -> None:
@@ -157,22 +172,19 @@ def fly_sortie(binary, defaults, mission: Mission, route: dict, index: int, spee
             stream(link, msg_id, hz)
         time.sleep(5.0)  # the mission library attaches its file storage after the first heartbeats
         upload_sortie(mission, MissionSpec(), index, UPLOAD, heartbeat_timeout_s=60)
-        # Ready to arm once the EKF has GPS: try until the vehicle accepts.
+        # Ready to arm once the EKF has GPS: try until the vehicle accepts, then straight to AUTO
+        # (GUIDED disarms an aircraft that does not take off within seconds).
         deadline = time.monotonic() + 180.0
-        while True:
-            link.set_mode("GUIDED")
-            command(link, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            ack = link.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
-            if ack is not None and ack.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
-                break
+        while not armed(link):
             if time.monotonic() > deadline:
                 raise SystemExit("SITL would not arm")
-            time.sleep(2.0)
+            link.set_mode("GUIDED")
+            command(link, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         link.set_mode("AUTO")
         command(link, mavutil.mavlink.MAV_CMD_MISSION_START, 0, 0)
         planned_s = mission.sortie(index).time_s
         t_air = t_ground = None
-        shots, pitch, boot_ms = [], math.nan, 0
+        shots, pitch, boot_ms, reached = [], math.nan, 0, {}
         wall_limit = time.monotonic() + STUCK_FACTOR * planned_s / speedup + 120.0
         while time.monotonic() < wall_limit:
             msg = link.recv_match(blocking=True, timeout=5)
@@ -186,6 +198,8 @@ def fly_sortie(binary, defaults, mission: Mission, route: dict, index: int, spee
                     t_air = boot_ms / 1000.0
                 if msg.landed_state == mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND and t_air is not None and t_ground is None:
                     t_ground = boot_ms / 1000.0
+            elif kind == "MISSION_ITEM_REACHED":
+                reached.setdefault(msg.seq, boot_ms / 1000.0)
             elif kind == "MOUNT_STATUS":
                 pitch = msg.pointing_a / 100.0
             elif kind == "CAMERA_FEEDBACK":
@@ -193,7 +207,7 @@ def fly_sortie(binary, defaults, mission: Mission, route: dict, index: int, spee
             elif kind == "HEARTBEAT" and t_ground is not None and not msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
                 break
         airborne = None if t_air is None or t_ground is None else t_ground - t_air
-        return {"sortie": index, "planned_s": planned_s, "airborne_s": airborne, "shots": shots}
+        return {"sortie": index, "planned_s": planned_s, "airborne_s": airborne, "t_air": t_air, "reached": reached, "shots": shots}
     finally:
         proc.terminate()
         try:

@@ -40,6 +40,7 @@ def random_params(rng, home_yaw, on_the_move=True):
         hold_s=rng.uniform(0, 4),
         photo_interval_s=rng.uniform(0.5, 3),
         photos_on_the_move=on_the_move,
+        pass_speed_max_mps=rng.uniform(2, 6) if rng.uniform() < 0.5 else None,
     )
     return model.params(home_yaw)
 

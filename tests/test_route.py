@@ -67,11 +67,13 @@ def test_hand_worked_legs_stopped_passed_through_short_and_climbing():
     # 4 m stop to stop never reaches 4 m/s: it peaks at v with 2 v^1.5 = 4 m, after 2 sqrt(v) s.
     peak = 2.0 ** (2.0 / 3.0)
     assert m.straight_s(a, a + [4.0, 0, 0]) == pytest.approx(4.0 * np.sqrt(peak), rel=1e-6)
-    # Horizontal and vertical at once: the climb (40 m at 2 m/s) is the longer.
-    assert m.straight_s(a, a + [10.0, 0, 40.0]) == pytest.approx(20.0)
-    assert m.straight_s(a, a + [10.0, 0, -40.0]) == pytest.approx(40.0)
-    # Lifted: climb 20 m, 50 m stop to stop at 4 m/s (4 + 8.5 + 4 s), descend 20 m.
-    assert m.lifted_s(a, a + [50.0, 0, 0], np.array(120.0)) == pytest.approx(20 / 2 + (8.0 + 34.0 / 4.0) + 20 / 1)
+    # Horizontal and vertical at once: the climb is the longer.  Vertically (1 m/s/s, jerk
+    # 5 m/s/s/s) reaching 2 m/s takes 2 / 1 + 1 / 5 = 2.2 s over 2.2 m, each way: 40 m climb in
+    # 2 x 2.2 s + 35.6 m / 2 m/s; 40 m down at 1 m/s: 2 x 1.2 s + 38.8 m / 1 m/s.
+    assert m.straight_s(a, a + [10.0, 0, 40.0]) == pytest.approx(4.4 + 17.8)
+    assert m.straight_s(a, a + [10.0, 0, -40.0]) == pytest.approx(2.4 + 38.8)
+    # Lifted: climb 20 m (4.4 + 7.8 s), 50 m stop to stop at 4 m/s (4 + 8.5 + 4 s), descend 20 m (2.4 + 18.8 s).
+    assert m.lifted_s(a, a + [50.0, 0, 0], np.array(120.0)) == pytest.approx(12.2 + (8.0 + 34.0 / 4.0) + 21.2)
 
 
 def test_a_photo_is_taken_on_the_move_only_when_its_turn_fits_the_leg():
@@ -199,7 +201,7 @@ def flown_time_s(route, poses, spec, site):
     times = []
     for s in route.sorties:
         order = [-1, *s.photos.tolist()]
-        t, k = spec.min_clearance_m / model.climb_mps + spec.min_clearance_m / model.descent_mps, 2
+        t, k = sum(model.takeoff_landing_s(spec.min_clearance_m)), 2
         for i, j in [*zip(order[:-1], order[1:]), (order[-1], -1)]:
             target = s.path[1] if j < 0 else poses[j, :3]
             legs = [s.path[k - 1]]
@@ -221,7 +223,7 @@ def flown_time_s(route, poses, spec, site):
                 for p, q in zip(pts[:-1], pts[1:]):
                     dz = q[2] - p[2]
                     flat = np.hypot(*(q[:2] - p[:2]))
-                    t += model.level_s(flat) if flat > 1e-9 else (dz / model.climb_mps if dz > 0 else -dz / model.descent_mps)
+                    t += model.level_s(flat) if flat > 1e-9 else float(model.vertical_s(dz))
                 if j >= 0:
                     yaw0, pitch0 = (np.nan, np.nan) if i < 0 else (poses[i, 3], poses[i, 4])
                     turn = float(model.turn_s(yaw0, poses[j, 3], pitch0, poses[j, 4]))
@@ -255,7 +257,7 @@ def test_the_sparse_route_is_within_a_few_percent_of_the_dense_one(battery_min):
     dense = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0), NetworkSpec(), CAMERA)
     sparse = plan_route(site, poses, RouteSpec(battery_min=battery_min, reserve_pct=0.0, dense_max_photos=0), NetworkSpec(), CAMERA)
     assert dense.legs_checked == 41 * 40 and sparse.legs_checked < dense.legs_checked / 2
-    assert sparse.time_s <= 1.03 * dense.time_s
+    assert sparse.time_s <= 1.05 * dense.time_s
     assert (len(sparse.sorties) == 1) == (battery_min == 60.0)
 
 

@@ -263,6 +263,12 @@ class RouteSpec(_Section):
     #: and WPNAV_JERK), m/s/s and m/s/s/s.
     accel_mps2: float = Field(default=2.5, gt=0, le=20)
     jerk_mps3: float = Field(default=1.0, gt=0, le=50)
+    #: Vertical acceleration and jerk (ArduPilot's WPNAV_ACCEL_Z and PSC_JERK_Z): every leg's
+    #: climb or descent starts and ends level.
+    accel_z_mps2: float = Field(default=1.0, gt=0, le=20)
+    jerk_z_mps3: float = Field(default=5.0, gt=0, le=50)
+    #: Speed of the last metres down to the ground at home (ArduPilot's LAND_SPEED), m/s.
+    land_speed_mps: float = Field(default=0.5, gt=0, le=10)
     #: Gimbal settle after a turn, before a photo, seconds.
     settle_s: float = Field(default=1.0, ge=0)
     #: Time held still at a stopped photo while the exposure completes, seconds.
@@ -276,6 +282,11 @@ class RouteSpec(_Section):
     #: its GSD: the speed through it is at most blur_px * GSD / exposure_s.
     exposure_s: float = Field(default=0.002, gt=0, le=1)
     blur_px: float = Field(default=0.5, gt=0, le=10)
+    #: The fastest the autopilot passes a photo's waypoint without stopping, m/s.  ArduPilot
+    #: blends one leg into the next within WPNAV_RADIUS at its cornering acceleration, so it
+    #: passes waypoints at about sqrt(WPNAV_ACCEL_C x WPNAV_RADIUS), 3.2 m/s at its defaults;
+    #: DJI's pass-through waypoints keep the speed (unset: no limit but cruise and blur).
+    pass_speed_max_mps: float | None = Field(default=None, gt=0, le=40)
     #: The aircraft profile the unset values came from ("" when the camera has none).
     aircraft: str = ""
     home: list[float] | None = None

@@ -27,8 +27,10 @@ MAX_PASSES = 50
 
 
 #: Layout of the ``params`` array the kernels take (``FlightModel.params``).
-SPEED, CLIMB, DESCENT, YAW_RATE, GIMBAL_RATE, ACCEL, JERK, SETTLE, HOLD, INTERVAL, ON_THE_MOVE, HOME_YAW = range(12)
-N_PARAMS = 12
+SPEED, CLIMB, DESCENT, YAW_RATE, GIMBAL_RATE, ACCEL, JERK, SETTLE, HOLD, INTERVAL, ON_THE_MOVE, HOME_YAW, ACCEL_Z, JERK_Z, PASS_MAX = range(
+    15
+)
+N_PARAMS = 15
 
 
 @jit
@@ -77,10 +79,20 @@ def horizontal_s(d: float, v0: float, v1: float, vmax: float, accel: float, jerk
 @jit
 def leg_s(d: float, dz: float, v0: float, v1: float, vmax: float, params: npt.NDArray[np.float64]) -> float:
     """A straight leg: ``d`` metres horizontally and ``dz`` vertically flown together, each
-    within its own limits, entering at ``v0`` and leaving at ``v1``, no faster than ``vmax``."""
+    within its own limits, entering at ``v0`` and leaving at ``v1``, no faster than ``vmax``.
+
+    Vertically every leg starts and ends level: the climb or descent speeds up and slows down
+    along its own S-curve (``route.accel_z_mps2``, ``route.jerk_z_mps3``), since the height
+    between photos that follow the terrain goes up and down."""
     horizontal = horizontal_s(d, v0, v1, vmax, params[ACCEL], params[JERK])
-    vertical = dz / params[CLIMB] if dz >= 0.0 else -dz / params[DESCENT]
-    return max(horizontal, vertical)
+    return max(horizontal, vertical_s(dz, params))
+
+
+@jit
+def vertical_s(dz: float, params: npt.NDArray[np.float64]) -> float:
+    """Seconds to climb (``dz`` > 0) or descend from level flight to level flight."""
+    rate = params[CLIMB] if dz >= 0.0 else params[DESCENT]
+    return horizontal_s(abs(dz), 0.0, 0.0, rate, params[ACCEL_Z], params[JERK_Z])
 
 
 @jit
@@ -99,21 +111,30 @@ def turn_s(yaw0: float, yaw1: float, pitch0: float, pitch1: float, params: npt.N
 def photo_arc_s(d: float, dz: float, v_from: float, v_to: float, turn: float, params: npt.NDArray[np.float64]) -> tuple[float, float, bool]:
     """The leg to a photo and the time spent there: (leg seconds, seconds at the photo, stops).
 
-    ``v_from`` is the speed the aircraft leaves the previous node at (0 at home, that photo's
-    pass speed otherwise), ``v_to`` the speed a photo on the move is passed at.  With
-    ``route.photos_on_the_move`` the photo is taken without stopping when there is no turn, or
-    the turn and the gimbal's settle fit in the leg flown at ``v_to``: then the leg is flown at
-    that speed and the photo only waits for the camera's interval.  Otherwise the aircraft flies
-    the leg at cruise speed and stops: it brakes to the photo, turns, settles and holds, and
-    regains ``v_to`` after it (half a speed change lost, charged here).
+    ``v_from`` is the speed the aircraft leaves the previous node at (0 at home, ``exit_s``
+    of the previous photo otherwise), ``v_to`` the photo's pass speed: the fastest its blur
+    allows, at most cruise.  With ``route.photos_on_the_move`` the photo is taken without
+    stopping when there is no turn, or the turn and the gimbal's settle fit in the leg: the leg
+    is flown at up to ``v_to``, the photo passed at ``v_to`` or the autopilot's slower waypoint
+    speed (``PASS_MAX``), and the photo only waits for the camera's interval.  Otherwise the
+    aircraft flies the leg at cruise speed and stops: it brakes to the photo, turns, settles and
+    holds, and regains its exit speed after it (half a speed change lost, charged here).
     """
+    at = exit_s(v_to, params)
     if params[ON_THE_MOVE] > 0.0 and v_to > 0.0:
-        moving = leg_s(d, dz, v_from, v_to, v_to, params)
+        moving = leg_s(d, dz, v_from, at, v_to, params)
         if turn <= 0.0 or turn + params[SETTLE] <= moving:
             return moving, max(params[INTERVAL] - moving, 0.0), False
     leg = leg_s(d, dz, v_from, 0.0, params[SPEED], params)
-    there = 0.5 * ramp_s(v_to, params[ACCEL], params[JERK]) + turn + params[SETTLE] + params[HOLD]
+    there = 0.5 * ramp_s(at, params[ACCEL], params[JERK]) + turn + params[SETTLE] + params[HOLD]
     return leg, there, True
+
+
+@jit
+def exit_s(v_pass: float, params: npt.NDArray[np.float64]) -> float:
+    """The speed a photo on the move is passed at, and the next leg starts from: its pass
+    speed, or the autopilot's waypoint speed where that is slower."""
+    return min(v_pass, params[PASS_MAX])
 
 
 @jit
@@ -142,6 +163,10 @@ def leg_costs(
     for i in range(n):
         x[i + 1], y[i + 1], z[i + 1] = pos[i, 0], pos[i, 1], pos[i, 2]
         h[i + 1], p[i + 1], v[i + 1] = yaw[i], pitch[i], v_pass[i]
+    out = np.empty(m)  # the speed each node is left at
+    out[0] = 0.0
+    for i in range(n):
+        out[i + 1] = exit_s(v_pass[i], params)
     cost = np.zeros((m, m))
     for i in range(m):
         for j in range(m):
@@ -149,9 +174,9 @@ def leg_costs(
                 continue
             d = math.sqrt((x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2)
             if j == 0:
-                cost[i, j] = leg_s(d, z[j] - z[i], v[i], 0.0, params[SPEED], params)
+                cost[i, j] = leg_s(d, z[j] - z[i], out[i], 0.0, params[SPEED], params)
             else:
-                leg, there, _ = photo_arc_s(d, z[j] - z[i], v[i], v[j], turn_s(h[i], h[j], p[i], p[j], params), params)
+                leg, there, _ = photo_arc_s(d, z[j] - z[i], out[i], v[j], turn_s(h[i], h[j], p[i], p[j], params), params)
                 cost[i, j] = leg + there
     return cost
 

@@ -712,12 +712,14 @@ def flight_estimate_s(
     heading = np.concatenate([[p[k.HOME_YAW]], yaw])
     tilt = np.concatenate([[np.nan], np.asarray(pitch, float)])
     speed = np.concatenate([[0.0], np.asarray(v_pass, float)])
+    leave = np.minimum(speed, p[k.PASS_MAX])  # a photo on the move is passed, and left, no faster
     m = len(nodes)
 
     def leg(i: int, j: int, v0: float, v1: float, vmax: float) -> float:
         d = math.hypot(nodes[j, 0] - nodes[i, 0], nodes[j, 1] - nodes[i, 1])
         dz = nodes[j, 2] - nodes[i, 2]
-        vertical = dz / p[k.CLIMB] if dz >= 0 else -dz / p[k.DESCENT]
+        rate = p[k.CLIMB] if dz >= 0 else p[k.DESCENT]
+        vertical = _horizontal_s(abs(dz), 0.0, 0.0, rate, p[k.ACCEL_Z], p[k.JERK_Z])
         return max(_horizontal_s(d, v0, v1, vmax, accel, jerk), vertical)
 
     cost = np.zeros((m, m))
@@ -726,18 +728,18 @@ def flight_estimate_s(
             if i == j:
                 continue
             if j == 0:
-                cost[i, j] = leg(i, j, speed[i], 0.0, p[k.SPEED])
+                cost[i, j] = leg(i, j, leave[i], 0.0, p[k.SPEED])
                 continue
             yaw_turn = 180.0 if math.isnan(heading[i]) else abs((heading[j] - heading[i] + 180.0) % 360.0 - 180.0)
             pitch_turn = 0.0 if math.isnan(tilt[i]) else abs(tilt[j] - tilt[i])
             turn = max(yaw_turn / p[k.YAW_RATE], pitch_turn / p[k.GIMBAL_RATE])
             on_the_move = p[k.ON_THE_MOVE] > 0 and speed[j] > 0
-            moving = leg(i, j, speed[i], speed[j], speed[j]) if on_the_move else math.inf
+            moving = leg(i, j, leave[i], leave[j], speed[j]) if on_the_move else math.inf
             if on_the_move and (turn <= 0 or turn + p[k.SETTLE] <= moving):
                 cost[i, j] = max(moving, p[k.INTERVAL])
             else:
-                stop = 0.5 * _ramp_s(speed[j], accel, jerk) + turn + p[k.SETTLE] + p[k.HOLD]
-                cost[i, j] = leg(i, j, speed[i], 0.0, p[k.SPEED]) + stop
+                stop = 0.5 * _ramp_s(leave[j], accel, jerk) + turn + p[k.SETTLE] + p[k.HOLD]
+                cost[i, j] = leg(i, j, leave[i], 0.0, p[k.SPEED]) + stop
     tour = [0]
     left = set(range(1, m))
     while left:

@@ -58,6 +58,6 @@ def flight_estimate_for(site: Site, route_spec: RouteSpec, camera: Camera) -> Fl
         home=np.array([home[0], home[1], home[2] + clearance]),
         model=model,
         params=model.params(heading),
-        fixed_s=clearance / model.climb_mps + clearance / model.descent_mps,
+        fixed_s=sum(model.takeoff_landing_s(clearance)),
         terrain=site.terrain,
     )

@@ -26,6 +26,7 @@ to the waypoint; its time is the sum of the three parts.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -50,12 +51,17 @@ class FlightModel:
     gimbal_rate_dps: float = 30.0
     accel_mps2: float = 2.5
     jerk_mps3: float = 1.0
+    accel_z_mps2: float = 1.0
+    jerk_z_mps3: float = 5.0
+    #: The last metres down to the ground at home (ArduPilot's LAND_SPEED), m/s.
+    land_speed_mps: float = 0.5
     settle_s: float = 1.0
     hold_s: float = 4.0
     photos_on_the_move: bool = False
     photo_interval_s: float = 2.0
     exposure_s: float = 0.002
     blur_px: float = 0.5
+    pass_speed_max_mps: float | None = None
     #: Metres of GSD per metre of distance: the camera's pixel pitch over its focal length.
     gsd_per_m: float = 0.0
 
@@ -73,13 +79,22 @@ class FlightModel:
         p[kernel.SETTLE], p[kernel.HOLD], p[kernel.INTERVAL] = self.settle_s, self.hold_s, self.photo_interval_s
         p[kernel.ON_THE_MOVE] = 1.0 if self.photos_on_the_move else 0.0
         p[kernel.HOME_YAW] = home_yaw_deg
+        p[kernel.ACCEL_Z], p[kernel.JERK_Z] = self.accel_z_mps2, self.jerk_z_mps3
+        p[kernel.PASS_MAX] = np.inf if self.pass_speed_max_mps is None else self.pass_speed_max_mps
         return p
 
     def pass_speed(self, agl_m: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """Speed (m/s) a photo on the move is passed at, ``agl_m`` above the ground: cruise, or
-        slower where the exposure would smear more than ``blur_px`` of the GSD there."""
+        """The fastest (m/s) a photo on the move may be passed, ``agl_m`` above the ground:
+        cruise, or slower where the exposure would smear more than ``blur_px`` of the GSD there
+        (the legs to it are flown no faster; the autopilot may pass its waypoint slower,
+        ``exit_speed``)."""
         gsd = self.gsd_per_m * np.maximum(np.asarray(agl_m, dtype=np.float64), 0.0)
         return np.minimum(self.speed_mps, self.blur_px * gsd / self.exposure_s)
+
+    def exit_speed(self, v_pass: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """The speed a photo on the move is passed at and left at (``exit_s``)."""
+        cap = np.inf if self.pass_speed_max_mps is None else self.pass_speed_max_mps
+        return np.minimum(np.asarray(v_pass, dtype=np.float64), cap)
 
     def straight_s(self, a: np.ndarray, b: np.ndarray, v0: npt.ArrayLike = 0.0, v1: npt.ArrayLike = 0.0) -> np.ndarray:
         """Time of straight legs a -> b (..., 3) at cruise speed, entering at ``v0`` and leaving at ``v1``."""
@@ -94,7 +109,20 @@ class FlightModel:
         """Climb to ``z_safe`` over a, traverse level, descend to b (stopped at both corners)."""
         level_a = np.concatenate([a[..., :2], np.asarray(z_safe)[..., None]], axis=-1)
         level_b = np.concatenate([b[..., :2], np.asarray(z_safe)[..., None]], axis=-1)
-        return (z_safe - a[..., 2]) / self.climb_mps + self.straight_s(level_a, level_b) + (z_safe - b[..., 2]) / self.descent_mps
+        return self.vertical_s(z_safe - a[..., 2]) + self.straight_s(level_a, level_b) + self.vertical_s(b[..., 2] - z_safe)
+
+    def vertical_s(self, dz: npt.ArrayLike) -> np.ndarray:
+        """A vertical move of ``dz`` metres (up > 0) from a hover to a hover."""
+        dz = np.asarray(dz, dtype=np.float64)
+        zero = np.zeros(dz.shape)
+        return self.straight_s(np.stack([zero, zero, zero], axis=-1), np.stack([zero, zero, dz], axis=-1))
+
+    def takeoff_landing_s(self, clearance_m: float) -> tuple[float, float]:
+        """Seconds of the vertical take-off to ``clearance_m`` and of the landing from it, the
+        last of it at ``land_speed_mps``."""
+        up = float(self.vertical_s(clearance_m))
+        land = dataclasses.replace(self, descent_mps=min(self.descent_mps, self.land_speed_mps))
+        return up, float(land.vertical_s(-clearance_m))
 
     def level_s(self, distance_m: float) -> float:
         """A level leg of ``distance_m`` from a stop to a stop."""

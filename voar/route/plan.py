@@ -151,8 +151,7 @@ def plan_route(
     lift_z, via = legs.lift_z, legs.via
     # From home the aircraft turns from its take-off heading (the longest turn if not known).
     turn = model.turn_s(yaw[:, None], yaw[None, :], pitch[:, None], pitch[None, :])
-    takeoff_s = clearance / model.climb_mps
-    landing_s = clearance / model.descent_mps
+    takeoff_s, landing_s = model.takeoff_landing_s(clearance)
     arcs = legs.arcs(turn)
     cost = _costs(arcs, takeoff_s, landing_s)
 
@@ -257,7 +256,7 @@ class _Legs:
         self.over_agl_m = over_agl_m
         # Stop to stop at cruise speed: what a lifted or detoured leg starts from, and a lower
         # bound on none of the photo arcs (those are recomputed in ``arcs``).
-        self.travel = model.straight_s(nodes[:, None, :], nodes[None, :, :], speed[:, None], 0.0)
+        self.travel = model.straight_s(nodes[:, None, :], nodes[None, :, :], model.exit_speed(speed)[:, None], 0.0)
         np.fill_diagonal(self.travel, 0.0)
         self.lift_z = np.full((n, n), np.nan)
         self.lifted = np.zeros((n, n), dtype=bool)
@@ -272,7 +271,7 @@ class _Legs:
         a, b = self.nodes[i], self.nodes[j]
         step = site.terrain.cell_m
         min_clear, max_ground, _ = leg_clearance(site.terrain, a, b, step)
-        straight = model.straight_s(a, b, self.speed[i], 0.0)
+        straight = model.straight_s(a, b, self.model.exit_speed(self.speed[i]), 0.0)
         z_safe = np.maximum(max_ground + clearance, np.maximum(a[:, 2], b[:, 2]))
         lifted = min_clear < clearance - 1e-9
         unknown_clear, unknown_top = unknown_clearance(site.terrain, a, b, step)
@@ -314,10 +313,11 @@ class _Arcs:
 
 def _legs_arcs(legs: _Legs, turn: npt.NDArray[np.float64]) -> _Arcs:
     model, nodes, v = legs.model, legs.nodes, legs.speed
-    leg, there, stops = model.photo_arcs(nodes[:, None, :], nodes[None, :, :], v[:, None], v[None, :], turn)
+    leave = model.exit_speed(v)
+    leg, there, stops = model.photo_arcs(nodes[:, None, :], nodes[None, :, :], leave[:, None], v[None, :], turn)
     # A lifted or detoured leg ends in a vertical descent: the photo after it is a stop.
     bent = np.isfinite(legs.lift_z)
-    stop_there = 0.5 * _ramp(model, v)[None, :] + turn + model.settle_s + model.hold_s
+    stop_there = 0.5 * _ramp(model, leave)[None, :] + turn + model.settle_s + model.hold_s
     leg = np.where(bent, legs.travel, leg)
     there = np.where(bent, stop_there, there)
     stops = stops | bent
@@ -468,7 +468,7 @@ def _detour_legs(
         if np.isfinite(lift_z[i, j]):
             z = max(z, float(lift_z[i, j]))
         horizontal = model.level_s(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()))
-        travel[i, j] = (z - nodes[i, 2]) / model.climb_mps + horizontal + (z - nodes[j, 2]) / model.descent_mps
+        travel[i, j] = float(model.vertical_s(z - nodes[i, 2])) + horizontal + float(model.vertical_s(nodes[j, 2] - z))
         lift_z[i, j] = z
         via[(i, j)] = np.column_stack([corners, np.full(len(corners), z)])
     return via
@@ -536,8 +536,9 @@ def check_reachable(
     corners = np.array([[x, y] for x in (xmin, xmax) for y in (ymin, ymax)])
     top = min(network_spec.max_agl_m, network_spec.ceiling_agl_m)
     corners = np.column_stack([corners, site.terrain.height_at(corners[:, 0], corners[:, 1]) + top])
-    there = model.straight_s(home[None, :], corners) + route_spec.min_clearance_m / model.climb_mps
-    back = model.straight_s(corners, home[None, :]) + route_spec.min_clearance_m / model.descent_mps
+    up, down = model.takeoff_landing_s(route_spec.min_clearance_m)
+    there = model.straight_s(home[None, :], corners) + up
+    back = model.straight_s(corners, home[None, :]) + down
     needed = there + back + model.hold_s + model.settle_s
     battery_s = route_spec.battery_min * 60.0 * (1.0 - route_spec.reserve_pct / 100.0)
     if needed.max() > battery_s:
