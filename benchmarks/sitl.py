@@ -20,11 +20,11 @@ pose at the shutter against the plan.
 3. the vehicle is armed in GUIDED, switched to AUTO and the mission started; the flight is
    followed on MAVLink until it lands and disarms.
 
-Airborne time: from the first report of the vehicle in the air (``EXTENDED_SYS_STATE``) to the
-first on the ground after it, in the simulator's clock (``time_boot_ms``), so the speedup does
-not change it.  Photos: each ``CAMERA_FEEDBACK`` (the vehicle's position and heading at the
-shutter) against the planned photo in order, the gimbal's pitch from the latest
-``MOUNT_STATUS`` before it.  Traffic stays on 127.0.0.1.
+Airborne time: from the flight log's take-off event to its landing-complete event, in the
+simulator's clock, so the speedup does not change it (the telemetry's ``EXTENDED_SYS_STATE``
+gives a second reading).  Photos: each logged ``CAM`` (the vehicle's position and heading at the
+shutter) against the planned photo in order, the gimbal's pitch from the last ``MNT`` before
+it.  Traffic stays on 127.0.0.1.
 """
 
 from __future__ import annotations
@@ -216,6 +216,34 @@ def fly_sortie(binary, defaults, mission: Mission, route: dict, index: int, spee
             proc.kill()
 
 
+#: ArduCopter's log events (``LogEvent``): take-off detected, landing complete.
+EV_NOT_LANDED, EV_LAND_COMPLETE = 28, 18
+
+
+def from_flight_log(work: Path) -> dict:
+    """Airborne time and the shutter events from the flight's dataflash log: ``EV`` take-off
+    to landing, every ``CAM`` (the vehicle's position and heading at the shutter) with the
+    gimbal's pitch from the last ``MNT`` before it."""
+    from pymavlink import DFReader
+
+    path = max((work / "logs").glob("*.BIN"), key=lambda p: p.stat().st_mtime)
+    log = DFReader.DFReader_binary(str(path))
+    takeoff = landed = None
+    pitch, shots = math.nan, []
+    while (msg := log.recv_match(type=["EV", "CAM", "MNT"])) is not None:
+        t = msg.TimeUS / 1e6
+        kind = msg.get_type()
+        if kind == "EV" and msg.Id == EV_NOT_LANDED and takeoff is None:
+            takeoff = t
+        elif kind == "EV" and msg.Id == EV_LAND_COMPLETE and takeoff is not None and landed is None:
+            landed = t
+        elif kind == "MNT":
+            pitch = msg.Pitch
+        elif kind == "CAM":
+            shots.append({"t": t, "lat": msg.Lat, "lon": msg.Lng, "alt_rel": msg.RelAlt, "yaw": msg.Y, "pitch": pitch})
+    return {"log": str(path), "airborne_s": None if takeoff is None or landed is None else landed - takeoff, "shots": shots}
+
+
 def photo_errors(mission: Mission, flown: dict) -> dict:
     """Horizontal distance (m), heading and pitch error (deg) of each shot against its photo."""
     photos = mission.sortie(flown["sortie"]).photos
@@ -254,6 +282,8 @@ def main() -> None:
         work.mkdir(parents=True, exist_ok=True)
         print(f"flying sortie {index} in SITL ...", file=sys.stderr, flush=True)
         flown = fly_sortie(args.arducopter.resolve(), args.defaults.resolve(), mission, route, index, args.speedup, work)
+        logged = from_flight_log(work)
+        flown.update(telemetry_airborne_s=flown["airborne_s"], airborne_s=logged["airborne_s"], shots=logged["shots"], log=logged["log"])
         err = photo_errors(mission, flown)
         (work / "flown.json").write_text(json.dumps(flown, indent=1), encoding="utf-8")
         airborne = flown["airborne_s"]
