@@ -16,7 +16,8 @@ pose at the shutter against the plan.
    ``WPNAV_SPEED_DN``, ``WPNAV_ACCEL``, ``WPNAV_JERK``, ``ATC_SLEW_YAW``);
 2. the sortie's ``.waypoints`` items are uploaded over MAVLink and read back
    (``voar.mission.upload``), heights lifted ``--lift`` metres above home, since SITL's world
-   is flat at home's height while the plan follows the DSM;
+   is flat at home's height while the plan follows the DSM (the estimate it is set against
+   gets the longer take-off and landing that makes);
 3. the vehicle is armed in GUIDED, switched to AUTO and the mission started; the flight is
    followed on MAVLink until it lands and disarms.
 
@@ -48,8 +49,10 @@ sys.path.insert(0, str(Path(__file__).parents[1]))
 from scale import table  # noqa: E402
 
 from voar.config import MissionSpec, load_job  # noqa: E402
+from voar.inputs import camera_for  # noqa: E402
 from voar.mission.model import Mission  # noqa: E402
 from voar.mission.upload import upload_sortie  # noqa: E402
+from voar.route.flight import FlightModel  # noqa: E402
 
 CONTROL = "tcp:127.0.0.1:5760"
 UPLOAD = "tcp:127.0.0.1:5762"
@@ -273,7 +276,12 @@ def main() -> None:
     args = parser.parse_args()
     mission = lifted(Mission.load(args.run / "missions" / "mission.json"), args.lift)
     overrides = json.loads((args.run / "overrides.json").read_text(encoding="utf-8"))
-    route = load_job(args.run / "job.toml", overrides).spec.route.model_dump()
+    job = load_job(args.run / "job.toml", overrides)
+    route = job.spec.route.model_dump()
+    # The lift makes the take-off and the landing longer; the estimate gets that much more.
+    model = FlightModel.from_spec(job.spec.route, camera_for(job))
+    clearance = job.spec.route.min_clearance_m
+    lift_s = sum(model.takeoff_landing_s(clearance + args.lift)) - sum(model.takeoff_landing_s(clearance))
     wanted = [int(s) for s in args.sorties.split(",") if s] or [s.index for s in mission.sorties]
     out = args.out or Path(tempfile.mkdtemp(prefix="voar-sitl-"))
     rows, ratios = [], []
@@ -287,6 +295,7 @@ def main() -> None:
         err = photo_errors(mission, flown)
         (work / "flown.json").write_text(json.dumps(flown, indent=1), encoding="utf-8")
         airborne = flown["airborne_s"]
+        flown["planned_s"] += lift_s
         ratio = airborne / flown["planned_s"] if airborne else math.nan
         ratios.append([f"{index}", f"{ratio:.3f}", f"{(ratio - 1) * 100:+.1f} %"])
         d, y, p = (np.array(err[k], float) for k in ("dist", "yaw", "pitch"))

@@ -50,6 +50,9 @@ class Aircraft:
     jerk_mps3: float = _JERK_MPS3
     #: Whether photos may be taken without stopping.
     on_the_move: bool = True
+    #: The fastest its autopilot passes a waypoint without stopping (None: at any speed, as
+    #: DJI's pass-through waypoints do).
+    pass_speed_max_mps: float | None = None
     source: str = ""
 
     def route_values(self) -> dict[str, float | bool]:
@@ -67,14 +70,16 @@ class Aircraft:
             "accel_mps2": self.accel_mps2,
             "jerk_mps3": self.jerk_mps3,
             "photos_on_the_move": self.on_the_move,
+            "pass_speed_max_mps": self.pass_speed_max_mps,
         }
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-#: VOAR's cautious values for an aircraft it does not know: 4 m/s, a 20-minute battery, and a
-#: stop at every photo.
+#: VOAR's cautious values for an aircraft it does not know: 4 m/s, a 20-minute battery, a stop
+#: at every photo, and, if photos on the move are asked for, waypoints passed as an ArduPilot
+#: aircraft at its defaults passes them.
 CONSERVATIVE = Aircraft(
     name="",
     cruise_mps=4.0,
@@ -88,6 +93,8 @@ CONSERVATIVE = Aircraft(
     exposure_s=1.0 / 500.0,
     hold_s=4.0,
     on_the_move=False,
+    # An ArduPilot aircraft at its defaults: sqrt(WPNAV_ACCEL_C x WPNAV_RADIUS) = sqrt(5 x 2).
+    pass_speed_max_mps=3.2,
     source="VOAR's conservative defaults for an aircraft without a profile: set [route] to the aircraft's own figures.",
 )
 
