@@ -60,9 +60,10 @@ UPLOAD = "tcp:127.0.0.1:5762"
 STUCK_FACTOR = 3.0
 
 
-def sitl_params(route: dict) -> dict[str, float]:
+def sitl_params(route: dict, wp_radius_m: float) -> dict[str, float]:
     """The parameters a VOAR MAVLink mission asks of ArduCopter, and the route's rates."""
     return {
+        "WPNAV_RADIUS": 100.0 * wp_radius_m,
         "WP_YAW_BEHAVIOR": 0,
         "WPNAV_SPEED": 100.0 * route["speed_mps"],
         "WPNAV_SPEED_UP": 100.0 * route["climb_mps"],
@@ -162,9 +163,9 @@ def stream(link, message_id: int, hz: float) -> None:
     command(link, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / hz)
 
 
-def fly_sortie(binary, defaults, mission: Mission, route: dict, index: int, speedup: float, work: Path) -> dict:
+def fly_sortie(binary, defaults, mission: Mission, route: dict, index: int, speedup: float, wp_radius_m: float, work: Path) -> dict:
     with_mission_storage(binary, defaults, mission, speedup, work)
-    proc = start_sitl(binary, defaults, sitl_params(route), mission, speedup, work)
+    proc = start_sitl(binary, defaults, sitl_params(route, wp_radius_m), mission, speedup, work)
     try:
         link = connect(CONTROL)
         for msg_id, hz in (
@@ -271,6 +272,12 @@ def main() -> None:
     parser.add_argument("--sorties", default="", help="sortie numbers, comma-separated (default: all)")
     parser.add_argument("--speedup", type=float, default=5.0)
     parser.add_argument("--lift", type=float, default=5.0, help="metres added to every height above home")
+    parser.add_argument(
+        "--wp-radius",
+        type=float,
+        default=2.0,
+        help="WPNAV_RADIUS in metres (ArduPilot's default 2); the plan's route.pass_speed_max_mps should be sqrt(2 x accel x radius)",
+    )
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args()
@@ -289,7 +296,7 @@ def main() -> None:
         work = out / f"sortie{index:02d}"
         work.mkdir(parents=True, exist_ok=True)
         print(f"flying sortie {index} in SITL ...", file=sys.stderr, flush=True)
-        flown = fly_sortie(args.arducopter.resolve(), args.defaults.resolve(), mission, route, index, args.speedup, work)
+        flown = fly_sortie(args.arducopter.resolve(), args.defaults.resolve(), mission, route, index, args.speedup, args.wp_radius, work)
         logged = from_flight_log(work)
         flown.update(telemetry_airborne_s=flown["airborne_s"], airborne_s=logged["airborne_s"], shots=logged["shots"], log=logged["log"])
         err = photo_errors(mission, flown)

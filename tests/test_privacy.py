@@ -200,8 +200,8 @@ def test_transit_is_checked_at_least_once_per_second():
     assert positions[0].tolist() == points[0].tolist() and positions[-1].tolist() == points[-1].tolist()
     # At least one position per second of flight, so none further apart than a second at full speed.
     level, climb = (float(model.straight_s(a[None], b[None])[0]) for a, b in zip(points[:-1], points[1:]))
-    assert level > 10.0 and climb == 5.0  # the level leg speeds up and slows down
-    assert len(positions) == 1 + np.ceil(level) + 5
+    assert level > 10.0 and climb > 5.0  # both legs speed up and slow down
+    assert len(positions) == 1 + np.ceil(level) + np.ceil(climb)
     assert gaps[: int(np.ceil(level))].max() <= 4.0 + 1e-9 and gaps[int(np.ceil(level)) :].max() <= 2.0 + 1e-9
 
 

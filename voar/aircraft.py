@@ -55,7 +55,7 @@ class Aircraft:
     pass_speed_max_mps: float | None = None
     source: str = ""
 
-    def route_values(self) -> dict[str, float | bool]:
+    def route_values(self) -> dict[str, float | bool | None]:
         """The ``[route]`` values this aircraft sets."""
         return {
             "speed_mps": self.cruise_mps,
@@ -232,7 +232,7 @@ def aircraft_for(drone: str) -> Aircraft | None:
     return AIRCRAFT.get(drone)
 
 
-def route_defaults(drone: str) -> tuple[dict[str, float | bool], Aircraft]:
+def route_defaults(drone: str) -> tuple[dict[str, float | bool | None], Aircraft]:
     """The ``[route]`` values for a camera's aircraft, and the profile they come from
     (``CONSERVATIVE`` when the aircraft is unknown)."""
     aircraft = aircraft_for(drone) or CONSERVATIVE
