@@ -93,6 +93,8 @@ def run_summary(
             **route_summary(flight.route),
             "estimated_flight_time_s": flight_estimate_for(site, spec.route, inputs.camera).of(plan.poses),
             "max_flight_min": spec.route.max_flight_min,
+            "aircraft": spec.route.aircraft,
+            "speed_mps": spec.route.speed_mps,
         },
         "first_generation_metrics": plan.first_evaluation.metrics,
         "grid": {

@@ -116,7 +116,14 @@ def _summary(summary: dict, objective: str) -> str:
     items += [
         ("photos", f"{m['photos']}"),
         ("sorties", f"{r['sorties']}"),
-        ("flight time", f"{r['flight_time_s'] / 60:.1f} min"),
+        (
+            "flight time",
+            f"{r['flight_time_s'] / 60:.1f} min (grid {summary['grid']['route']['flight_time_s'] / 60:.1f} min)"
+            if "grid" in summary and "route" in summary["grid"]
+            else f"{r['flight_time_s'] / 60:.1f} min",
+        ),
+        ("photos on the move", f"{r.get('photos_on_the_move', 0)} of {m['photos']}"),
+        ("aircraft", f"{r.get('aircraft') or 'no profile: conservative defaults'}, {r.get('speed_mps', 0):g} m/s"),
         ("median best GSD", f"{100 * m['median_gsd_m']:.2f} cm"),
         ("lowest clearance flown", f"{r['min_clearance_m']:.1f} m"),
     ]
