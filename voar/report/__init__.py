@@ -122,11 +122,12 @@ def _summary(summary: dict, objective: str) -> str:
             if "grid" in summary and "route" in summary["grid"]
             else f"{r['flight_time_s'] / 60:.1f} min",
         ),
-        ("photos on the move", f"{r.get('photos_on_the_move', 0)} of {m['photos']}"),
-        ("aircraft", f"{r.get('aircraft') or 'no profile: conservative defaults'}, {r.get('speed_mps', 0):g} m/s"),
         ("median best GSD", f"{100 * m['median_gsd_m']:.2f} cm"),
         ("lowest clearance flown", f"{r['min_clearance_m']:.1f} m"),
     ]
+    if "aircraft" in r:  # a stored run of an older version records neither
+        items.append(("photos on the move", f"{r['photos_on_the_move']} of {m['photos']}"))
+        items.append(("aircraft", f"{r['aircraft'] or 'none: conservative defaults'}, {r['speed_mps']:g} m/s"))
     notes = [*summary["site"].get("notes", []), *r.get("notes", [])]
     lead = paragraph(f"Optimised for {objective_line(summary, objective)}.")
     opt = summary.get("optimizer", {})
