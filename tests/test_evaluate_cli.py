@@ -19,7 +19,7 @@ FAST = ["--set", "site.cell_m=3"]
 def grid_run(tmp_path_factory):
     """`voar grid` run once, as a real process, for the tests that read its outputs."""
     folder = tmp_path_factory.mktemp("grid")
-    args = ["grid", str(DEMO), *FAST, "--poses-out", str(folder / "grid.parquet"), "--plot", str(folder / "grid.png"), "--json"]
+    args = ["grid", str(DEMO), *FAST, "--poses-out", str(folder / "grid.parquet"), "--plot", str(folder / "grid.png"), "--flight", "--json"]
     done = subprocess.run([sys.executable, "-m", "voar.cli", *args], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     return folder, json.loads(done.stdout)
@@ -35,6 +35,10 @@ def test_grid_writes_poses_and_a_coverage_map(grid_run):
     assert set(["x", "y", "z", "lat", "lon", "alt", "yaw_deg", "pitch_deg"]) <= set(table.column_names)
     assert table.num_rows == m["photos"]
     assert (folder / "grid.png").read_bytes()[:4] == b"\x89PNG"
+    # The grid is flown as the demo's aircraft flies it: one line after another, on the move.
+    route = result["route"]
+    assert route["aircraft"] == "DJI Phantom 2" and route["sorties"] >= 1 and route["flight_time_s"] > 0
+    assert route["photos_on_the_move"] >= m["photos"] - route["sorties"]  # at most each sortie's first photo stops
 
 
 def test_evaluate_reproduces_the_grid_metrics_from_its_pose_file(grid_run, cli, tmp_path):

@@ -305,9 +305,12 @@ def evaluate(job_path: Path, poses_path: Path, plot_path: Path | None, overrides
     show_default=True,
     help="Oblique photos in an orbit about each of the largest structures (the grid gives up as many; 0: none).",
 )
+@click.option("--flight", is_flag=True, help="Also route the grid as the job's aircraft flies it: sorties, minutes, photos on the move.")
 @set_option
 @json_option
-def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, obliques: int, overrides: tuple[str, ...], as_json: bool) -> None:
+def grid(
+    job_path: Path, poses_out: Path | None, plot_path: Path | None, obliques: int, flight: bool, overrides: tuple[str, ...], as_json: bool
+) -> None:
     """Plan and score the standard lawn-mower grid (photos from grid.photos, else network.photos)."""
     from voar.evaluate import evaluate as run_evaluate
     from voar.grid import standard_grid
@@ -330,8 +333,18 @@ def grid(job_path: Path, poses_out: Path | None, plot_path: Path | None, oblique
             "lines": plan.n_lines,
             "spacing_m": list(plan.spacing_m),
             "notes": list(plan.notes),
-        }
+        },
     }
+    if flight:
+        from voar.route.plan import plan_route
+
+        route = plan_route(site, plan.poses, job.spec.route, job.spec.network, camera, seed=job.spec.optimizer.seed)
+        extra["route"] = {
+            "aircraft": job.spec.route.aircraft,
+            "sorties": len(route.sorties),
+            "flight_time_s": route.time_s,
+            "photos_on_the_move": int(sum(int((~s.stops).sum()) for s in route.sorties)),
+        }
     if poses_out is not None:
         write_poses(poses_out, plan.poses, site.frame)
         extra["poses"] = str(poses_out)
@@ -713,6 +726,12 @@ def _report_metrics(metrics: dict, as_json: bool, extra: dict) -> None:
     click.echo(
         f"score       {m['score']:.1f} (thesis eq. 3.2), mean {m['mean_views']:.2f} views per sample, median best GSD {100 * m['median_gsd_m']:.2f} cm/px"
     )
+    if "route" in extra:
+        r = extra["route"]
+        click.echo(
+            f"flight      {r['sorties']} sortie{'s' if r['sorties'] != 1 else ''}, {r['flight_time_s'] / 60:.1f} min, {r['photos_on_the_move']} photos on the move"
+            f" ({r['aircraft'] or 'no aircraft profile: conservative defaults'})"
+        )
     for key in ("poses", "plot"):
         if key in extra:
             click.echo(f"{key:<11} {extra[key]}")
