@@ -1,4 +1,4 @@
-"""Coverage against flight time (issue 16), in one run on this machine:
+"""Coverage against flight time, in one run on this machine:
 
 1. **The estimate against the route.** The search's flight-time estimate (``voar.kernels.flight``)
    against the route ``voar plan`` solves (OR-Tools, lifts over terrain, sorties), on the demo
