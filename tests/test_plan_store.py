@@ -30,6 +30,7 @@ def test_plan_routes_into_sorties_and_records_the_run(planned, cli):
     assert route["sorties"] >= 2  # 2.5-minute batteries cannot fly 30 photos at once
     assert route["min_clearance_m"] >= 5.0 - 1e-6
     assert route["flight_time_s"] > 0 and summary["grid"]["route"]["flight_time_s"] > 0
+    assert route["aircraft"] == "DJI Phantom 2" and 0 < route["photos_on_the_move"] <= 30  # the demo camera's aircraft
     run_dir = Path(summary["run_dir"])
     for name in ("route3d.png", "route-plan.png", "profile.png"):
         assert (run_dir / name).read_bytes()[:4] == b"\x89PNG"

@@ -95,6 +95,10 @@ def test_every_plan_writes_a_report_that_needs_nothing_else(planned):
     assert page.stat().st_mode & stat.S_IRGRP
     summary = json.loads((run_dir / "summary.json").read_text())
     assert "report" in summary["timings_s"]
+    # The summary names the aircraft the route was timed for and the photos taken on the move.
+    route = summary["route"]
+    assert f"{route['photos_on_the_move']} of {summary['metrics']['photos']}" in text
+    assert f"{route['aircraft']}, {route['speed_mps']:g} m/s" in text
 
 
 def test_voar_report_rewrites_the_page_and_refuses_bad_input(planned, tmp_path, cli):

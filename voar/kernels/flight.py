@@ -2,9 +2,9 @@
 
 The route (``voar.route.plan``) solves the photos' order with OR-Tools and lifts legs over the
 terrain; that takes seconds.  Inside the search a network needs its flight time in tens of
-microseconds, so the estimate here flies the same flight-time model (``FlightModel``:
-horizontal and vertical at once, hold, gimbal settle and yaw turn at each photo, take-off and
-landing at home) over a tour built by nearest neighbour from home and improved by 2-opt until
+microseconds, so the estimate here flies the same flight-time model (these functions, which
+``FlightModel`` wraps for the route: S-curve legs, each photo taken on the move or stopped
+for, take-off and landing at home) over a tour built by nearest neighbour from home and improved by 2-opt until
 no exchange shortens it.  Legs are straight: no lift over the terrain, no battery split.  The
 estimate is a pure function of the poses in slot order and of home, so the same network gets
 the same number wherever and whenever it is scored (runs stay reproducible, resumed or not).
@@ -125,9 +125,14 @@ def photo_arc_s(d: float, dz: float, v_from: float, v_to: float, turn: float, pa
         moving = leg_s(d, dz, v_from, at, v_to, params)
         if turn <= 0.0 or turn + params[SETTLE] <= moving:
             return moving, max(params[INTERVAL] - moving, 0.0), False
-    leg = leg_s(d, dz, v_from, 0.0, params[SPEED], params)
-    there = 0.5 * ramp_s(at, params[ACCEL], params[JERK]) + turn + params[SETTLE] + params[HOLD]
-    return leg, there, True
+    return leg_s(d, dz, v_from, 0.0, params[SPEED], params), stop_s(at, turn, params), True
+
+
+@jit
+def stop_s(v_exit: float, turn: float, params: npt.NDArray[np.float64]) -> float:
+    """Seconds at a photo the aircraft stops for: the turn, the settle and the hold, and half
+    the speed change back to ``v_exit`` (the other half is in the leg that brakes to it)."""
+    return 0.5 * ramp_s(v_exit, params[ACCEL], params[JERK]) + turn + params[SETTLE] + params[HOLD]
 
 
 @jit
@@ -159,14 +164,11 @@ def leg_costs(
     h = np.empty(m)
     p = np.empty(m)
     v = np.empty(m)
-    x[0], y[0], z[0], h[0], p[0], v[0] = home[0], home[1], home[2], params[HOME_YAW], math.nan, 0.0
+    out = np.empty(m)  # the speed each node is left at
+    x[0], y[0], z[0], h[0], p[0], v[0], out[0] = home[0], home[1], home[2], params[HOME_YAW], math.nan, 0.0, 0.0
     for i in range(n):
         x[i + 1], y[i + 1], z[i + 1] = pos[i, 0], pos[i, 1], pos[i, 2]
-        h[i + 1], p[i + 1], v[i + 1] = yaw[i], pitch[i], v_pass[i]
-    out = np.empty(m)  # the speed each node is left at
-    out[0] = 0.0
-    for i in range(n):
-        out[i + 1] = exit_s(v_pass[i], params)
+        h[i + 1], p[i + 1], v[i + 1], out[i + 1] = yaw[i], pitch[i], v_pass[i], exit_s(v_pass[i], params)
     cost = np.zeros((m, m))
     for i in range(m):
         for j in range(m):
@@ -321,4 +323,13 @@ def turns_s(
     out = np.empty(yaw0.shape[0])
     for q in range(yaw0.shape[0]):
         out[q] = turn_s(yaw0[q], yaw1[q], pitch0[q], pitch1[q], params)
+    return out
+
+
+@jit
+def stops_at_s(v_exit: npt.NDArray[np.float64], turn: npt.NDArray[np.float64], params: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """``stop_s`` of many photos (flat arrays)."""
+    out = np.empty(v_exit.shape[0])
+    for q in range(v_exit.shape[0]):
+        out[q] = stop_s(v_exit[q], turn[q], params)
     return out

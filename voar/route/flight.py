@@ -145,6 +145,11 @@ class FlightModel:
         leg, there, stops = kernel.photo_arcs_s(d_, dz_, v0_, v1_, turn_, self.params())
         return leg.reshape(shape), there.reshape(shape), stops.reshape(shape)
 
+    def stop_s(self, v_exit: npt.ArrayLike, turn: npt.ArrayLike) -> np.ndarray:
+        """Seconds at photos the aircraft stops for (``voar.kernels.flight.stop_s``)."""
+        shape = np.broadcast_shapes(np.shape(v_exit), np.shape(turn))
+        return kernel.stops_at_s(_flat(v_exit, shape), _flat(turn, shape), self.params()).reshape(shape)
+
 
 def _flat(x: npt.ArrayLike, shape: tuple[int, ...]) -> npt.NDArray[np.float64]:
     """``x`` broadcast to ``shape`` as a contiguous flat float64 array (the kernels' input)."""

@@ -254,8 +254,8 @@ class _Legs:
         self.avoid = Detours(avoid) if avoid is not None else None
         self.over = Detours(over) if over is not None and over_agl_m is not None else None
         self.over_agl_m = over_agl_m
-        # Stop to stop at cruise speed: what a lifted or detoured leg starts from, and a lower
-        # bound on none of the photo arcs (those are recomputed in ``arcs``).
+        # Each leg flown to a stop at cruise speed: the return home, and what a lifted or
+        # detoured leg replaces; the legs to photos are timed in ``arcs``.
         self.travel = model.straight_s(nodes[:, None, :], nodes[None, :, :], model.exit_speed(speed)[:, None], 0.0)
         np.fill_diagonal(self.travel, 0.0)
         self.lift_z = np.full((n, n), np.nan)
@@ -271,7 +271,7 @@ class _Legs:
         a, b = self.nodes[i], self.nodes[j]
         step = site.terrain.cell_m
         min_clear, max_ground, _ = leg_clearance(site.terrain, a, b, step)
-        straight = model.straight_s(a, b, self.model.exit_speed(self.speed[i]), 0.0)
+        straight = model.straight_s(a, b, model.exit_speed(self.speed[i]), 0.0)
         z_safe = np.maximum(max_ground + clearance, np.maximum(a[:, 2], b[:, 2]))
         lifted = min_clear < clearance - 1e-9
         unknown_clear, unknown_top = unknown_clearance(site.terrain, a, b, step)
@@ -317,9 +317,8 @@ def _legs_arcs(legs: _Legs, turn: npt.NDArray[np.float64]) -> _Arcs:
     leg, there, stops = model.photo_arcs(nodes[:, None, :], nodes[None, :, :], leave[:, None], v[None, :], turn)
     # A lifted or detoured leg ends in a vertical descent: the photo after it is a stop.
     bent = np.isfinite(legs.lift_z)
-    stop_there = 0.5 * _ramp(model, leave)[None, :] + turn + model.settle_s + model.hold_s
     leg = np.where(bent, legs.travel, leg)
-    there = np.where(bent, stop_there, there)
+    there = np.where(bent, model.stop_s(leave[None, :], turn), there)
     stops = stops | bent
     leg[:, 0], there[:, 0], stops[:, 0] = legs.travel[:, 0], 0.0, False
     np.fill_diagonal(leg, 0.0)
@@ -327,12 +326,6 @@ def _legs_arcs(legs: _Legs, turn: npt.NDArray[np.float64]) -> _Arcs:
     speed = np.where(stops, model.speed_mps, v[None, :])
     speed[:, 0] = model.speed_mps
     return _Arcs(leg=leg, there=there, stops=stops, speed=speed)
-
-
-def _ramp(model: FlightModel, v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    from voar.kernels.flight import ramp_s
-
-    return np.array([ramp_s(float(x), model.accel_mps2, model.jerk_mps3) for x in v])
 
 
 def candidate_legs(nodes: npt.NDArray[np.float64], k: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
